@@ -1,0 +1,1 @@
+"""Domains for options-rl. Knows nothing of `options_rl` or `zoo`."""
