@@ -1,0 +1,52 @@
+"""The domain's knowledge about its skills: the per-type reward (thesis eq. 8), training starts,
+and the sensor test for "arrived at a POI of this type"."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.multi_rover.config import N_QUADRANTS, RoverConfig
+
+
+def within_radius_of_type(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
+    """[..., N] bool: each rover is within obs_radius of some POI of type `kind`."""
+    poi = np.asarray(config.poi_positions)[np.asarray(config.poi_types) == kind]
+    d2 = ((positions[..., None, :] - poi) ** 2).sum(axis=-1)
+    return (d2 <= config.obs_radius ** 2).any(axis=-1)
+
+
+def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
+    """Thesis eq. 8, normalised: the fraction [B] of rovers within the radius of a POI of `kind`."""
+    return within_radius_of_type(config, positions, kind).mean(axis=-1)
+
+
+def training_starts(config: RoverConfig, kind: int, n_envs: int, rng: np.random.Generator,
+                    crowded_fraction: float = 0.5, crowd_spread: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Start states [E, N, 2], [E, N] for training the skill of type `kind`.
+
+    The first (1 - crowded_fraction) envs place every rover uniformly over the whole world;
+    the rest put the whole team in a crowd around one POI of another type (the hand-off the
+    selector needs: leave a crowded POI for the next type). Headings are uniform.
+    """
+    n = config.n_rovers
+    hw, hh = config.world_width / 2, config.world_height / 2
+    positions = rng.uniform([-hw, -hh], [hw, hh], size=(n_envs, n, 2))
+    n_crowded = int(round(crowded_fraction * n_envs))
+    poi = np.asarray(config.poi_positions)
+    others = np.flatnonzero(np.asarray(config.poi_types) != kind)
+    if n_crowded and len(others):
+        spread = config.obs_radius if crowd_spread is None else crowd_spread
+        centres = poi[rng.choice(others, size=n_crowded)]
+        crowd = centres[:, None, :] + rng.uniform(-spread, spread, size=(n_crowded, n, 2))
+        positions[n_envs - n_crowded:] = np.clip(crowd, [-hw, -hh], [hw, hh])
+    headings = rng.uniform(-np.pi, np.pi, size=(n_envs, n))
+    return positions, headings
+
+
+def arrival_sensor(config: RoverConfig, kind: int) -> tuple[list[int], float]:
+    """(sensor indices, threshold): max(obs[indices]) >= threshold iff the rover is within the
+    radius of a POI of `kind` (exact for the `closest` sensor model with obs_radius >= 1)."""
+    if config.sensor_model != "closest":
+        raise ValueError(f"arrival_sensor needs sensor_model='closest', got {config.sensor_model!r}")
+    start = N_QUADRANTS * kind
+    return list(range(start, start + N_QUADRANTS)), 1.0 / max(config.obs_radius, 1.0)

@@ -1,0 +1,78 @@
+"""Neuroevolution of MLP populations: flat parameter vectors, Gaussian mutation, tournaments.
+
+The thesis' operators (Algorithm 1): each weight mutated with probability `mutation_prob`
+by adding N(0, mutation_sigma); parents picked by tournaments on random pairs; the elite
+kept unchanged. Everything works on a [P, n_params] array, so evaluation can be batched.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class EvolutionConfig:
+    population_size: int = 50
+    mutation_prob: float = 0.1
+    mutation_sigma: float = 0.2
+    n_elite: int = 1
+    init_sigma: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.population_size, int) or self.population_size < 2:
+            raise ValueError(f"EvolutionConfig.population_size={self.population_size!r}: must be an integer >= 2")
+        if not 0.0 <= self.mutation_prob <= 1.0:
+            raise ValueError(f"EvolutionConfig.mutation_prob={self.mutation_prob!r}: must be in [0, 1]")
+        if not self.mutation_sigma >= 0.0:
+            raise ValueError(f"EvolutionConfig.mutation_sigma={self.mutation_sigma!r}: must be >= 0")
+        if not isinstance(self.n_elite, int) or not 0 <= self.n_elite < self.population_size:
+            raise ValueError(f"EvolutionConfig.n_elite={self.n_elite!r}: must be in [0, population_size)")
+        if not self.init_sigma > 0.0:
+            raise ValueError(f"EvolutionConfig.init_sigma={self.init_sigma!r}: must be > 0")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "EvolutionConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"EvolutionConfig: unknown fields {unknown} (known: {sorted(known)})")
+        return cls(**data)
+
+
+def initial_population(n_params: int, config: EvolutionConfig, rng: np.random.Generator) -> np.ndarray:
+    return rng.normal(0.0, config.init_sigma, size=(config.population_size, n_params))
+
+
+def mutate(params: np.ndarray, prob: float, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """A copy of params where each entry, with probability `prob`, gets N(0, sigma) added."""
+    mask = rng.random(params.shape) < prob
+    return params + mask * rng.normal(0.0, sigma, size=params.shape)
+
+
+def tournament_select(fitness: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of n parents, each the fitter of a uniformly random pair (ties: the first)."""
+    pairs = rng.integers(0, len(fitness), size=(n, 2))
+    first_wins = fitness[pairs[:, 0]] >= fitness[pairs[:, 1]]
+    return np.where(first_wins, pairs[:, 0], pairs[:, 1])
+
+
+def elite_indices(fitness: np.ndarray, n_elite: int) -> np.ndarray:
+    """The n_elite fittest, best first (stable for ties)."""
+    return np.argsort(-fitness, kind="stable")[:n_elite]
+
+
+def next_generation(population: np.ndarray, fitness: np.ndarray, config: EvolutionConfig,
+                    rng: np.random.Generator) -> np.ndarray:
+    """Elite unchanged in the first rows, then mutated tournament winners."""
+    if fitness.shape != (len(population),):
+        raise ValueError(f"fitness has shape {fitness.shape}, expected ({len(population)},)")
+    if not np.isfinite(fitness).all():
+        raise ValueError("fitness contains NaN or inf")
+    elite = population[elite_indices(fitness, config.n_elite)]
+    parents = population[tournament_select(fitness, len(population) - config.n_elite, rng)]
+    children = mutate(parents, config.mutation_prob, config.mutation_sigma, rng)
+    return np.concatenate([elite, children], axis=0)

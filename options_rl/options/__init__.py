@@ -1,0 +1,7 @@
+"""Options (I, pi, beta), frozen MLP policies and the option library file."""
+
+from options_rl.options.library import OptionLibrary
+from options_rl.options.mlp import MLPPolicy
+from options_rl.options.option import Option, SB3Policy, SensorThreshold
+
+__all__ = ["MLPPolicy", "Option", "OptionLibrary", "SB3Policy", "SensorThreshold"]

@@ -1,0 +1,120 @@
+"""Option: the options framework's (initiation set I, policy pi, termination beta) triple."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+Policy = Callable[[np.ndarray], np.ndarray]
+Predicate = Callable[[np.ndarray], bool]
+
+
+class SensorThreshold:
+    """Predicate `max(obs[indices]) >= threshold`, batched over leading dims; serialisable.
+
+    Rover skills end with it: their closest-sensor of the skill's type reaches 1 / obs_radius
+    exactly when the rover is inside the radius of a POI of that type.
+    """
+
+    batched = True
+
+    def __init__(self, indices: Sequence[int], threshold: float) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64)
+        if self.indices.ndim != 1 or len(self.indices) == 0:
+            raise ValueError(f"SensorThreshold: indices={list(indices)!r} must be a non-empty list")
+        self.threshold = float(threshold)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray | bool:
+        out = np.asarray(obs)[..., self.indices].max(axis=-1) >= self.threshold
+        return bool(out) if out.ndim == 0 else out
+
+    def to_spec(self) -> dict[str, Any]:
+        return {"type": "sensor_threshold", "indices": self.indices.tolist(), "threshold": self.threshold}
+
+
+class Option:
+    """A temporally extended action.
+
+    policy(obs) -> action on one observation; if the policy has `batched = True` (as
+    MLPPolicy does) it is also called on [..., obs_dim] arrays, otherwise `act_batch` loops.
+    termination(obs) -> bool ends the option early (None: only `max_steps` ends it);
+    initiation(obs) -> bool says where it may start (None: everywhere).
+    """
+
+    def __init__(self, policy: Policy, *, name: str, max_steps: int = 10,
+                 termination: Predicate | None = None, initiation: Predicate | None = None) -> None:
+        if not callable(policy):
+            raise TypeError(f"Option {name!r}: policy must be callable, got {type(policy).__name__}")
+        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ValueError(f"Option {name!r}: max_steps={max_steps!r} must be an integer >= 1")
+        for label, fn in (("termination", termination), ("initiation", initiation)):
+            if fn is not None and not callable(fn):
+                raise TypeError(f"Option {name!r}: {label} must be callable or None")
+        self.policy = policy
+        self.name = str(name)
+        self.max_steps = int(max_steps)
+        self.termination = termination
+        self.initiation = initiation
+
+    def __repr__(self) -> str:
+        return f"Option({self.name!r}, max_steps={self.max_steps})"
+
+    # ------------------------------------------------------------------ single observation
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(self.policy(obs))
+
+    def terminates(self, obs: np.ndarray) -> bool:
+        return False if self.termination is None else bool(self.termination(obs))
+
+    def can_start(self, obs: np.ndarray) -> bool:
+        return True if self.initiation is None else bool(self.initiation(obs))
+
+    # ------------------------------------------------------------------ batches [..., obs_dim]
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        return _batched(self.policy, obs, lambda x: np.asarray(self.policy(x)))
+
+    def terminates_batch(self, obs: np.ndarray) -> np.ndarray:
+        if self.termination is None:
+            return np.zeros(np.shape(obs)[:-1], dtype=bool)
+        return np.asarray(_batched(self.termination, obs, lambda x: bool(self.termination(x))), dtype=bool)
+
+    def can_start_batch(self, obs: np.ndarray) -> np.ndarray:
+        if self.initiation is None:
+            return np.ones(np.shape(obs)[:-1], dtype=bool)
+        return np.asarray(_batched(self.initiation, obs, lambda x: bool(self.initiation(x))), dtype=bool)
+
+    # ------------------------------------------------------------------ adapters
+    @classmethod
+    def from_sb3(cls, model: Any, *, name: str, max_steps: int = 10,
+                 termination: Predicate | None = None, initiation: Predicate | None = None) -> "Option":
+        """Wrap a trained Stable-Baselines3 model: its deterministic `predict` is the policy."""
+        if not hasattr(model, "predict"):
+            raise TypeError(f"Option.from_sb3: {type(model).__name__} has no predict()")
+        return cls(SB3Policy(model), name=name, max_steps=max_steps, termination=termination, initiation=initiation)
+
+
+class SB3Policy:
+    """Adapter: an SB3 model's deterministic predict as a batched policy."""
+
+    batched = True
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        flat = obs.reshape(-1, obs.shape[-1]) if obs.ndim > 1 else obs
+        action, _ = self.model.predict(flat, deterministic=True)
+        action = np.asarray(action)
+        return action.reshape(obs.shape[:-1] + action.shape[1:]) if obs.ndim > 1 else action
+
+
+def _batched(fn: Callable, obs: np.ndarray, one: Callable[[np.ndarray], Any]) -> np.ndarray:
+    obs = np.asarray(obs)
+    if getattr(fn, "batched", False):
+        return np.asarray(fn(obs))
+    flat = obs.reshape(-1, obs.shape[-1])
+    out = np.stack([np.asarray(one(x)) for x in flat])
+    return out.reshape(obs.shape[:-1] + out.shape[1:])

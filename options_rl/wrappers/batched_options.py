@@ -1,0 +1,190 @@
+"""Batched semi-MDP rollouts: B envs x N agents, each agent running its chosen option.
+
+This is the one implementation of "run the chosen options until the next decision";
+ParallelOptionWrapper (PettingZoo) runs it with B = 1 through an adapter, and the
+selectors train on it directly over the batched core.
+
+Decision modes
+- "fixed" (the thesis): every agent chooses together every `period` primitive steps.
+- "termination": an agent chooses again when its option's termination fires, when its
+  option's `max_steps` have passed, or when `sync_event` fires for its env (then all of
+  that env's agents choose). `step` returns as soon as any agent needs a decision; the
+  choices of agents that do not need one are ignored.
+An episode's end ends every option. Episodes must run in lockstep (all B envs end at the
+same step), as they do on the multi-rover core.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from options_rl.options import Option
+
+DECISION_MODES = ("fixed", "termination")
+SyncEvent = Callable[[np.ndarray, np.ndarray, dict[str, Any]], np.ndarray]
+
+
+class ObservationChanged:
+    """Sync event: fires for env b when obs[b, :, indices] changed in the last primitive step
+    (for the rover domain: the one-hot of the next type needed, i.e. the sequence advanced)."""
+
+    def __init__(self, indices: Sequence[int]) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64)
+
+    def __call__(self, prev_obs: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        idx = self.indices
+        return np.any(prev_obs[..., idx] != obs[..., idx], axis=(1, 2))
+
+
+@dataclass
+class DecisionPoint:
+    """Where the agents stand after `reset` or `step`.
+
+    obs [B, N, D]; needs_decision [B, N]; for agents whose option just ended:
+    option_return [B, N] (discounted with gamma over the option) and option_duration [B, N];
+    done [B]; info: the last primitive step's info; steps: primitive steps this call took.
+    """
+
+    obs: np.ndarray
+    needs_decision: np.ndarray
+    option_return: np.ndarray
+    option_duration: np.ndarray
+    done: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+    steps: int = 0
+
+
+class BatchedOptionRunner:
+    """Runs options for B envs x N agents over an env with the batched protocol."""
+
+    def __init__(self, env: Any, options: Sequence[Option], *, gamma: float = 1.0, decision_mode: str = "fixed",
+                 period: int | None = None, sync_event: SyncEvent | None = None) -> None:
+        if len(options) == 0:
+            raise ValueError("BatchedOptionRunner needs at least one option")
+        if decision_mode not in DECISION_MODES:
+            raise ValueError(f"decision_mode={decision_mode!r}: must be one of {DECISION_MODES}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma={gamma!r}: must be in [0, 1]")
+        self.env = env
+        self.options = list(options)
+        self.gamma = float(gamma)
+        self.decision_mode = decision_mode
+        self.max_steps = np.array([o.max_steps for o in self.options], dtype=np.int64)
+        if period is None:
+            period = int(self.max_steps.min())
+        if isinstance(period, bool) or not isinstance(period, (int, np.integer)) or period < 1:
+            raise ValueError(f"period={period!r}: must be an integer >= 1")
+        self.period = int(period)
+        self.sync_event = sync_event
+        shape = (env.n_envs, env.n_agents)
+        self.current = np.full(shape, -1, dtype=np.int64)
+        self.elapsed = np.zeros(shape, dtype=np.int64)
+        self.option_return = np.zeros(shape)
+        self.discount = np.ones(shape)
+        self.needs_decision = np.ones(shape, dtype=bool)
+        self.obs: np.ndarray | None = None
+        self.done = np.zeros(env.n_envs, dtype=bool)
+
+    @property
+    def n_options(self) -> int:
+        return len(self.options)
+
+    def reset(self, **reset_kwargs: Any) -> DecisionPoint:
+        self.obs = self.env.reset(**reset_kwargs)
+        self.current[...] = -1
+        self.elapsed[...] = 0
+        self.needs_decision[...] = True
+        self.done[...] = False
+        zeros = np.zeros(self.current.shape)
+        return DecisionPoint(self.obs, self.needs_decision.copy(), zeros, zeros.astype(np.int64), self.done.copy())
+
+    def action_mask(self, obs: np.ndarray | None = None) -> np.ndarray:
+        """[B, N, K] bool: which options may start at each agent's observation."""
+        obs = self.obs if obs is None else obs
+        return np.stack([o.can_start_batch(obs) for o in self.options], axis=-1)
+
+    def step(self, choices: np.ndarray) -> DecisionPoint:
+        """Start choices[b, i] for every agent that needs a decision, then run until the next one."""
+        if self.obs is None or self.done.all():
+            raise RuntimeError("step() called before reset() or after the episodes ended")
+        self._start(np.asarray(choices))
+        obs = self.obs
+        steps = 0
+        while True:
+            actions = self.primitive_actions(obs)
+            prev_obs = obs
+            obs, reward, terminated, truncated, info = self.env.step(actions)
+            steps += 1
+            reward = np.asarray(reward, dtype=np.float64)
+            if reward.ndim == 1:
+                reward = reward[:, None]
+            self.option_return += self.discount * reward
+            self.discount *= self.gamma
+            self.elapsed += 1
+            done = np.logical_or(terminated, truncated)
+            if done.any() and not done.all():
+                raise RuntimeError("BatchedOptionRunner needs lockstep episodes: some envs ended before others")
+            ended = self._ended(prev_obs, obs, info) | done[:, None]
+            if ended.any():
+                break
+        self.obs = obs
+        self.done = done.copy()
+        self.needs_decision = ended
+        return DecisionPoint(obs, ended.copy(), np.where(ended, self.option_return, 0.0),
+                             np.where(ended, self.elapsed, 0), self.done.copy(), info, steps)
+
+    def primitive_actions(self, obs: np.ndarray) -> np.ndarray:
+        """[B, N, A]: each agent's running option applied to its observation."""
+        actions = None
+        for k, option in enumerate(self.options):
+            sel = self.current == k
+            if not sel.any():
+                continue
+            act = option.act_batch(obs[sel])
+            if actions is None:
+                actions = np.zeros(self.current.shape + act.shape[-1:], dtype=np.float64)
+            actions[sel] = act
+        return actions
+
+    # ------------------------------------------------------------------ internals
+    def _start(self, choices: np.ndarray) -> None:
+        if choices.shape != self.current.shape:
+            raise ValueError(f"choices: expected shape {self.current.shape} (envs, agents), got {choices.shape}")
+        if not np.issubdtype(choices.dtype, np.integer):
+            raise ValueError(f"choices must be integer option indices, got dtype {choices.dtype}")
+        starting = self.needs_decision
+        picked = choices[starting]
+        if ((picked < 0) | (picked >= self.n_options)).any():
+            b, i = np.argwhere(starting & ((choices < 0) | (choices >= self.n_options)))[0]
+            raise ValueError(f"agent {i} (env {b}) chose {int(choices[b, i])}: must be an option index in "
+                             f"[0, {self.n_options})")
+        for k, option in enumerate(self.options):
+            sel = starting & (choices == k)
+            if option.initiation is not None and sel.any():
+                allowed = option.can_start_batch(self.obs[sel])
+                if not allowed.all():
+                    b, i = np.argwhere(sel)[np.argmin(allowed)]
+                    raise ValueError(f"agent {i} (env {b}) chose option {option.name!r}, whose initiation set "
+                                     "excludes its state (see action_mask)")
+        self.current[starting] = choices[starting]
+        self.elapsed[starting] = 0
+        self.option_return[starting] = 0.0
+        self.discount[starting] = 1.0
+
+    def _ended(self, prev_obs: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        if self.decision_mode == "fixed":
+            return self.elapsed >= self.period
+        ended = self.elapsed >= self.max_steps[self.current]
+        for k, option in enumerate(self.options):
+            if option.termination is None:
+                continue
+            sel = self.current == k
+            if sel.any():
+                ended[sel] |= option.terminates_batch(obs[sel])
+        if self.sync_event is not None:
+            ended |= np.asarray(self.sync_event(prev_obs, obs, info), dtype=bool)[:, None]
+        return ended

@@ -1,0 +1,79 @@
+"""Small deterministic Gymnasium tasks for the option wrapper tests."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+
+class Corridor(gym.Env):
+    """x in [0, length] from x = start; action a in [-1, 1] moves x by a. Reaching the far end
+    pays `goal_reward`, reaching 0 (when start > 0) pays the decoy `near_reward`; both end the
+    episode. Otherwise `step_reward(t)` per step; truncated after `max_steps`."""
+
+    def __init__(self, length: float = 30.0, max_steps: int = 60, goal_reward: float = 1.0,
+                 step_reward=lambda t: 0.0, start: float = 0.0, near_reward: float = 0.0) -> None:
+        self.length, self.max_steps, self.goal_reward, self.step_reward = length, max_steps, goal_reward, step_reward
+        self.start, self.near_reward = start, near_reward
+        self.observation_space = gym.spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x, self.t = self.start, 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self.x = float(np.clip(self.x + float(np.asarray(action).reshape(-1)[0]), 0.0, self.length))
+        self.t += 1
+        at_goal = self.x >= self.length
+        at_decoy = self.start > 0 and self.x <= 0.0
+        terminated = at_goal or at_decoy
+        if at_goal:
+            reward = self.goal_reward
+        elif at_decoy:
+            reward = self.near_reward
+        else:
+            reward = float(self.step_reward(self.t))
+        return self._obs(), reward, terminated, self.t >= self.max_steps and not terminated, {}
+
+    def _obs(self):
+        return np.array([self.x / self.length], dtype=np.float32)
+
+
+class DiscreteCorridor(gym.Wrapper):
+    """The flat agent's version of a corridor: Discrete(2) = step left / step right."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.action_space = gym.spaces.Discrete(2)
+
+    def step(self, action):
+        return self.env.step(np.array([1.0 if int(action) == 1 else -1.0]))
+
+
+class KeyCorridor(gym.Env):
+    """Fetch a key at the far end x = length, then come back to x = 0 (pays 1). Coming back
+    without the key pays the decoy 0.1. Start at x = start; obs (x / length, has_key).
+    No constant action sequence solves it: the choice must depend on the state."""
+
+    def __init__(self, length: float = 40.0, start: float = 5.0, max_steps: int = 120) -> None:
+        self.length, self.start, self.max_steps = length, start, max_steps
+        self.observation_space = gym.spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x, self.t, self.key = self.start, 0, False
+        return self._obs(), {}
+
+    def step(self, action):
+        self.x = float(np.clip(self.x + float(np.asarray(action).reshape(-1)[0]), 0.0, self.length))
+        self.t += 1
+        self.key = self.key or self.x >= self.length
+        terminated = self.x <= 0.0
+        reward = (1.0 if self.key else 0.1) if terminated else 0.0
+        return self._obs(), reward, terminated, self.t >= self.max_steps and not terminated, {}
+
+    def _obs(self):
+        return np.array([self.x / self.length, float(self.key)], dtype=np.float32)

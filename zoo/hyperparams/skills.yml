@@ -1,0 +1,17 @@
+# Skill evolution (thesis Algorithm 1), one top-level key per env id (rl-baselines3-zoo style).
+# Zoo-only keys: env_kwargs (RoverConfig fields), generations, envs_per_individual, ...
+MultiRover-v0:
+  env_kwargs: {}
+  generations: 300
+  envs_per_individual: 8          # start states per individual per generation (shared by all)
+  crowded_fraction: 0.5           # share of starts with the team crowded at a POI of another type
+  hidden_sizes: [16]
+  option_max_steps: 10            # the selector's decision period
+  validate_every: 10              # generations between validations of the elite
+  n_validation_envs: 128
+  evolution:                      # options_rl.evolution.EvolutionConfig
+    population_size: 50
+    mutation_prob: 0.1
+    mutation_sigma: 0.2
+    n_elite: 1
+    init_sigma: 0.5

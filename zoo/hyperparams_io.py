@@ -1,0 +1,30 @@
+"""Reading zoo hyperparameter yaml: one top-level key per env id, zoo-only keys split off."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+def load_hyperparams(name: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The mapping under `env_id` in zoo/hyperparams/<name>.yml (or in `path`)."""
+    if path is None:
+        text = resources.files("zoo").joinpath("hyperparams", f"{name}.yml").read_text()
+        source = f"zoo/hyperparams/{name}.yml"
+    else:
+        text, source = Path(path).read_text(), str(path)
+    data = yaml.safe_load(text)
+    if not isinstance(data, dict) or env_id not in data:
+        raise ValueError(f"{source}: no entry for env id {env_id!r} (found: {list(data or {})})")
+    return dict(data[env_id])
+
+
+def take_known(hp: dict[str, Any], known: dict[str, Any], source: str) -> dict[str, Any]:
+    """hp merged over defaults `known`; ValueError naming any key that is not known."""
+    unknown = sorted(set(hp) - set(known))
+    if unknown:
+        raise ValueError(f"{source}: unknown hyperparameters {unknown} (known: {sorted(known)})")
+    return {**known, **hp}

@@ -1,0 +1,50 @@
+"""Measures of evolved rover skills: reach rate, arrival time, and the scripted split hand-off."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.multi_rover import BatchedRoverCore, RoverConfig
+from envs.multi_rover.skills import within_radius_of_type
+from options_rl.options import Option
+
+
+def run_skill(config: RoverConfig, option: Option, positions: np.ndarray, headings: np.ndarray) -> np.ndarray:
+    """Every rover runs `option` from the given starts; returns inside-radius flags [T, E, N] of its type."""
+    kind = int(option.name.rsplit("_", 1)[-1])
+    core = BatchedRoverCore(config, n_envs=len(positions))
+    obs = core.reset(positions=positions, headings=headings)
+    inside = []
+    for _ in range(config.max_cycles):
+        obs, *_, info = core.step(option.act_batch(obs))
+        inside.append(within_radius_of_type(config, info["positions"], kind))
+    return np.stack(inside)
+
+
+def reach_rate(config: RoverConfig, option: Option, positions: np.ndarray, headings: np.ndarray) -> float:
+    """Fraction of rovers within the radius of a POI of the skill's type at the last step."""
+    return float(run_skill(config, option, positions, headings)[-1].mean())
+
+
+def mean_arrival_step(config: RoverConfig, option: Option, positions: np.ndarray, headings: np.ndarray) -> float:
+    """Mean first step (1-based) at which a rover is inside the radius; T + 1 for rovers that never arrive."""
+    inside = run_skill(config, option, positions, headings)
+    arrived = inside.any(axis=0)
+    first = np.where(arrived, inside.argmax(axis=0) + 1, config.max_cycles + 1)
+    return float(first.mean())
+
+
+def split_handoff_reward(config: RoverConfig, options: list[Option], n_episodes: int = 500, seed: int = 0,
+                         switch_step: int = 30) -> float:
+    """Mean global reward of the scripted 4 + 4 split using the skills: group A runs skill 0 for
+    `switch_step` steps then skill 2; group B skill 1 then skill 3 (the skills issue's check)."""
+    core = BatchedRoverCore(config, n_envs=n_episodes)
+    obs = core.reset(seed=seed)
+    n = config.n_rovers
+    group_a = np.arange(n) < n // 2
+    for t in range(config.max_cycles):
+        first = t < switch_step
+        a_skill, b_skill = (options[0], options[1]) if first else (options[2], options[3])
+        actions = np.where(group_a[None, :, None], a_skill.act_batch(obs), b_skill.act_batch(obs))
+        obs, reward, *_ = core.step(actions)
+    return float(reward.mean())

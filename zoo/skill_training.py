@@ -1,0 +1,167 @@
+"""Wiring of skill evolution (thesis Algorithm 1) on the multi-rover domain.
+
+One skill per POI type: every rover of the team runs the same candidate MLP, the fitness
+is the thesis' eq. 8 (fraction of rovers within the radius of that type, averaged over
+steps), starts are random over the world or crowded at POIs of other types. The elite is
+validated every few generations on fixed starts; the best validated one becomes the skill.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing as mp
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from envs.multi_rover import BatchedRoverCore, RoverConfig
+from envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv
+from envs.multi_rover.skills import arrival_sensor, training_starts, type_reward, within_radius_of_type
+from options_rl.evolution import EvolutionConfig, initial_population, next_generation
+from options_rl.evolution.rollouts import shared_policy_scores
+from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
+from options_rl.options.mlp import n_params
+
+
+@dataclass(frozen=True)
+class SkillHyperparams:
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    generations: int = 300
+    envs_per_individual: int = 8
+    crowded_fraction: float = 0.5
+    hidden_sizes: tuple[int, ...] = (16,)
+    option_max_steps: int = 10
+    validate_every: int = 10
+    n_validation_envs: int = 128
+    evolution: EvolutionConfig = EvolutionConfig()
+
+    def __post_init__(self) -> None:
+        for name in ("generations", "envs_per_individual", "option_max_steps", "validate_every", "n_validation_envs"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"skills hyperparameter {name}={value!r}: must be an integer >= 1")
+        if not 0.0 <= self.crowded_fraction <= 1.0:
+            raise ValueError(f"skills hyperparameter crowded_fraction={self.crowded_fraction!r}: must be in [0, 1]")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "SkillHyperparams":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"skills hyperparameters: unknown keys {unknown} (known: {sorted(known)})")
+        data = dict(data)
+        if "evolution" in data:
+            data["evolution"] = EvolutionConfig.from_dict(data["evolution"])
+        if "hidden_sizes" in data:
+            data["hidden_sizes"] = tuple(data["hidden_sizes"])
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["hidden_sizes"] = list(self.hidden_sizes)
+        return out
+
+
+def layer_sizes(config: RoverConfig, hp: SkillHyperparams) -> list[int]:
+    return [config.n_sensors, *hp.hidden_sizes, 2]
+
+
+def skill_option(config: RoverConfig, kind: int, params: np.ndarray, hp: SkillHyperparams) -> Option:
+    """Freeze evolved parameters into an Option that ends on arrival at a POI of `kind`."""
+    policy = MLPPolicy.from_flat(params, layer_sizes(config, hp), input_indices=range(config.n_sensors))
+    indices, threshold = arrival_sensor(config, kind)
+    return Option(policy, name=f"to_type_{kind}", max_steps=hp.option_max_steps,
+                  termination=SensorThreshold(indices, threshold))
+
+
+def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int,
+                 ticks: Any = None) -> dict[str, Any]:
+    """Evolve the skill for POI type `kind`. Returns its parameters and per-generation history."""
+    rng = np.random.default_rng([seed, kind])
+    evo = hp.evolution
+    sizes = layer_sizes(config, hp)
+    pop_size, per = evo.population_size, hp.envs_per_individual
+    core = BatchedRoverCore(config, n_envs=pop_size * per)
+    population = initial_population(n_params(sizes), evo, rng)
+    val_pos, val_head = training_starts(config, kind, hp.n_validation_envs, np.random.default_rng([seed, kind, 1]),
+                                        hp.crowded_fraction)
+    val_core = BatchedRoverCore(config, n_envs=hp.n_validation_envs)
+    inputs = list(range(config.n_sensors))
+
+    def score(obs, reward, info):
+        return type_reward(config, info["positions"], kind)
+
+    history: list[dict[str, float]] = []
+    best = {"params": population[0].copy(), "validation": -1.0, "generation": -1}
+    start = time.perf_counter()
+    for generation in range(hp.generations):
+        pos, head = training_starts(config, kind, per, rng, hp.crowded_fraction)
+        reset = {"positions": np.tile(pos, (pop_size, 1, 1)), "headings": np.tile(head, (pop_size, 1))}
+        fitness = shared_policy_scores(core, population, sizes, score, input_indices=inputs,
+                                       reset_kwargs=reset).mean(axis=1)
+        row = {"generation": generation, "best_fitness": float(fitness.max()), "mean_fitness": float(fitness.mean()),
+               "validation_reach": float("nan"), "seconds": time.perf_counter() - start}
+        if generation % hp.validate_every == 0 or generation == hp.generations - 1:
+            elite = population[int(np.argmax(fitness))]
+            reach = validation_reach(val_core, config, kind, elite, sizes, val_pos, val_head)
+            row["validation_reach"] = reach
+            if reach > best["validation"]:
+                best = {"params": elite.copy(), "validation": reach, "generation": generation}
+        history.append(row)
+        population = next_generation(population, fitness, evo, rng)
+        if ticks is not None:
+            ticks.put(1)
+    return {"kind": kind, "params": best["params"], "validation_reach": best["validation"],
+            "best_generation": best["generation"], "history": history,
+            "seconds": time.perf_counter() - start}
+
+
+def validation_reach(core: BatchedRoverCore, config: RoverConfig, kind: int, params: np.ndarray,
+                     sizes: list[int], positions: np.ndarray, headings: np.ndarray) -> float:
+    """Fraction of rovers inside the radius of `kind` at the last step, from fixed starts."""
+    policy = MLPPolicy.from_flat(params, sizes, input_indices=range(config.n_sensors))
+    obs = core.reset(positions=positions, headings=headings)
+    for _ in range(config.max_cycles):
+        obs, *_, info = core.step(policy(obs))
+    return float(within_radius_of_type(config, info["positions"], kind).mean())
+
+
+def _evolve_worker(args: tuple) -> dict[str, Any]:
+    config_dict, kind, hp_dict, seed, ticks = args
+    return evolve_skill(RoverConfig.from_dict(config_dict), kind, SkillHyperparams.from_dict(hp_dict), seed, ticks)
+
+
+def train_skills(config: RoverConfig, hp: SkillHyperparams, seed: int, workers: int = 2,
+                 progress: bool = True) -> tuple[OptionLibrary, list[dict[str, Any]]]:
+    """Evolve one skill per POI type (in `workers` processes) and freeze them into a library."""
+    from tqdm import tqdm
+
+    kinds = list(range(config.n_poi_types))
+    ctx = mp.get_context("spawn")
+    with ctx.Manager() as manager, ctx.Pool(min(workers, len(kinds))) as pool:
+        ticks = manager.Queue()
+        jobs = [(config.to_dict(), k, hp.to_dict(), seed, ticks) for k in kinds]
+        pending = pool.map_async(_evolve_worker, jobs)
+        with tqdm(total=hp.generations * len(kinds), desc="evolving skills", unit="gen", disable=not progress) as bar:
+            while not pending.ready() or not ticks.empty():
+                try:
+                    ticks.get(timeout=0.2)
+                    bar.update(1)
+                except Exception:  # queue.Empty through the manager proxy
+                    pass
+        results = sorted(pending.get(), key=lambda r: r["kind"])
+    options = [skill_option(config, r["kind"], r["params"], hp) for r in results]
+    face = MultiRoverParallelEnv(config)
+    agent = face.possible_agents[0]
+    training = {
+        "seed": seed,
+        "hyperparams": hp.to_dict(),
+        "validation_reach": [r["validation_reach"] for r in results],
+        "best_generation": [r["best_generation"] for r in results],
+        "seconds": [r["seconds"] for r in results],
+    }
+    library = OptionLibrary(options, observation_space=face.observation_space(agent),
+                            action_space=face.action_space(agent), env_config=config.to_dict(), training=training)
+    return library, results
