@@ -93,12 +93,105 @@ def bench_env(min_seconds: float) -> None:
         print(f"{name:<44s} {rate:>14,.0f} {rate / pz_rate:>10.1f}x")
 
 
+def _library_or_random(path: str | None):
+    from options_rl.options import OptionLibrary
+
+    if path is not None:
+        return OptionLibrary.load(path), path
+    from zoo.skill_training import SkillHyperparams, skill_option
+
+    cfg, hp = RoverConfig(), SkillHyperparams()
+    rng = np.random.default_rng(0)
+    from options_rl.options.mlp import n_params
+    from zoo.skill_training import layer_sizes
+
+    options = [skill_option(cfg, k, rng.normal(0, 1, n_params(layer_sizes(cfg, hp))), hp) for k in range(4)]
+    return options, "random MLPs (no --library given)"
+
+
+def bench_options(min_seconds: float, library: str | None) -> None:
+    """Agent decisions per second of the batched semi-MDP rollouts (4 skills, 8 rovers)."""
+    from options_rl.wrappers import BatchedOptionRunner, ObservationChanged
+
+    warm_up()
+    options, source = _library_or_random(library)
+    cfg = RoverConfig()
+    print(f"batched semi-MDP rollouts, options: {source}, one core")
+    print(f"{'mode':<12s} {'B':>5s} {'agent decisions/s':>18s} {'primitive agent-steps/s':>24s}")
+    for mode in ("fixed", "termination"):
+        for n_envs in (1, 64, 256):
+            runner = BatchedOptionRunner(BatchedRoverCore(cfg, n_envs=n_envs), list(options), decision_mode=mode,
+                                         sync_event=ObservationChanged(range(cfg.n_sensors, cfg.n_sensors + cfg.n_poi_types)))
+            rng = np.random.default_rng(0)
+            counts = {"decisions": 0, "steps": 0}
+
+            def episode() -> int:
+                point = runner.reset(seed=0)
+                while not point.done.all():
+                    counts["decisions"] += int(point.needs_decision.sum())
+                    point = runner.step(rng.integers(0, len(options), size=point.needs_decision.shape))
+                    counts["steps"] += point.steps * n_envs * cfg.n_rovers
+                return 1
+
+            episode()
+            counts.update(decisions=0, steps=0)
+            start = time.perf_counter()
+            while time.perf_counter() - start < min_seconds:
+                episode()
+            elapsed = time.perf_counter() - start
+            print(f"{mode:<12s} {n_envs:>5d} {counts['decisions'] / elapsed:>18,.0f} {counts['steps'] / elapsed:>24,.0f}")
+
+
+def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> None:
+    """Quality of a skill library: reach rates, arrival times, scripted split hand-off."""
+    from envs.multi_rover.skills import training_starts
+    from zoo.skill_eval import mean_arrival_step, reach_rate, run_skill, split_handoff_reward
+
+    warm_up()
+    options, source = _library_or_random(library)
+    cfg = RoverConfig()
+    rng = np.random.default_rng(seed)
+    hw, hh = cfg.world_width / 2, cfg.world_height / 2
+    poi = np.asarray(cfg.poi_positions)
+    types = np.asarray(cfg.poi_types)
+    print(f"skills: {source}; {n_starts} start states x 8 rovers per row; T = {cfg.max_cycles}")
+    header = f"{'skill':<10s} {'start area':>10s} {'world':>7s} {'world*':>7s} {'crowded':>8s} {'arrival':>8s} {'optimum':>8s}"
+    print(header)
+    for kind, option in enumerate(options):
+        area_pos = rng.uniform(-cfg.start_half_extent, cfg.start_half_extent, (n_starts, 8, 2))
+        area_head = rng.uniform(-np.pi, np.pi, (n_starts, 8))
+        world_pos = rng.uniform([-hw, -hh], [hw, hh], (n_starts, 8, 2))
+        world_head = rng.uniform(-np.pi, np.pi, (n_starts, 8))
+        # world*: whole-world starts from which a straight drive (plus a half turn) arrives in time.
+        dist = np.linalg.norm(world_pos[..., None, :] - poi[types == kind], axis=-1).min(axis=-1)
+        budget = cfg.max_speed * (cfg.max_cycles - np.pi / cfg.max_turn) + cfg.obs_radius
+        reachable = dist <= budget  # [starts, rovers]
+        crowd_pos, crowd_head = training_starts(cfg, kind, n_starts, rng, crowded_fraction=1.0)
+        area_dist = np.linalg.norm(area_pos[..., None, :] - poi[types == kind], axis=-1).min(axis=-1)
+        optimum = float(np.maximum(np.ceil((area_dist - cfg.obs_radius) / cfg.max_speed), 1).mean())
+        print(f"{option.name:<10s} {reach_rate(cfg, option, area_pos, area_head):>10.3f} "
+              f"{reach_rate(cfg, option, world_pos, world_head):>7.3f} "
+              f"{run_skill(cfg, option, world_pos, world_head)[-1][reachable].mean():>7.3f} "
+              f"{reach_rate(cfg, option, crowd_pos, crowd_head):>8.3f} "
+              f"{mean_arrival_step(cfg, option, area_pos, area_head):>8.1f} {optimum:>8.1f}")
+    print("world* = the rovers of whole-world starts that can arrive in time "
+          f"({reachable.mean():.0%} of them); optimum = straight-line steps, no turning")
+    print(f"scripted 4 + 4 split with these skills (switch at step 30), 500 episodes: "
+          f"mean global reward {split_handoff_reward(cfg, list(options), 500):.3f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m zoo.bench", description=__doc__)
-    parser.add_argument("what", choices=["env"], help="which benchmark to run")
+    parser.add_argument("what", choices=["env", "options", "skills"], help="which benchmark to run")
     parser.add_argument("--seconds", type=float, default=1.0, help="minimum timing per row")
+    parser.add_argument("--library", default=None, help="an OptionLibrary .npz (skills, options)")
     args = parser.parse_args(argv)
-    {"env": bench_env}[args.what](args.seconds)
+    if args.what == "env":
+        bench_env(args.seconds)
+    elif args.what == "options":
+        bench_options(args.seconds, args.library)
+    else:
+        bench_skills(args.library)
 
 
 if __name__ == "__main__":

@@ -54,6 +54,7 @@ class DecisionPoint:
     option_return: np.ndarray
     option_duration: np.ndarray
     done: np.ndarray
+    episode_return: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
     steps: int = 0
 
@@ -88,6 +89,7 @@ class BatchedOptionRunner:
         self.needs_decision = np.ones(shape, dtype=bool)
         self.obs: np.ndarray | None = None
         self.done = np.zeros(env.n_envs, dtype=bool)
+        self.episode_return = np.zeros(env.n_envs)
 
     @property
     def n_options(self) -> int:
@@ -99,8 +101,10 @@ class BatchedOptionRunner:
         self.elapsed[...] = 0
         self.needs_decision[...] = True
         self.done[...] = False
+        self.episode_return[...] = 0.0
         zeros = np.zeros(self.current.shape)
-        return DecisionPoint(self.obs, self.needs_decision.copy(), zeros, zeros.astype(np.int64), self.done.copy())
+        return DecisionPoint(self.obs, self.needs_decision.copy(), zeros, zeros.astype(np.int64), self.done.copy(),
+                             self.episode_return.copy())
 
     def action_mask(self, obs: np.ndarray | None = None) -> np.ndarray:
         """[B, N, K] bool: which options may start at each agent's observation."""
@@ -122,6 +126,7 @@ class BatchedOptionRunner:
             reward = np.asarray(reward, dtype=np.float64)
             if reward.ndim == 1:
                 reward = reward[:, None]
+            self.episode_return += reward.mean(axis=1)
             self.option_return += self.discount * reward
             self.discount *= self.gamma
             self.elapsed += 1
@@ -135,7 +140,8 @@ class BatchedOptionRunner:
         self.done = done.copy()
         self.needs_decision = ended
         return DecisionPoint(obs, ended.copy(), np.where(ended, self.option_return, 0.0),
-                             np.where(ended, self.elapsed, 0), self.done.copy(), info, steps)
+                             np.where(ended, self.elapsed, 0), self.done.copy(), self.episode_return.copy(), info,
+                             steps)
 
     def primitive_actions(self, obs: np.ndarray) -> np.ndarray:
         """[B, N, A]: each agent's running option applied to its observation."""

@@ -2,9 +2,9 @@
 # Zoo-only keys: env_kwargs (RoverConfig fields), generations, envs_per_individual, ...
 MultiRover-v0:
   env_kwargs: {}
-  generations: 300
+  generations: 1000
   envs_per_individual: 8          # start states per individual per generation (shared by all)
-  crowded_fraction: 0.5           # share of starts with the team crowded at a POI of another type
+  crowded_fraction: 0.25          # share of starts with the team crowded at a POI of another type
   hidden_sizes: [16]
   option_max_steps: 10            # the selector's decision period
   validate_every: 10              # generations between validations of the elite
@@ -14,4 +14,4 @@ MultiRover-v0:
     mutation_prob: 0.1
     mutation_sigma: 0.2
     n_elite: 1
-    init_sigma: 0.5
+    init_sigma: 2.0                 # large initial weights: the 1/d sensors are small far away
