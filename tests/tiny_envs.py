@@ -77,3 +77,37 @@ class KeyCorridor(gym.Env):
 
     def _obs(self):
         return np.array([self.x / self.length, float(self.key)], dtype=np.float32)
+
+
+class MatrixGame:
+    """A one-step cooperative game on the batched protocol: each of 2 agents outputs its option
+    index as a 1-d action; the team reward is payoff[a0, a1]. Observations are constant."""
+
+    n_agents = 2
+    obs_dim = 2
+    max_cycles = 1
+
+    def __init__(self, payoff, n_envs: int = 16) -> None:
+        self.payoff = np.asarray(payoff, dtype=np.float64)
+        self.n_envs = n_envs
+
+    def reset(self, seed=None, **kwargs):
+        return np.ones((self.n_envs, 2, self.obs_dim), dtype=np.float32)
+
+    def step(self, actions):
+        a = np.rint(np.asarray(actions)[..., 0]).astype(int)
+        reward = self.payoff[a[:, 0], a[:, 1]]
+        done = np.ones(self.n_envs, dtype=bool)
+        return self.reset(), reward, done, np.zeros(self.n_envs, dtype=bool), {}
+
+
+def index_options(n: int):
+    """Options that output their own index as the action, for MatrixGame."""
+    from options_rl.options import Option
+
+    def constant(k):
+        f = lambda obs: np.full(np.shape(obs)[:-1] + (1,), float(k))  # noqa: E731
+        f.batched = True
+        return f
+
+    return [Option(constant(k), name=f"a{k}", max_steps=1) for k in range(n)]

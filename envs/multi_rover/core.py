@@ -48,6 +48,11 @@ class BatchedRoverCore:
         self.t = 0
         self._needs_reset = True
 
+    @property
+    def max_cycles(self) -> int:
+        """Episode length T (all B episodes end together)."""
+        return self.config.max_cycles
+
     # ------------------------------------------------------------------ protocol
     def reset(
         self,

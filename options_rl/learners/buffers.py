@@ -68,18 +68,22 @@ class OptionReplayBuffer(ReplayBuffer):
         )
 
     def state(self) -> dict[str, np.ndarray]:
-        """Everything needed to restore the buffer (for checkpoints)."""
-        return {"observations": self.observations, "next_observations": self.next_observations,
-                "actions": self.actions, "rewards": self.rewards, "dones": self.dones,
-                "durations": self.durations, "pos_full": np.array([self.pos, int(self.full)])}
+        """Everything needed to restore the buffer (for checkpoints): the filled rows only."""
+        n = self.size()
+        return {"observations": self.observations[:n], "next_observations": self.next_observations[:n],
+                "actions": self.actions[:n], "rewards": self.rewards[:n], "dones": self.dones[:n],
+                "durations": self.durations[:n], "pos_full": np.array([self.pos, int(self.full)])}
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
+        pos, full = int(state["pos_full"][0]), bool(state["pos_full"][1])
+        n = self.buffer_size if full else pos
         for key in ("observations", "next_observations", "actions", "rewards", "dones", "durations"):
-            if state[key].shape != getattr(self, key).shape:
+            target = getattr(self, key)
+            if state[key].shape != (n,) + target.shape[1:]:
                 raise ValueError(f"buffer checkpoint: {key} has shape {state[key].shape}, "
-                                 f"expected {getattr(self, key).shape}")
-            getattr(self, key)[...] = state[key]
-        self.pos, self.full = int(state["pos_full"][0]), bool(state["pos_full"][1])
+                                 f"expected {(n,) + target.shape[1:]}")
+            target[:n] = state[key]
+        self.pos, self.full = pos, full
 
 
 class SumTree:
@@ -157,7 +161,7 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         self.tree.update(inds, priorities ** self.alpha)
 
     def state(self) -> dict[str, np.ndarray]:
-        return {**super().state(), "tree": self.tree.tree, "max_priority": np.array([self.max_priority])}
+        return {**super().state(), "tree": self.tree.tree.copy(), "max_priority": np.array([self.max_priority])}
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         super().restore(state)

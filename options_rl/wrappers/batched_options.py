@@ -8,7 +8,11 @@ Decision modes
 - "fixed" (the thesis): every agent chooses together every `period` primitive steps.
 - "termination": an agent chooses again when its option's termination fires, when its
   option's `max_steps` have passed, or when `sync_event` fires for its env (then all of
-  that env's agents choose). `step` returns as soon as any agent needs a decision; the
+  that env's agents choose). With `termination_trigger="enter"` (default) a termination
+  fires when its predicate turns true (false one step before): a rover skill ends on
+  entering its POI's radius, while a rover that chose it already inside keeps it until
+  `max_steps` or the sync event, instead of deciding again at every step. "level" ends the
+  option whenever the predicate holds (the textbook beta(s)). `step` returns as soon as any agent needs a decision; the
   choices of agents that do not need one are ignored.
 An episode's end ends every option. Episodes must run in lockstep (all B envs end at the
 same step), as they do on the multi-rover core.
@@ -63,13 +67,17 @@ class BatchedOptionRunner:
     """Runs options for B envs x N agents over an env with the batched protocol."""
 
     def __init__(self, env: Any, options: Sequence[Option], *, gamma: float = 1.0, decision_mode: str = "fixed",
-                 period: int | None = None, sync_event: SyncEvent | None = None) -> None:
+                 period: int | None = None, sync_event: SyncEvent | None = None,
+                 termination_trigger: str = "enter") -> None:
         if len(options) == 0:
             raise ValueError("BatchedOptionRunner needs at least one option")
         if decision_mode not in DECISION_MODES:
             raise ValueError(f"decision_mode={decision_mode!r}: must be one of {DECISION_MODES}")
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma={gamma!r}: must be in [0, 1]")
+        if termination_trigger not in ("enter", "level"):
+            raise ValueError(f"termination_trigger={termination_trigger!r}: must be 'enter' or 'level'")
+        self.termination_trigger = termination_trigger
         self.env = env
         self.options = list(options)
         self.gamma = float(gamma)
@@ -87,6 +95,7 @@ class BatchedOptionRunner:
         self.option_return = np.zeros(shape)
         self.discount = np.ones(shape)
         self.needs_decision = np.ones(shape, dtype=bool)
+        self.fired = np.zeros(shape, dtype=bool)  # each running option's termination at the last step
         self.obs: np.ndarray | None = None
         self.done = np.zeros(env.n_envs, dtype=bool)
         self.episode_return = np.zeros(env.n_envs)
@@ -177,6 +186,8 @@ class BatchedOptionRunner:
                     raise ValueError(f"agent {i} (env {b}) chose option {option.name!r}, whose initiation set "
                                      "excludes its state (see action_mask)")
         self.current[starting] = choices[starting]
+        if self.decision_mode == "termination":
+            self.fired[starting] = self._termination(self.obs)[starting]
         self.elapsed[starting] = 0
         self.option_return[starting] = 0.0
         self.discount[starting] = 1.0
@@ -184,13 +195,21 @@ class BatchedOptionRunner:
     def _ended(self, prev_obs: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         if self.decision_mode == "fixed":
             return self.elapsed >= self.period
+        fired = self._termination(obs)
         ended = self.elapsed >= self.max_steps[self.current]
+        ended |= (fired & ~self.fired) if self.termination_trigger == "enter" else fired
+        self.fired = fired
+        if self.sync_event is not None:
+            ended |= np.asarray(self.sync_event(prev_obs, obs, info), dtype=bool)[:, None]
+        return ended
+
+    def _termination(self, obs: np.ndarray) -> np.ndarray:
+        """[B, N]: each agent's running option's termination predicate at obs."""
+        fired = np.zeros(self.current.shape, dtype=bool)
         for k, option in enumerate(self.options):
             if option.termination is None:
                 continue
             sel = self.current == k
             if sel.any():
-                ended[sel] |= option.terminates_batch(obs[sel])
-        if self.sync_event is not None:
-            ended |= np.asarray(self.sync_event(prev_obs, obs, info), dtype=bool)[:, None]
-        return ended
+                fired[sel] = option.terminates_batch(obs[sel])
+        return fired

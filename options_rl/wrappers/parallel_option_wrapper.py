@@ -56,7 +56,8 @@ class ParallelOptionWrapper(ParallelEnv):
     """Each agent's action space becomes Discrete(len(options))."""
 
     def __init__(self, env: ParallelEnv, options: Sequence[Option], gamma: float = 1.0, *,
-                 decision_mode: str = "fixed", period: int | None = None, sync_event: SyncEvent | None = None) -> None:
+                 decision_mode: str = "fixed", period: int | None = None, sync_event: SyncEvent | None = None,
+                 termination_trigger: str = "enter") -> None:
         self.env = env
         self.options = list(options)
         self.metadata = dict(getattr(env, "metadata", {}), name=f"options_{getattr(env, 'metadata', {}).get('name', 'env')}")
@@ -65,7 +66,8 @@ class ParallelOptionWrapper(ParallelEnv):
         self.agents: list[str] = []
         self._batched = ParallelEnvAsBatched(env)
         self.runner = BatchedOptionRunner(self._batched, self.options, gamma=gamma, decision_mode=decision_mode,
-                                          period=period, sync_event=sync_event)
+                                          period=period, sync_event=sync_event,
+                                          termination_trigger=termination_trigger)
         self._action_space = spaces.Discrete(len(self.options))
         if hasattr(env, "state_space"):
             self.state_space = env.state_space

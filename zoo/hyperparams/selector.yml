@@ -1,0 +1,25 @@
+# Option selectors (thesis Algorithm 2), one top-level key per env id (rl-baselines3-zoo style).
+# Zoo-only keys: env_kwargs, n_episodes, decision_mode, eval_every, n_eval_episodes, checkpoint_every;
+# `selector` holds options_rl.learners.SelectorConfig. These are the thesis' settings.
+MultiRover-v0:
+  env_kwargs: {}
+  n_episodes: 15000
+  decision_mode: fixed           # fixed: all rovers choose every 10 steps; termination: on arrival/advance
+  eval_every: 500                # episodes between greedy evaluations
+  n_eval_episodes: 200
+  checkpoint_every: 2500         # episodes between resumable checkpoints
+  selector:
+    hidden_sizes: [15]
+    learning_rate: 0.001
+    loss: mse
+    buffer_size: 100000
+    batch_size: 64
+    gamma: 1.0
+    target: mc
+    exploration_initial_eps: 0.2
+    exploration_final_eps: 0.05
+    exploration_fraction: 0.5
+    n_parallel_episodes: 50
+    updates_per_episode: 1
+    learning_starts: 100
+    replay: uniform

@@ -1,0 +1,25 @@
+# The coordinated variant: termination-based decisions, hysteretic MC loss, committed exploration.
+MultiRover-v0:
+  env_kwargs: {}
+  n_episodes: 15000
+  decision_mode: termination
+  eval_every: 500
+  n_eval_episodes: 200
+  checkpoint_every: 2500
+  selector:
+    hidden_sizes: [15]
+    learning_rate: 0.001
+    loss: mse
+    buffer_size: 100000
+    batch_size: 64
+    gamma: 1.0
+    target: mc
+    exploration_initial_eps: 0.2
+    exploration_final_eps: 0.05
+    exploration_fraction: 0.5
+    n_parallel_episodes: 50
+    updates_per_episode: 2
+    learning_starts: 100
+    replay: uniform
+    hysteretic_weight: 0.2
+    committed_exploration: 0.6
