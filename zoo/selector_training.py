@@ -161,7 +161,8 @@ class SelectorRun:
             self.model.save_checkpoint(self.run_dir)
         return {"seed": self.seed, "episodes": self.model.episodes_done, "seconds": seconds,
                 "final_greedy": float(self.eval_results[-1].mean()), "interrupted": self.stop_requested,
-                "run_dir": str(self.run_dir)}
+                "run_dir": str(self.run_dir), "rewards": np.asarray(self.model.episode_rewards),
+                "evaluations": {int(e): float(r.mean()) for e, r in zip(self.eval_episodes, self.eval_results)}}
 
     def _request_stop(self, signum, frame) -> None:
         self.stop_requested = True

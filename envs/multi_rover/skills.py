@@ -50,3 +50,36 @@ def arrival_sensor(config: RoverConfig, kind: int) -> tuple[list[int], float]:
         raise ValueError(f"arrival_sensor needs sensor_model='closest', got {config.sensor_model!r}")
     start = N_QUADRANTS * kind
     return list(range(start, start + N_QUADRANTS)), 1.0 / max(config.obs_radius, 1.0)
+
+
+def sequence_progress(config: RoverConfig, positions: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Replay the sequence over a trajectory with only `active` rovers counted.
+
+    positions [T, B, N, 2]; active [..., B, N] bool (leading dims: counterfactuals).
+    Returns the progress [..., B] reached at the end, with the core's rules (coupling at
+    the same step, in order, at most one advance per step).
+    """
+    poi = np.asarray(config.poi_positions)
+    poi_type = np.asarray(config.poi_types)
+    sequence = np.asarray(config.sequence)
+    within = ((positions[..., None, :] - poi) ** 2).sum(-1) <= config.obs_radius ** 2  # [T, B, N, P]
+    counts = np.einsum("tbnp,...bn->...tbp", within.astype(np.int32), active.astype(np.int32))
+    observed = counts >= config.coupling  # [..., T, B, P]
+    progress = np.zeros(active.shape[:-1], dtype=np.int64)
+    for t in range(positions.shape[0]):
+        need = sequence[np.minimum(progress, len(sequence) - 1)]
+        hit = (observed[..., t, :, :] & (poi_type == need[..., None])).any(-1)
+        progress = progress + (hit & (progress < len(sequence)))
+    return progress
+
+
+def difference_rewards(config: RoverConfig, positions: np.ndarray) -> np.ndarray:
+    """D_i = G(z) - G(z without rover i) [B, N] for a trajectory positions [T, B, N, 2]:
+    the counterfactual removes rover i from every coupling count."""
+    n = positions.shape[2]
+    everyone = np.ones(positions.shape[1:3], dtype=bool)
+    removed = np.repeat(everyone[None], n, axis=0)
+    removed[np.arange(n), :, np.arange(n)] = False  # [N cf, B, N]
+    g = sequence_progress(config, positions, everyone) / len(config.sequence)
+    g_without = sequence_progress(config, positions, removed) / len(config.sequence)  # [N cf, B]
+    return g[:, None] - g_without.T
