@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(PY) -m zoo.rollout -f logs
+	$(PY) -m zoo.experiment quick -f logs
 
 test: $(STAMP)
 	$(PY) -m pytest -q

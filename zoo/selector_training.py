@@ -70,15 +70,13 @@ class AppendingCSVOutputFormat(CSVOutputFormat):
     def __init__(self, filename: str, keep_until: int | None = None) -> None:
         path = Path(filename)
         lines = path.read_text().splitlines() if keep_until is not None and path.exists() else []
+        super().__init__(filename)  # opens with "w+": the file is empty now
         if lines:
             header = lines[0].split(",")
             col = header.index("episode")
             kept = [lines[0]] + [ln for ln in lines[1:] if float(ln.split(",")[col]) <= keep_until]
-            path.write_text("\n".join(kept) + "\n")
-        super().__init__(filename)
-        if lines:
-            self.file.close()
-            self.file = open(filename, "a+")
+            self.file.write("\n".join(kept) + "\n")
+            self.file.flush()
             self.keys = header
 
 

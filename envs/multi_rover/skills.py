@@ -83,3 +83,29 @@ def difference_rewards(config: RoverConfig, positions: np.ndarray) -> np.ndarray
     g = sequence_progress(config, positions, everyone) / len(config.sequence)
     g_without = sequence_progress(config, positions, removed) / len(config.sequence)  # [N cf, B]
     return g[:, None] - g_without.T
+
+
+def swept_observation(config: RoverConfig, reference: np.ndarray, next_type: int, rover_distance: np.ndarray,
+                      poi_distance: np.ndarray) -> np.ndarray:
+    """Observations [M, D] for decision-boundary plots (thesis Figs. 5-6).
+
+    Start from `reference` [D]; the next type needed is `next_type` (one-hot); the nearest
+    other rover and the nearest POI of that type are straight ahead (the front-left sensor,
+    by the quadrant convention) at the given distances, so their sensors read 1/max(d, 1)
+    and their other quadrants read 0. Everything else keeps the reference values.
+    """
+    if config.sensor_model != "closest":
+        raise ValueError("swept_observation assumes sensor_model='closest'")
+    m = len(rover_distance)
+    obs = np.repeat(np.asarray(reference, dtype=np.float32)[None], m, axis=0)
+    front_left = 1
+    poi_slots = slice(N_QUADRANTS * next_type, N_QUADRANTS * (next_type + 1))
+    rover_slots = slice(N_QUADRANTS * config.n_poi_types, N_QUADRANTS * (config.n_poi_types + 1))
+    obs[:, poi_slots] = 0.0
+    obs[:, poi_slots.start + front_left] = 1.0 / np.maximum(poi_distance, 1.0)
+    obs[:, rover_slots] = 0.0
+    obs[:, rover_slots.start + front_left] = 1.0 / np.maximum(rover_distance, 1.0)
+    onehot = slice(config.n_sensors, config.n_sensors + config.n_poi_types)
+    obs[:, onehot] = 0.0
+    obs[:, config.n_sensors + next_type] = 1.0
+    return obs

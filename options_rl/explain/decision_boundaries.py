@@ -1,0 +1,92 @@
+"""Decision boundaries of option selectors over two swept observation features (thesis Figs. 5-6).
+
+The caller supplies `make_obs(x, y) -> obs [M, D]` (how the two features enter an
+observation, the rest held at a reference) and `q_fn(obs [M, D]) -> Q [M, N, K]`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+OPTION_COLOURS = ("#f28e2b", "#59a14f", "#b07aa1", "#e15759", "#4e79a7", "#9c755f", "#edc948", "#76b7b2")
+
+
+def decision_grid(q_fn: Callable[[np.ndarray], np.ndarray], make_obs: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                  xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sweep x over columns and y over rows. Returns (choices [N, len(ys), len(xs)], the
+    observations [len(ys) * len(xs), D] that were scored, row-major over (y, x))."""
+    gx, gy = np.meshgrid(xs, ys)
+    obs = make_obs(gx.ravel(), gy.ravel())
+    q = np.asarray(q_fn(obs))  # [M, N, K]
+    choices = q.argmax(axis=-1).T.reshape(q.shape[1], len(ys), len(xs))
+    return choices, obs
+
+
+def draw_panel(ax, choices: np.ndarray, xs: np.ndarray, ys: np.ndarray, option_names: Sequence[str]) -> None:
+    from matplotlib.colors import ListedColormap
+
+    k = len(option_names)
+    cmap = ListedColormap(OPTION_COLOURS[:k])
+    ax.imshow(choices, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), aspect="auto", cmap=cmap,
+              vmin=-0.5, vmax=k - 0.5, interpolation="nearest")
+
+
+def _legend(fig, option_names: Sequence[str]) -> None:
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color=OPTION_COLOURS[i], label=name) for i, name in enumerate(option_names)]
+    fig.legend(handles=handles, loc="lower center", ncol=len(option_names), fontsize=8, frameon=False)
+
+
+def plot_panel(path: Path, choices: np.ndarray, xs: np.ndarray, ys: np.ndarray, option_names: Sequence[str],
+               title: str, xlabel: str, ylabel: str) -> Path:
+    """Figure 5: one agent's chosen option over the grid."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5, 4.4), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    draw_panel(ax, choices, xs, ys, option_names)
+    ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
+    _legend(fig, option_names)
+    fig.subplots_adjust(bottom=0.2)
+    return _save(fig, path)
+
+
+def plot_grid(path: Path, grids: np.ndarray, xs: np.ndarray, ys: np.ndarray, option_names: Sequence[str],
+              row_labels: Sequence[str], col_labels: Sequence[str], xlabel: str, ylabel: str) -> Path:
+    """Figure 6: grids [rows, cols, len(ys), len(xs)] (e.g. next type x agent)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows, cols = grids.shape[:2]
+    fig = Figure(figsize=(1.9 * cols + 1, 1.7 * rows + 1), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
+    for r in range(rows):
+        for c in range(cols):
+            ax = axes[r, c]
+            draw_panel(ax, grids[r, c], xs, ys, option_names)
+            if r == 0:
+                ax.set_title(col_labels[c], fontsize=9)
+            if c == 0:
+                ax.set_ylabel(f"{row_labels[r]}\n{ylabel}", fontsize=8)
+            if r == rows - 1:
+                ax.set_xlabel(xlabel, fontsize=8)
+            ax.tick_params(labelsize=7)
+    _legend(fig, option_names)
+    fig.subplots_adjust(bottom=0.12, left=0.08, right=0.98, top=0.93, hspace=0.25, wspace=0.1)
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp)
+    tmp.replace(path)
+    return path

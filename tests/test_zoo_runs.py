@@ -1,0 +1,129 @@
+"""The zoo's entry points end to end on tiny budgets: train, resume, enjoy (rerun), explain, experiment, plot."""
+
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.chunk
+from gymnasium import spaces
+
+from envs.multi_rover import RoverConfig
+from envs.multi_rover.skills import swept_observation
+from options_rl.options import OptionLibrary
+from tests.test_wrappers import rover_skills
+from zoo import enjoy, experiment, explain, plot, train
+
+TINY = ["--n-episodes", "100", "--set", "eval_every=50", "--set", "checkpoint_every=50", "--set", "n_eval_episodes=20",
+        "--set", "selector.n_parallel_episodes=25", "--set", "selector.learning_starts=25", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory) -> Path:
+    cfg = RoverConfig()
+    lib = OptionLibrary(rover_skills(), observation_space=spaces.Box(0, 1, (cfg.obs_dim,), np.float32),
+                        action_space=spaces.Box(-1, 1, (2,), np.float32), env_config=cfg.to_dict())
+    return lib.save(tmp_path_factory.mktemp("skills") / "skills.npz")
+
+
+@pytest.fixture(scope="module")
+def run_dir(library, tmp_path_factory) -> Path:
+    logs = tmp_path_factory.mktemp("logs")
+    [run] = train.main(["selector", "--skills", str(library), "-f", str(logs), "--seed", "1", *TINY])
+    return run
+
+
+def test_selector_run_writes_the_zoo_layout(run_dir):
+    for name in ("progress.csv", "evaluations.npz", "model.zip", "checkpoint.zip", "config.yml", "command.txt"):
+        assert (run_dir / name).exists(), name
+    lines = (run_dir / "progress.csv").read_text().splitlines()
+    assert len(lines) == 101 and "train/epsilon" in lines[0]
+    with np.load(run_dir / "evaluations.npz") as ev:
+        assert ev["timesteps"].tolist() == [0, 50, 100] and ev["results"].shape == (3, 20)
+
+
+def test_ctrl_c_saves_and_resume_ends_where_the_uninterrupted_run_ends(library, tmp_path, monkeypatch):
+    from options_rl.learners import OptionSelectors
+    from zoo.selector_training import SelectorRun
+
+    [straight] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "a"), *TINY])
+    evaluate_now = SelectorRun.evaluate_now
+
+    def interrupt_at_50(self):
+        result = evaluate_now(self)
+        if self.model.episodes_done == 50:
+            self._request_stop(None, None)  # what the SIGINT handler does on Ctrl-C
+        return result
+
+    monkeypatch.setattr(SelectorRun, "evaluate_now", interrupt_at_50)
+    [cut] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "b"), *TINY])
+    assert not (cut / "model.zip").exists() and (cut / "checkpoint.zip").exists()
+    assert OptionSelectors.read_model(cut / "checkpoint.zip")[0]["episodes_done"] == 50
+    monkeypatch.setattr(SelectorRun, "evaluate_now", evaluate_now)
+    train.main(["selector", "--resume", str(cut), "--no-progress"])
+    a, pa = OptionSelectors.read_model(straight / "model.zip")
+    b, pb = OptionSelectors.read_model(cut / "model.zip")
+    assert a["episodes_done"] == b["episodes_done"] == 100
+    for key in pa:
+        for name in pa[key]:
+            np.testing.assert_array_equal(pa[key][name].numpy(), pb[key][name].numpy())
+    assert (straight / "progress.csv").read_text() == (cut / "progress.csv").read_text()
+    with np.load(straight / "evaluations.npz") as ea, np.load(cut / "evaluations.npz") as eb:
+        np.testing.assert_array_equal(ea["results"], eb["results"])
+
+
+def test_enjoy_writes_an_rrd_with_the_logged_entities(run_dir, tmp_path):
+    rrd, plots, rewards = enjoy.enjoy(run_dir, n_episodes=2, rrd=tmp_path / "out.rrd", out_dir=tmp_path)
+    rows = Counter()
+    for chunk in rerun.chunk.RrdReader(rrd).stream().to_chunks():
+        rows[str(chunk.entity_path)] += chunk.num_rows
+    steps = 2 * RoverConfig().max_cycles
+    assert rows["/world/agents"] == steps and rows["/world/trails"] == steps and rows["/progress"] == steps
+    assert rows["/world/landmarks"] == 1 and rows["/world/bounds"] == 1
+    assert rows["/q_values/rover_0/to_type_0"] >= 2 * 6  # at least every decision of the fixed mode
+    assert rows["/options/log"] >= 2 * 8
+    from matplotlib.image import imread
+
+    assert len(plots) == 2 and imread(plots[0]).shape[2] in (3, 4) and len(rewards) == 2
+
+
+def test_explain_grid_matches_the_q_network_argmax(run_dir, tmp_path):
+    panel, grid, grids, xs, ys = explain.explain(run_dir, resolution=12, out_dir=tmp_path)
+    from matplotlib.image import imread
+
+    assert imread(panel).shape[:2] == (440, 500)
+    assert imread(grid).shape[:2] == (780, 1620)  # (1.7 rows + 1) x (1.9 cols + 1) inches at 100 dpi
+    from zoo.runs import load_run
+
+    run = load_run(run_dir)
+    model = run.model(run.runner(1))
+    refs = explain.reference_observations(run, model)
+    cfg = run.config
+    for k in (0, 3):
+        j, i = 7, 4  # one cell: y = ys[7], x = xs[4]
+        obs = swept_observation(cfg, refs[k], k, np.array([xs[i]]), np.array([ys[j]]))
+        q = model.q_values(np.repeat(obs[:, None], 8, axis=1))[0]
+        assert grids[k, :, j, i].tolist() == q.argmax(axis=-1).tolist()
+
+
+def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
+    out = experiment.main(["quick", "-f", str(tmp_path), "--skills", str(library), "--seeds", "2", "--episodes", "100",
+                           "--workers", "1"])
+    for name in ("results.csv", "summary.md", "summary.csv", "fig3_reward_curves.png", "config.yml", "rollout.rrd",
+                 "decision_boundaries.png", "decision_boundary_agent_0.png", "paths_episode_0.png"):
+        assert (out / name).exists(), name
+    lines = (out / "results.csv").read_text().splitlines()
+    assert lines[0] == "method,seed,episode,reward" and len(lines) == 1 + 4 * 2 * 100
+    (out / "fig3_reward_curves.png").unlink()
+    plot.main([str(out), "--window", "10"])
+    assert (out / "fig3_reward_curves.png").stat().st_size > 10_000
+    assert "CCEA (D)" in (out / "summary.md").read_text()
+
+
+def test_train_skills_writes_the_library_and_curves(tmp_path):
+    run = train.main(["skills", "-f", str(tmp_path), "--generations", "3", "--no-progress"])
+    for name in ("skills.npz", "fitness.csv", "fitness.png", "config.yml", "command.txt"):
+        assert (run / name).exists(), name
+    lib = OptionLibrary.load(run / "skills.npz", env_config=RoverConfig().to_dict())
+    assert lib.names == ["to_type_0", "to_type_1", "to_type_2", "to_type_3"]
+    assert len((run / "fitness.csv").read_text().splitlines()) == 1 + 4 * 3

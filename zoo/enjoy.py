@@ -1,0 +1,79 @@
+"""Roll out a trained team greedily, log it to rerun and draw its paths (thesis Fig. 4).
+
+    python -m zoo.enjoy --run logs/selector/MultiRover-v0_<n> [-n EPISODES] [--rrd out.rrd | --spawn]
+
+Writes <run>/enjoy/rollout.rrd (open it with `rerun <file>`) and paths_episode_<k>.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from envs.multi_rover.rendering import plot_paths, type_colour
+from options_rl.explain import RerunRolloutLogger, Scene2D
+from options_rl.wrappers.recording import StepRecorder
+from zoo.runs import LoadedRun, load_run
+
+
+def rover_scene(run: LoadedRun) -> Scene2D:
+    from matplotlib.colors import to_rgb
+
+    cfg = run.config
+    colours = (np.array([to_rgb(type_colour(k)) for k in cfg.poi_types]) * 255).astype(np.uint8)
+    return Scene2D(bounds=(-cfg.world_width / 2, cfg.world_width / 2, -cfg.world_height / 2, cfg.world_height / 2),
+                   landmarks=np.asarray(cfg.poi_positions), colors=colours,
+                   radii=np.full(cfg.n_pois, cfg.obs_radius), labels=[f"type {k}" for k in cfg.poi_types])
+
+
+def enjoy(run_dir: Path, n_episodes: int = 1, rrd: Path | None = None, spawn: bool = False,
+          out_dir: Path | None = None, seed: int = 20_000) -> tuple[Path | None, list[Path], list[float]]:
+    """Greedy episodes of the run's team; returns (rrd path, path plots, rewards)."""
+    run = load_run(run_dir)
+    out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "enjoy"
+    runner = run.runner(1, env_wrapper=StepRecorder)
+    model = run.model(runner)
+    agents = [f"rover_{i}" for i in range(run.config.n_rovers)]
+    logger = RerunRolloutLogger("options-rl enjoy", agents, run.library.names,
+                                rrd_path=None if spawn else (rrd or out_dir / "rollout.rrd"), spawn=spawn)
+    logger.log_scene(rover_scene(run))
+    plots, rewards = [], []
+    for episode in range(n_episodes):
+        logger.start_episode(episode)
+        point = runner.reset(seed=seed + episode)
+        core = runner.env.env
+        paths = [core.positions[0].copy()]
+        while not point.done.all():
+            q = model.q_values(point.obs)[0]
+            choices = q.argmax(axis=-1)[None]
+            decided = np.where(point.needs_decision[0][:, None], q, np.nan)
+            point = runner.step(choices)
+            for k, (_, reward, info) in enumerate(runner.env.drain()):
+                progress = int(info["progress"][0])
+                paths.append(info["positions"][0].copy())
+                logger.log_step(info["positions"][0], runner.current[0], decided if k == 0 else None,
+                                {"progress": progress / len(run.config.sequence), "reward": float(reward[0])})
+        rewards.append(float(point.episode_return[0]))
+        plots.append(plot_paths(run.config, np.stack(paths), rewards[-1], out_dir / f"paths_episode_{episode}.png"))
+    return logger.close(), plots, rewards
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m zoo.enjoy", description=__doc__.split("\n")[0])
+    parser.add_argument("--run", type=Path, required=True, help="a selector run folder (logs/selector/...)")
+    parser.add_argument("-n", "--n-episodes", type=int, default=1)
+    target = parser.add_mutually_exclusive_group()
+    target.add_argument("--rrd", type=Path, default=None, help="where to write the recording")
+    target.add_argument("--spawn", action="store_true", help="open the rerun viewer instead of writing a file")
+    args = parser.parse_args(argv)
+    rrd, plots, rewards = enjoy(args.run, args.n_episodes, args.rrd, args.spawn)
+    for k, (plot, reward) in enumerate(zip(plots, rewards)):
+        print(f"episode {k}: global reward {reward:.2f}, paths {plot}")
+    if rrd is not None:
+        print(f"rerun recording: {rrd}  (view it with: rerun {rrd})")
+
+
+if __name__ == "__main__":
+    main()

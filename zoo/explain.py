@@ -1,0 +1,80 @@
+"""Decision boundaries of a trained team (thesis Figs. 5 and 6).
+
+    python -m zoo.explain --run logs/selector/MultiRover-v0_<n> [--resolution 60]
+
+Sweeps the distance sensed to the nearest rover (x) and to the nearest POI of the needed
+type (y), both straight ahead, holding the rest of the observation at a reference: the
+mean observation at the team's greedy decision points with that next type needed (see
+envs.multi_rover.skills.swept_observation). Writes <run>/explain/decision_boundary_agent_0.png
+(one agent, next type 0) and decision_boundaries.png (agents x next types).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from envs.multi_rover.skills import swept_observation
+from options_rl.explain import decision_grid, plot_grid, plot_panel
+from zoo.runs import load_run
+
+XLABEL, YLABEL = "distance to nearest rover", "distance to nearest POI of the next type"
+
+
+def reference_observations(run, model, n_episodes: int = 20, seed: int = 30_000) -> dict[int, np.ndarray]:
+    """Mean decision-point observation per next type needed, from greedy episodes."""
+    cfg = run.config
+    runner = run.runner(n_episodes)
+    point = runner.reset(seed=seed)
+    seen: list[np.ndarray] = []
+    while not point.done.all():
+        seen.append(point.obs[point.needs_decision])
+        point = runner.step(model.predict(point.obs))
+    obs = np.concatenate(seen)
+    onehot = obs[:, cfg.n_sensors: cfg.n_sensors + cfg.n_poi_types]
+    refs = {}
+    for k in range(cfg.n_poi_types):
+        rows = obs[onehot[:, k] == 1]
+        refs[k] = (rows if len(rows) else obs).mean(axis=0)
+    return refs
+
+
+def explain(run_dir: Path, resolution: int = 60, out_dir: Path | None = None, max_distance: float = 25.0):
+    """Write Fig. 5 and Fig. 6 for the run; returns (panel path, grid path, grids, xs, ys)."""
+    run = load_run(run_dir)
+    cfg = run.config
+    out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "explain"
+    model = run.model(run.runner(1))
+    refs = reference_observations(run, model)
+    xs = ys = np.linspace(0.0, max_distance, resolution)
+
+    def q_fn(obs: np.ndarray) -> np.ndarray:
+        return model.q_values(np.repeat(obs[:, None], cfg.n_rovers, axis=1))
+
+    grids = []
+    for k in range(cfg.n_poi_types):
+        choices, _ = decision_grid(q_fn, lambda x, y, k=k: swept_observation(cfg, refs[k], k, x, y), xs, ys)
+        grids.append(choices)
+    grids = np.stack(grids)  # [types, agents, len(ys), len(xs)]
+    names = run.library.names
+    panel = plot_panel(out_dir / "decision_boundary_agent_0.png", grids[0, 0], xs, ys, names,
+                       "rover_0, next type 0", XLABEL, YLABEL)
+    grid = plot_grid(out_dir / "decision_boundaries.png", grids, xs, ys, names,
+                     [f"next type {k}" for k in range(cfg.n_poi_types)], [f"rover_{i}" for i in range(cfg.n_rovers)],
+                     "rover dist.", "POI dist.")
+    return panel, grid, grids, xs, ys
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m zoo.explain", description=__doc__.split("\n")[0])
+    parser.add_argument("--run", type=Path, required=True, help="a selector run folder (logs/selector/...)")
+    parser.add_argument("--resolution", type=int, default=60, help="grid cells per axis")
+    args = parser.parse_args(argv)
+    panel, grid, *_ = explain(args.run, args.resolution)
+    print(f"wrote {panel} and {grid}")
+
+
+if __name__ == "__main__":
+    main()

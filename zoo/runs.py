@@ -1,0 +1,51 @@
+"""Loading a trained selector run folder back: its config, skills, runner and model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from envs.multi_rover import RoverConfig
+from options_rl.learners import OptionSelectors
+from options_rl.options import OptionLibrary
+from options_rl.wrappers import BatchedOptionRunner
+from zoo.selector_training import SelectorRunHyperparams, make_runner
+
+
+@dataclass
+class LoadedRun:
+    run_dir: Path
+    config: RoverConfig
+    library: OptionLibrary
+    hyperparams: SelectorRunHyperparams
+    seed: int
+    metadata: dict[str, Any]
+
+    def runner(self, n_envs: int, env_wrapper=None) -> BatchedOptionRunner:
+        runner = make_runner(self.config, self.library, self.hyperparams.decision_mode, n_envs)
+        if env_wrapper is not None:
+            runner.env = env_wrapper(runner.env)
+        return runner
+
+    def model(self, runner: BatchedOptionRunner) -> OptionSelectors:
+        path = self.run_dir / "model.zip"
+        if not path.exists():
+            path = self.run_dir / "checkpoint.zip"
+        if not path.exists():
+            raise FileNotFoundError(f"{self.run_dir} holds neither model.zip nor checkpoint.zip")
+        return OptionSelectors.load(path, runner)
+
+
+def load_run(run_dir: str | Path) -> LoadedRun:
+    run_dir = Path(run_dir)
+    config_path = run_dir / "config.yml"
+    if not config_path.exists():
+        raise FileNotFoundError(f"{run_dir} is not a selector run folder (no config.yml)")
+    meta = yaml.safe_load(config_path.read_text())
+    hp = SelectorRunHyperparams.from_dict(meta["hyperparams"])
+    config = RoverConfig.from_dict(hp.env_kwargs)
+    library = OptionLibrary.load(meta["skills"], env_config=config.to_dict())
+    return LoadedRun(run_dir, config, library, hp, int(meta["seed"]), meta)
