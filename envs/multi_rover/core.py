@@ -20,6 +20,16 @@ from envs.multi_rover.config import RoverConfig
 ACTION_DIM = 2
 
 
+def global_state(config: RoverConfig, positions: np.ndarray, headings: np.ndarray,
+                 progress: np.ndarray) -> np.ndarray:
+    """Global state [B, 4N + L + 1]: per rover (x, y) scaled to [-1, 1], cos and sin of heading, then
+    a one-hot of the sequence progress (0 ... L)."""
+    scale = np.array([config.world_width / 2, config.world_height / 2])
+    per_rover = np.concatenate([positions / scale, np.cos(headings)[..., None], np.sin(headings)[..., None]], axis=-1)
+    onehot = np.eye(len(config.sequence) + 1)[progress]
+    return np.concatenate([per_rover.reshape(len(progress), -1), onehot], axis=-1).astype(np.float32)
+
+
 class BatchedRoverCore:
     """The one source of the multi-rover dynamics, vectorised over envs and rovers."""
 
@@ -111,6 +121,10 @@ class BatchedRoverCore:
             "t": self.t,
         }
         return self.observe(), reward, terminated, truncated, info
+
+    def state(self) -> np.ndarray:
+        """Global state [B, 4N + L + 1] (positions, headings, progress one-hot): for centralised critics."""
+        return global_state(self.config, self.positions, self.headings, self.progress)
 
     def observe(self) -> np.ndarray:
         """Observations [B, N, D] (float32) of the current state."""

@@ -18,7 +18,7 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from envs.multi_rover.config import N_QUADRANTS, RoverConfig
-from envs.multi_rover.core import ACTION_DIM, BatchedRoverCore
+from envs.multi_rover.core import ACTION_DIM, BatchedRoverCore, global_state
 
 
 def observation_bounds(config: RoverConfig) -> np.ndarray:
@@ -28,16 +28,6 @@ def observation_bounds(config: RoverConfig) -> np.ndarray:
         counts = [config.poi_types.count(k) for k in range(config.n_poi_types)] + [config.n_rovers - 1]
         high[: config.n_sensors] = np.repeat(np.asarray(counts, dtype=np.float32), N_QUADRANTS)
     return high
-
-
-def global_state(config: RoverConfig, positions: np.ndarray, headings: np.ndarray,
-                 progress: np.ndarray) -> np.ndarray:
-    """Global state [B, 4N + L + 1]: per rover (x, y) scaled to [-1, 1], cos and sin of heading, then
-    a one-hot of the sequence progress (0 ... L)."""
-    scale = np.array([config.world_width / 2, config.world_height / 2])
-    per_rover = np.concatenate([positions / scale, np.cos(headings)[..., None], np.sin(headings)[..., None]], axis=-1)
-    onehot = np.eye(len(config.sequence) + 1)[progress]
-    return np.concatenate([per_rover.reshape(len(progress), -1), onehot], axis=-1).astype(np.float32)
 
 
 class MultiRoverParallelEnv(ParallelEnv):

@@ -167,3 +167,71 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         super().restore(state)
         self.tree.tree[...] = state["tree"]
         self.max_priority = float(state["max_priority"][0])
+
+
+class JointReplayBuffer:
+    """Team samples for value mixers: every agent's (observation at its last decision, running
+    option) at a decision point, the global state then, and the team's return from there on."""
+
+    def __init__(self, capacity: int, n_agents: int, obs_dim: int, state_dim: int) -> None:
+        self.capacity = capacity
+        self.observations = np.zeros((capacity, n_agents, obs_dim), dtype=np.float32)
+        self.actions = np.zeros((capacity, n_agents), dtype=np.int64)
+        self.states = np.zeros((capacity, state_dim), dtype=np.float32)
+        self.returns = np.zeros(capacity, dtype=np.float32)
+        self.pos, self.full = 0, False
+
+    def size(self) -> int:
+        return self.capacity if self.full else self.pos
+
+    def extend(self, obs: np.ndarray, actions: np.ndarray, states: np.ndarray, returns: np.ndarray) -> None:
+        m = len(returns)
+        if m > self.capacity:
+            raise ValueError(f"cannot append {m} samples to a buffer of {self.capacity}")
+        slots = (self.pos + np.arange(m)) % self.capacity
+        self.observations[slots], self.actions[slots] = obs, actions
+        self.states[slots], self.returns[slots] = states, returns
+        self.full = self.full or self.pos + m >= self.capacity
+        self.pos = int((self.pos + m) % self.capacity)
+
+    def arrays(self, inds: np.ndarray) -> dict[str, np.ndarray]:
+        return {"observations": self.observations[inds], "actions": self.actions[inds],
+                "states": self.states[inds], "returns": self.returns[inds]}
+
+    def state(self) -> dict[str, np.ndarray]:
+        n = self.size()
+        return {"observations": self.observations[:n], "actions": self.actions[:n], "states": self.states[:n],
+                "returns": self.returns[:n], "pos_full": np.array([self.pos, int(self.full)])}
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        pos, full = int(state["pos_full"][0]), bool(state["pos_full"][1])
+        n = self.capacity if full else pos
+        for key in ("observations", "actions", "states", "returns"):
+            target = getattr(self, key)
+            if state[key].shape != (n,) + target.shape[1:]:
+                raise ValueError(f"joint buffer checkpoint: {key} has shape {state[key].shape}")
+            target[:n] = state[key]
+        self.pos, self.full = pos, full
+
+
+class LeniencyTable:
+    """Per agent, state-bin and option temperatures for lenient learning (Panait et al. 2006;
+    Palmer et al. 2018). A negative TD error (target below Q) is forgiven, i.e. ignored, with
+    probability 1 - exp(-k * T(s, o)); T starts at 1 and decays by `decay` at every visit."""
+
+    def __init__(self, n_agents: int, n_options: int, obs_dim: int, k: float = 2.0, decay: float = 0.995,
+                 bins: int = 4, table_size: int = 1 << 16, seed: int = 0) -> None:
+        self.k, self.decay, self.bins, self.table_size = k, decay, bins, table_size
+        self.temperature = np.ones((n_agents, table_size, n_options))
+        self._weights = np.random.default_rng(seed).integers(1, 2**31 - 1, size=obs_dim, dtype=np.int64)
+
+    def keys(self, obs: np.ndarray) -> np.ndarray:
+        """Hash of the observation rounded to `bins` levels per unit, [..., D] -> [...]."""
+        levels = np.floor(np.clip(obs, 0.0, 1.0) * self.bins).astype(np.int64)
+        return (levels @ self._weights) % self.table_size
+
+    def visit(self, agents: np.ndarray, obs: np.ndarray, options: np.ndarray) -> None:
+        np.multiply.at(self.temperature, (agents, self.keys(obs), options), self.decay)
+
+    def leniency(self, agents: np.ndarray, obs: np.ndarray, options: np.ndarray) -> np.ndarray:
+        return 1.0 - np.exp(-self.k * self.temperature[agents, self.keys(obs), options])

@@ -41,8 +41,14 @@ class SelectorConfig:
     per_eps: float = 1e-6
     # cooperative-game variants (issue: coordinated option selection)
     hysteretic_weight: float = 1.0  # weight of errors where Q over-estimates the target (1 = plain)
+    hysteretic_weight_final: float | None = None  # None: constant; else linear to this over training
+    lenient: bool = False  # forgive targets below Q with a per state-option decaying probability
+    leniency_k: float = 2.0
+    leniency_decay: float = 0.995
     committed_exploration: float = 0.0  # per-episode probability a rover explores by holding one option
-    mixer: str = "none"
+    team_exploration: float = 0.0  # per-episode probability a random group of rovers holds one option together
+    mixer: str = "none"  # none (independent), vdn or qmix (team value from the global state)
+    mixer_embed: int = 32
 
     def __post_init__(self) -> None:
         def fail(name: str, why: str) -> None:
@@ -66,13 +72,22 @@ class SelectorConfig:
         if self.learning_rate_final is not None and not self.learning_rate_final > 0:
             fail("learning_rate_final", "must be > 0 or null")
         for name in ("gamma", "exploration_initial_eps", "exploration_final_eps", "exploration_fraction",
-                     "per_beta_initial", "committed_exploration"):
+                     "per_beta_initial", "committed_exploration", "team_exploration"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 fail(name, "must be in [0, 1]")
         if not self.updates_per_episode > 0:
             fail("updates_per_episode", "must be > 0")
         if not 0.0 < self.hysteretic_weight <= 1.0:
             fail("hysteretic_weight", "must be in (0, 1]")
+        if self.hysteretic_weight_final is not None and not 0.0 < self.hysteretic_weight_final <= 1.0:
+            fail("hysteretic_weight_final", "must be in (0, 1] or null")
+        if not self.leniency_k > 0 or not 0.0 < self.leniency_decay <= 1.0:
+            fail("leniency_k", "leniency_k must be > 0 and leniency_decay in (0, 1]")
+        if self.mixer != "none" and (self.target != "mc" or self.replay != "uniform"):
+            fail("mixer", "the vdn/qmix mixers train on Monte Carlo team returns with uniform replay "
+                          "(target: mc, replay: uniform)")
+        if self.mixer != "none" and self.lenient:
+            fail("lenient", "lenient learning applies to independent learners (mixer: none)")
         if not self.per_alpha >= 0:
             fail("per_alpha", "must be >= 0")
 

@@ -8,6 +8,11 @@ steps per finished episode. Targets:
 - "smdp": R + gamma^k max_o Q_target(s', o) over the option's duration k, double-DQN optional.
 Agents' networks are stacked (StackedQNetwork), but parameters, buffers, losses and Adam
 states are per agent, so they learn independently.
+
+With `mixer="vdn"` or `"qmix"` (centralised training, decentralised execution) the agents'
+Q-values of the options they run are mixed into a team value regressed on the team's
+Monte Carlo return; QMIX's mixer reads the env's global state (`env.state()` [B, S]).
+Acting stays per agent, on its own Q-network.
 """
 
 from __future__ import annotations
@@ -28,8 +33,10 @@ from stable_baselines3.common.save_util import load_from_zip_file, save_to_zip_f
 from stable_baselines3.common.utils import LinearSchedule
 
 from options_rl.common_io import load_npz_with_meta, save_npz_with_meta
-from options_rl.learners.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer
+from options_rl.learners.buffers import (JointReplayBuffer, LeniencyTable, OptionReplayBuffer,
+                                        PrioritizedOptionReplayBuffer)
 from options_rl.learners.config import SelectorConfig
+from options_rl.learners.mixers import QMixer, VDNMixer
 from options_rl.learners.networks import StackedQNetwork
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
@@ -55,7 +62,19 @@ class OptionSelectors:
         self.q_net = StackedQNetwork(self.n_agents, self.obs_dim, self.n_options, cfg.hidden_sizes,
                                      cfg.activation, generator=generator)
         self.q_target = copy.deepcopy(self.q_net)
-        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=cfg.learning_rate)
+        self.mixer: torch.nn.Module | None = None
+        self.joint_buffer: JointReplayBuffer | None = None
+        if cfg.mixer != "none":
+            state_dim = int(np.asarray(runner.env.state()).shape[-1]) if cfg.mixer == "qmix" else 1
+            self.mixer = VDNMixer() if cfg.mixer == "vdn" else QMixer(self.n_agents, state_dim, cfg.mixer_embed,
+                                                                      generator=generator)
+            self.joint_buffer = JointReplayBuffer(cfg.buffer_size, self.n_agents, self.obs_dim, state_dim)
+        params = list(self.q_net.parameters()) + (list(self.mixer.parameters()) if self.mixer is not None else [])
+        self.optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
+        self.hysteresis_schedule = LinearSchedule(cfg.hysteretic_weight, cfg.hysteretic_weight
+                                                  if cfg.hysteretic_weight_final is None else cfg.hysteretic_weight_final, 1.0)
+        self.leniency = (LeniencyTable(self.n_agents, self.n_options, self.obs_dim, cfg.leniency_k, cfg.leniency_decay,
+                                       seed=seed) if cfg.lenient else None)
         self.epsilon_schedule = LinearSchedule(cfg.exploration_initial_eps, cfg.exploration_final_eps,
                                                cfg.exploration_fraction)
         self.lr_schedule = LinearSchedule(cfg.learning_rate, cfg.learning_rate_final if cfg.learning_rate_final
@@ -67,8 +86,9 @@ class OptionSelectors:
         act_space = spaces.Discrete(self.n_options)
         buffer_cls = PrioritizedOptionReplayBuffer if cfg.replay == "prioritized" else OptionReplayBuffer
         extra = {"alpha": cfg.per_alpha, "eps": cfg.per_eps} if cfg.replay == "prioritized" else {}
-        self.buffers = [buffer_cls(cfg.buffer_size, obs_space, act_space, gamma=cfg.gamma, **extra)
-                        for _ in range(self.n_agents)]
+        # Independent learners keep one buffer per agent; mixers learn from joint team samples instead.
+        self.buffers = [] if cfg.mixer != "none" else [
+            buffer_cls(cfg.buffer_size, obs_space, act_space, gamma=cfg.gamma, **extra) for _ in range(self.n_agents)]
         self.episodes_done = 0
         self.batches_done = 0
         self.updates_done = 0
@@ -99,13 +119,28 @@ class OptionSelectors:
     def _committed_plan(self, shape: tuple[int, int]) -> dict[str, np.ndarray] | None:
         """Committed exploration: with probability p a rover explores this episode by holding one
         random option at every decision inside a random window of primitive steps."""
-        p = self.config.committed_exploration
-        if p <= 0:
+        p, p_team = self.config.committed_exploration, self.config.team_exploration
+        if p <= 0 and p_team <= 0:
             return None
         horizon = int(getattr(self.runner.env, "max_cycles", 60))
         start = self.rng.integers(0, horizon, shape)
-        return {"explorer": self.rng.random(shape) < p, "option": self.rng.integers(0, self.n_options, shape),
+        plan = {"explorer": self.rng.random(shape) < p, "option": self.rng.integers(0, self.n_options, shape),
                 "start": start, "end": start + 1 + self.rng.integers(0, horizon, shape)}
+        if p_team > 0:
+            # Team-coordinated exploration: in an env, with probability p_team, a random group of
+            # 2..N rovers holds one random option together over one random window.
+            n_envs, n_agents = shape
+            teams = self.rng.random(n_envs) < p_team
+            size = self.rng.integers(2, n_agents + 1, n_envs)
+            member = self.rng.random(shape).argsort(axis=1) < size[:, None]
+            group = teams[:, None] & member
+            t0 = self.rng.integers(0, horizon, n_envs)
+            shared = {"option": self.rng.integers(0, self.n_options, n_envs), "start": t0,
+                      "end": t0 + 1 + self.rng.integers(0, horizon, n_envs)}
+            plan["explorer"] |= group
+            for key, value in shared.items():
+                plan[key] = np.where(group, value[:, None], plan[key])
+        return plan
 
     # ------------------------------------------------------------------ collecting
     def _batch_seed(self, batch: int) -> int:
@@ -123,11 +158,17 @@ class OptionSelectors:
         pending_act = np.zeros(shape, dtype=np.int64)
         t = 0
         records = []
+        joint = []
         while True:
             nd = point.needs_decision
             choices = self._explore(self.q_values(point.obs), epsilon, plan, t)
             pending_obs[nd] = point.obs[nd]
             pending_act[nd] = choices[nd]
+            if self.joint_buffer is not None:
+                envs = np.flatnonzero(nd.any(axis=1))
+                state = np.asarray(runner.env.state())[envs] if cfg.mixer == "qmix" else np.zeros((len(envs), 1))
+                joint.append((envs, pending_obs[envs].copy(), pending_act[envs].copy(), state,
+                              point.episode_return[envs].copy()))
             point = runner.step(choices)
             t += point.steps
             b, i = np.nonzero(point.needs_decision)
@@ -143,8 +184,14 @@ class OptionSelectors:
                 future[b, i] = g
                 mc_records.append((b, i, obs, act, g, dur, obs, np.ones_like(done)))
             records = mc_records
+        if self.joint_buffer is not None:
+            for envs, obs, act, state, so_far in joint:
+                self.joint_buffer.extend(obs, act, state, point.episode_return[envs] - so_far)
+            return point.episode_return
         agent = np.concatenate([r[1] for r in records])
         fields = [np.concatenate([r[k] for r in records]) for k in range(2, 8)]
+        if self.leniency is not None:
+            self.leniency.visit(agent, fields[0], fields[1])
         for a, buffer in enumerate(self.buffers):
             sel = agent == a
             obs, act, ret, dur, nxt, done = (f[sel] for f in fields)
@@ -184,24 +231,49 @@ class OptionSelectors:
                 next_value = next_q.max(dim=-1).values
             return batch["rewards"] + (1 - batch["dones"]) * batch["discounts"] * next_value
 
-    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
         """Sum over agents of each agent's weighted mean loss; also the TD errors [N, batch]."""
         q = self.q_net(batch["observations"]).gather(-1, batch["actions"][..., None]).squeeze(-1)
         td = self.td_targets(batch) - q
-        weight = batch["weights"] * hysteretic_weights(td.detach(), self.config.hysteretic_weight)
+        weight = batch["weights"] * hysteretic_weights(td.detach(), self.hysteresis_schedule(progress_remaining))
+        if self.leniency is not None:
+            agents = np.repeat(np.arange(self.n_agents)[:, None], td.shape[1], axis=1)
+            lenient = self.leniency.leniency(agents, batch["observations"].numpy(), batch["actions"].numpy())
+            forgiven = (td.detach().numpy() < 0) & (self.rng.random(td.shape) < lenient)
+            weight = weight * torch.as_tensor(~forgiven, dtype=weight.dtype)
+        return (weight * self._elementwise(td)).mean(dim=1).sum(), td.detach()
+
+    def _elementwise(self, td: torch.Tensor) -> torch.Tensor:
         if self.config.loss == "huber":
-            elementwise = torch.where(td.abs() <= 1.0, 0.5 * td ** 2, td.abs() - 0.5)
-        else:
-            elementwise = td ** 2
-        return (weight * elementwise).mean(dim=1).sum(), td.detach()
+            return torch.where(td.abs() <= 1.0, 0.5 * td ** 2, td.abs() - 0.5)
+        return td ** 2
+
+    def mixed_loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> torch.Tensor:
+        """Team loss: (G - Q_tot)^2 with Q_tot = mixer(Q_i(o_i, a_i), s), hysteretic on the team error."""
+        obs = batch["observations"].transpose(0, 1)  # [N, M, D]
+        q = self.q_net(obs).gather(-1, batch["actions"].T[..., None]).squeeze(-1).T  # [M, N]
+        td = batch["returns"] - self.mixer(q, batch["states"])
+        weight = hysteretic_weights(td.detach(), self.hysteresis_schedule(progress_remaining))
+        return (weight * self._elementwise(td)).mean()
 
     def train_step(self, progress_remaining: float) -> float | None:
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.lr_schedule(progress_remaining)
+        if self.joint_buffer is not None:
+            if self.joint_buffer.size() < self.config.batch_size:
+                return None
+            inds = self.rng.integers(0, self.joint_buffer.size(), self.config.batch_size)
+            batch = {k: torch.as_tensor(v) for k, v in self.joint_buffer.arrays(inds).items()}
+            loss = self.mixed_loss(batch, progress_remaining)
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+            self.updates_done += 1
+            return loss.item()
         batch = self._sample(progress_remaining)
         if batch is None:
             return None
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.lr_schedule(progress_remaining)
-        loss, td = self.loss(batch)
+        loss, td = self.loss(batch, progress_remaining)
         self.optimizer.zero_grad()
         loss.backward()
         self.optimizer.step()
@@ -263,6 +335,8 @@ class OptionSelectors:
     def save(self, path: str | Path) -> Path:
         """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent."""
         params = {f"agent_{a}": self.q_net.agent_state_dict(a) for a in range(self.n_agents)}
+        if self.mixer is not None:
+            params["mixer"] = self.mixer.state_dict()
         return _atomic_zip(path, self._model_data(), params)
 
     @staticmethod
@@ -291,6 +365,8 @@ class OptionSelectors:
                 raise ValueError(f"{path}: parameters of agent {a} are missing")
             model.q_net.load_agent_state_dict(a, params[f"agent_{a}"])
         model.q_target.load_state_dict(model.q_net.state_dict())
+        if model.mixer is not None:
+            model.mixer.load_state_dict(params["mixer"])
         model.episodes_done = data["episodes_done"]
         return model
 
@@ -301,10 +377,16 @@ class OptionSelectors:
                 "total_episodes": self.total_episodes, "last_loss": self.last_loss,
                 "rng_state": self.rng.bit_generator.state, "episode_rewards": self.episode_rewards}
         arrays = {f"agent{a}/{k}": v for a, b in enumerate(self.buffers) for k, v in b.state().items()}
+        if self.joint_buffer is not None:
+            arrays.update({f"joint/{k}": v for k, v in self.joint_buffer.state().items()})
+        if self.leniency is not None:
+            arrays["leniency/temperature"] = self.leniency.temperature
         save_npz_with_meta(folder / "checkpoint_buffers.npz", {"episodes_done": self.episodes_done}, arrays)
-        _atomic_zip(folder / "checkpoint.zip", data, {"q_net": self.q_net.state_dict(),
-                                                       "q_target": self.q_target.state_dict(),
-                                                       "optimizer": self.optimizer.state_dict()})
+        params = {"q_net": self.q_net.state_dict(), "q_target": self.q_target.state_dict(),
+                  "optimizer": self.optimizer.state_dict()}
+        if self.mixer is not None:
+            params["mixer"] = self.mixer.state_dict()
+        _atomic_zip(folder / "checkpoint.zip", data, params)
 
     def load_checkpoint(self, folder: str | Path) -> None:
         folder = Path(folder)
@@ -318,9 +400,15 @@ class OptionSelectors:
         self.q_net.load_state_dict(params["q_net"])
         self.q_target.load_state_dict(params["q_target"])
         self.optimizer.load_state_dict(params["optimizer"])
-        for a, buffer in enumerate(self.buffers):
-            prefix = f"agent{a}/"
-            buffer.restore({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)})
+        if self.mixer is not None:
+            self.mixer.load_state_dict(params["mixer"])
+            self.joint_buffer.restore({k[6:]: v for k, v in arrays.items() if k.startswith("joint/")})
+        else:
+            for a, buffer in enumerate(self.buffers):
+                prefix = f"agent{a}/"
+                buffer.restore({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)})
+        if self.leniency is not None:
+            self.leniency.temperature[...] = arrays["leniency/temperature"]
         self.episodes_done, self.batches_done = data["episodes_done"], data["batches_done"]
         self.updates_done, self.total_episodes = data["updates_done"], data["total_episodes"]
         self.last_loss, self.episode_rewards = data["last_loss"], list(data["episode_rewards"])

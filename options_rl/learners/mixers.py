@@ -1,0 +1,46 @@
+"""Team-value mixers for centralised training with decentralised execution (VDN, QMIX).
+
+Both are monotonic in every agent's Q-value, so each agent's greedy option under its own
+Q-network is also greedy for the team value: execution stays per agent.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class VDNMixer(nn.Module):
+    """Q_tot = sum_i Q_i (Sunehag et al. 2018)."""
+
+    def forward(self, agent_qs: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        return agent_qs.sum(dim=-1)
+
+
+class QMixer(nn.Module):
+    """QMIX (Rashid et al. 2018): Q_tot = w2(s)^T elu(W1(s)^T q + b1(s)) + b2(s), with W1, w2 >= 0
+    (absolute values of hypernetwork outputs), so dQ_tot / dQ_i >= 0."""
+
+    def __init__(self, n_agents: int, state_dim: int, embed_dim: int = 32, hyper_hidden: int = 64,
+                 generator: torch.Generator | None = None) -> None:
+        super().__init__()
+        self.n_agents, self.embed_dim = n_agents, embed_dim
+        if generator is not None:
+            torch.manual_seed(int(torch.randint(0, 2**31 - 1, (1,), generator=generator)))
+        self.hyper_w1 = nn.Sequential(nn.Linear(state_dim, hyper_hidden), nn.ReLU(),
+                                      nn.Linear(hyper_hidden, n_agents * embed_dim))
+        self.hyper_b1 = nn.Linear(state_dim, embed_dim)
+        self.hyper_w2 = nn.Sequential(nn.Linear(state_dim, hyper_hidden), nn.ReLU(), nn.Linear(hyper_hidden, embed_dim))
+        self.hyper_b2 = nn.Sequential(nn.Linear(state_dim, embed_dim), nn.ReLU(), nn.Linear(embed_dim, 1))
+
+    def mixing_weights(self, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The non-negative weights (W1 [M, N, E], w2 [M, E]) for states [M, S]."""
+        w1 = torch.abs(self.hyper_w1(state)).view(-1, self.n_agents, self.embed_dim)
+        w2 = torch.abs(self.hyper_w2(state))
+        return w1, w2
+
+    def forward(self, agent_qs: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        """agent_qs [M, N], state [M, S] -> Q_tot [M]."""
+        w1, w2 = self.mixing_weights(state)
+        hidden = nn.functional.elu(torch.bmm(agent_qs.unsqueeze(1), w1).squeeze(1) + self.hyper_b1(state))
+        return (hidden * w2).sum(dim=-1) + self.hyper_b2(state).squeeze(-1)

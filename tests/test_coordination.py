@@ -1,0 +1,106 @@
+"""Cooperative-game learners: hysteresis, leniency, VDN/QMIX mixing, coordinated exploration."""
+
+import numpy as np
+import pytest
+import torch
+
+from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.learners import OptionSelectors, SelectorConfig
+from options_rl.learners.buffers import LeniencyTable
+from options_rl.learners.mixers import QMixer, VDNMixer
+from options_rl.wrappers import BatchedOptionRunner
+from tests.test_wrappers import rover_skills
+from tests.tiny_envs import MatrixGame, index_options
+
+# The climbing game (Claus & Boutilier 1998), scaled to [-1, 0.37]: the optimum (0, 0) sits beside
+# the largest penalties, so averaging learners settle on a safe but poor joint action.
+CLIMBING = np.array([[11.0, -30.0, 0.0], [-30.0, 7.0, 6.0], [0.0, 0.0, 5.0]]) / 30.0
+GREEDY_OBS = np.ones((1, 2, 2), np.float32)
+
+
+class StateMatrixGame(MatrixGame):
+    """MatrixGame with a (constant) global state, for QMIX."""
+
+    def state(self):
+        return np.ones((self.n_envs, 3), dtype=np.float32)
+
+
+def climbing(seed: int = 0, **overrides) -> OptionSelectors:
+    runner = BatchedOptionRunner(StateMatrixGame(CLIMBING, n_envs=16), index_options(3))
+    config = dict(n_parallel_episodes=16, learning_starts=16, batch_size=32, buffer_size=4000,
+                  exploration_initial_eps=1.0, exploration_final_eps=0.05, exploration_fraction=0.8,
+                  learning_rate=3e-3, updates_per_episode=0.5)
+    return OptionSelectors(runner, SelectorConfig(**{**config, **overrides}), seed=seed).learn(2000)
+
+
+def test_plain_independent_learners_miss_the_climbing_optimum():
+    assert climbing().predict(GREEDY_OBS).tolist() != [[0, 0]]
+
+
+@pytest.mark.parametrize("variant", [{"hysteretic_weight": 0.1},
+                                     {"lenient": True, "leniency_k": 3.0, "leniency_decay": 0.999},
+                                     {"mixer": "qmix", "hysteretic_weight": 0.05}])
+def test_cooperative_learners_find_the_climbing_optimum(variant):
+    assert climbing(**variant).predict(GREEDY_OBS).tolist() == [[0, 0]]
+
+
+def test_qmix_is_monotonic_in_every_agents_q():
+    mixer = QMixer(n_agents=4, state_dim=5, embed_dim=8)
+    state = torch.randn(64, 5)
+    w1, w2 = mixer.mixing_weights(state)
+    assert (w1 >= 0).all() and (w2 >= 0).all()
+    q = torch.randn(64, 4, requires_grad=True)
+    mixer(q, state).sum().backward()
+    assert (q.grad >= 0).all()
+    assert torch.allclose(VDNMixer()(q.detach(), None), q.detach().sum(dim=-1))
+
+
+def test_leniency_by_hand():
+    table = LeniencyTable(n_agents=1, n_options=2, obs_dim=3, k=2.0, decay=0.5)
+    obs = np.array([[0.1, 0.2, 0.3]])
+    agents, options = np.array([0]), np.array([1])
+    assert table.leniency(agents, obs, options)[0] == pytest.approx(1 - np.exp(-2.0))
+    table.visit(agents, obs, options)
+    table.visit(agents, obs, options)
+    assert table.leniency(agents, obs, options)[0] == pytest.approx(1 - np.exp(-2.0 * 0.25))
+    assert table.leniency(agents, obs, np.array([0]))[0] == pytest.approx(1 - np.exp(-2.0))  # other option untouched
+    assert table.keys(obs + 0.01)[0] == table.keys(obs)[0]  # same bin
+
+
+def test_lenient_loss_ignores_forgiven_negative_errors():
+    runner = BatchedOptionRunner(MatrixGame([[0, 1], [1, 0]]), index_options(2))
+    model = OptionSelectors(runner, SelectorConfig(lenient=True, leniency_k=50.0), seed=0)
+    batch = {"observations": torch.ones(2, 2, 2), "actions": torch.zeros(2, 2, dtype=torch.int64),
+             "rewards": torch.tensor([[10.0, -10.0], [10.0, -10.0]]), "weights": torch.ones(2, 2)}
+    q = model.q_net(batch["observations"])[..., 0].detach()
+    expected = ((batch["rewards"][:, 0] - q[:, 0]) ** 2 / 2).sum()  # the -10 targets are forgiven (leniency ~1)
+    loss, _ = model.loss(batch)
+    assert loss.item() == pytest.approx(expected.item(), rel=1e-5)
+
+
+def test_team_exploration_holds_one_option_across_a_group():
+    runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=200), rover_skills())
+    model = OptionSelectors(runner, SelectorConfig(team_exploration=1.0), seed=0)
+    plan = model._committed_plan((200, 8))
+    for b in range(200):
+        group = plan["explorer"][b]
+        assert group.sum() >= 2
+        assert len(set(plan["option"][b][group])) == 1 and len(set(plan["start"][b][group])) == 1
+
+
+def test_mixers_train_and_save_on_the_rover_domain(tmp_path):
+    for mixer in ("vdn", "qmix"):
+        runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills(),
+                                     decision_mode="termination")
+        model = OptionSelectors(runner, SelectorConfig(mixer=mixer, n_parallel_episodes=8, learning_starts=8,
+                                                       batch_size=16), seed=0).learn(24)
+        assert model.updates_done > 0 and model.joint_buffer.size() > 24
+        loaded = OptionSelectors.load(model.save(tmp_path / f"{mixer}.zip"), runner)
+        state = torch.as_tensor(runner.env.state())
+        q = torch.randn(8, 8)
+        assert torch.allclose(model.mixer(q, state), loaded.mixer(q, state))
+
+
+def test_mixers_refuse_td_targets():
+    with pytest.raises(ValueError, match="mixer='qmix'"):
+        SelectorConfig(mixer="qmix", target="smdp")
