@@ -108,7 +108,7 @@ def test_explain_grid_matches_the_q_network_argmax(run_dir, tmp_path):
 
 def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
     out = experiment.main(["quick", "-f", str(tmp_path), "--skills", str(library), "--seeds", "2", "--episodes", "100",
-                           "--workers", "1"])
+                           "--workers", "1", "--methods", "selector,selector_coordinated,ccea,ccea_d"])
     for name in ("results.csv", "summary.md", "summary.csv", "fig3_reward_curves.png", "config.yml", "rollout.rrd",
                  "decision_boundaries.png", "decision_boundary_agent_0.png", "paths_episode_0.png"):
         assert (out / name).exists(), name

@@ -1,6 +1,6 @@
 """The thesis experiment (Figure 3), reproduced: skills, selectors and CCEA baselines over seeds.
 
-    python -m zoo.experiment thesis -f logs [--seeds 15] [--episodes 15000] [--skills LIB]
+    python -m zoo.experiment thesis -f logs [--seeds 15] [--episodes 15000] [--skills LIB] [--methods ...]
     python -m zoo.experiment quick -f logs        # the README's main job: a few minutes
 
 writes logs/experiments/<name>_<n>/: results.csv (method, seed, episode, training reward),
@@ -26,8 +26,11 @@ from zoo.plot import plot_reward_curves, read_results
 from zoo.run_dirs import next_run_dir, write_run_metadata
 
 PRESETS = {
-    "thesis": {"seeds": 15, "episodes": 15000, "skill_generations": None},
-    "quick": {"seeds": 3, "episodes": 2000, "skill_generations": 250},
+    # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
+    "thesis": {"seeds": 15, "episodes": 15000, "skill_generations": None, "methods": "selector,ccea,ccea_d"},
+    # The README's main job: a few minutes, with the coordinated selector beside the thesis' one.
+    "quick": {"seeds": 3, "episodes": 5000, "skill_generations": 400,
+              "methods": "selector,selector_coordinated,ccea,ccea_d"},
 }
 SOLVED = 0.9
 
@@ -111,13 +114,14 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--seeds", type=int, default=None, help="seeds per method (default: the preset's)")
     parser.add_argument("--episodes", type=int, default=None, help="episode budget per run (default: the preset's)")
     parser.add_argument("--skills", type=Path, default=None, help="reuse this OptionLibrary instead of training skills")
-    parser.add_argument("--methods", default="selector,selector_coordinated,ccea,ccea_d")
+    parser.add_argument("--methods", default=None, help="comma-separated from selector, selector_coordinated, ccea, "
+                                                        "ccea_d (default: the preset's)")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
     preset = PRESETS[args.name]
     n_seeds = args.seeds or preset["seeds"]
     episodes = args.episodes or preset["episodes"]
-    methods = args.methods.split(",")
+    methods = (args.methods or preset["methods"]).split(",")
     start = time.perf_counter()
     run_dir = next_run_dir(args.log_folder, "experiments", args.name)
     write_run_metadata(run_dir, {"env_id": ENV_ID, "preset": args.name, "seeds": n_seeds, "episodes": episodes,

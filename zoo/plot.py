@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 COLOURS = {"selector": "tab:blue", "selector_coordinated": "tab:green", "ccea": "tab:red", "ccea_d": "tab:orange"}
-LABELS = {"selector": "Q-network selection (thesis)", "selector_coordinated": "coordinated selection",
+LABELS = {"selector": "Q-network selection (thesis)", "selector_coordinated": "coordinated selection (QMIX, term.)",
           "ccea": "CCEA (G)", "ccea_d": "CCEA (D)"}
 
 

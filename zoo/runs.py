@@ -12,7 +12,7 @@ from envs.multi_rover import RoverConfig
 from options_rl.learners import OptionSelectors
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner
-from zoo.selector_training import SelectorRunHyperparams, make_runner
+from zoo.selector_training import SelectorRunHyperparams, load_skills, make_runner
 
 
 @dataclass
@@ -25,7 +25,8 @@ class LoadedRun:
     metadata: dict[str, Any]
 
     def runner(self, n_envs: int, env_wrapper=None) -> BatchedOptionRunner:
-        runner = make_runner(self.config, self.library, self.hyperparams.decision_mode, n_envs)
+        hp = self.hyperparams
+        runner = make_runner(self.config, self.library, hp.decision_mode, n_envs, hp.decision_period)
         if env_wrapper is not None:
             runner.env = env_wrapper(runner.env)
         return runner
@@ -47,5 +48,5 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     meta = yaml.safe_load(config_path.read_text())
     hp = SelectorRunHyperparams.from_dict(meta["hyperparams"])
     config = RoverConfig.from_dict(hp.env_kwargs)
-    library = OptionLibrary.load(meta["skills"], env_config=config.to_dict())
+    library = load_skills(meta["skills"], config)
     return LoadedRun(run_dir, config, library, hp, int(meta["seed"]), meta)

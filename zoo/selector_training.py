@@ -27,12 +27,15 @@ class SelectorRunHyperparams:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     n_episodes: int = 15000
     decision_mode: str = "fixed"
+    decision_period: int | None = None  # fixed mode: steps between decisions (None: the options' max_steps)
     eval_every: int = 500
     n_eval_episodes: int = 200
     checkpoint_every: int = 2500
     selector: SelectorConfig = SelectorConfig()
 
     def __post_init__(self) -> None:
+        if self.decision_period is not None and (not isinstance(self.decision_period, int) or self.decision_period < 1):
+            raise ValueError(f"selector hyperparameter decision_period={self.decision_period!r}: must be an integer >= 1")
         if self.decision_mode not in DECISION_MODES:
             raise ValueError(f"selector hyperparameter decision_mode={self.decision_mode!r}: must be one of {DECISION_MODES}")
         for name in ("n_episodes", "eval_every", "n_eval_episodes", "checkpoint_every"):
@@ -55,12 +58,26 @@ class SelectorRunHyperparams:
                 "selector": self.selector.to_dict()}
 
 
-def make_runner(config: RoverConfig, library: OptionLibrary, decision_mode: str, n_envs: int) -> BatchedOptionRunner:
+# Env settings the skills never see (they read the quadrant sensors only): a library trained
+# without them still fits an env that has them.
+SKILL_BLIND_FIELDS = ("time_feature", "sequence")
+
+
+def load_skills(path: str | Path, config: RoverConfig) -> OptionLibrary:
+    wanted = {k: v for k, v in config.to_dict().items() if k not in SKILL_BLIND_FIELDS}
+    library = OptionLibrary.load(path)
+    library.check_compatible(env_config={**{k: library.env_config.get(k) for k in SKILL_BLIND_FIELDS}, **wanted},
+                             source=str(path))
+    return library
+
+
+def make_runner(config: RoverConfig, library: OptionLibrary, decision_mode: str, n_envs: int,
+                period: int | None = None) -> BatchedOptionRunner:
     """Rovers run the library's skills; in termination mode they also all choose again when the
     sequence advances (the next-type one-hot in their observation changes)."""
     onehot = range(config.n_sensors, config.n_sensors + config.n_poi_types)
     return BatchedOptionRunner(BatchedRoverCore(config, n_envs=n_envs), list(library), decision_mode=decision_mode,
-                               sync_event=ObservationChanged(onehot))
+                               period=period, sync_event=ObservationChanged(onehot))
 
 
 class AppendingCSVOutputFormat(CSVOutputFormat):
@@ -86,9 +103,11 @@ class SelectorRun:
     def __init__(self, run_dir: Path, library_path: Path, hp: SelectorRunHyperparams, seed: int) -> None:
         self.run_dir, self.hp, self.seed = Path(run_dir), hp, seed
         self.config = RoverConfig.from_dict(hp.env_kwargs)
-        self.library = OptionLibrary.load(library_path, env_config=self.config.to_dict())
-        runner = make_runner(self.config, self.library, hp.decision_mode, hp.selector.n_parallel_episodes)
-        self.eval_runner = make_runner(self.config, self.library, hp.decision_mode, hp.n_eval_episodes)
+        self.library = load_skills(library_path, self.config)
+        runner = make_runner(self.config, self.library, hp.decision_mode, hp.selector.n_parallel_episodes,
+                             hp.decision_period)
+        self.eval_runner = make_runner(self.config, self.library, hp.decision_mode, hp.n_eval_episodes,
+                                       hp.decision_period)
         self.model = OptionSelectors(runner, hp.selector, seed=seed)
         self.eval_episodes: list[int] = []
         self.eval_results: list[np.ndarray] = []

@@ -45,16 +45,21 @@ class OptionReplayBuffer(ReplayBuffer):
         self.pos = int((self.pos + m) % self.buffer_size)
         return slots
 
-    def arrays(self, inds: np.ndarray) -> dict[str, np.ndarray]:
-        """The transitions at slots `inds` as numpy arrays (for stacking across agents)."""
-        return {
+    BOOTSTRAP_FIELDS = ("next_observations", "dones", "discounts")
+
+    def arrays(self, inds: np.ndarray, bootstrap: bool = True) -> dict[str, np.ndarray]:
+        """The transitions at slots `inds` as numpy arrays (for stacking across agents);
+        without `bootstrap`, only what a Monte Carlo target needs (obs, actions, rewards)."""
+        out = {
             "observations": self.observations[inds, 0],
             "actions": self.actions[inds, 0, 0].astype(np.int64),
-            "next_observations": self.next_observations[inds, 0],
-            "dones": self.dones[inds, 0],
             "rewards": self.rewards[inds, 0],
-            "discounts": (self.gamma ** self.durations[inds, 0]).astype(np.float32),
         }
+        if bootstrap:
+            out["next_observations"] = self.next_observations[inds, 0]
+            out["dones"] = self.dones[inds, 0]
+            out["discounts"] = (self.gamma ** self.durations[inds, 0]).astype(np.float32)
+        return out
 
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> ReplayBufferSamples:
         a = self.arrays(batch_inds)

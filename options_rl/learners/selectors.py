@@ -70,7 +70,7 @@ class OptionSelectors:
                                                                       generator=generator)
             self.joint_buffer = JointReplayBuffer(cfg.buffer_size, self.n_agents, self.obs_dim, state_dim)
         params = list(self.q_net.parameters()) + (list(self.mixer.parameters()) if self.mixer is not None else [])
-        self.optimizer = torch.optim.Adam(params, lr=cfg.learning_rate)
+        self.optimizer = torch.optim.Adam(params, lr=cfg.learning_rate, fused=True)
         self.hysteresis_schedule = LinearSchedule(cfg.hysteretic_weight, cfg.hysteretic_weight
                                                   if cfg.hysteretic_weight_final is None else cfg.hysteretic_weight_final, 1.0)
         self.leniency = (LeniencyTable(self.n_agents, self.n_options, self.obs_dim, cfg.leniency_k, cfg.leniency_decay,
@@ -210,7 +210,7 @@ class OptionSelectors:
                 inds, w = buffer.sample_indices(cfg.batch_size, beta, self.rng)
             else:
                 inds, w = self.rng.integers(0, buffer.size(), cfg.batch_size), np.ones(cfg.batch_size, np.float32)
-            parts.append(buffer.arrays(inds))
+            parts.append(buffer.arrays(inds, bootstrap=cfg.target == "smdp"))
             indices.append(inds)
             weights.append(w)
         batch = {k: torch.as_tensor(np.stack([p[k] for p in parts])) for k in parts[0]}

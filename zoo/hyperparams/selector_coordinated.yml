@@ -1,4 +1,6 @@
-# The coordinated variant: termination-based decisions, hysteretic MC loss, committed exploration.
+# The coordinated selector (the best of zoo/hyperparams/ablation.yml): termination-based
+# decisions, QMIX over the global state with a hysteretic MC loss, committed exploration.
+# Execution stays per rover, on its own Q-network.
 MultiRover-v0:
   env_kwargs: {}
   n_episodes: 15000
@@ -21,5 +23,6 @@ MultiRover-v0:
     updates_per_episode: 2
     learning_starts: 100
     replay: uniform
+    mixer: qmix
     hysteretic_weight: 0.2
     committed_exploration: 0.6

@@ -1,0 +1,27 @@
+# Selector ablations: each variant is a set of overrides on zoo/hyperparams/selector.yml
+# (the thesis' settings). Run with: python -m zoo.ablation --skills LIB --seeds 0-14
+MultiRover-v0:
+  thesis: {}
+  thesis_term: {decision_mode: termination}
+  prioritized: {selector: {replay: prioritized}}
+  smdp_double: {selector: {target: smdp, double_q: true, gamma: 1.0}}
+  time_feature: {env_kwargs: {time_feature: true}}
+  hysteretic_committed: {selector: {hysteretic_weight: 0.2, committed_exploration: 0.6, updates_per_episode: 2}}
+  hysteretic_committed_term:
+    decision_mode: termination
+    selector: {hysteretic_weight: 0.2, committed_exploration: 0.6, updates_per_episode: 2}
+  hysteretic_committed_period5:
+    decision_period: 5
+    selector: {hysteretic_weight: 0.2, committed_exploration: 0.6, updates_per_episode: 2}
+  lenient: {selector: {lenient: true, leniency_k: 3.0, leniency_decay: 0.999, committed_exploration: 0.6, updates_per_episode: 2}}
+  lenient_term:
+    decision_mode: termination
+    selector: {lenient: true, leniency_k: 3.0, leniency_decay: 0.999, committed_exploration: 0.6, updates_per_episode: 2}
+  vdn: {selector: {mixer: vdn, hysteretic_weight: 0.2, updates_per_episode: 2}}
+  vdn_term:
+    decision_mode: termination
+    selector: {mixer: vdn, hysteretic_weight: 0.2, updates_per_episode: 2}
+  qmix: {selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, updates_per_episode: 2}}
+  qmix_term:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, updates_per_episode: 2}
