@@ -20,11 +20,3 @@ def load_hyperparams(name: str, env_id: str, path: str | Path | None = None) -> 
     if not isinstance(data, dict) or env_id not in data:
         raise ValueError(f"{source}: no entry for env id {env_id!r} (found: {list(data or {})})")
     return dict(data[env_id])
-
-
-def take_known(hp: dict[str, Any], known: dict[str, Any], source: str) -> dict[str, Any]:
-    """hp merged over defaults `known`; ValueError naming any key that is not known."""
-    unknown = sorted(set(hp) - set(known))
-    if unknown:
-        raise ValueError(f"{source}: unknown hyperparameters {unknown} (known: {sorted(known)})")
-    return {**known, **hp}

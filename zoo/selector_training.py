@@ -15,6 +15,7 @@ import torch
 from stable_baselines3.common.logger import CSVOutputFormat, Logger
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.config_utils import dataclass_from_dict
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner, ObservationChanged
@@ -45,13 +46,9 @@ class SelectorRunHyperparams:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SelectorRunHyperparams":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"selector hyperparameters: unknown keys {unknown} (known: {sorted(known)})")
         data = dict(data)
         data["selector"] = SelectorConfig.from_dict(data.get("selector", {}))
-        return cls(**data)
+        return dataclass_from_dict(cls, data, "selector hyperparameters")
 
     def to_dict(self) -> dict[str, Any]:
         return {**{f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "selector"},

@@ -19,6 +19,7 @@ import numpy as np
 from envs.multi_rover import BatchedRoverCore, RoverConfig
 from envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv
 from envs.multi_rover.skills import arrival_sensor, training_starts, type_reward, within_radius_of_type
+from options_rl.config_utils import dataclass_from_dict
 from options_rl.evolution import EvolutionConfig, initial_population, next_generation
 from options_rl.evolution.rollouts import shared_policy_scores
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
@@ -47,16 +48,12 @@ class SkillHyperparams:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SkillHyperparams":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"skills hyperparameters: unknown keys {unknown} (known: {sorted(known)})")
         data = dict(data)
         if "evolution" in data:
             data["evolution"] = EvolutionConfig.from_dict(data["evolution"])
         if "hidden_sizes" in data:
             data["hidden_sizes"] = tuple(data["hidden_sizes"])
-        return cls(**data)
+        return dataclass_from_dict(cls, data, "skills hyperparameters")
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)

@@ -83,6 +83,16 @@ def _quadrant(dx, dy, hx, hy):
     return 2 * behind + (behind ^ on_left)
 
 
+@njit(cache=True, inline="always")
+def _accumulate(acc, slot, d2, density):
+    """density: add 1/max(d, 1)^2; closest: keep the smallest max(d^2, 1)."""
+    d2 = max(d2, 1.0)
+    if density:
+        acc[slot] += 1.0 / d2
+    else:
+        acc[slot] = min(acc[slot], d2)
+
+
 @njit(cache=True)
 def build_observations(pos, heading_cos, heading_sin, poi_pos, poi_type, n_types, progress, sequence,
                        density, time_value, with_time, obs):
@@ -109,23 +119,13 @@ def build_observations(pos, heading_cos, heading_sin, poi_pos, poi_type, n_types
             for p in range(poi_pos.shape[0]):
                 dx = poi_pos[p, 0] - px
                 dy = poi_pos[p, 1] - py
-                slot = 4 * poi_type[p] + _quadrant(dx, dy, hx, hy)
-                d2 = max(dx * dx + dy * dy, 1.0)
-                if density:
-                    acc[slot] += 1.0 / d2
-                else:
-                    acc[slot] = min(acc[slot], d2)
+                _accumulate(acc, 4 * poi_type[p] + _quadrant(dx, dy, hx, hy), dx * dx + dy * dy, density)
             for j in range(n_rovers):
                 if j == i:
                     continue
                 dx = pos[b, j, 0] - px
                 dy = pos[b, j, 1] - py
-                slot = rover_base + _quadrant(dx, dy, hx, hy)
-                d2 = max(dx * dx + dy * dy, 1.0)
-                if density:
-                    acc[slot] += 1.0 / d2
-                else:
-                    acc[slot] = min(acc[slot], d2)
+                _accumulate(acc, rover_base + _quadrant(dx, dy, hx, hy), dx * dx + dy * dy, density)
             for slot in range(n_slots):
                 # An empty quadrant keeps inf: 1 / sqrt(inf) = 0, with no branch.
                 obs[b, i, slot] = acc[slot] if density else 1.0 / math.sqrt(acc[slot])

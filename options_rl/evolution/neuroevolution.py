@@ -7,11 +7,12 @@ kept unchanged. Everything works on a [P, n_params] array, so evaluation can be 
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from options_rl.config_utils import dataclass_from_dict
 
 
 @dataclass(frozen=True)
@@ -36,11 +37,7 @@ class EvolutionConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "EvolutionConfig":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"EvolutionConfig: unknown fields {unknown} (known: {sorted(known)})")
-        return cls(**data)
+        return dataclass_from_dict(cls, data)
 
 
 def initial_population(n_params: int, config: EvolutionConfig, rng: np.random.Generator) -> np.ndarray:

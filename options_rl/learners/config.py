@@ -6,6 +6,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from options_rl.config_utils import dataclass_from_dict
+
 TARGETS = ("mc", "smdp")
 REPLAYS = ("uniform", "prioritized")
 LOSSES = ("mse", "huber")
@@ -93,11 +95,7 @@ class SelectorConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SelectorConfig":
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"SelectorConfig: unknown keys {unknown} (known: {sorted(known)})")
-        return cls(**data)
+        return dataclass_from_dict(cls, data)
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
