@@ -115,8 +115,10 @@ def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
     lines = (out / "results.csv").read_text().splitlines()
     assert lines[0] == "method,seed,episode,reward" and len(lines) == 1 + 4 * 2 * 100
     (out / "fig3_reward_curves.png").unlink()
-    plot.main([str(out), "--window", "10"])
+    plot.main([str(out), "--window", "10", "--add", f"again={out / 'selector'}"])
     assert (out / "fig3_reward_curves.png").stat().st_size > 10_000
+    np.testing.assert_allclose(plot.read_selector_runs(out / "selector"), plot.read_results(out / "results.csv")["selector"],
+                               atol=1e-4)
     assert "CCEA (D)" in (out / "summary.md").read_text()
 
 
@@ -127,3 +129,34 @@ def test_train_skills_writes_the_library_and_curves(tmp_path):
     lib = OptionLibrary.load(run / "skills.npz", env_config=RoverConfig().to_dict())
     assert lib.names == ["to_type_0", "to_type_1", "to_type_2", "to_type_3"]
     assert len((run / "fitness.csv").read_text().splitlines()) == 1 + 4 * 3
+
+
+def test_many_seeds_run_in_parallel_processes_one_folder_each(library, tmp_path):
+    runs = train.main(["selector", "--skills", str(library), "-f", str(tmp_path), "--seeds", "3-4", *TINY])
+    assert [r.name for r in runs] == ["MultiRover-v0_1", "MultiRover-v0_2"]
+    import yaml
+
+    assert [yaml.safe_load((r / "config.yml").read_text())["seed"] for r in runs] == [3, 4]
+    assert all((r / "model.zip").exists() for r in runs)
+    assert (runs[0] / "progress.csv").read_text() != (runs[1] / "progress.csv").read_text()
+
+
+def test_parse_seeds():
+    assert train.parse_seeds("0-2,7") == [0, 1, 2, 7]
+    with pytest.raises(Exception):
+        train.parse_seeds("1,1")
+
+
+def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
+    from zoo import ablation
+
+    args = ["--skills", str(library), "--variants", "thesis,vdn_term_team", "--episodes", "100", "--workers", "1",
+            "-f", str(tmp_path)]
+    first = ablation.main([*args, "--seeds", "0"])
+    second = ablation.main([*args, "--seeds", "1"])
+    text = (first / "ablation.md").read_text()
+    assert "| thesis | 1 |" in text and "| vdn_term_team | 1 |" in text
+    results, variants, episodes = ablation.collect_runs([first, second])
+    assert variants == ["thesis", "vdn_term_team"] and episodes == 100
+    assert sorted((r["method"], r["seed"]) for r in results) == [("thesis", 0), ("thesis", 1),
+                                                                 ("vdn_term_team", 0), ("vdn_term_team", 1)]

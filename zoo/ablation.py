@@ -1,6 +1,7 @@
 """Selector ablations over seeds: a table of greedy reward at 5k and at the end.
 
     python -m zoo.ablation --skills LIB --seeds 0-14 [--variants thesis,qmix_term] [--episodes 15000] -f logs
+    python -m zoo.ablation --report logs/ablation/MultiRover-v0_1 logs/ablation/MultiRover-v0_2 ...
 
 Variants are the entries of zoo/hyperparams/ablation.yml (overrides on selector.yml). Writes
 logs/ablation/MultiRover-v0_<n>/: one run folder per variant and seed, ablation.md and
@@ -55,15 +56,44 @@ def table(results: list[dict], variants: list[str], episodes: int) -> tuple[str,
     return "\n".join(lines) + "\n", rows
 
 
-def main(argv: list[str] | None = None) -> Path:
+def collect_runs(folders: list[Path]) -> tuple[list[dict], list[str], int]:
+    """Re-read finished ablation folders: every variant/seed_*/evaluations.npz, and the wall
+    seconds per seed from each folder's ablation.csv. Seeds of a variant may span folders."""
+    results, variants, episodes = [], [], 0
+    for folder in folders:
+        seconds = {}
+        with open(folder / "ablation.csv", newline="") as f:
+            for row in csv.DictReader(f):
+                seconds[row["variant"]] = float(row["seconds_per_seed"])
+        for variant in seconds:
+            if variant not in variants:
+                variants.append(variant)
+            for seed_dir in sorted((folder / variant).glob("seed_*")):
+                with np.load(seed_dir / "evaluations.npz", allow_pickle=False) as ev:
+                    evals = {int(e): float(r.mean()) for e, r in zip(ev["timesteps"], ev["results"])}
+                episodes = max(episodes, max(evals))
+                results.append({"method": variant, "seed": int(seed_dir.name[5:]), "evaluations": evals,
+                                "seconds": seconds[variant]})
+    return results, variants, episodes
+
+
+def main(argv: list[str] | None = None) -> Path | None:
     parser = argparse.ArgumentParser(prog="python -m zoo.ablation", description=__doc__.split("\n")[0])
-    parser.add_argument("--skills", type=Path, required=True)
+    parser.add_argument("--report", type=Path, nargs="+", default=None,
+                        help="print one table from finished ablation folders instead of training")
+    parser.add_argument("--skills", type=Path, default=None)
     parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"))
     parser.add_argument("--variants", default=None, help="comma-separated names from ablation.yml (default: all)")
     parser.add_argument("--episodes", type=int, default=None)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("-f", "--log-folder", default="logs")
     args = parser.parse_args(argv)
+    if args.report is not None:
+        results, variants, episodes = collect_runs(args.report)
+        print(table(results, variants, episodes)[0])
+        return None
+    if args.skills is None:
+        raise SystemExit("python -m zoo.ablation: --skills LIBRARY is required (or --report FOLDERS)")
     base = load_hyperparams("selector", ENV_ID)
     all_variants = load_hyperparams("ablation", ENV_ID)
     variants = args.variants.split(",") if args.variants else list(all_variants)

@@ -1,8 +1,10 @@
 """Figure 3 of the thesis from saved results, without retraining.
 
-    python -m zoo.plot logs/experiments/thesis_<n> [--window 200]
+    python -m zoo.plot logs/experiments/thesis_<n> [--window 200] [--add NAME=FOLDER ...]
 
 reads results.csv (method, seed, episode, reward) and writes fig3_reward_curves.png.
+`--add selector_coordinated=logs/ablation/MultiRover-v0_1/qmix_term` adds the selector runs
+found under FOLDER (each a folder with progress.csv) as one more method.
 """
 
 from __future__ import annotations
@@ -31,6 +33,19 @@ def read_results(path: Path) -> dict[str, np.ndarray]:
         length = min(len(c) for c in curves)
         out[method] = np.stack([c[:length] for c in curves])
     return out
+
+
+def read_selector_runs(folder: Path) -> np.ndarray:
+    """Training rewards [n_runs, n_episodes] from the progress.csv of every run folder below `folder`."""
+    curves = []
+    for progress in sorted(Path(folder).glob("**/progress.csv")):
+        with open(progress, newline="") as f:
+            rows = sorted((int(float(r["episode"])), float(r["train/reward"])) for r in csv.DictReader(f))
+        curves.append(np.array([reward for _, reward in rows]))
+    if not curves:
+        raise FileNotFoundError(f"no progress.csv below {folder}")
+    length = min(len(c) for c in curves)
+    return np.stack([c[:length] for c in curves])
 
 
 def moving_average(x: np.ndarray, window: int) -> np.ndarray:
@@ -73,9 +88,14 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m zoo.plot", description="Redraw Figure 3 from results.csv.")
     parser.add_argument("experiment", type=Path, help="an experiment folder holding results.csv")
     parser.add_argument("--window", type=int, default=200, help="moving-average window in episodes")
+    parser.add_argument("--add", action="append", default=[], metavar="NAME=FOLDER",
+                        help="also plot the selector runs below FOLDER as method NAME")
     args = parser.parse_args(argv)
-    out = plot_reward_curves(read_results(args.experiment / "results.csv"), args.experiment / "fig3_reward_curves.png",
-                             args.window)
+    results = read_results(args.experiment / "results.csv")
+    for item in args.add:
+        name, _, folder = item.partition("=")
+        results[name] = read_selector_runs(Path(folder))
+    out = plot_reward_curves(results, args.experiment / "fig3_reward_curves.png", args.window)
     print(f"wrote {out}")
 
 

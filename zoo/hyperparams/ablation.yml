@@ -25,3 +25,9 @@ MultiRover-v0:
   qmix_term:
     decision_mode: termination
     selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, updates_per_episode: 2}
+  vdn_term_team:
+    decision_mode: termination
+    selector: {mixer: vdn, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2}
+  qmix_term_team:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2}

@@ -1,5 +1,6 @@
-# The coordinated selector (the best of zoo/hyperparams/ablation.yml): termination-based
-# decisions, QMIX over the global state with a hysteretic MC loss, committed exploration.
+# The coordinated selector (qmix_term_team, the best of zoo/hyperparams/ablation.yml):
+# termination-based decisions, QMIX over the global state with a hysteretic MC loss,
+# committed and team-coordinated exploration.
 # Execution stays per rover, on its own Q-network.
 MultiRover-v0:
   env_kwargs: {}
@@ -26,3 +27,4 @@ MultiRover-v0:
     mixer: qmix
     hysteretic_weight: 0.2
     committed_exploration: 0.6
+    team_exploration: 0.3
