@@ -92,9 +92,13 @@ def main(argv: list[str] | None = None) -> None:
                         help="also plot the selector runs below FOLDER as method NAME")
     args = parser.parse_args(argv)
     results = read_results(args.experiment / "results.csv")
-    for item in args.add:
+    added: dict[str, list[np.ndarray]] = {}
+    for item in args.add:  # the same NAME may be given for several folders (seeds run apart)
         name, _, folder = item.partition("=")
-        results[name] = read_selector_runs(Path(folder))
+        added.setdefault(name, []).append(read_selector_runs(Path(folder)))
+    for name, parts in added.items():
+        length = min(p.shape[1] for p in parts)
+        results[name] = np.concatenate([p[:, :length] for p in parts])
     out = plot_reward_curves(results, args.experiment / "fig3_reward_curves.png", args.window)
     print(f"wrote {out}")
 
