@@ -24,6 +24,7 @@ from envs.multi_rover import ENV_ID, RoverConfig
 from zoo.hyperparams_io import load_hyperparams
 from zoo.plot import plot_reward_curves, read_results
 from zoo.run_dirs import next_run_dir, write_run_metadata
+from zoo.progress import progress_bar
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -50,10 +51,9 @@ def _job(args: tuple) -> dict[str, Any]:
 
 
 def run_jobs(jobs: list[tuple], workers: int) -> list[dict[str, Any]]:
-    from tqdm import tqdm
-
     results = []
-    with mp.get_context("spawn").Pool(workers) as pool, tqdm(total=len(jobs), desc="experiment runs", unit="run") as bar:
+    with mp.get_context("spawn").Pool(workers) as pool, \
+            progress_bar(total=len(jobs), desc="experiment runs", unit="run") as bar:
         for result in pool.imap_unordered(_job, jobs):
             results.append(result)
             bar.update(1)
@@ -81,7 +81,7 @@ def summarise(results: list[dict[str, Any]], episodes: int) -> list[dict[str, An
         final = at(episodes)
         row = {"method": method, "seeds": len(runs), "final_mean": final.mean(), "final_std": final.std(),
                "solved": int((final >= SOLVED).sum()), "seconds_per_seed": np.mean([r["seconds"] for r in runs])}
-        if episodes >= 5000:
+        if episodes > 5000:
             early = at(5000)
             row.update(at5k_mean=early.mean(), at5k_std=early.std())
         rows.append(row)

@@ -19,6 +19,7 @@ from options_rl.config_utils import dataclass_from_dict
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner, ObservationChanged
+from zoo.progress import progress_bar
 
 DECISION_MODES = ("fixed", "termination")
 
@@ -139,10 +140,8 @@ class SelectorRun:
             self.resume()
         logger = Logger(str(self.run_dir), [AppendingCSVOutputFormat(str(self.run_dir / "progress.csv"),
                                                                      keep_until=self.model.episodes_done if resume else None)])
-        from tqdm import tqdm
-
-        bar = tqdm(total=hp.n_episodes, initial=self.model.episodes_done, desc=f"selector seed {self.seed}",
-                   unit="ep", disable=not progress)
+        bar = progress_bar(total=hp.n_episodes, initial=self.model.episodes_done, desc=f"selector seed {self.seed}",
+                           unit="ep", disable=not progress)
         start = time.perf_counter()
         if not resume:
             self.evaluate_now()
@@ -192,12 +191,10 @@ def _train_worker(args: tuple) -> dict[str, Any]:
 def train_many(run_dirs: list[Path], library_path: Path, hp: SelectorRunHyperparams, seeds: list[int],
                workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:
     """Train one run per seed in parallel processes; a bar counts finished seeds."""
-    from tqdm import tqdm
-
     jobs = [(str(d), str(library_path), hp.to_dict(), s) for d, s in zip(run_dirs, seeds)]
     results = []
     with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool, \
-            tqdm(total=len(jobs), desc="selector seeds", unit="seed", disable=not progress) as bar:
+            progress_bar(total=len(jobs), desc="selector seeds", unit="seed", disable=not progress) as bar:
         for result in pool.imap_unordered(_train_worker, jobs):
             results.append(result)
             bar.update(1)

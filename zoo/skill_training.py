@@ -24,6 +24,7 @@ from options_rl.evolution import EvolutionConfig, initial_population, next_gener
 from options_rl.evolution.rollouts import shared_policy_scores
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params
+from zoo.progress import progress_bar
 
 
 @dataclass(frozen=True)
@@ -133,15 +134,14 @@ def _evolve_worker(args: tuple) -> dict[str, Any]:
 def train_skills(config: RoverConfig, hp: SkillHyperparams, seed: int, workers: int = 2,
                  progress: bool = True) -> tuple[OptionLibrary, list[dict[str, Any]]]:
     """Evolve one skill per POI type (in `workers` processes) and freeze them into a library."""
-    from tqdm import tqdm
-
     kinds = list(range(config.n_poi_types))
     ctx = mp.get_context("spawn")
     with ctx.Manager() as manager, ctx.Pool(min(workers, len(kinds))) as pool:
         ticks = manager.Queue()
         jobs = [(config.to_dict(), k, hp.to_dict(), seed, ticks) for k in kinds]
         pending = pool.map_async(_evolve_worker, jobs)
-        with tqdm(total=hp.generations * len(kinds), desc="evolving skills", unit="gen", disable=not progress) as bar:
+        with progress_bar(total=hp.generations * len(kinds), desc="evolving skills", unit="gen",
+                          disable=not progress) as bar:
             while not pending.ready() or not ticks.empty():
                 try:
                     ticks.get(timeout=0.2)
