@@ -160,3 +160,14 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
     assert variants == ["thesis", "vdn_term_team"] and episodes == 100
     assert sorted((r["method"], r["seed"]) for r in results) == [("thesis", 0), ("thesis", 1),
                                                                  ("vdn_term_team", 0), ("vdn_term_team", 1)]
+
+
+def test_benchmarks_print_their_tables(library, capsys):
+    from zoo import bench
+
+    bench.main(["env", "--seconds", "0.05"])
+    bench.main(["options", "--seconds", "0.05", "--library", str(library)])
+    bench.main(["skills", "--library", str(library)])
+    out = capsys.readouterr().out
+    assert "batched core, B=1024" in out and "PettingZoo face loop" in out
+    assert out.count("termination") >= 3 and "to_type_3" in out and "scripted 4 + 4 split" in out

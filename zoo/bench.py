@@ -94,17 +94,15 @@ def bench_env(min_seconds: float) -> None:
 
 
 def _library_or_random(path: str | None):
+    """The skills in `path`, or four random skill-shaped MLP options when no library is given."""
     from options_rl.options import OptionLibrary
+    from options_rl.options.mlp import n_params
+    from zoo.skill_training import SkillHyperparams, layer_sizes, skill_option
 
     if path is not None:
         return OptionLibrary.load(path), path
-    from zoo.skill_training import SkillHyperparams, skill_option
-
     cfg, hp = RoverConfig(), SkillHyperparams()
     rng = np.random.default_rng(0)
-    from options_rl.options.mlp import n_params
-    from zoo.skill_training import layer_sizes
-
     options = [skill_option(cfg, k, rng.normal(0, 1, n_params(layer_sizes(cfg, hp))), hp) for k in range(4)]
     return options, "random MLPs (no --library given)"
 
@@ -169,11 +167,11 @@ def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> 
         crowd_pos, crowd_head = training_starts(cfg, kind, n_starts, rng, crowded_fraction=1.0)
         area_dist = np.linalg.norm(area_pos[..., None, :] - poi[types == kind], axis=-1).min(axis=-1)
         optimum = float(np.maximum(np.ceil((area_dist - cfg.obs_radius) / cfg.max_speed), 1).mean())
-        print(f"{option.name:<10s} {reach_rate(cfg, option, area_pos, area_head):>10.3f} "
-              f"{reach_rate(cfg, option, world_pos, world_head):>7.3f} "
-              f"{run_skill(cfg, option, world_pos, world_head)[-1][reachable].mean():>7.3f} "
-              f"{reach_rate(cfg, option, crowd_pos, crowd_head):>8.3f} "
-              f"{mean_arrival_step(cfg, option, area_pos, area_head):>8.1f} {optimum:>8.1f}")
+        world_inside = run_skill(cfg, option, kind, world_pos, world_head)[-1]
+        print(f"{option.name:<10s} {reach_rate(cfg, option, kind, area_pos, area_head):>10.3f} "
+              f"{world_inside.mean():>7.3f} {world_inside[reachable].mean():>7.3f} "
+              f"{reach_rate(cfg, option, kind, crowd_pos, crowd_head):>8.3f} "
+              f"{mean_arrival_step(cfg, option, kind, area_pos, area_head):>8.1f} {optimum:>8.1f}")
     print("world* = the rovers of whole-world starts that can arrive in time "
           f"({reachable.mean():.0%} of them); optimum = straight-line steps, no turning")
     print(f"scripted 4 + 4 split with these skills (switch at step 30), 500 episodes: "

@@ -29,13 +29,8 @@ def make_ccea(config: RoverConfig, credit: str, seed: int, hidden: int = 16,
 
 def evaluate_team(config: RoverConfig, ccea: CCEA, n_episodes: int, seed: int) -> np.ndarray:
     """Global reward of the team of champions over n_episodes fresh episodes."""
-    saved_env = ccea.env
-    ccea.env = BatchedRoverCore(config, n_envs=n_episodes)
-    try:
-        team = np.repeat(ccea.champions()[None], n_episodes, axis=0)
-        reward, _ = ccea.rollout(team, seed=seed)
-    finally:
-        ccea.env = saved_env
+    team = np.repeat(ccea.champions()[None], n_episodes, axis=0)
+    reward, _ = ccea.rollout(team, seed=seed, env=BatchedRoverCore(config, n_envs=n_episodes))
     return reward
 
 

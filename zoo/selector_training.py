@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import io
 import multiprocessing as mp
 import signal
 import time
@@ -15,6 +16,7 @@ import torch
 from stable_baselines3.common.logger import CSVOutputFormat, Logger
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.common_io import atomic_write_bytes
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.options import OptionLibrary
@@ -119,9 +121,6 @@ class SelectorRun:
         return float(rewards.mean())
 
     def _write_evaluations(self) -> None:
-        from options_rl.common_io import atomic_write_bytes
-        import io
-
         buffer = io.BytesIO()
         np.savez(buffer, timesteps=np.asarray(self.eval_episodes), results=np.stack(self.eval_results))
         atomic_write_bytes(self.run_dir / "evaluations.npz", buffer.getvalue())

@@ -9,9 +9,10 @@ from envs.multi_rover.skills import within_radius_of_type
 from options_rl.options import Option
 
 
-def run_skill(config: RoverConfig, option: Option, positions: np.ndarray, headings: np.ndarray) -> np.ndarray:
-    """Every rover runs `option` from the given starts; returns inside-radius flags [T, E, N] of its type."""
-    kind = int(option.name.rsplit("_", 1)[-1])
+def run_skill(config: RoverConfig, option: Option, kind: int, positions: np.ndarray,
+              headings: np.ndarray) -> np.ndarray:
+    """Every rover runs `option` (the skill of POI type `kind`) from the given starts; returns
+    the inside-radius flags [T, E, N] for that type."""
     core = BatchedRoverCore(config, n_envs=len(positions))
     obs = core.reset(positions=positions, headings=headings)
     inside = []
@@ -21,14 +22,15 @@ def run_skill(config: RoverConfig, option: Option, positions: np.ndarray, headin
     return np.stack(inside)
 
 
-def reach_rate(config: RoverConfig, option: Option, positions: np.ndarray, headings: np.ndarray) -> float:
-    """Fraction of rovers within the radius of a POI of the skill's type at the last step."""
-    return float(run_skill(config, option, positions, headings)[-1].mean())
+def reach_rate(config: RoverConfig, option: Option, kind: int, positions: np.ndarray, headings: np.ndarray) -> float:
+    """Fraction of rovers within the radius of a POI of type `kind` at the last step."""
+    return float(run_skill(config, option, kind, positions, headings)[-1].mean())
 
 
-def mean_arrival_step(config: RoverConfig, option: Option, positions: np.ndarray, headings: np.ndarray) -> float:
+def mean_arrival_step(config: RoverConfig, option: Option, kind: int, positions: np.ndarray,
+                      headings: np.ndarray) -> float:
     """Mean first step (1-based) at which a rover is inside the radius; T + 1 for rovers that never arrive."""
-    inside = run_skill(config, option, positions, headings)
+    inside = run_skill(config, option, kind, positions, headings)
     arrived = inside.any(axis=0)
     first = np.where(arrived, inside.argmax(axis=0) + 1, config.max_cycles + 1)
     return float(first.mean())

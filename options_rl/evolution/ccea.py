@@ -53,13 +53,16 @@ class CCEA:
     def episodes_per_generation(self) -> int:
         return self.env.n_envs
 
-    def rollout(self, team_params: np.ndarray, seed: int | None = None) -> tuple[np.ndarray, list[dict[str, Any]]]:
-        """Run teams [B, N, n_params] (one per env) for one episode; returns (G [B], every step's info)."""
-        obs = self.env.reset(seed=seed)
-        infos, total = [], np.zeros(self.env.n_envs)
+    def rollout(self, team_params: np.ndarray, seed: int | None = None,
+                env: Any = None) -> tuple[np.ndarray, list[dict[str, Any]]]:
+        """Run teams [B, N, n_params] (one per env of `env`, default the training env) for one
+        episode; returns (G [B], every step's info)."""
+        env = self.env if env is None else env
+        obs = env.reset(seed=seed)
+        infos, total = [], np.zeros(env.n_envs)
         while True:
             x = obs if self.input_indices is None else obs[..., self.input_indices]
-            obs, reward, terminated, truncated, info = self.env.step(per_agent_forward(team_params, x, self.layer_sizes))
+            obs, reward, terminated, truncated, info = env.step(per_agent_forward(team_params, x, self.layer_sizes))
             total += reward
             infos.append(info)
             if np.logical_or(terminated, truncated).all():

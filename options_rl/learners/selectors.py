@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.save_util import load_from_zip_file, save_to_zip_file
 from stable_baselines3.common.utils import LinearSchedule
@@ -80,8 +81,6 @@ class OptionSelectors:
         self.lr_schedule = LinearSchedule(cfg.learning_rate, cfg.learning_rate_final if cfg.learning_rate_final
                                           is not None else cfg.learning_rate, 1.0)
         self.beta_schedule = LinearSchedule(cfg.per_beta_initial, 1.0, 1.0)
-        from gymnasium import spaces
-
         obs_space = observation_space or spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
         act_space = spaces.Discrete(self.n_options)
         buffer_cls = PrioritizedOptionReplayBuffer if cfg.replay == "prioritized" else OptionReplayBuffer
