@@ -6,7 +6,8 @@
 writes logs/experiments/<name>_<n>/: results.csv (method, seed, episode, training reward),
 summary.md and summary.csv (greedy reward at 5k and at the end, mean +- std, seeds solved),
 fig3_reward_curves.png, the skills (or a link to the reused library), one folder per run,
-and, from the first selector seed, a rerun recording, a path plot and decision boundaries.
+and, from the selector run with the best final reward, a rerun recording, a path plot and
+decision boundaries.
 """
 
 from __future__ import annotations
@@ -168,14 +169,12 @@ def main(argv: list[str] | None = None) -> Path:
     figure = plot_reward_curves(read_results(run_dir / "results.csv"), run_dir / "fig3_reward_curves.png",
                                 window=max(10, min(200, episodes // 20)))
     artefacts = []
-    first_selector = next((r for r in results if r["method"].startswith("selector")), None)
-    if first_selector is not None:
-        try:
-            from zoo.showcase import showcase
+    selectors = [r for r in results if r["method"].startswith("selector")]
+    if selectors:
+        from zoo.showcase import showcase
 
-            artefacts = showcase(Path(first_selector["run_dir"]), run_dir)
-        except ImportError:
-            artefacts = []
+        best = max(selectors, key=lambda r: r["final_greedy"])  # the team worth watching
+        artefacts = showcase(Path(best["run_dir"]), run_dir)
     print(table)
     print(f"experiment done in {time.perf_counter() - start:.0f} s")
     print(f"  figure:  {figure}")
