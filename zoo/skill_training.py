@@ -18,13 +18,14 @@ import numpy as np
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
 from envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv
-from envs.multi_rover.skills import arrival_sensor, training_starts, type_reward, within_radius_of_type
+from envs.multi_rover.skills import arrival_sensor, training_starts, type_reward
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.evolution import EvolutionConfig, initial_population, next_generation
 from options_rl.evolution.rollouts import shared_policy_scores
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params
 from zoo.progress import progress_bar
+from zoo.skill_eval import reach_rate
 
 
 @dataclass(frozen=True)
@@ -85,7 +86,6 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
     population = initial_population(n_params(sizes), evo, rng)
     val_pos, val_head = training_starts(config, kind, hp.n_validation_envs, np.random.default_rng([seed, kind, 1]),
                                         hp.crowded_fraction)
-    val_core = BatchedRoverCore(config, n_envs=hp.n_validation_envs)
     inputs = list(range(config.n_sensors))
 
     def score(obs, reward, info):
@@ -103,7 +103,7 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
                "validation_reach": float("nan"), "seconds": time.perf_counter() - start}
         if generation % hp.validate_every == 0 or generation == hp.generations - 1:
             elite = population[int(np.argmax(fitness))]
-            reach = validation_reach(val_core, config, kind, elite, sizes, val_pos, val_head)
+            reach = reach_rate(config, skill_option(config, kind, elite, hp), kind, val_pos, val_head)
             row["validation_reach"] = reach
             if reach > best["validation"]:
                 best = {"params": elite.copy(), "validation": reach, "generation": generation}
@@ -114,16 +114,6 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
     return {"kind": kind, "params": best["params"], "validation_reach": best["validation"],
             "best_generation": best["generation"], "history": history,
             "seconds": time.perf_counter() - start}
-
-
-def validation_reach(core: BatchedRoverCore, config: RoverConfig, kind: int, params: np.ndarray,
-                     sizes: list[int], positions: np.ndarray, headings: np.ndarray) -> float:
-    """Fraction of rovers inside the radius of `kind` at the last step, from fixed starts."""
-    policy = MLPPolicy.from_flat(params, sizes, input_indices=range(config.n_sensors))
-    obs = core.reset(positions=positions, headings=headings)
-    for _ in range(config.max_cycles):
-        obs, *_, info = core.step(policy(obs))
-    return float(within_radius_of_type(config, info["positions"], kind).mean())
 
 
 def _evolve_worker(args: tuple) -> dict[str, Any]:
