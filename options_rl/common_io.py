@@ -7,6 +7,7 @@ import io
 import json
 import os
 import tempfile
+import threading
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -14,18 +15,30 @@ from typing import Any
 import numpy as np
 
 META_KEY = "__meta__"
+TEMP_SUFFIX = ".tmp"
+_umask_lock = threading.Lock()
+
+
+def _file_mode() -> int:
+    """The mode `open()` would give a new file: 0o666 less the process umask."""
+    with _umask_lock:
+        umask = os.umask(0)
+        os.umask(umask)
+    return 0o666 & ~umask
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write `data` to `path` via a temp file in the same folder and an atomic rename."""
+    """Write `data` to `path` via a temp file in the same folder and an atomic rename; the file
+    gets the permissions the umask gives (as `open()` would), not mkstemp's private 0600."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -33,18 +46,48 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     return path
 
 
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode())
+
+
+def remove_stale_temp_files(folder: str | Path) -> list[Path]:
+    """Delete the temp files that an atomic write killed half-way left in `folder`; returns them.
+    Call it only while holding the folder (no other writer can be mid-write)."""
+    stale = [p for p in Path(folder).glob(f".*{TEMP_SUFFIX}") if p.is_file()]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
+
+
+def file_digest(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
 def array_digest(array: np.ndarray) -> str:
     a = np.ascontiguousarray(array)
     return hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
 
 
-def save_npz_with_meta(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> Path:
-    """One .npz file: the arrays plus JSON metadata (with a digest of each array)."""
+def meta_digest(meta: dict[str, Any]) -> str:
+    """sha256 of the metadata's canonical JSON (without its own digest entry)."""
+    body = {k: v for k, v in meta.items() if k != "meta_digest"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def save_npz_with_meta(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray],
+                       compress: bool = False) -> Path:
+    """One .npz file: the arrays plus JSON metadata (with a digest of each array, and of the
+    metadata itself); `compress` deflates the arrays."""
     if META_KEY in arrays:
         raise ValueError(f"array name {META_KEY!r} is reserved")
     meta = dict(meta, digests={k: array_digest(v) for k, v in arrays.items()})
+    meta["meta_digest"] = meta_digest(meta)
     buffer = io.BytesIO()
-    np.savez(buffer, **{META_KEY: np.array(json.dumps(meta))}, **arrays)
+    (np.savez_compressed if compress else np.savez)(buffer, **{META_KEY: np.array(json.dumps(meta))}, **arrays)
     return atomic_write_bytes(path, buffer.getvalue())
 
 
@@ -64,6 +107,12 @@ def load_npz_with_meta(path: str | Path, what: str) -> tuple[dict[str, Any], dic
         meta = json.loads(str(contents.pop(META_KEY)))
     except json.JSONDecodeError as err:
         raise ValueError(f"{what} file {path}: metadata is not valid JSON ({err})") from err
+    if not isinstance(meta, dict):
+        raise ValueError(f"{what} file {path}: metadata is not a JSON object")
+    if "meta_digest" not in meta:
+        raise ValueError(f"{what} file {path}: metadata has no checksum (written by an older version; write it again)")
+    if meta["meta_digest"] != meta_digest(meta):
+        raise ValueError(f"{what} file {path}: metadata does not match its checksum (corrupt or edited)")
     digests = meta.get("digests", {})
     missing = sorted(set(digests) - set(contents))
     if missing:

@@ -6,7 +6,7 @@ import torch
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.learners.buffers import LeniencyTable
+from options_rl.learners.leniency import LeniencyTable
 from options_rl.learners.mixers import QMixer, VDNMixer
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_wrappers import rover_skills
@@ -81,11 +81,11 @@ def test_lenient_loss_ignores_forgiven_negative_errors():
 def test_team_exploration_holds_one_option_across_a_group():
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=200), rover_skills())
     model = OptionSelectors(runner, SelectorConfig(team_exploration=1.0), seed=0)
-    plan = model._committed_plan((200, 8))
+    plan = model.exploration_plan((200, 8))
     for b in range(200):
-        group = plan["explorer"][b]
+        group = plan.explorer[b]
         assert group.sum() >= 2
-        assert len(set(plan["option"][b][group])) == 1 and len(set(plan["start"][b][group])) == 1
+        assert len(set(plan.option[b][group])) == 1 and len(set(plan.start[b][group])) == 1
 
 
 def test_mixers_train_and_save_on_the_rover_domain(tmp_path):

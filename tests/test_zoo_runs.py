@@ -34,7 +34,7 @@ def run_dir(library, tmp_path_factory) -> Path:
 
 
 def test_selector_run_writes_the_zoo_layout(run_dir):
-    for name in ("progress.csv", "evaluations.npz", "model.zip", "checkpoint.zip", "config.yml", "command.txt"):
+    for name in ("progress.csv", "evaluations.npz", "model.zip", "checkpoint.json", "config.yml", "command.txt"):
         assert (run_dir / name).exists(), name
     lines = (run_dir / "progress.csv").read_text().splitlines()
     assert len(lines) == 101 and "train/epsilon" in lines[0]
@@ -44,6 +44,7 @@ def test_selector_run_writes_the_zoo_layout(run_dir):
 
 def test_ctrl_c_saves_and_resume_ends_where_the_uninterrupted_run_ends(library, tmp_path, monkeypatch):
     from options_rl.learners import OptionSelectors
+    from options_rl.learners.persistence import checkpoint_model_path
     from zoo.selector_training import SelectorRun
 
     [straight] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "a"), *TINY])
@@ -57,8 +58,8 @@ def test_ctrl_c_saves_and_resume_ends_where_the_uninterrupted_run_ends(library, 
 
     monkeypatch.setattr(SelectorRun, "evaluate_now", interrupt_at_50)
     [cut] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "b"), *TINY])
-    assert not (cut / "model.zip").exists() and (cut / "checkpoint.zip").exists()
-    assert OptionSelectors.read_model(cut / "checkpoint.zip")[0]["episodes_done"] == 50
+    assert not (cut / "model.zip").exists() and (cut / "checkpoint.json").exists()
+    assert OptionSelectors.read_model(checkpoint_model_path(cut))[0]["episodes_done"] == 50
     monkeypatch.setattr(SelectorRun, "evaluate_now", evaluate_now)
     train.main(["selector", "--resume", str(cut), "--no-progress"])
     a, pa = OptionSelectors.read_model(straight / "model.zip")

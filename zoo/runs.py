@@ -10,6 +10,7 @@ import yaml
 
 from envs.multi_rover import RoverConfig
 from options_rl.learners import OptionSelectors
+from options_rl.learners.persistence import checkpoint_model_path, has_checkpoint
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner
 from zoo.selector_training import SelectorRunHyperparams, load_skills, make_runner
@@ -34,9 +35,9 @@ class LoadedRun:
     def model(self, runner: BatchedOptionRunner) -> OptionSelectors:
         path = self.run_dir / "model.zip"
         if not path.exists():
-            path = self.run_dir / "checkpoint.zip"
-        if not path.exists():
-            raise FileNotFoundError(f"{self.run_dir} holds neither model.zip nor checkpoint.zip")
+            if not has_checkpoint(self.run_dir):
+                raise FileNotFoundError(f"{self.run_dir} holds neither model.zip nor a checkpoint")
+            path = checkpoint_model_path(self.run_dir)
         return OptionSelectors.load(path, runner)
 
 

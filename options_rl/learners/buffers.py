@@ -1,5 +1,6 @@
 """Replay for option selectors: SB3's ReplayBuffer with option durations, per-sample discounts,
-batched appends, and proportional prioritized replay; one buffer per agent."""
+batched appends, and proportional prioritized replay (one buffer per agent); and the joint
+buffer of team samples for value mixers."""
 
 from __future__ import annotations
 
@@ -16,8 +17,11 @@ class OptionReplayBuffer(ReplayBuffer):
 
     SB3's DQN target reads them: r + (1 - done) * discounts * max_a Q'(s', a). A Monte Carlo
     target is the same formula with done = 1 and r = the return to the episode's end.
-    `extend` appends many transitions at once.
+    `extend` appends many transitions at once; `add` (SB3's one-at-a-time form) records the
+    option's duration too (default 1: a primitive action).
     """
+
+    ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "durations")
 
     def __init__(self, buffer_size: int, observation_space: spaces.Space, action_space: spaces.Discrete,
                  gamma: float = 1.0, device: str = "cpu") -> None:
@@ -25,6 +29,13 @@ class OptionReplayBuffer(ReplayBuffer):
                          optimize_memory_usage=False, handle_timeout_termination=False)
         self.gamma = float(gamma)
         self.durations = np.zeros((self.buffer_size, 1), dtype=np.int64)
+
+    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
+            infos: list[dict[str, Any]], duration: int | np.ndarray = 1) -> None:
+        """SB3's add for one transition (n_envs = 1), with the option's duration in primitive steps."""
+        pos = self.pos
+        super().add(obs, next_obs, action, reward, done, infos)
+        self.durations[pos] = np.asarray(duration, dtype=np.int64).reshape(1)
 
     def extend(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
                dones: np.ndarray, durations: np.ndarray) -> np.ndarray:
@@ -72,23 +83,15 @@ class OptionReplayBuffer(ReplayBuffer):
             discounts=self.to_torch(a["discounts"][:, None]),
         )
 
-    def state(self) -> dict[str, np.ndarray]:
-        """Everything needed to restore the buffer (for checkpoints): the filled rows only."""
-        n = self.size()
-        return {"observations": self.observations[:n], "next_observations": self.next_observations[:n],
-                "actions": self.actions[:n], "rewards": self.rewards[:n], "dones": self.dones[:n],
-                "durations": self.durations[:n], "pos_full": np.array([self.pos, int(self.full)])}
+    def state(self, bootstrap: bool = True) -> dict[str, np.ndarray]:
+        """Everything needed to restore the buffer (for checkpoints): the filled rows only;
+        without `bootstrap` (Monte Carlo targets) no next observations, which nothing reads."""
+        keys = self.ARRAYS if bootstrap else tuple(k for k in self.ARRAYS if k != "next_observations")
+        return ring_state(self, keys, self.size())
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
-        pos, full = int(state["pos_full"][0]), bool(state["pos_full"][1])
-        n = self.buffer_size if full else pos
-        for key in ("observations", "next_observations", "actions", "rewards", "dones", "durations"):
-            target = getattr(self, key)
-            if state[key].shape != (n,) + target.shape[1:]:
-                raise ValueError(f"buffer checkpoint: {key} has shape {state[key].shape}, "
-                                 f"expected {(n,) + target.shape[1:]}")
-            target[:n] = state[key]
-        self.pos, self.full = pos, full
+        keys = tuple(k for k in self.ARRAYS if k in state or k != "next_observations")
+        ring_restore(self, keys, state, self.buffer_size, "replay buffer")
 
 
 class SumTree:
@@ -117,12 +120,13 @@ class SumTree:
             nodes = np.unique(nodes // 2)
 
     def find(self, mass: np.ndarray) -> np.ndarray:
-        """Leaf index holding each prefix mass (vectorised descent)."""
+        """Leaf index holding each prefix mass (vectorised descent). A descent goes right only
+        into a subtree with mass, so rounding at the boundary never lands on an empty leaf."""
         mass = np.array(mass, dtype=np.float64)
         nodes = np.ones(len(mass), dtype=np.int64)
         while nodes[0] < self.n_leaves:
             left = self.tree[2 * nodes]
-            right = mass > left
+            right = (mass > left) & (self.tree[2 * nodes + 1] > 0)
             mass -= left * right
             nodes = 2 * nodes + right
         return nodes - self.n_leaves
@@ -156,7 +160,10 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         n = self.size()
         segment = self.tree.total / batch_size
         mass = (np.arange(batch_size) + rng.random(batch_size)) * segment
-        inds = np.minimum(self.tree.find(mass), n - 1)
+        inds = self.tree.find(mass)
+        if inds.max(initial=0) >= n:
+            raise RuntimeError(f"prioritized replay sampled slot {int(inds.max())} of a buffer holding {n}: "
+                               "the sum tree has priority mass on empty slots")
         weights = (n * self.probabilities(inds)) ** (-beta)
         return inds, (weights / weights.max()).astype(np.float32)
 
@@ -165,8 +172,8 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         self.max_priority = max(self.max_priority, float(priorities.max()))
         self.tree.update(inds, priorities ** self.alpha)
 
-    def state(self) -> dict[str, np.ndarray]:
-        return {**super().state(), "tree": self.tree.tree.copy(), "max_priority": np.array([self.max_priority])}
+    def state(self, bootstrap: bool = True) -> dict[str, np.ndarray]:
+        return {**super().state(bootstrap), "tree": self.tree.tree.copy(), "max_priority": np.array([self.max_priority])}
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         super().restore(state)
@@ -189,10 +196,17 @@ class JointReplayBuffer:
     def size(self) -> int:
         return self.capacity if self.full else self.pos
 
+    ARRAYS = ("observations", "actions", "states", "returns")
+
     def extend(self, obs: np.ndarray, actions: np.ndarray, states: np.ndarray, returns: np.ndarray) -> None:
+        """Append M samples (obs [M, N, D], actions [M, N], states [M, S], returns [M]); more than
+        the capacity go in as consecutive chunks (the ring keeps the newest)."""
         m = len(returns)
         if m > self.capacity:
-            raise ValueError(f"cannot append {m} samples to a buffer of {self.capacity}")
+            for lo in range(0, m, self.capacity):
+                hi = lo + self.capacity
+                self.extend(obs[lo:hi], actions[lo:hi], states[lo:hi], returns[lo:hi])
+            return
         slots = (self.pos + np.arange(m)) % self.capacity
         self.observations[slots], self.actions[slots] = obs, actions
         self.states[slots], self.returns[slots] = states, returns
@@ -204,39 +218,31 @@ class JointReplayBuffer:
                 "states": self.states[inds], "returns": self.returns[inds]}
 
     def state(self) -> dict[str, np.ndarray]:
-        n = self.size()
-        return {"observations": self.observations[:n], "actions": self.actions[:n], "states": self.states[:n],
-                "returns": self.returns[:n], "pos_full": np.array([self.pos, int(self.full)])}
+        return ring_state(self, self.ARRAYS, self.size())
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
-        pos, full = int(state["pos_full"][0]), bool(state["pos_full"][1])
-        n = self.capacity if full else pos
-        for key in ("observations", "actions", "states", "returns"):
-            target = getattr(self, key)
-            if state[key].shape != (n,) + target.shape[1:]:
-                raise ValueError(f"joint buffer checkpoint: {key} has shape {state[key].shape}")
-            target[:n] = state[key]
-        self.pos, self.full = pos, full
+        ring_restore(self, self.ARRAYS, state, self.capacity, "joint buffer")
 
 
-class LeniencyTable:
-    """Per agent, state-bin and option temperatures for lenient learning (Panait et al. 2006;
-    Palmer et al. 2018). A negative TD error (target below Q) is forgiven, i.e. ignored, with
-    probability 1 - exp(-k * T(s, o)); T starts at 1 and decays by `decay` at every visit."""
+def ring_state(buffer: Any, keys: tuple[str, ...], n: int) -> dict[str, np.ndarray]:
+    """The first n rows of each named array of a ring buffer, plus its write position and fill."""
+    return {**{key: getattr(buffer, key)[:n] for key in keys}, "pos_full": np.array([buffer.pos, int(buffer.full)])}
 
-    def __init__(self, n_agents: int, n_options: int, obs_dim: int, k: float = 2.0, decay: float = 0.995,
-                 bins: int = 4, table_size: int = 1 << 16, seed: int = 0) -> None:
-        self.k, self.decay, self.bins, self.table_size = k, decay, bins, table_size
-        self.temperature = np.ones((n_agents, table_size, n_options))
-        self._weights = np.random.default_rng(seed).integers(1, 2**31 - 1, size=obs_dim, dtype=np.int64)
 
-    def keys(self, obs: np.ndarray) -> np.ndarray:
-        """Hash of the observation rounded to `bins` levels per unit, [..., D] -> [...]."""
-        levels = np.floor(np.clip(obs, 0.0, 1.0) * self.bins).astype(np.int64)
-        return (levels @ self._weights) % self.table_size
-
-    def visit(self, agents: np.ndarray, obs: np.ndarray, options: np.ndarray) -> None:
-        np.multiply.at(self.temperature, (agents, self.keys(obs), options), self.decay)
-
-    def leniency(self, agents: np.ndarray, obs: np.ndarray, options: np.ndarray) -> np.ndarray:
-        return 1.0 - np.exp(-self.k * self.temperature[agents, self.keys(obs), options])
+def ring_restore(buffer: Any, keys: tuple[str, ...], state: dict[str, np.ndarray], capacity: int, what: str) -> None:
+    """Inverse of ring_state; every array's shape is checked before anything is written."""
+    if "pos_full" not in state:
+        raise ValueError(f"{what} checkpoint: 'pos_full' is missing")
+    pos, full = int(state["pos_full"][0]), bool(state["pos_full"][1])
+    if not 0 <= pos < max(capacity, 1) + (0 if full else 1):
+        raise ValueError(f"{what} checkpoint: position {pos} is outside a buffer of {capacity}")
+    n = capacity if full else pos
+    for key in keys:
+        if key not in state:
+            raise ValueError(f"{what} checkpoint: array {key!r} is missing")
+        expected = (n,) + getattr(buffer, key).shape[1:]
+        if state[key].shape != expected:
+            raise ValueError(f"{what} checkpoint: {key} has shape {state[key].shape}, expected {expected}")
+    for key in keys:
+        getattr(buffer, key)[:n] = state[key]
+    buffer.pos, buffer.full = pos, full

@@ -25,8 +25,16 @@ class QMixer(nn.Module):
                  generator: torch.Generator | None = None) -> None:
         super().__init__()
         self.n_agents, self.embed_dim = n_agents, embed_dim
-        if generator is not None:
-            torch.manual_seed(int(torch.randint(0, 2**31 - 1, (1,), generator=generator)))
+        # nn.Linear initialises from torch's global RNG: seed it from `generator` inside a fork,
+        # so the mixer is reproducible without touching the caller's global RNG state.
+        seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator)) if generator is not None else None
+        with torch.random.fork_rng(devices=[]):
+            if seed is not None:
+                torch.manual_seed(seed)
+            self._build(state_dim, embed_dim, hyper_hidden)
+
+    def _build(self, state_dim: int, embed_dim: int, hyper_hidden: int) -> None:
+        n_agents = self.n_agents
         self.hyper_w1 = nn.Sequential(nn.Linear(state_dim, hyper_hidden), nn.ReLU(),
                                       nn.Linear(hyper_hidden, n_agents * embed_dim))
         self.hyper_b1 = nn.Linear(state_dim, embed_dim)

@@ -50,7 +50,11 @@ class DecisionPoint:
 
     obs [B, N, D]; needs_decision [B, N]; for agents whose option just ended:
     option_return [B, N] (discounted with gamma over the option) and option_duration [B, N];
-    done [B]; info: the last primitive step's info; steps: primitive steps this call took.
+    done [B] = terminated | truncated; terminated [B]: the task ended (no bootstrapping);
+    truncated [B]: a time limit cut the episode (bootstrap through it);
+    episode_return [B]: the undiscounted team reward (mean over agents) so far;
+    team_return [B]: the team reward of this call's steps, discounted from the call's start;
+    info: the last primitive step's info; steps: primitive steps this call took.
     """
 
     obs: np.ndarray
@@ -61,6 +65,9 @@ class DecisionPoint:
     episode_return: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
     steps: int = 0
+    terminated: np.ndarray | None = None
+    truncated: np.ndarray | None = None
+    team_return: np.ndarray | None = None
 
 
 class BatchedOptionRunner:
@@ -104,6 +111,55 @@ class BatchedOptionRunner:
     def n_options(self) -> int:
         return len(self.options)
 
+    @property
+    def n_envs(self) -> int:
+        return int(self.env.n_envs)
+
+    @property
+    def n_agents(self) -> int:
+        return int(self.env.n_agents)
+
+    @property
+    def obs_dim(self) -> int:
+        """D of the env's observations [B, N, D]."""
+        if hasattr(self.env, "obs_dim"):
+            return int(self.env.obs_dim)
+        return int(np.prod(self.env.observation_space.shape))
+
+    @property
+    def horizon(self) -> int | None:
+        """The env's episode length in primitive steps (`horizon` or PettingZoo's `max_cycles`), or None."""
+        for name in ("horizon", "max_cycles"):
+            value = getattr(self.env, name, None)
+            if value is not None:
+                return int(value)
+        return None
+
+    @property
+    def has_state(self) -> bool:
+        return callable(getattr(self.env, "state", None))
+
+    def state(self) -> np.ndarray:
+        """The env's global state [B, S]; a clear error where the env has none."""
+        if not self.has_state:
+            raise ValueError(f"{type(self.env).__name__} has no state(): a QMIX mixer needs a global state "
+                             "(use mixer: vdn, or give the env a state())")
+        return np.asarray(self.env.state())
+
+    @property
+    def state_dim(self) -> int:
+        """S of the global state [B, S]: the env's `state_dim` or `state_space`, else one state() call."""
+        if getattr(self.env, "state_dim", None) is not None:
+            return int(self.env.state_dim)
+        space = getattr(self.env, "state_space", None)
+        if space is not None and getattr(space, "shape", None):
+            return int(np.prod(space.shape))
+        return int(self.state().shape[-1])
+
+    @property
+    def has_initiation_sets(self) -> bool:
+        return any(o.initiation is not None for o in self.options)
+
     def reset(self, **reset_kwargs: Any) -> DecisionPoint:
         self.obs = self.env.reset(**reset_kwargs)
         self.current[...] = -1
@@ -112,8 +168,10 @@ class BatchedOptionRunner:
         self.done[...] = False
         self.episode_return[...] = 0.0
         zeros = np.zeros(self.current.shape)
+        no = np.zeros(self.env.n_envs, dtype=bool)
         return DecisionPoint(self.obs, self.needs_decision.copy(), zeros, zeros.astype(np.int64), self.done.copy(),
-                             self.episode_return.copy())
+                             self.episode_return.copy(), terminated=no, truncated=no.copy(),
+                             team_return=np.zeros(self.env.n_envs))
 
     def action_mask(self, obs: np.ndarray | None = None) -> np.ndarray:
         """[B, N, K] bool: which options may start at each agent's observation."""
@@ -127,6 +185,8 @@ class BatchedOptionRunner:
         self._start(np.asarray(choices))
         obs = self.obs
         steps = 0
+        team_return = np.zeros(self.env.n_envs)
+        team_discount = 1.0
         while True:
             actions = self.primitive_actions(obs)
             prev_obs = obs
@@ -135,7 +195,10 @@ class BatchedOptionRunner:
             reward = np.asarray(reward, dtype=np.float64)
             if reward.ndim == 1:
                 reward = reward[:, None]
-            self.episode_return += reward.mean(axis=1)
+            team_reward = reward.mean(axis=1)
+            self.episode_return += team_reward
+            team_return += team_discount * team_reward
+            team_discount *= self.gamma
             self.option_return += self.discount * reward
             self.discount *= self.gamma
             self.elapsed += 1
@@ -150,7 +213,8 @@ class BatchedOptionRunner:
         self.needs_decision = ended
         return DecisionPoint(obs, ended.copy(), np.where(ended, self.option_return, 0.0),
                              np.where(ended, self.elapsed, 0), self.done.copy(), self.episode_return.copy(), info,
-                             steps)
+                             steps, terminated=np.asarray(terminated, dtype=bool).copy(),
+                             truncated=np.asarray(truncated, dtype=bool).copy(), team_return=team_return)
 
     def primitive_actions(self, obs: np.ndarray) -> np.ndarray:
         """[B, N, A]: each agent's running option applied to its observation."""

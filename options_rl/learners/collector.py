@@ -1,0 +1,93 @@
+"""The semi-MDP collector: runs one batch of episodes through a BatchedOptionRunner with the
+controller's exploring choices, and turns the decision points into typed transitions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from options_rl.learners.controller import MultiAgentController
+from options_rl.learners.exploration import ExplorationPlan
+from options_rl.learners.transitions import AgentTransitions, TeamTransitions
+from options_rl.wrappers.batched_options import BatchedOptionRunner
+
+
+@dataclass(frozen=True)
+class CollectedBatch:
+    """One batch of B episodes: per-agent transitions, team transitions (when a mixer wants
+    them) and each episode's undiscounted team return [B]."""
+
+    agents: AgentTransitions
+    team: TeamTransitions | None
+    episode_returns: np.ndarray
+
+
+class SemiMDPCollector:
+    """Collects per-agent option transitions with "mc" (return to the episode's end) or "smdp"
+    (the option's own discounted reward, bootstrapped from where it ended) returns."""
+
+    def __init__(self, runner: BatchedOptionRunner, gamma: float, target: str, team: bool, team_state: bool) -> None:
+        self.runner, self.gamma, self.target = runner, float(gamma), target
+        self.team, self.team_state = team, team_state
+
+    def _mask(self, obs: np.ndarray) -> np.ndarray | None:
+        return self.runner.action_mask(obs) if self.runner.has_initiation_sets else None
+
+    def collect(self, controller: MultiAgentController, epsilon: float, rng: np.random.Generator, seed: int,
+                plan: ExplorationPlan | None) -> CollectedBatch:
+        runner = self.runner
+        point = runner.reset(seed=seed)
+        shape = point.needs_decision.shape
+        pending_obs = np.zeros(point.obs.shape, dtype=np.float32)
+        pending_act = np.zeros(shape, dtype=np.int64)
+        t = 0
+        decisions: list[tuple[np.ndarray, ...]] = []
+        team_points: list[tuple[np.ndarray, ...]] = []
+        segments: list[tuple[np.ndarray, int]] = []
+        while True:
+            nd = point.needs_decision
+            choices = controller.explore(point.obs, epsilon, rng, plan, t, self._mask(point.obs))
+            pending_obs[nd] = point.obs[nd]
+            pending_act[nd] = choices[nd]
+            if self.team:
+                envs = np.flatnonzero(nd.any(axis=1))
+                state = runner.state()[envs] if self.team_state else np.zeros((len(envs), 1))
+                team_points.append((envs, pending_obs[envs].copy(), pending_act[envs].copy(), state))
+            point = runner.step(choices)
+            t += point.steps
+            segments.append((point.team_return, point.steps))
+            b, i = np.nonzero(point.needs_decision)
+            decisions.append((b, i, pending_obs[b, i], pending_act[b, i], point.option_return[b, i],
+                              point.option_duration[b, i], point.obs[b, i], point.terminated[b]))
+            if point.done.all():
+                break
+        team = self._team_transitions(team_points, segments, shape[0]) if self.team else None
+        return CollectedBatch(self._agent_transitions(decisions, shape), team, point.episode_return)
+
+    def _agent_transitions(self, decisions: list[tuple[np.ndarray, ...]], shape: tuple[int, int]) -> AgentTransitions:
+        if self.target == "mc":
+            # Returns to the episode's end, accumulated backwards over each agent's decisions
+            # (the rows stay in this reversed order, as the buffers have always received them).
+            future = np.zeros(shape)
+            rows = []
+            for b, i, obs, act, ret, dur, _, terminal in reversed(decisions):
+                g = ret + (self.gamma ** dur) * future[b, i]
+                future[b, i] = g
+                rows.append((b, i, obs, act, g, dur, obs, np.ones_like(terminal)))
+            decisions = rows
+        fields = [np.concatenate([d[k] for d in decisions]) for k in range(1, 8)]
+        agent, obs, act, ret, dur, nxt, terminal = fields
+        return AgentTransitions(agent, obs, act, ret, dur, nxt, terminal.astype(bool))
+
+    def _team_transitions(self, points: list[tuple[np.ndarray, ...]], segments: list[tuple[np.ndarray, int]],
+                          n_envs: int) -> TeamTransitions:
+        """The team's return from each decision point on, discounted from that point's own time."""
+        future = np.zeros(n_envs)
+        returns = [np.zeros(0)] * len(points)
+        for c in range(len(points) - 1, -1, -1):
+            seg_return, seg_steps = segments[c]
+            future = seg_return + (self.gamma ** seg_steps) * future
+            returns[c] = future[points[c][0]]
+        return TeamTransitions(np.concatenate([p[1] for p in points]), np.concatenate([p[2] for p in points]),
+                               np.concatenate([p[3] for p in points]), np.concatenate(returns))

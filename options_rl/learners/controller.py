@@ -1,0 +1,43 @@
+"""The multi-agent controller: every agent's Q-network (stacked) and how agents choose options."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from options_rl.learners.exploration import ExplorationPlan, epsilon_greedy, masked_argmax
+from options_rl.learners.networks import StackedQNetwork
+
+
+class MultiAgentController:
+    """Acting for N agents with K options: Q-values, greedy and exploring choices.
+
+    Execution is decentralised: agent i's choice depends on its own observation only, through
+    its own slice of the stacked Q-network.
+    """
+
+    def __init__(self, q_net: StackedQNetwork) -> None:
+        self.q_net = q_net
+
+    @property
+    def n_agents(self) -> int:
+        return self.q_net.n_agents
+
+    @property
+    def n_options(self) -> int:
+        return self.q_net.n_options
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q-values [B, N, K] of every agent's network at obs [B, N, D]."""
+        x = torch.as_tensor(np.ascontiguousarray(np.swapaxes(obs, 0, 1)), dtype=torch.float32)
+        return self.q_net(x).numpy().swapaxes(0, 1)
+
+    def greedy(self, obs: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+        """Greedy choices [B, N] among the options that the mask [B, N, K] allows (None: all)."""
+        return masked_argmax(self.q_values(obs), mask)
+
+    def explore(self, obs: np.ndarray, epsilon: float, rng: np.random.Generator,
+                plan: ExplorationPlan | None = None, t: int = 0, mask: np.ndarray | None = None) -> np.ndarray:
+        """Exploring choices [B, N]: epsilon-greedy, overridden by the plan where it holds one."""
+        return epsilon_greedy(self.q_values(obs), epsilon, rng, plan, t, mask)

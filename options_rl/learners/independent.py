@@ -1,0 +1,136 @@
+"""Independent learners: one replay buffer, loss and Adam state per agent (thesis Algorithm 2),
+with hysteretic and lenient variants and an optional SMDP bootstrapped target."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.utils import LinearSchedule
+
+from options_rl.learners.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer
+from options_rl.learners.config import SelectorConfig
+from options_rl.learners.exploration import masked_argmax
+from options_rl.learners.learner_base import GradientLearner
+from options_rl.learners.leniency import LeniencyTable
+from options_rl.learners.losses import elementwise_loss, hysteretic_weights
+from options_rl.learners.networks import StackedQNetwork
+from options_rl.learners.transitions import AgentTransitions, TeamTransitions
+
+
+
+class IndependentLearner(GradientLearner):
+    """Per agent: its decisions in its own buffer, the mean of its (weighted) errors as its loss.
+
+    The stacked network's loss is the sum of the agents' losses and Adam is elementwise, so the
+    agents learn exactly as N separate learners would.
+    """
+
+    def __init__(self, config: SelectorConfig, q_net: StackedQNetwork, q_target: StackedQNetwork,
+                 observation_space: spaces.Space, rng: np.random.Generator, seed: int, mask_fn=None) -> None:
+        super().__init__(config, q_net.parameters())
+        self.q_net, self.q_target, self.rng = q_net, q_target, rng
+        self.n_agents = q_net.n_agents
+        self.mask_fn = mask_fn  # obs [..., D] -> allowed options [..., K], for the max of SMDP targets
+        self.beta_schedule = LinearSchedule(config.per_beta_initial, 1.0, 1.0)
+        self.leniency = (LeniencyTable(self.n_agents, q_net.n_options, q_net.obs_dim, config.leniency_k,
+                                       config.leniency_decay, seed=seed) if config.lenient else None)
+        buffer_cls = PrioritizedOptionReplayBuffer if config.replay == "prioritized" else OptionReplayBuffer
+        extra = {"alpha": config.per_alpha, "eps": config.per_eps} if config.replay == "prioritized" else {}
+        act_space = spaces.Discrete(q_net.n_options)
+        self.buffers = [buffer_cls(config.buffer_size, observation_space, act_space, gamma=config.gamma, **extra)
+                        for _ in range(self.n_agents)]
+
+    # ------------------------------------------------------------------ data
+    def store(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> None:
+        if self.leniency is not None:
+            self.leniency.visit(agents.agent, agents.observations, agents.options)
+        for a, buffer in enumerate(self.buffers):
+            mine = agents.of_agent(a)
+            buffer.extend(mine.observations, mine.options, mine.returns, mine.next_observations,
+                          mine.terminal.astype(np.float32), mine.durations)
+
+    def sample(self, progress_remaining: float) -> dict[str, torch.Tensor] | None:
+        """A batch per agent, stacked: observations [N, M, D], actions [N, M], rewards [N, M], ...
+        (None until every agent's buffer holds a batch)."""
+        cfg = self.config
+        if min(b.size() for b in self.buffers) < cfg.batch_size:
+            return None
+        parts, indices, weights = [], [], []
+        beta = self.beta_schedule(progress_remaining)
+        for buffer in self.buffers:
+            if isinstance(buffer, PrioritizedOptionReplayBuffer):
+                inds, w = buffer.sample_indices(cfg.batch_size, beta, self.rng)
+            else:
+                inds, w = self.rng.integers(0, buffer.size(), cfg.batch_size), np.ones(cfg.batch_size, np.float32)
+            parts.append(buffer.arrays(inds, bootstrap=cfg.target == "smdp"))
+            indices.append(inds)
+            weights.append(w)
+        batch = {k: torch.as_tensor(np.stack([p[k] for p in parts])) for k in parts[0]}
+        batch["weights"] = torch.as_tensor(np.stack(weights))
+        batch["indices"] = torch.as_tensor(np.stack(indices))
+        return batch
+
+    # ------------------------------------------------------------------ loss
+    def td_targets(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """[N, M] targets: MC returns, or r + (1 - terminal) * gamma^k * Q_target(s', best allowed o')."""
+        with torch.no_grad():
+            if self.config.target == "mc":
+                return batch["rewards"]
+            nxt = batch["next_observations"]
+            next_q = self.q_target(nxt)
+            mask = None if self.mask_fn is None else torch.as_tensor(self.mask_fn(nxt.numpy()))
+            if self.config.double_q:
+                online = self.q_net(nxt)
+                best = torch.as_tensor(masked_argmax(online.numpy(), None if mask is None else mask.numpy()))[..., None]
+                next_value = next_q.gather(-1, best).squeeze(-1)
+            elif mask is not None:
+                next_value = next_q.masked_fill(~mask, -torch.inf).max(dim=-1).values
+            else:
+                next_value = next_q.max(dim=-1).values
+            return batch["rewards"] + (1 - batch["dones"]) * batch["discounts"] * next_value
+
+    def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """Sum over agents of each agent's weighted mean loss; also the TD errors [N, M]."""
+        q = self.q_net(batch["observations"]).gather(-1, batch["actions"][..., None]).squeeze(-1)
+        td = self.td_targets(batch) - q
+        weight = batch["weights"] * hysteretic_weights(td.detach(), self.hysteresis_schedule(progress_remaining))
+        if self.leniency is not None:
+            agents = np.repeat(np.arange(self.n_agents)[:, None], td.shape[1], axis=1)
+            lenient = self.leniency.leniency(agents, batch["observations"].numpy(), batch["actions"].numpy())
+            forgiven = (td.detach().numpy() < 0) & (self.rng.random(td.shape) < lenient)
+            weight = weight * torch.as_tensor(~forgiven, dtype=weight.dtype)
+        return (weight * elementwise_loss(td, self.config.loss)).mean(dim=1).sum(), td.detach()
+
+    def train_step(self, progress_remaining: float) -> float | None:
+        """One update; the mean per-agent loss, or None while the buffers are too small."""
+        self.set_learning_rate(progress_remaining)
+        batch = self.sample(progress_remaining)
+        if batch is None:
+            return None
+        loss, td = self.loss(batch, progress_remaining)
+        value = self.apply(loss)
+        if self.config.replay == "prioritized":
+            for a, buffer in enumerate(self.buffers):
+                buffer.update_priorities(batch["indices"][a].numpy(), td[a].numpy())
+        if self.config.target == "smdp" and self.updates_done % self.config.target_update_interval == 0:
+            self.q_target.load_state_dict(self.q_net.state_dict())
+        return value / self.n_agents
+
+    # ------------------------------------------------------------------ checkpoints
+    def buffer_arrays(self) -> dict[str, np.ndarray]:
+        bootstrap = self.config.target == "smdp"
+        arrays = {f"agent{a}/{k}": v for a, b in enumerate(self.buffers) for k, v in b.state(bootstrap).items()}
+        if self.leniency is not None:
+            arrays["leniency/temperature"] = self.leniency.temperature
+        return arrays
+
+    def restore_buffers(self, arrays: dict[str, np.ndarray]) -> None:
+        for a, buffer in enumerate(self.buffers):
+            prefix = f"agent{a}/"
+            buffer.restore({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)})
+        if self.leniency is not None:
+            self.leniency.temperature[...] = arrays["leniency/temperature"]
+
+    def modules(self) -> dict[str, torch.nn.Module]:
+        return {}

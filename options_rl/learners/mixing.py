@@ -1,0 +1,57 @@
+"""Mixing learners (VDN, QMIX): centralised training of the agents' Q-networks through a team
+value regressed on the team's Monte Carlo return; execution stays per agent."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from options_rl.learners.buffers import JointReplayBuffer
+from options_rl.learners.config import SelectorConfig
+from options_rl.learners.learner_base import GradientLearner
+from options_rl.learners.losses import elementwise_loss, hysteretic_weights
+from options_rl.learners.mixers import QMixer, VDNMixer
+from options_rl.learners.networks import StackedQNetwork
+from options_rl.learners.transitions import AgentTransitions, TeamTransitions
+
+
+class MixingLearner(GradientLearner):
+    """Team loss (G - Q_tot)^2, Q_tot = mixer(Q_i(o_i, a_i) for all i, s), hysteretic on the team error."""
+
+    def __init__(self, config: SelectorConfig, q_net: StackedQNetwork, state_dim: int,
+                 rng: np.random.Generator, generator: torch.Generator) -> None:
+        self.mixer: torch.nn.Module = (VDNMixer() if config.mixer == "vdn" else
+                                       QMixer(q_net.n_agents, state_dim, config.mixer_embed, generator=generator))
+        super().__init__(config, list(q_net.parameters()) + list(self.mixer.parameters()))
+        self.q_net, self.rng = q_net, rng
+        self.joint_buffer = JointReplayBuffer(config.buffer_size, q_net.n_agents, q_net.obs_dim, state_dim)
+
+    def store(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> None:
+        if team is None:
+            raise ValueError("a mixing learner stores team transitions: collect with team=True")
+        self.joint_buffer.extend(team.observations, team.options, team.states, team.returns)
+
+    def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> torch.Tensor:
+        """batch: observations [M, N, D], actions [M, N], states [M, S], returns [M] -> scalar loss."""
+        obs = batch["observations"].transpose(0, 1)  # [N, M, D]
+        q = self.q_net(obs).gather(-1, batch["actions"].T[..., None]).squeeze(-1).T  # [M, N]
+        td = batch["returns"] - self.mixer(q, batch["states"])
+        weight = hysteretic_weights(td.detach(), self.hysteresis_schedule(progress_remaining))
+        return (weight * elementwise_loss(td, self.config.loss)).mean()
+
+    def train_step(self, progress_remaining: float) -> float | None:
+        self.set_learning_rate(progress_remaining)
+        if self.joint_buffer.size() < self.config.batch_size:
+            return None
+        inds = self.rng.integers(0, self.joint_buffer.size(), self.config.batch_size)
+        batch = {k: torch.as_tensor(v) for k, v in self.joint_buffer.arrays(inds).items()}
+        return self.apply(self.loss(batch, progress_remaining))
+
+    def buffer_arrays(self) -> dict[str, np.ndarray]:
+        return {f"joint/{k}": v for k, v in self.joint_buffer.state().items()}
+
+    def restore_buffers(self, arrays: dict[str, np.ndarray]) -> None:
+        self.joint_buffer.restore({k[6:]: v for k, v in arrays.items() if k.startswith("joint/")})
+
+    def modules(self) -> dict[str, torch.nn.Module]:
+        return {"mixer": self.mixer}
