@@ -5,8 +5,15 @@ import pytest
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
 from envs.multi_rover.skills import arrival_sensor, training_starts, type_reward
-from options_rl.evolution import (EvolutionConfig, initial_population, mutate, next_generation,
-                                  per_agent_forward, population_forward, tournament_select)
+from options_rl.evolution import (
+    EvolutionConfig,
+    initial_population,
+    mutate,
+    next_generation,
+    per_agent_forward,
+    population_forward,
+    tournament_select,
+)
 from options_rl.evolution.rollouts import shared_policy_scores
 from options_rl.options import MLPPolicy
 from options_rl.options.mlp import n_params

@@ -6,8 +6,14 @@ import torch
 from gymnasium import spaces
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
-from options_rl.learners import (OptionSelectors, PrioritizedOptionReplayBuffer, SelectorConfig, StackedQNetwork,
-                                 SumTree, hysteretic_weights)
+from options_rl.learners import (
+    OptionSelectors,
+    PrioritizedOptionReplayBuffer,
+    SelectorConfig,
+    StackedQNetwork,
+    SumTree,
+    hysteretic_weights,
+)
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_wrappers import rover_skills
 from tests.tiny_envs import MatrixGame, index_options

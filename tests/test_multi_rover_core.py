@@ -5,8 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
-from envs.multi_rover import scripted
+from envs.multi_rover import BatchedRoverCore, RoverConfig, scripted
 from tests.reference_rover import reference_move, reference_observations
 
 

@@ -9,7 +9,12 @@ from stable_baselines3 import DQN, PPO
 from envs.multi_rover import BatchedRoverCore, RoverConfig, SingleRoverEnv, parallel_env
 from options_rl.options import MLPPolicy, Option, SensorThreshold
 from options_rl.options.mlp import n_params
-from options_rl.wrappers import BatchedOptionRunner, ObservationChanged, OptionWrapper, ParallelOptionWrapper
+from options_rl.wrappers import (
+    BatchedOptionRunner,
+    ObservationChanged,
+    OptionWrapper,
+    ParallelOptionWrapper,
+)
 from tests.tiny_envs import Corridor, DiscreteCorridor, KeyCorridor
 
 

@@ -1,5 +1,6 @@
 """The zoo's entry points end to end on tiny budgets: train, resume, enjoy (rerun), explain, experiment, plot."""
 
+import signal
 from collections import Counter
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from envs.multi_rover.skills import swept_observation
 from options_rl.options import OptionLibrary
 from tests.test_wrappers import rover_skills
 from zoo import enjoy, experiment, explain, plot, train
+from zoo.cli import RunInterrupted
 
 TINY = ["--n-episodes", "100", "--set", "eval_every=50", "--set", "checkpoint_every=50", "--set", "n_eval_episodes=20",
         "--set", "selector.n_parallel_episodes=25", "--set", "selector.learning_starts=25", "--no-progress"]
@@ -53,11 +55,14 @@ def test_ctrl_c_saves_and_resume_ends_where_the_uninterrupted_run_ends(library, 
     def interrupt_at_50(self):
         result = evaluate_now(self)
         if self.model.episodes_done == 50:
-            self._request_stop(None, None)  # what the SIGINT handler does on Ctrl-C
+            self._request_stop(signal.SIGINT, None)  # what the SIGINT handler does on Ctrl-C
         return result
 
     monkeypatch.setattr(SelectorRun, "evaluate_now", interrupt_at_50)
-    [cut] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "b"), *TINY])
+    with pytest.raises(RunInterrupted, match="--resume") as stopped:
+        train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "b"), *TINY])
+    assert stopped.value.exit_code == 130
+    cut = tmp_path / "b" / "selector" / "MultiRover-v0_1"
     assert not (cut / "model.zip").exists() and (cut / "checkpoint.json").exists()
     assert OptionSelectors.read_model(checkpoint_model_path(cut))[0]["episodes_done"] == 50
     monkeypatch.setattr(SelectorRun, "evaluate_now", evaluate_now)
@@ -108,7 +113,7 @@ def test_explain_grid_matches_the_q_network_argmax(run_dir, tmp_path):
 
 
 def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
-    out = experiment.main(["quick", "-f", str(tmp_path), "--skills", str(library), "--seeds", "2", "--episodes", "100",
+    out = experiment.main(["quick", "-f", str(tmp_path), "--skills", str(library), "--n-seeds", "2", "--episodes", "100",
                            "--workers", "1", "--methods", "selector,selector_coordinated,ccea,ccea_d"])
     for name in ("results.csv", "summary.md", "summary.csv", "fig3_reward_curves.png", "config.yml", "rollout.rrd",
                  "decision_boundaries.png", "decision_boundary_agent_0.png", "paths_episode_0.png"):
@@ -142,10 +147,20 @@ def test_many_seeds_run_in_parallel_processes_one_folder_each(library, tmp_path)
     assert (runs[0] / "progress.csv").read_text() != (runs[1] / "progress.csv").read_text()
 
 
-def test_parse_seeds():
-    assert train.parse_seeds("0-2,7") == [0, 1, 2, 7]
-    with pytest.raises(Exception):
-        train.parse_seeds("1,1")
+def test_seeds_are_values_everywhere_and_a_count_is_n_seeds():
+    import argparse
+
+    from zoo.seeds import add_seed_arguments, parse_seeds, resolve_seeds
+
+    assert parse_seeds("0-2,7") == [0, 1, 2, 7] and parse_seeds("0") == [0]
+    for bad in ("1,1", "3-1", "x", "-2", ""):
+        with pytest.raises(argparse.ArgumentTypeError, match="--seeds"):
+            parse_seeds(bad)
+    parser = argparse.ArgumentParser()
+    add_seed_arguments(parser)
+    assert resolve_seeds(parser.parse_args(["--seeds", "0"]), [9]) == [0]  # a seed value, never "the preset"
+    assert resolve_seeds(parser.parse_args(["--n-seeds", "3"]), [9]) == [0, 1, 2]
+    assert resolve_seeds(parser.parse_args([]), [9]) == [9]
 
 
 def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):

@@ -13,18 +13,21 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
+import io
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from envs.multi_rover import ENV_ID
-from zoo.experiment import run_jobs
+from envs.multi_rover import ENV_ID, RoverConfig
+from options_rl.common_io import atomic_write_text
+from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
 from zoo.hyperparams_io import load_hyperparams
+from zoo.jobs import Job, run_jobs
 from zoo.run_dirs import next_run_dir, write_run_metadata
-from zoo.selector_training import SelectorRunHyperparams
-from zoo.train import parse_seeds
-
-SOLVED = 0.9
+from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
+from zoo.selector_training import SelectorRunHyperparams, load_skills
+from zoo.tables import markdown_table, summary_rows
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -35,25 +38,8 @@ def merge(base: dict, overrides: dict) -> dict:
 
 
 def table(results: list[dict], variants: list[str], episodes: int) -> tuple[str, list[dict]]:
-    rows, lines = [], [f"| variant | seeds | at 5k | at {episodes:,} | solved at {episodes:,} | wall s / seed |",
-                       "|---|---:|---:|---:|---:|---:|"]
-    for variant in variants:
-        runs = [r for r in results if r["method"] == variant]
-        if not runs:
-            continue
-
-        def at(budget: int) -> np.ndarray:
-            return np.array([r["evaluations"][max(e for e in r["evaluations"] if e <= budget)] for r in runs])
-
-        early, final = at(min(5000, episodes)), at(episodes)
-        row = {"variant": variant, "seeds": len(runs), "at5k_mean": early.mean(), "at5k_std": early.std(),
-               "final_mean": final.mean(), "final_std": final.std(), "solved": int((final >= SOLVED).sum()),
-               "seconds_per_seed": float(np.mean([r["seconds"] for r in runs]))}
-        rows.append(row)
-        lines.append(f"| {variant} | {len(runs)} | {early.mean():.3f} +- {early.std():.3f} | "
-                     f"{final.mean():.3f} +- {final.std():.3f} | {row['solved']}/{len(runs)} | "
-                     f"{row['seconds_per_seed']:.1f} |")
-    return "\n".join(lines) + "\n", rows
+    rows = summary_rows(results, variants, episodes, key="variant")
+    return markdown_table(rows, episodes, key="variant"), rows
 
 
 def collect_runs(folders: list[Path]) -> tuple[list[dict], list[str], int]:
@@ -82,10 +68,10 @@ def main(argv: list[str] | None = None) -> Path | None:
     parser.add_argument("--report", type=Path, nargs="+", default=None,
                         help="print one table from finished ablation folders instead of training")
     parser.add_argument("--skills", type=Path, default=None)
-    parser.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"))
+    add_seed_arguments(parser, default="0-4")
     parser.add_argument("--variants", default=None, help="comma-separated names from ablation.yml (default: all)")
-    parser.add_argument("--episodes", type=int, default=None)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--episodes", type=positive_int, default=None)
+    parser.add_argument("--workers", type=positive_int, default=2)
     parser.add_argument("-f", "--log-folder", default="logs")
     args = parser.parse_args(argv)
     if args.report is not None:
@@ -93,40 +79,48 @@ def main(argv: list[str] | None = None) -> Path | None:
         print(table(results, variants, episodes)[0])
         return None
     if args.skills is None:
-        raise SystemExit("python -m zoo.ablation: --skills LIBRARY is required (or --report FOLDERS)")
+        raise ValueError("--skills LIBRARY is required (or --report FOLDERS)")
+    seeds = resolve_seeds(args, list(range(5)))
     base = load_hyperparams("selector", ENV_ID)
     all_variants = load_hyperparams("ablation", ENV_ID)
     variants = args.variants.split(",") if args.variants else list(all_variants)
     unknown = [v for v in variants if v not in all_variants]
     if unknown:
-        raise SystemExit(f"unknown variants {unknown} (known: {list(all_variants)})")
-    out = next_run_dir(args.log_folder, "ablation", ENV_ID)
-    write_run_metadata(out, {"skills": str(args.skills.resolve()), "seeds": args.seeds, "variants": variants})
-    jobs = []
-    episodes = None
-    for variant in variants:
+        raise ValueError(f"--variants: unknown {unknown} (known: {list(all_variants)})")
+    hps = {}
+    for variant in variants:  # every variant validated before any folder exists
         hp_dict = merge(base, all_variants[variant] or {})
         if args.episodes is not None:
             hp_dict["n_episodes"] = args.episodes
-        hp = SelectorRunHyperparams.from_dict(hp_dict)
-        episodes = hp.n_episodes
-        for seed in args.seeds:
+        hps[variant] = SelectorRunHyperparams.from_dict(hp_dict)
+        load_skills(args.skills, RoverConfig.from_dict(hps[variant].env_kwargs))
+    out = next_run_dir(args.log_folder, "ablation", ENV_ID)
+    skills = str(args.skills.resolve())
+    write_run_metadata(out, {"skills": skills, "seeds": seeds, "variants": variants})
+    jobs = []
+    for variant, hp in hps.items():
+        for seed in seeds:
             run_dir = out / variant / f"seed_{seed}"
             run_dir.mkdir(parents=True)
-            write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": seed, "skills": str(args.skills.resolve()),
-                                         "hyperparams": hp.to_dict()})
-            jobs.append(("selector", (str(run_dir), str(args.skills), hp.to_dict(), seed, variant)))
-    results = run_jobs(jobs, args.workers)
+            write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
+            jobs.append(Job("zoo.selector_training:train_selector_job",
+                            {"run_dir": str(run_dir), "library": skills, "hyperparams": hp.to_dict(), "seed": seed,
+                             "method": variant}, label=f"{variant} seed {seed}"))
+    results = run_jobs(jobs, args.workers, desc="ablation runs")
+    if any(r.get("interrupted") for r in results):
+        raise RunInterrupted(f"interrupted; the runs keep their checkpoints under {out}", EXIT_SIGINT)
+    episodes = max(hp.n_episodes for hp in hps.values())
     text, rows = table(results, variants, episodes)
-    (out / "ablation.md").write_text(text)
-    with open(out / "ablation.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    atomic_write_text(out / "ablation.md", text)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=sorted({k for r in rows for k in r}), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(out / "ablation.csv", buffer.getvalue())
     print(text)
     print(f"wrote {out / 'ablation.md'}")
     return out
 
 
 if __name__ == "__main__":
-    main()
+    run_cli("python -m zoo.ablation", main, sys.argv[1:])

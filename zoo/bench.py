@@ -7,6 +7,9 @@ goals in the issues. Numba kernels are compiled (or loaded from cache) before ti
 from __future__ import annotations
 
 import os
+import sys
+
+from zoo.cli import run_cli
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -143,7 +146,12 @@ def bench_options(min_seconds: float, library: str | None) -> None:
 def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> None:
     """Quality of a skill library: reach rates, arrival times, scripted split hand-off."""
     from envs.multi_rover.skills import training_starts
-    from zoo.skill_eval import mean_arrival_step, reach_rate, run_skill, split_handoff_reward
+    from zoo.skill_eval import (
+        mean_arrival_step,
+        reach_rate,
+        run_skill,
+        split_handoff_reward,
+    )
 
     warm_up()
     options, source = _library_or_random(library)
@@ -193,4 +201,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli("python -m zoo.bench", main, sys.argv[1:])

@@ -48,4 +48,10 @@ def run_ccea(config: RoverConfig, credit: str, seed: int, n_episodes: int, n_eva
         if played % eval_every < ccea.episodes_per_generation or played >= n_episodes:
             evals[played] = float(evaluate_team(config, ccea, n_eval_episodes, 10_000 + seed).mean())
     return {"method": credit, "seed": seed, "rewards": np.concatenate(rewards)[:n_episodes],
-            "evaluations": evals, "seconds": time.perf_counter() - start}
+            "evaluations": evals, "seconds": time.perf_counter() - start,
+            "episodes_per_batch": ccea.episodes_per_generation}
+
+
+def ccea_job(credit: str, seed: int, n_episodes: int) -> dict[str, Any]:
+    """A job for zoo.jobs: one CCEA run on the default rover task."""
+    return run_ccea(RoverConfig(), credit, seed, n_episodes)

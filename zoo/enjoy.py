@@ -8,13 +8,16 @@ Writes <run>/enjoy/rollout.rrd (open it with `rerun <file>`) and paths_episode_<
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from envs.multi_rover.rendering import plot_paths, type_colour
+from envs.multi_rover.rendering import type_colour
 from options_rl.explain import RerunRolloutLogger, Scene2D
 from options_rl.wrappers.recording import StepRecorder
+from zoo.cli import run_cli
+from zoo.plot import save_paths_plot
 from zoo.runs import LoadedRun, load_run
 
 
@@ -56,7 +59,7 @@ def enjoy(run_dir: Path, n_episodes: int = 1, rrd: Path | None = None, spawn: bo
                 logger.log_step(info["positions"][0], runner.current[0], decided if k == 0 else None,
                                 {"progress": progress / len(run.config.sequence), "reward": float(reward[0])})
         rewards.append(float(point.episode_return[0]))
-        plots.append(plot_paths(run.config, np.stack(paths), rewards[-1], out_dir / f"paths_episode_{episode}.png"))
+        plots.append(save_paths_plot(run.config, np.stack(paths), rewards[-1], out_dir / f"paths_episode_{episode}.png"))
     return logger.close(), plots, rewards
 
 
@@ -76,4 +79,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli("python -m zoo.enjoy", main, sys.argv[1:])

@@ -1,6 +1,6 @@
 """The thesis experiment (Figure 3), reproduced: skills, selectors and CCEA baselines over seeds.
 
-    python -m zoo.experiment thesis -f logs [--seeds 15] [--episodes 15000] [--skills LIB] [--methods ...]
+    python -m zoo.experiment thesis -f logs [--seeds 0-14 | --n-seeds 15] [--episodes 15000] [--skills LIB] [--methods ...]
     python -m zoo.experiment quick -f logs        # the README's main job: a few minutes
 
 writes logs/experiments/<name>_<n>/: results.csv (method, seed, episode, training reward),
@@ -14,18 +14,21 @@ from __future__ import annotations
 
 import argparse
 import csv
-import multiprocessing as mp
+import io
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from envs.multi_rover import ENV_ID, RoverConfig
+from options_rl.common_io import atomic_write_text
+from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
 from zoo.hyperparams_io import load_hyperparams
+from zoo.jobs import Job, run_jobs
 from zoo.plot import plot_reward_curves, read_results
 from zoo.run_dirs import next_run_dir, write_run_metadata
-from zoo.progress import progress_bar
+from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
+from zoo.tables import SOLVED, markdown_table, summary_rows
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -34,77 +37,31 @@ PRESETS = {
     "quick": {"seeds": 3, "episodes": 5000, "skill_generations": 400,
               "methods": "selector,selector_coordinated,ccea,ccea_d"},
 }
-SOLVED = 0.9
-
-
-def _job(args: tuple) -> dict[str, Any]:
-    kind, payload = args
-    if kind == "selector":
-        from zoo.selector_training import SelectorRun, SelectorRunHyperparams
-
-        run_dir, library, hp_dict, seed, method = payload
-        run = SelectorRun(Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hp_dict), seed)
-        return {**run.train(progress=False), "method": method}
-    from zoo.ccea_training import run_ccea
-
-    method, seed, episodes = payload
-    return run_ccea(RoverConfig(), method, seed, episodes)
-
-
-def run_jobs(jobs: list[tuple], workers: int) -> list[dict[str, Any]]:
-    results = []
-    with mp.get_context("spawn").Pool(workers) as pool, \
-            progress_bar(total=len(jobs), desc="experiment runs", unit="run") as bar:
-        for result in pool.imap_unordered(_job, jobs):
-            results.append(result)
-            bar.update(1)
-            bar.set_postfix(last=f"{result['method']} seed {result['seed']}")
-    return sorted(results, key=lambda r: (r["method"], r["seed"]))
+# method -> the hyperparameter yml of a selector method (CCEA methods have none)
+METHODS = {"selector": "selector", "selector_coordinated": "selector_coordinated", "ccea": None, "ccea_d": None}
 
 
 def write_results_csv(path: Path, results: list[dict[str, Any]]) -> None:
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(["method", "seed", "episode", "reward"])
-        for r in results:
-            for episode, reward in enumerate(r["rewards"], start=1):
-                writer.writerow([r["method"], r["seed"], episode, f"{reward:.4f}"])
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["method", "seed", "episode", "reward"])
+    for r in results:
+        for episode, reward in enumerate(r["rewards"], start=1):
+            writer.writerow([r["method"], r["seed"], episode, f"{reward:.4f}"])
+    atomic_write_text(path, out.getvalue())
 
 
-def summarise(results: list[dict[str, Any]], episodes: int) -> list[dict[str, Any]]:
-    rows = []
-    for method in dict.fromkeys(r["method"] for r in results):
-        runs = [r for r in results if r["method"] == method]
-
-        def at(budget: int) -> np.ndarray:
-            return np.array([r["evaluations"][max(e for e in r["evaluations"] if e <= budget)] for r in runs])
-
-        final = at(episodes)
-        row = {"method": method, "seeds": len(runs), "final_mean": final.mean(), "final_std": final.std(),
-               "solved": int((final >= SOLVED).sum()), "seconds_per_seed": np.mean([r["seconds"] for r in runs])}
-        if episodes > 5000:
-            early = at(5000)
-            row.update(at5k_mean=early.mean(), at5k_std=early.std())
-        rows.append(row)
-    return rows
-
-
-def write_summary(run_dir: Path, rows: list[dict[str, Any]], episodes: int) -> str:
+def write_summary(run_dir: Path, rows: list[dict[str, Any]], episodes: int, n_eval: int) -> str:
     from zoo.plot import LABELS
 
-    lines = [f"Greedy evaluation (200 episodes per seed), {ENV_ID}; solved = seeds >= {SOLVED}.", "",
-             f"| method | seeds | at 5k | at {episodes} | solved | wall s / seed |", "|---|---:|---:|---:|---:|---:|"]
-    for r in rows:
-        early = f"{r['at5k_mean']:.3f} +- {r['at5k_std']:.3f}" if "at5k_mean" in r else "-"
-        lines.append(f"| {LABELS.get(r['method'], r['method'])} | {r['seeds']} | {early} | "
-                     f"{r['final_mean']:.3f} +- {r['final_std']:.3f} | {r['solved']}/{r['seeds']} | "
-                     f"{r['seconds_per_seed']:.1f} |")
-    text = "\n".join(lines) + "\n"
-    (run_dir / "summary.md").write_text(text)
-    with open(run_dir / "summary.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=sorted({k for r in rows for k in r}))
-        writer.writeheader()
-        writer.writerows(rows)
+    text = (f"Greedy evaluation ({n_eval} episodes per seed), {ENV_ID}; solved = seeds >= {SOLVED}.\n\n"
+            + markdown_table(rows, episodes, labels=LABELS))
+    atomic_write_text(run_dir / "summary.md", text)
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=sorted({k for r in rows for k in r}), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(run_dir / "summary.csv", out.getvalue())
     return text
 
 
@@ -112,26 +69,39 @@ def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(prog="python -m zoo.experiment", description=__doc__.split("\n")[0])
     parser.add_argument("name", choices=sorted(PRESETS), help="thesis: the full protocol; quick: a short default")
     parser.add_argument("-f", "--log-folder", default="logs")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per method (default: the preset's)")
-    parser.add_argument("--episodes", type=int, default=None, help="episode budget per run (default: the preset's)")
+    add_seed_arguments(parser, default="0..the preset's count - 1")
+    parser.add_argument("--episodes", type=positive_int, default=None, help="episode budget per run (default: the preset's)")
     parser.add_argument("--skills", type=Path, default=None, help="reuse this OptionLibrary instead of training skills")
     parser.add_argument("--methods", default=None, help="comma-separated from selector, selector_coordinated, ccea, "
                                                         "ccea_d (default: the preset's)")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=positive_int, default=2)
     args = parser.parse_args(argv)
     preset = PRESETS[args.name]
-    n_seeds = args.seeds or preset["seeds"]
+    seeds = resolve_seeds(args, list(range(preset["seeds"])))
     episodes = args.episodes or preset["episodes"]
     methods = (args.methods or preset["methods"]).split(",")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"--methods: unknown {unknown} (known: {list(METHODS)})")
+    from zoo.selector_training import SelectorRunHyperparams, load_skills
+
+    selector_hp = {}
+    for method in methods:
+        if method.startswith("selector"):
+            hp_dict = load_hyperparams(METHODS[method], ENV_ID)
+            hp_dict["n_episodes"] = episodes
+            selector_hp[method] = SelectorRunHyperparams.from_dict(hp_dict)
+    if args.skills is not None:
+        load_skills(args.skills, RoverConfig())  # refuse a bad library before any folder exists
     start = time.perf_counter()
     run_dir = next_run_dir(args.log_folder, "experiments", args.name)
-    write_run_metadata(run_dir, {"env_id": ENV_ID, "preset": args.name, "seeds": n_seeds, "episodes": episodes,
+    write_run_metadata(run_dir, {"env_id": ENV_ID, "preset": args.name, "seeds": seeds, "episodes": episodes,
                                  "methods": methods, "skills": str(args.skills) if args.skills else "trained here"})
 
     library = args.skills
     if library is None:
+        from zoo.plot import plot_fitness, write_fitness_csv
         from zoo.skill_training import SkillHyperparams, train_skills
-        from zoo.train import plot_fitness, write_fitness_csv
 
         hp_dict = load_hyperparams("skills", ENV_ID)
         if preset["skill_generations"] is not None:
@@ -143,29 +113,31 @@ def main(argv: list[str] | None = None) -> Path:
         write_fitness_csv(run_dir / "skills" / "fitness.csv", skill_results)
         plot_fitness(run_dir / "skills" / "fitness.png", skill_results)
 
-    from zoo.selector_training import SelectorRunHyperparams
-
-    jobs: list[tuple] = []
+    jobs: list[Job] = []
     for method in methods:
-        for seed in range(n_seeds):
-            if method.startswith("selector"):
-                yml = "selector" if method == "selector" else "selector_coordinated"
-                hp_dict = load_hyperparams(yml, ENV_ID)
-                hp_dict["n_episodes"] = episodes
-                hp = SelectorRunHyperparams.from_dict(hp_dict)
+        for seed in seeds:
+            if method in selector_hp:
+                hp = selector_hp[method]
                 seed_dir = run_dir / method / f"seed_{seed}"
                 seed_dir.mkdir(parents=True)
-                write_run_metadata(seed_dir, {"env_id": ENV_ID, "seed": seed, "skills": str(Path(library).resolve()),
+                skills = str(Path(library).resolve())
+                write_run_metadata(seed_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills,
                                               "hyperparams": hp.to_dict()})
-                jobs.append(("selector", (str(seed_dir), str(library), hp.to_dict(), seed, method)))
-            elif method in ("ccea", "ccea_d"):
-                jobs.append(("ccea", (method, seed, episodes)))
+                jobs.append(Job("zoo.selector_training:train_selector_job",
+                                {"run_dir": str(seed_dir), "library": skills, "hyperparams": hp.to_dict(),
+                                 "seed": seed, "method": method}, label=f"{method} seed {seed}"))
             else:
-                raise SystemExit(f"unknown method {method!r} (known: selector, selector_coordinated, ccea, ccea_d)")
-    results = run_jobs(jobs, args.workers)
+                jobs.append(Job("zoo.ccea_training:ccea_job", {"credit": method, "seed": seed, "n_episodes": episodes},
+                                label=f"{method} seed {seed}"))
+    results = run_jobs(jobs, args.workers, desc="experiment runs")
+    stopped = [r for r in results if r.get("interrupted")]
+    if stopped:
+        raise RunInterrupted(f"interrupted: {len(stopped)} of {len(results)} runs did not finish; the selector runs "
+                             f"keep their checkpoints under {run_dir}", EXIT_SIGINT)
     write_results_csv(run_dir / "results.csv", results)
-    rows = summarise(results, episodes)
-    table = write_summary(run_dir, rows, episodes)
+    rows = summary_rows(results, methods, episodes)
+    n_eval = min((hp.n_eval_episodes for hp in selector_hp.values()), default=200)
+    table = write_summary(run_dir, rows, episodes, n_eval)
     figure = plot_reward_curves(read_results(run_dir / "results.csv"), run_dir / "fig3_reward_curves.png",
                                 window=max(10, min(200, episodes // 20)))
     artefacts = []
@@ -186,4 +158,4 @@ def main(argv: list[str] | None = None) -> Path:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli("python -m zoo.experiment", main, sys.argv[1:])

@@ -12,12 +12,14 @@ envs.multi_rover.skills.swept_observation). Writes <run>/explain/decision_bounda
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from envs.multi_rover.skills import swept_observation
 from options_rl.explain import decision_grid, plot_grid, plot_panel
+from zoo.cli import run_cli
 from zoo.runs import load_run
 
 XLABEL, YLABEL = "distance to nearest rover", "distance to nearest POI of the next type"
@@ -77,4 +79,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli("python -m zoo.explain", main, sys.argv[1:])

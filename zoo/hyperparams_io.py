@@ -15,8 +15,35 @@ def load_hyperparams(name: str, env_id: str, path: str | Path | None = None) -> 
         text = resources.files("zoo").joinpath("hyperparams", f"{name}.yml").read_text()
         source = f"zoo/hyperparams/{name}.yml"
     else:
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"hyperparameter file {path} does not exist")
         text, source = Path(path).read_text(), str(path)
-    data = yaml.safe_load(text)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{source}: not valid yaml ({err})") from None
     if not isinstance(data, dict) or env_id not in data:
-        raise ValueError(f"{source}: no entry for env id {env_id!r} (found: {list(data or {})})")
+        found = list(data) if isinstance(data, dict) else []
+        raise ValueError(f"{source}: no entry for env id {env_id!r} (found: {found})")
+    if not isinstance(data[env_id], dict):
+        raise ValueError(f"{source}: the entry for {env_id!r} must be a mapping, got {type(data[env_id]).__name__}")
     return dict(data[env_id])
+
+
+def apply_overrides(hp: dict[str, Any], assignments: list[str]) -> dict[str, Any]:
+    """--set a.b=value (value parsed as yaml) into the nested hyperparameter mapping."""
+    for assignment in assignments:
+        if "=" not in assignment:
+            raise ValueError(f"--set {assignment!r}: expected key=value")
+        key, value = assignment.split("=", 1)
+        node = hp
+        *parents, leaf = key.split(".")
+        for depth, parent in enumerate(parents):
+            node = node.setdefault(parent, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"--set {assignment!r}: {'.'.join(parents[:depth + 1])} is not a mapping")
+        try:
+            node[leaf] = yaml.safe_load(value)
+        except yaml.YAMLError as err:
+            raise ValueError(f"--set {assignment!r}: the value is not valid yaml ({err})") from None
+    return hp

@@ -11,10 +11,17 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
+import sys
+import warnings
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+from options_rl.common_io import atomic_write_text, save_figure
+from zoo.cli import run_cli
 
 COLOURS = {"selector": "tab:blue", "selector_coordinated": "tab:green", "ccea": "tab:red", "ccea_d": "tab:orange"}
 LABELS = {"selector": "Q-network selection (thesis)", "selector_coordinated": "coordinated selection (QMIX, term.)",
@@ -30,9 +37,18 @@ def read_results(path: Path) -> dict[str, np.ndarray]:
     out = {}
     for method, seeds in per.items():
         curves = [np.array([r for _, r in sorted(rows)]) for _, rows in sorted(seeds.items())]
-        length = min(len(c) for c in curves)
-        out[method] = np.stack([c[:length] for c in curves])
+        out[method] = equal_length(curves, f"{path}: method {method!r}")
     return out
+
+
+def equal_length(curves: list[np.ndarray], what: str) -> np.ndarray:
+    """Stack per-seed curves; where seeds ran different numbers of episodes the longer ones are
+    cut to the shortest, with a warning that says so."""
+    lengths = sorted({len(c) for c in curves})
+    if len(lengths) > 1:
+        warnings.warn(f"{what}: seeds have {lengths} episodes; the curve stops at {lengths[0]}, the shortest",
+                      stacklevel=2)
+    return np.stack([c[:lengths[0]] for c in curves])
 
 
 def read_selector_runs(folder: Path) -> np.ndarray:
@@ -44,8 +60,7 @@ def read_selector_runs(folder: Path) -> np.ndarray:
         curves.append(np.array([reward for _, reward in rows]))
     if not curves:
         raise FileNotFoundError(f"no progress.csv below {folder}")
-    length = min(len(c) for c in curves)
-    return np.stack([c[:length] for c in curves])
+    return equal_length(curves, f"selector runs below {folder}")
 
 
 def moving_average(x: np.ndarray, window: int) -> np.ndarray:
@@ -77,11 +92,45 @@ def plot_reward_curves(results: dict[str, np.ndarray], path: Path, window: int =
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path)
+
+
+def save_paths_plot(config: Any, paths: np.ndarray, reward: float, path: Path) -> Path:
+    """The domain's path plot (paths [T+1, N, 2]) saved atomically."""
+    from envs.multi_rover.rendering import paths_figure
+
+    return save_figure(paths_figure(config, paths, reward), path, bbox_inches="tight")
+
+
+def write_fitness_csv(path: Path, results: list[dict]) -> None:
+    """Skill evolution's per-generation history, one row per (skill, generation)."""
+    rows = [{"kind": r["kind"], **row} for r in results for row in r["history"]]
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, out.getvalue())
+
+
+def plot_fitness(path: Path, results: list[dict]) -> Path:
+    """Training fitness and validation reach of each evolved skill per generation."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 3.5), dpi=100)
+    FigureCanvasAgg(fig)
+    ax_fit, ax_val = fig.subplots(1, 2)
+    for r in results:
+        gens = [row["generation"] for row in r["history"]]
+        ax_fit.plot(gens, [row["best_fitness"] for row in r["history"]], label=f"type {r['kind']}", linewidth=0.8)
+        val = [(row["generation"], row["validation_reach"]) for row in r["history"]
+               if not np.isnan(row["validation_reach"])]
+        ax_val.plot(*zip(*val), marker=".", label=f"type {r['kind']}")
+    ax_fit.set(xlabel="generation", ylabel="best fitness (eq. 8, per step)", title="training fitness")
+    ax_val.set(xlabel="generation", ylabel="reach rate at T", title="validation of the elite", ylim=(0, 1))
+    ax_val.legend(fontsize=8)
+    fig.tight_layout()
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -97,11 +146,10 @@ def main(argv: list[str] | None = None) -> None:
         name, _, folder = item.partition("=")
         added.setdefault(name, []).append(read_selector_runs(Path(folder)))
     for name, parts in added.items():
-        length = min(p.shape[1] for p in parts)
-        results[name] = np.concatenate([p[:, :length] for p in parts])
+        results[name] = equal_length([row for p in parts for row in p], f"--add {name}")
     out = plot_reward_curves(results, args.experiment / "fig3_reward_curves.png", args.window)
     print(f"wrote {out}")
 
 
 if __name__ == "__main__":
-    main()
+    run_cli("python -m zoo.plot", main, sys.argv[1:])

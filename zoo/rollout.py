@@ -9,12 +9,13 @@ env's rgb_array render at the last step), config.yml, command.txt.
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
-from envs.multi_rover import ENV_ID, RoverConfig, parallel_env
-from envs.multi_rover import scripted
-from envs.multi_rover.rendering import plot_paths
+from envs.multi_rover import ENV_ID, RoverConfig, parallel_env, scripted
+from zoo.cli import run_cli
+from zoo.plot import save_paths_plot
 from zoo.run_dirs import next_run_dir, write_run_metadata
 
 
@@ -39,7 +40,7 @@ def main(argv: list[str] | None = None) -> None:
 
     run_dir = next_run_dir(args.log_folder, "rollout", ENV_ID)
     write_run_metadata(run_dir, {"env": config.to_dict(), "seed": args.seed, "controller": "scripted 4+4 split"})
-    plot_paths(config, np.stack(paths), reward, run_dir / "paths.png")
+    save_paths_plot(config, np.stack(paths), reward, run_dir / "paths.png")
     import matplotlib.pyplot as plt
 
     plt.imsave(run_dir / "frame.png", env.render())
@@ -48,4 +49,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_cli("python -m zoo.rollout", main, sys.argv[1:])

@@ -1,7 +1,10 @@
-"""Run folders in rl-baselines3-zoo's layout: logs/<what>/<env>_<n>/ with config.yml and command.txt."""
+"""Run folders in rl-baselines3-zoo's layout: logs/<what>/<env>_<n>/ with config.yml and
+command.txt; claimed atomically, and locked while a process writes to them."""
 
 from __future__ import annotations
 
+import fcntl
+import os
 import re
 import shlex
 import sys
@@ -10,23 +13,69 @@ from typing import Any
 
 import yaml
 
+from options_rl.common_io import atomic_write_text
+
+LOCK_NAME = ".lock"
+
 
 def next_run_dir(log_root: str | Path, what: str, env_id: str) -> Path:
-    """Create and return logs/<what>/<env_id>_<n>/ with n one more than the largest present."""
+    """Create and return logs/<what>/<env_id>_<n>/, n one more than the largest present; two
+    processes starting together get different folders (mkdir is the atomic claim)."""
     parent = Path(log_root) / what
     parent.mkdir(parents=True, exist_ok=True)
     pattern = re.compile(rf"^{re.escape(env_id)}_(\d+)$")
-    taken = [int(m.group(1)) for p in parent.iterdir() if (m := pattern.match(p.name))]
-    run_dir = parent / f"{env_id}_{max(taken, default=0) + 1}"
-    run_dir.mkdir()
-    return run_dir
+    n = max((int(m.group(1)) for p in parent.iterdir() if (m := pattern.match(p.name))), default=0) + 1
+    while True:
+        run_dir = parent / f"{env_id}_{n}"
+        try:
+            run_dir.mkdir()
+            return run_dir
+        except FileExistsError:
+            n += 1
+
+
+class RunLock:
+    """An exclusive advisory lock on a run folder (flock on <run>/.lock), held while writing."""
+
+    def __init__(self, run_dir: str | Path) -> None:
+        self.run_dir = Path(run_dir)
+        self._fd: int | None = None
+
+    def acquire(self) -> "RunLock":
+        fd = os.open(self.run_dir / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 64).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise ValueError(f"run folder {self.run_dir} is in use by {holder}; wait for it to end") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"pid {os.getpid()}".encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> "RunLock":
+        return self.acquire()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.release()
 
 
 def write_run_metadata(run_dir: Path, config: dict[str, Any], argv: list[str] | None = None) -> None:
     """Write config.yml (what the run used) and command.txt (how to run it again)."""
     argv = sys.argv if argv is None else argv
-    (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
-    (run_dir / "command.txt").write_text(" ".join(shlex.quote(a) for a in ["python", "-m", *_module_argv(argv)]) + "\n")
+    atomic_write_text(run_dir / "config.yml", yaml.safe_dump(config, sort_keys=False))
+    atomic_write_text(run_dir / "command.txt", command_line(argv) + "\n")
+
+
+def command_line(argv: list[str]) -> str:
+    return " ".join(shlex.quote(a) for a in ["python", "-m", *_module_argv(argv)])
 
 
 def _module_argv(argv: list[str]) -> list[str]:

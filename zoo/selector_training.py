@@ -1,11 +1,17 @@
-"""Wiring of option selectors to the multi-rover domain: runners, runs on disk, many seeds."""
+"""Wiring of option selectors to the multi-rover domain: runners, one seed's run on disk.
+
+A run folder holds config.yml, command.txt, progress.csv, evaluations.npz, model.zip and the
+checkpoint (checkpoint.json naming its files). The folder is locked while a process trains in
+it; SIGINT and SIGTERM write a checkpoint and stop; `resume` continues from the newest
+complete checkpoint and refuses one made with other settings.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import io
-import multiprocessing as mp
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,17 +19,23 @@ from typing import Any
 
 import numpy as np
 import torch
-from stable_baselines3.common.logger import CSVOutputFormat, Logger
+from stable_baselines3.common.logger import Logger
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
-from options_rl.common_io import atomic_write_bytes
+from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
 from options_rl.config_utils import dataclass_from_dict
-from options_rl.learners import OptionSelectors, SelectorConfig
+from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig
+from options_rl.learners.persistence import has_checkpoint
 from options_rl.options import OptionLibrary
+from options_rl.validation import bytes_text, check_choice, check_int
 from options_rl.wrappers import BatchedOptionRunner, ObservationChanged
+from options_rl.wrappers.batched_options import DECISION_MODES
+from zoo.csv_log import AppendingCSVOutputFormat
 from zoo.progress import progress_bar
+from zoo.run_dirs import RunLock
 
-DECISION_MODES = ("fixed", "termination")
+EVALUATION_SEED_BASE = 10_000  # validation starts of seed s: the seed stream 10_000 + s
+MAX_EPISODES = 100_000_000
 
 
 @dataclass(frozen=True)
@@ -38,17 +50,21 @@ class SelectorRunHyperparams:
     selector: SelectorConfig = SelectorConfig()
 
     def __post_init__(self) -> None:
-        if self.decision_period is not None and (not isinstance(self.decision_period, int) or self.decision_period < 1):
-            raise ValueError(f"selector hyperparameter decision_period={self.decision_period!r}: must be an integer >= 1")
-        if self.decision_mode not in DECISION_MODES:
-            raise ValueError(f"selector hyperparameter decision_mode={self.decision_mode!r}: must be one of {DECISION_MODES}")
+        def label(name: str) -> str:
+            return f"selector hyperparameter {name}"
+
+        if self.decision_period is not None:
+            object.__setattr__(self, "decision_period", check_int(label("decision_period"), self.decision_period, 1))
+        check_choice(label("decision_mode"), self.decision_mode, DECISION_MODES)
         for name in ("n_episodes", "eval_every", "n_eval_episodes", "checkpoint_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"selector hyperparameter {name}={value!r}: must be an integer >= 1")
+            object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
+        if not isinstance(self.env_kwargs, dict):
+            raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of RoverConfig fields")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SelectorRunHyperparams":
+        if not isinstance(data, dict):
+            raise ValueError(f"selector hyperparameters: expected a mapping, got {type(data).__name__}")
         data = dict(data)
         data["selector"] = SelectorConfig.from_dict(data.get("selector", {}))
         return dataclass_from_dict(cls, data, "selector hyperparameters")
@@ -72,49 +88,49 @@ def load_skills(path: str | Path, config: RoverConfig) -> OptionLibrary:
 
 
 def make_runner(config: RoverConfig, library: OptionLibrary, decision_mode: str, n_envs: int,
-                period: int | None = None) -> BatchedOptionRunner:
+                period: int | None = None, gamma: float = 1.0) -> BatchedOptionRunner:
     """Rovers run the library's skills; in termination mode they also all choose again when the
     sequence advances (the next-type one-hot in their observation changes)."""
-    onehot = range(config.n_sensors, config.n_sensors + config.n_poi_types)
     return BatchedOptionRunner(BatchedRoverCore(config, n_envs=n_envs), list(library), decision_mode=decision_mode,
-                               period=period, sync_event=ObservationChanged(onehot))
+                               period=period, gamma=gamma, sync_event=ObservationChanged(config.next_type_indices))
 
 
-class AppendingCSVOutputFormat(CSVOutputFormat):
-    """SB3's CSV writer, appending to an existing progress.csv (for --resume) after keeping
-    only its rows up to `keep_until` episodes."""
-
-    def __init__(self, filename: str, keep_until: int | None = None) -> None:
-        path = Path(filename)
-        lines = path.read_text().splitlines() if keep_until is not None and path.exists() else []
-        super().__init__(filename)  # opens with "w+": the file is empty now
-        if lines:
-            header = lines[0].split(",")
-            col = header.index("episode")
-            kept = [lines[0]] + [ln for ln in lines[1:] if float(ln.split(",")[col]) <= keep_until]
-            self.file.write("\n".join(kept) + "\n")
-            self.file.flush()
-            self.keys = header
+def changed_settings(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> list[str]:
+    """'key: saved -> wanted' for every leaf where two nested mappings differ."""
+    out = []
+    for key in sorted(set(saved) | set(wanted)):
+        a, b = saved.get(key), wanted.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += changed_settings(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key}: {a!r} -> {b!r}")
+    return out
 
 
 class SelectorRun:
     """One seed's training run in a folder: progress.csv, evaluations.npz, model.zip, checkpoints."""
 
     def __init__(self, run_dir: Path, library_path: Path, hp: SelectorRunHyperparams, seed: int) -> None:
-        self.run_dir, self.hp, self.seed = Path(run_dir), hp, seed
+        self.run_dir, self.hp, self.seed = Path(run_dir), hp, check_int("seed", seed, 0)
         self.config = RoverConfig.from_dict(hp.env_kwargs)
         self.library = load_skills(library_path, self.config)
+        gamma = hp.selector.gamma
         runner = make_runner(self.config, self.library, hp.decision_mode, hp.selector.n_parallel_episodes,
-                             hp.decision_period)
+                             hp.decision_period, gamma)
         self.eval_runner = make_runner(self.config, self.library, hp.decision_mode, hp.n_eval_episodes,
-                                       hp.decision_period)
-        self.model = OptionSelectors(runner, hp.selector, seed=seed)
+                                       hp.decision_period, gamma)
+        self.model = OptionSelectors(runner, hp.selector, seed=self.seed)
         self.eval_episodes: list[int] = []
         self.eval_results: list[np.ndarray] = []
-        self.stop_requested = False
+        self.stop_signal: int | None = None
+        self.last_checkpoint_bytes = 0
+
+    @property
+    def stop_requested(self) -> bool:
+        return self.stop_signal is not None
 
     def evaluate_now(self) -> float:
-        rewards = self.model.evaluate(self.eval_runner, seed=10_000 + self.seed)
+        rewards = self.model.evaluate(self.eval_runner, seed=EVALUATION_SEED_BASE + self.seed)
         self.eval_episodes.append(self.model.episodes_done)
         self.eval_results.append(rewards)
         self._write_evaluations()
@@ -125,14 +141,39 @@ class SelectorRun:
         np.savez(buffer, timesteps=np.asarray(self.eval_episodes), results=np.stack(self.eval_results))
         atomic_write_bytes(self.run_dir / "evaluations.npz", buffer.getvalue())
 
+    def checkpoint(self) -> None:
+        pointer = self.model.save_checkpoint(self.run_dir, metadata={"run": self.hp.to_dict(), "seed": self.seed})
+        self.last_checkpoint_bytes = sum(pointer["bytes"].values())
+
     def resume(self) -> None:
-        self.model.load_checkpoint(self.run_dir)
-        with np.load(self.run_dir / "evaluations.npz", allow_pickle=False) as ev:
-            keep = ev["timesteps"] <= self.model.episodes_done
-            self.eval_episodes = ev["timesteps"][keep].tolist()
-            self.eval_results = list(ev["results"][keep])
+        if not has_checkpoint(self.run_dir):
+            raise FileNotFoundError(f"{self.run_dir} holds no checkpoint to resume from")
+        metadata = self.model.load_checkpoint(self.run_dir)
+        saved_run = metadata.get("run", {})
+        changed = changed_settings({k: v for k, v in saved_run.items() if k != "n_episodes"},
+                                   {k: v for k, v in self.hp.to_dict().items() if k != "n_episodes"})
+        if changed:
+            raise ValueError(f"{self.run_dir}: the checkpoint was made with other settings ({'; '.join(changed)})")
+        path = self.run_dir / "evaluations.npz"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} is missing: the run's evaluations cannot be continued")
+        try:
+            with np.load(path, allow_pickle=False) as ev:
+                timesteps, results = ev["timesteps"], ev["results"]
+        except Exception as err:  # numpy raises several types for a damaged npz
+            raise ValueError(f"{path} is corrupt ({type(err).__name__}: {err})") from err
+        keep = timesteps <= self.model.episodes_done
+        self.eval_episodes = timesteps[keep].tolist()
+        self.eval_results = list(results[keep])
 
     def train(self, progress: bool = True, resume: bool = False) -> dict[str, Any]:
+        """Train to hp.n_episodes (or until SIGINT / SIGTERM, after a checkpoint); the result has
+        "interrupted" set to the signal's number when stopped early."""
+        with RunLock(self.run_dir):
+            remove_stale_temp_files(self.run_dir)
+            return self._train_locked(progress, resume)
+
+    def _train_locked(self, progress: bool, resume: bool) -> dict[str, Any]:
         torch.set_num_threads(1)
         hp = self.hp
         if resume:
@@ -144,58 +185,61 @@ class SelectorRun:
         start = time.perf_counter()
         if not resume:
             self.evaluate_now()
+        per_batch = self.model.runner.n_envs
 
         def callback(model: OptionSelectors) -> bool:
-            bar.update(model.runner.env.n_envs)
-            if model.episodes_done % hp.eval_every < model.runner.env.n_envs:
+            bar.update(per_batch)
+            if model.episodes_done % hp.eval_every < per_batch:
                 self.evaluate_now()
                 bar.set_postfix(greedy=f"{self.eval_results[-1].mean():.3f}")
-            if model.episodes_done % hp.checkpoint_every < model.runner.env.n_envs or self.stop_requested:
-                model.save_checkpoint(self.run_dir)
+            if model.episodes_done % hp.checkpoint_every < per_batch or self.stop_requested:
+                self.checkpoint()
+                bar.set_postfix(greedy=f"{self.eval_results[-1].mean():.3f}",
+                                checkpoint=bytes_text(self.last_checkpoint_bytes))
             return not self.stop_requested
 
-        previous = signal.signal(signal.SIGINT, self._request_stop) if mp.current_process().name == "MainProcess" else None
+        handlers = self._install_signal_handlers()
         try:
             self.model.learn(hp.n_episodes, callback=callback, logger=logger)
+        except NonFiniteTrainingError as err:
+            last = self.model.save(self.run_dir / "model_last_finite.zip") if self._finite() else None
+            raise NonFiniteTrainingError(
+                f"seed {self.seed}: training diverged at {self.model.episodes_done} episodes: {err}. "
+                + (f"The last finite networks are in {last}; " if last else "")
+                + f"the newest checkpoint in {self.run_dir} is from before; lower selector.learning_rate") from err
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
+            for signum, previous in handlers.items():
+                signal.signal(signum, previous)
             bar.close()
             logger.close()
         seconds = time.perf_counter() - start
-        if self.stop_requested:
-            print(f"interrupted at {self.model.episodes_done} episodes; checkpoint saved in {self.run_dir} "
-                  "(continue with --resume)")
-        else:
+        if not self.stop_requested:
             if not self.eval_episodes or self.eval_episodes[-1] != self.model.episodes_done:
                 self.evaluate_now()
             self.model.save(self.run_dir / "model.zip")
-            self.model.save_checkpoint(self.run_dir)
+            self.checkpoint()
         return {"seed": self.seed, "episodes": self.model.episodes_done, "seconds": seconds,
-                "final_greedy": float(self.eval_results[-1].mean()), "interrupted": self.stop_requested,
+                "final_greedy": float(self.eval_results[-1].mean()), "interrupted": self.stop_signal,
                 "run_dir": str(self.run_dir), "rewards": np.asarray(self.model.episode_rewards),
+                "episodes_per_batch": per_batch, "checkpoint_bytes": self.last_checkpoint_bytes,
                 "evaluations": {int(e): float(r.mean()) for e, r in zip(self.eval_episodes, self.eval_results)}}
 
-    def _request_stop(self, signum, frame) -> None:
-        self.stop_requested = True
+    def _finite(self) -> bool:
+        return all(bool(torch.isfinite(p).all()) for p in self.model.q_net.parameters())
+
+    def _install_signal_handlers(self) -> dict[int, Any]:
+        """SIGINT and SIGTERM ask for a checkpoint and a stop at the end of the current batch
+        (only the main thread may install handlers; elsewhere the caller's stay)."""
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        return {signum: signal.signal(signum, self._request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}
+
+    def _request_stop(self, signum: int, frame: Any) -> None:
+        self.stop_signal = signum
 
 
-def _train_worker(args: tuple) -> dict[str, Any]:
-    run_dir, library_path, hp_dict, seed = args
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    run = SelectorRun(Path(run_dir), Path(library_path), SelectorRunHyperparams.from_dict(hp_dict), seed)
-    return run.train(progress=False)
-
-
-def train_many(run_dirs: list[Path], library_path: Path, hp: SelectorRunHyperparams, seeds: list[int],
-               workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:
-    """Train one run per seed in parallel processes; a bar counts finished seeds."""
-    jobs = [(str(d), str(library_path), hp.to_dict(), s) for d, s in zip(run_dirs, seeds)]
-    results = []
-    with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool, \
-            progress_bar(total=len(jobs), desc="selector seeds", unit="seed", disable=not progress) as bar:
-        for result in pool.imap_unordered(_train_worker, jobs):
-            results.append(result)
-            bar.update(1)
-            bar.set_postfix(last=f"seed {result['seed']}: {result['final_greedy']:.3f}")
-    return sorted(results, key=lambda r: r["seed"])
+def train_selector_job(run_dir: str, library: str, hyperparams: dict[str, Any], seed: int, method: str = "selector",
+                       resume: bool = False) -> dict[str, Any]:
+    """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes)."""
+    run = SelectorRun(Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hyperparams), seed)
+    return {**run.train(progress=False, resume=resume), "method": method}

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
+import queue
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,6 +25,7 @@ from options_rl.evolution import EvolutionConfig, initial_population, next_gener
 from options_rl.evolution.rollouts import shared_policy_scores
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params
+from options_rl.validation import check_int, check_int_list, check_real
 from zoo.progress import progress_bar
 from zoo.skill_eval import reach_rate
 
@@ -31,9 +33,9 @@ from zoo.skill_eval import reach_rate
 @dataclass(frozen=True)
 class SkillHyperparams:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
-    generations: int = 300
+    generations: int = 1000
     envs_per_individual: int = 8
-    crowded_fraction: float = 0.5
+    crowded_fraction: float = 0.25
     hidden_sizes: tuple[int, ...] = (16,)
     option_max_steps: int = 10
     validate_every: int = 10
@@ -41,20 +43,24 @@ class SkillHyperparams:
     evolution: EvolutionConfig = EvolutionConfig()
 
     def __post_init__(self) -> None:
-        for name in ("generations", "envs_per_individual", "option_max_steps", "validate_every", "n_validation_envs"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"skills hyperparameter {name}={value!r}: must be an integer >= 1")
-        if not 0.0 <= self.crowded_fraction <= 1.0:
-            raise ValueError(f"skills hyperparameter crowded_fraction={self.crowded_fraction!r}: must be in [0, 1]")
+        def label(name: str) -> str:
+            return f"skills hyperparameter {name}"
+
+        for name, high in (("generations", 1_000_000), ("envs_per_individual", 10_000), ("option_max_steps", 1_000_000),
+                           ("validate_every", 1_000_000), ("n_validation_envs", 1_000_000)):
+            object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, high))
+        object.__setattr__(self, "crowded_fraction", check_real(label("crowded_fraction"), self.crowded_fraction, 0, 1))
+        object.__setattr__(self, "hidden_sizes", check_int_list(label("hidden_sizes"), self.hidden_sizes, 1, 4096))
+        if not isinstance(self.env_kwargs, dict):
+            raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of RoverConfig fields")
+        if not isinstance(self.evolution, EvolutionConfig):
+            raise ValueError(f"{label('evolution')}={self.evolution!r}: must be a mapping of EvolutionConfig fields")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SkillHyperparams":
         data = dict(data)
         if "evolution" in data:
             data["evolution"] = EvolutionConfig.from_dict(data["evolution"])
-        if "hidden_sizes" in data:
-            data["hidden_sizes"] = tuple(data["hidden_sizes"])
         return dataclass_from_dict(cls, data, "skills hyperparameters")
 
     def to_dict(self) -> dict[str, Any]:
@@ -136,7 +142,7 @@ def train_skills(config: RoverConfig, hp: SkillHyperparams, seed: int, workers: 
                 try:
                     ticks.get(timeout=0.2)
                     bar.update(1)
-                except Exception:  # queue.Empty through the manager proxy
+                except queue.Empty:  # the manager's proxy re-raises the queue's own Empty
                     pass
         results = sorted(pending.get(), key=lambda r: r["kind"])
     options = [skill_option(config, r["kind"], r["params"], hp) for r in results]

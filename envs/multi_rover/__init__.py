@@ -5,7 +5,12 @@ from pettingzoo import parallel_registry, register
 from envs.multi_rover.config import RoverConfig
 from envs.multi_rover.core import BatchedRoverCore
 from envs.multi_rover.gym_env import SingleRoverEnv
-from envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv, env, parallel_env, raw_env
+from envs.multi_rover.multi_rover_v0 import (
+    MultiRoverParallelEnv,
+    env,
+    parallel_env,
+    raw_env,
+)
 
 ENV_ID = "MultiRover-v0"
 

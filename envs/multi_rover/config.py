@@ -117,6 +117,11 @@ class RoverConfig:
         return N_QUADRANTS * (self.n_poi_types + 1)
 
     @property
+    def next_type_indices(self) -> range:
+        """Where the one-hot of the next POI type needed sits in an observation."""
+        return range(self.n_sensors, self.n_sensors + self.n_poi_types)
+
+    @property
     def obs_dim(self) -> int:
         """Sensors, then the one-hot of the next type needed, then (optionally) time remaining."""
         return self.n_sensors + self.n_poi_types + int(self.time_feature)

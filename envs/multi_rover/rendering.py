@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from envs.multi_rover.config import RoverConfig
@@ -56,9 +54,9 @@ def render_rgb(config: RoverConfig, positions: np.ndarray, headings: np.ndarray,
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-def plot_paths(config: RoverConfig, paths: np.ndarray, reward: float, path: str | Path,
-               width_px: int = 960) -> Path:
-    """Save a path plot: paths [T+1, N, 2]; starts black, finals blue, one line per rover."""
+def paths_figure(config: RoverConfig, paths: np.ndarray, reward: float, width_px: int = 960):
+    """A path plot of paths [T+1, N, 2]: starts black, finals blue, one line per rover (the
+    caller saves it)."""
     fig, ax = _figure(config, width_px)
     draw_world(ax, config)
     for i in range(paths.shape[1]):
@@ -67,9 +65,4 @@ def plot_paths(config: RoverConfig, paths: np.ndarray, reward: float, path: str 
     ax.plot(paths[-1, :, 0], paths[-1, :, 1], "o", color="blue", markersize=5)
     ax.set_title(f"global reward {reward:.2f}", fontsize=10)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, bbox_inches="tight")
-    tmp.replace(path)
-    return path
+    return fig

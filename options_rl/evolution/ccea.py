@@ -16,7 +16,11 @@ from typing import Any
 import numpy as np
 
 from options_rl.evolution.batched_mlp import per_agent_forward
-from options_rl.evolution.neuroevolution import EvolutionConfig, initial_population, next_generation
+from options_rl.evolution.neuroevolution import (
+    EvolutionConfig,
+    initial_population,
+    next_generation,
+)
 from options_rl.options.mlp import n_params
 
 # difference_rewards(global_reward [B], infos of every step) -> D [B, N]

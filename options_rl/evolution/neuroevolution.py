@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from options_rl.config_utils import dataclass_from_dict
+from options_rl.validation import check_int, check_real
 
 
 @dataclass(frozen=True)
@@ -21,19 +22,18 @@ class EvolutionConfig:
     mutation_prob: float = 0.1
     mutation_sigma: float = 0.2
     n_elite: int = 1
-    init_sigma: float = 0.5
+    init_sigma: float = 2.0  # large initial weights: the rovers' 1/d sensors are small far from anything
 
     def __post_init__(self) -> None:
-        if not isinstance(self.population_size, int) or self.population_size < 2:
-            raise ValueError(f"EvolutionConfig.population_size={self.population_size!r}: must be an integer >= 2")
-        if not 0.0 <= self.mutation_prob <= 1.0:
-            raise ValueError(f"EvolutionConfig.mutation_prob={self.mutation_prob!r}: must be in [0, 1]")
-        if not self.mutation_sigma >= 0.0:
-            raise ValueError(f"EvolutionConfig.mutation_sigma={self.mutation_sigma!r}: must be >= 0")
-        if not isinstance(self.n_elite, int) or not 0 <= self.n_elite < self.population_size:
-            raise ValueError(f"EvolutionConfig.n_elite={self.n_elite!r}: must be in [0, population_size)")
-        if not self.init_sigma > 0.0:
-            raise ValueError(f"EvolutionConfig.init_sigma={self.init_sigma!r}: must be > 0")
+        def setv(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        setv("population_size", check_int("EvolutionConfig.population_size", self.population_size, 2, 1_000_000))
+        setv("mutation_prob", check_real("EvolutionConfig.mutation_prob", self.mutation_prob, 0.0, 1.0))
+        setv("mutation_sigma", check_real("EvolutionConfig.mutation_sigma", self.mutation_sigma, 0.0, 1e6))
+        setv("n_elite", check_int("EvolutionConfig.n_elite", self.n_elite, 0, self.population_size - 1,
+                                  " (population_size - 1)"))
+        setv("init_sigma", check_real("EvolutionConfig.init_sigma", self.init_sigma, 0.0, 1e6, low_open=True))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "EvolutionConfig":

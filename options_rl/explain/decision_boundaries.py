@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from options_rl.common_io import save_figure
+
 OPTION_COLOURS = ("#f28e2b", "#59a14f", "#b07aa1", "#e15759", "#4e79a7", "#9c755f", "#edc948", "#76b7b2")
 
 
@@ -84,9 +86,4 @@ def plot_grid(path: Path, grids: np.ndarray, xs: np.ndarray, ys: np.ndarray, opt
 
 
 def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path)

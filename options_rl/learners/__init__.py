@@ -1,7 +1,12 @@
 """Option selectors (DQN-style, from SB3 parts): controller, exploration, collector, learners,
 replay, persistence; `OptionSelectors` is the entry."""
 
-from options_rl.learners.buffers import JointReplayBuffer, OptionReplayBuffer, PrioritizedOptionReplayBuffer, SumTree
+from options_rl.learners.buffers import (
+           JointReplayBuffer,
+           OptionReplayBuffer,
+           PrioritizedOptionReplayBuffer,
+           SumTree,
+)
 from options_rl.learners.callbacks import SelectorCallback
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.learner_base import NonFiniteTrainingError

@@ -7,11 +7,25 @@ from dataclasses import dataclass
 from typing import Any
 
 from options_rl.config_utils import dataclass_from_dict
+from options_rl.validation import (
+    bytes_text,
+    check_bool,
+    check_choice,
+    check_int,
+    check_int_list,
+    check_real,
+)
 
 TARGETS = ("mc", "smdp")
 REPLAYS = ("uniform", "prioritized")
 LOSSES = ("mse", "huber")
 MIXERS = ("none", "vdn", "qmix")
+# Upper bounds that catch typos (1e10) before they become allocations or endless loops.
+MAX_HIDDEN = 4096
+MAX_BUFFER = 10_000_000
+MAX_BATCH = 1_000_000
+MAX_PARALLEL = 100_000
+MAX_UPDATES_PER_EPISODE = 1000.0
 
 
 @dataclass(frozen=True)
@@ -53,45 +67,53 @@ class SelectorConfig:
     mixer_embed: int = 32
 
     def __post_init__(self) -> None:
-        def fail(name: str, why: str) -> None:
-            raise ValueError(f"SelectorConfig.{name}={getattr(self, name)!r}: {why}")
+        def label(name: str) -> str:
+            return f"SelectorConfig.{name}"
 
-        object.__setattr__(self, "hidden_sizes", tuple(self.hidden_sizes))
-        if not self.hidden_sizes or any(not isinstance(h, int) or h < 1 for h in self.hidden_sizes):
-            fail("hidden_sizes", "must be a non-empty list of positive integers")
+        def fail(name: str, why: str) -> None:
+            raise ValueError(f"{label(name)}={getattr(self, name)!r}: {why}")
+
+        def setv(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        setv("hidden_sizes", check_int_list(label("hidden_sizes"), self.hidden_sizes, 1, MAX_HIDDEN))
         for name, choices in (("target", TARGETS), ("replay", REPLAYS), ("loss", LOSSES), ("mixer", MIXERS),
                               ("activation", ("relu", "tanh"))):
-            if getattr(self, name) not in choices:
-                fail(name, f"must be one of {choices}")
-        for name in ("buffer_size", "batch_size", "target_update_interval", "n_parallel_episodes"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                fail(name, "must be an integer >= 1")
-        if isinstance(self.learning_starts, bool) or not isinstance(self.learning_starts, int) or self.learning_starts < 0:
-            fail("learning_starts", "must be an integer >= 0")
-        if not self.learning_rate > 0:
-            fail("learning_rate", "must be > 0")
-        if self.learning_rate_final is not None and not self.learning_rate_final > 0:
-            fail("learning_rate_final", "must be > 0 or null")
+            check_choice(label(name), getattr(self, name), choices)
+        for name in ("double_q", "lenient"):
+            setv(name, check_bool(label(name), getattr(self, name)))
+        setv("buffer_size", check_int(label("buffer_size"), self.buffer_size, 1, MAX_BUFFER,
+                                      f" ({MAX_BUFFER:,} transitions of 8 agents with 12 features already need "
+                                      f"{bytes_text(MAX_BUFFER * 8 * 12 * 4 * 2)})"))
+        setv("batch_size", check_int(label("batch_size"), self.batch_size, 1, MAX_BATCH))
+        setv("target_update_interval", check_int(label("target_update_interval"), self.target_update_interval, 1))
+        setv("n_parallel_episodes", check_int(label("n_parallel_episodes"), self.n_parallel_episodes, 1, MAX_PARALLEL))
+        setv("learning_starts", check_int(label("learning_starts"), self.learning_starts, 0))
+        setv("mixer_embed", check_int(label("mixer_embed"), self.mixer_embed, 1, MAX_HIDDEN))
+        # A learning rate above 1 diverges Adam on any task: refuse it rather than train NaNs.
+        setv("learning_rate", check_real(label("learning_rate"), self.learning_rate, 0.0, 1.0, low_open=True))
+        if self.learning_rate_final is not None:
+            setv("learning_rate_final", check_real(label("learning_rate_final"), self.learning_rate_final, 0.0, 1.0,
+                                                   low_open=True))
         for name in ("gamma", "exploration_initial_eps", "exploration_final_eps", "exploration_fraction",
                      "per_beta_initial", "committed_exploration", "team_exploration"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                fail(name, "must be in [0, 1]")
-        if not self.updates_per_episode > 0:
-            fail("updates_per_episode", "must be > 0")
-        if not 0.0 < self.hysteretic_weight <= 1.0:
-            fail("hysteretic_weight", "must be in (0, 1]")
-        if self.hysteretic_weight_final is not None and not 0.0 < self.hysteretic_weight_final <= 1.0:
-            fail("hysteretic_weight_final", "must be in (0, 1] or null")
-        if not self.leniency_k > 0 or not 0.0 < self.leniency_decay <= 1.0:
-            fail("leniency_k", "leniency_k must be > 0 and leniency_decay in (0, 1]")
+            setv(name, check_real(label(name), getattr(self, name), 0.0, 1.0))
+        setv("updates_per_episode", check_real(label("updates_per_episode"), self.updates_per_episode, 0.0,
+                                               MAX_UPDATES_PER_EPISODE, low_open=True))
+        setv("hysteretic_weight", check_real(label("hysteretic_weight"), self.hysteretic_weight, 0.0, 1.0,
+                                             low_open=True))
+        if self.hysteretic_weight_final is not None:
+            setv("hysteretic_weight_final", check_real(label("hysteretic_weight_final"), self.hysteretic_weight_final,
+                                                       0.0, 1.0, low_open=True))
+        setv("leniency_k", check_real(label("leniency_k"), self.leniency_k, 0.0, 1e6, low_open=True))
+        setv("leniency_decay", check_real(label("leniency_decay"), self.leniency_decay, 0.0, 1.0, low_open=True))
+        setv("per_alpha", check_real(label("per_alpha"), self.per_alpha, 0.0, 10.0))
+        setv("per_eps", check_real(label("per_eps"), self.per_eps, 0.0, 1.0, low_open=True))
         if self.mixer != "none" and (self.target != "mc" or self.replay != "uniform"):
             fail("mixer", "the vdn/qmix mixers train on Monte Carlo team returns with uniform replay "
                           "(target: mc, replay: uniform)")
         if self.mixer != "none" and self.lenient:
             fail("lenient", "lenient learning applies to independent learners (mixer: none)")
-        if not self.per_alpha >= 0:
-            fail("per_alpha", "must be >= 0")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "SelectorConfig":

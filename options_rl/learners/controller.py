@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from options_rl.learners.exploration import ExplorationPlan, epsilon_greedy, masked_argmax
+from options_rl.learners.exploration import (
+    ExplorationPlan,
+    epsilon_greedy,
+    masked_argmax,
+)
 from options_rl.learners.networks import StackedQNetwork
 
 

@@ -8,7 +8,10 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.utils import LinearSchedule
 
-from options_rl.learners.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer
+from options_rl.learners.buffers import (
+    OptionReplayBuffer,
+    PrioritizedOptionReplayBuffer,
+)
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.exploration import masked_argmax
 from options_rl.learners.learner_base import GradientLearner
@@ -16,7 +19,6 @@ from options_rl.learners.leniency import LeniencyTable
 from options_rl.learners.losses import elementwise_loss, hysteretic_weights
 from options_rl.learners.networks import StackedQNetwork
 from options_rl.learners.transitions import AgentTransitions, TeamTransitions
-
 
 
 class IndependentLearner(GradientLearner):

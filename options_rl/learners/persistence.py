@@ -21,7 +21,13 @@ import numpy as np
 import torch
 from stable_baselines3.common.save_util import load_from_zip_file, save_to_zip_file
 
-from options_rl.common_io import atomic_write_bytes, atomic_write_text, file_digest, load_npz_with_meta, save_npz_with_meta
+from options_rl.common_io import (
+    atomic_write_bytes,
+    atomic_write_text,
+    file_digest,
+    load_npz_with_meta,
+    save_npz_with_meta,
+)
 
 MODEL_FORMAT = "options-rl/option-selectors"
 MODEL_VERSION = 1

@@ -34,8 +34,14 @@ from options_rl.learners.exploration import ExplorationPlan, committed_plan
 from options_rl.learners.independent import IndependentLearner
 from options_rl.learners.mixing import MixingLearner
 from options_rl.learners.networks import StackedQNetwork
-from options_rl.learners.persistence import (MODEL_FORMAT, MODEL_VERSION, load_checkpoint_unit, read_model,
-                                             save_checkpoint_unit, write_zip)
+from options_rl.learners.persistence import (
+    MODEL_FORMAT,
+    MODEL_VERSION,
+    load_checkpoint_unit,
+    read_model,
+    save_checkpoint_unit,
+    write_zip,
+)
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
@@ -240,10 +246,11 @@ class OptionSelectors:
         model.episodes_done = data["episodes_done"]
         return model
 
-    def save_checkpoint(self, folder: str | Path) -> dict[str, Any]:
+    def save_checkpoint(self, folder: str | Path, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
         """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one
-        consistent unit; returns the checkpoint pointer (file names, sha256 and sizes)."""
-        data = {**self._model_data(), "batches_done": self.batches_done, "updates_done": self.updates_done,
+        consistent unit, with the caller's JSON `metadata`; returns the checkpoint pointer (file
+        names, sha256 and sizes in bytes)."""
+        data = {**self._model_data(), "metadata": metadata or {}, "batches_done": self.batches_done, "updates_done": self.updates_done,
                 "total_episodes": self.total_episodes, "last_loss": self.last_loss,
                 "rng_state": self.rng.bit_generator.state, "episode_rewards": self.episode_rewards}
         params = {"q_net": self.q_net.state_dict(), "q_target": self.q_target.state_dict(),
@@ -251,8 +258,9 @@ class OptionSelectors:
         params.update({name: module.state_dict() for name, module in self.learner.modules().items()})
         return save_checkpoint_unit(folder, self.episodes_done, data, params, self.learner.buffer_arrays())
 
-    def load_checkpoint(self, folder: str | Path) -> None:
-        """Restore the folder's newest complete checkpoint; refuses one of another config or seed."""
+    def load_checkpoint(self, folder: str | Path) -> dict[str, Any]:
+        """Restore the folder's newest complete checkpoint; refuses one of another config or seed.
+        Returns the metadata saved with it."""
         data, params, arrays = load_checkpoint_unit(folder)
         if data["config"] != self.config.to_dict():
             changed = sorted(k for k in self.config.to_dict() if data["config"].get(k) != self.config.to_dict()[k])
@@ -269,3 +277,4 @@ class OptionSelectors:
         self.learner.updates_done, self.total_episodes = data["updates_done"], data["total_episodes"]
         self.last_loss, self.episode_rewards = data["last_loss"], list(data["episode_rewards"])
         self.rng.bit_generator.state = data["rng_state"]
+        return dict(data.get("metadata", {}))

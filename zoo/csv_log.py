@@ -1,0 +1,59 @@
+"""SB3's CSV writer, made safe to resume: existing rows are parsed first and rewritten to a
+temporary file that replaces the original, so a bad line never empties progress.csv."""
+
+from __future__ import annotations
+
+import csv
+import io
+import warnings
+from pathlib import Path
+
+from stable_baselines3.common.logger import CSVOutputFormat
+
+from options_rl.common_io import atomic_write_text
+
+
+def kept_rows(path: Path, keep_until: int) -> tuple[list[str], list[list[str]]]:
+    """(header, rows with episode <= keep_until) of an existing progress.csv; a partial or
+    unparseable line is dropped with a warning (it can only be the last, cut by a kill)."""
+    text = path.read_text()
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        return [], []
+    header = rows[0]
+    if "episode" not in header:
+        raise ValueError(f"{path}: no 'episode' column in its header {header}")
+    col = header.index("episode")
+    kept = []
+    for number, row in enumerate(rows[1:], start=2):
+        try:
+            if len(row) != len(header):
+                raise ValueError(f"{len(row)} fields for {len(header)} columns")
+            episode = float(row[col])
+        except ValueError as err:
+            warnings.warn(f"{path}: line {number} is unreadable ({err}); dropped it", stacklevel=2)
+            continue
+        if episode <= keep_until:
+            kept.append(row)
+    return header, kept
+
+
+class AppendingCSVOutputFormat(CSVOutputFormat):
+    """SB3's CSV writer; with `keep_until` it continues an existing file (for --resume) after
+    keeping only its rows up to that many episodes."""
+
+    def __init__(self, filename: str, keep_until: int | None = None) -> None:
+        path = Path(filename)
+        header: list[str] = []
+        if keep_until is not None and path.exists():
+            header, rows = kept_rows(path, keep_until)
+            out = io.StringIO()
+            csv.writer(out, lineterminator="\n").writerows([header, *rows] if header else [])
+            atomic_write_text(path, out.getvalue())
+            self.file = open(filename, "r+")
+            self.file.seek(0, io.SEEK_END)
+        else:
+            self.file = open(filename, "w+")
+        self.keys = list(header)
+        self.separator = ","
+        self.quotechar = '"'
