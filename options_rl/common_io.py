@@ -104,6 +104,9 @@ def load_npz_with_meta(path: str | Path, what: str) -> tuple[dict[str, Any], dic
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{what} file {path} does not exist")
+    with open(path, "rb") as f:
+        if f.read(2) != b"PK":
+            raise ValueError(f"{what} file {path} is not an .npz archive (no zip header)")
     try:
         with np.load(path, allow_pickle=False) as npz:
             contents = {k: npz[k] for k in npz.files}

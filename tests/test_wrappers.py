@@ -55,7 +55,7 @@ def test_action_masks_follow_initiation_sets():
     assert info["action_mask"].tolist() == [1, 0]
     with pytest.raises(ValueError, match="push_-1.*initiation set"):
         env.step(1)
-    with pytest.raises(ValueError, match="not an option index"):
+    with pytest.raises(ValueError, match="chose 2: must be an option index"):
         env.step(2)
 
 

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 SENSOR_MODELS = ("closest", "density")
@@ -21,6 +24,39 @@ DEFAULT_POI_POSITIONS: tuple[tuple[float, float], ...] = (
 DEFAULT_POI_TYPES: tuple[int, ...] = (0, 0, 1, 1, 2, 2, 3, 3)
 
 N_QUADRANTS = 4
+# Upper bounds that catch typos (1e9 rovers) before they become allocations.
+MAX_ROVERS = 4096
+MAX_POIS = 4096
+MAX_CYCLES = 1_000_000
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _int_tuple(name: str, value: Any) -> tuple[int, ...]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ValueError(f"RoverConfig.{name}={value!r}: must be a list of integers")
+    for i, v in enumerate(value):
+        if not _is_int(v):
+            raise ValueError(f"RoverConfig.{name}[{i}]={v!r}: must be an integer")
+    return tuple(int(v) for v in value)
+
+
+def _positions(value: Any) -> tuple[tuple[float, float], ...]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ValueError(f"RoverConfig.poi_positions={value!r}: must be a list of [x, y] pairs")
+    out = []
+    for i, pos in enumerate(value):
+        if isinstance(pos, (str, bytes)) or not isinstance(pos, Sequence) or len(pos) != 2 \
+                or not all(_is_real(c) and math.isfinite(c) for c in pos):
+            raise ValueError(f"RoverConfig.poi_positions[{i}]={pos!r}: must be two finite numbers [x, y]")
+        out.append((float(pos[0]), float(pos[1])))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -49,10 +85,10 @@ class RoverConfig:
     time_feature: bool = False
 
     def __post_init__(self) -> None:
-        # Normalise list inputs (from yaml or kwargs) to tuples so the config is hashable-ish.
-        object.__setattr__(self, "poi_positions", tuple(tuple(float(c) for c in p) for p in self.poi_positions))
-        object.__setattr__(self, "poi_types", tuple(self.poi_types))
-        object.__setattr__(self, "sequence", tuple(self.sequence))
+        # Normalise list inputs (from yaml or kwargs) to tuples, numpy scalars to Python numbers.
+        object.__setattr__(self, "poi_positions", _positions(self.poi_positions))
+        object.__setattr__(self, "poi_types", _int_tuple("poi_types", self.poi_types))
+        object.__setattr__(self, "sequence", _int_tuple("sequence", self.sequence))
         self._validate()
 
     # ------------------------------------------------------------------ validation
@@ -60,50 +96,54 @@ class RoverConfig:
         def fail(name: str, value: Any, why: str) -> None:
             raise ValueError(f"RoverConfig.{name}={value!r}: {why}")
 
-        def check_int(name: str, low: int) -> None:
+        def check_int(name: str, low: int, high: int) -> None:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int):
-                fail(name, value, "must be an integer")
-            if value < low:
-                fail(name, value, f"must be >= {low}")
+            if not _is_int(value):
+                fail(name, value, f"must be an integer, not {type(value).__name__}")
+            if not low <= value <= high:
+                fail(name, value, f"must be in [{low}, {high}]")
+            object.__setattr__(self, name, int(value))
 
         def check_positive(name: str) -> None:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            if not _is_real(value) or not math.isfinite(value) or value <= 0:
                 fail(name, value, "must be a finite number > 0")
+            object.__setattr__(self, name, float(value))
 
-        check_int("n_rovers", 1)
-        check_int("n_poi_types", 1)
-        check_int("max_cycles", 1)
-        check_int("coupling", 1)
+        check_int("n_rovers", 1, MAX_ROVERS)
+        check_int("n_poi_types", 1, MAX_POIS)
+        check_int("max_cycles", 1, MAX_CYCLES)
+        check_int("coupling", 1, MAX_ROVERS)
         if self.coupling > self.n_rovers:
             fail("coupling", self.coupling, f"exceeds n_rovers={self.n_rovers}")
         for name in ("world_width", "world_height", "obs_radius", "max_speed", "max_turn"):
             check_positive(name)
         half_w, half_h = self.world_width / 2, self.world_height / 2
         sh = self.start_half_extent
-        if not isinstance(sh, (int, float)) or not math.isfinite(sh) or sh < 0 or sh > min(half_w, half_h):
-            fail("start_half_extent", sh, f"must be in [0, {min(half_w, half_h)}]")
+        if not _is_real(sh) or not math.isfinite(sh) or sh < 0 or sh > min(half_w, half_h):
+            fail("start_half_extent", sh, f"must be a number in [0, {min(half_w, half_h)}]")
+        object.__setattr__(self, "start_half_extent", float(sh))
         if self.sensor_model not in SENSOR_MODELS:
             fail("sensor_model", self.sensor_model, f"must be one of {SENSOR_MODELS}")
-        if not isinstance(self.time_feature, bool):
+        if not isinstance(self.time_feature, (bool, np.bool_)):
             fail("time_feature", self.time_feature, "must be true or false")
+        object.__setattr__(self, "time_feature", bool(self.time_feature))
         if len(self.poi_positions) == 0:
             fail("poi_positions", self.poi_positions, "needs at least one POI")
+        if len(self.poi_positions) > MAX_POIS:
+            fail("poi_positions", f"<{len(self.poi_positions)} POIs>", f"holds more than {MAX_POIS} POIs")
         if len(self.poi_types) != len(self.poi_positions):
             fail("poi_types", self.poi_types, f"has {len(self.poi_types)} entries for {len(self.poi_positions)} POIs")
         for i, pos in enumerate(self.poi_positions):
-            if len(pos) != 2 or not all(math.isfinite(c) for c in pos):
-                fail(f"poi_positions[{i}]", pos, "must be two finite numbers")
             if abs(pos[0]) > half_w or abs(pos[1]) > half_h:
                 fail(f"poi_positions[{i}]", pos, f"lies outside the world [-{half_w}, {half_w}] x [-{half_h}, {half_h}]")
         for i, kind in enumerate(self.poi_types):
-            if isinstance(kind, bool) or not isinstance(kind, int) or not 0 <= kind < self.n_poi_types:
+            if not 0 <= kind < self.n_poi_types:
                 fail(f"poi_types[{i}]", kind, f"must be an integer in [0, {self.n_poi_types})")
         if len(self.sequence) == 0:
             fail("sequence", self.sequence, "must name at least one POI type")
         for i, kind in enumerate(self.sequence):
-            if isinstance(kind, bool) or not isinstance(kind, int) or kind not in self.poi_types:
+            if kind not in self.poi_types:
                 fail(f"sequence[{i}]", kind, f"names a POI type that no POI has (types: {sorted(set(self.poi_types))})")
 
     # ------------------------------------------------------------------ derived sizes

@@ -1,4 +1,5 @@
-"""MultiRoverSingle-v0: a Gymnasium face for one rover (n_rovers = 1), over the same batched core."""
+"""A Gymnasium face for one rover (n_rovers = 1), over the same batched core (no registry id:
+construct `SingleRoverEnv(...)` directly)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from envs.multi_rover.config import RoverConfig
 from envs.multi_rover.core import ACTION_DIM, BatchedRoverCore
-from envs.multi_rover.multi_rover_v0 import observation_bounds
+from envs.multi_rover.multi_rover_v0 import observation_bounds, rover_action
 
 
 class SingleRoverEnv(gym.Env):
@@ -34,9 +35,7 @@ class SingleRoverEnv(gym.Env):
         return obs[0, 0], {"progress": 0}
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (ACTION_DIM,):
-            raise ValueError(f"action of rover 0: expected shape ({ACTION_DIM},), got {action.shape}")
+        action = rover_action(action, "rover 0")
         obs, reward, terminated, truncated, info = self.core.step(action[None, None])
         return obs[0, 0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), {"progress": int(info["progress"][0])}
 

@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from envs.multi_rover.config import N_QUADRANTS, RoverConfig
@@ -28,6 +29,19 @@ def observation_bounds(config: RoverConfig) -> np.ndarray:
         counts = [config.poi_types.count(k) for k in range(config.n_poi_types)] + [config.n_rovers - 1]
         high[: config.n_sensors] = np.repeat(np.asarray(counts, dtype=np.float32), N_QUADRANTS)
     return high
+
+
+def rover_action(value: Any, agent: str) -> np.ndarray:
+    """One rover's action as float64 [2]; ValueError naming the agent for anything else."""
+    if isinstance(value, (str, bytes, dict)) or value is None:
+        raise ValueError(f"action of {agent}: expected 2 numbers, got {type(value).__name__} {value!r}")
+    try:
+        action = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action of {agent}: expected 2 numbers, got {value!r}") from None
+    if action.shape != (ACTION_DIM,):
+        raise ValueError(f"action of {agent}: expected shape ({ACTION_DIM},), got {action.shape}")
+    return action
 
 
 class MultiRoverParallelEnv(ParallelEnv):
@@ -75,17 +89,16 @@ class MultiRoverParallelEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise RuntimeError("step() called before reset() or after the episode ended")
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+        unknown = set(actions) - set(self.possible_agents)
+        if unknown:
+            raise ValueError(f"actions for unknown agents {sorted(map(str, unknown))}")
         batch = np.empty((1, len(self.possible_agents), ACTION_DIM))
         for i, agent in enumerate(self.possible_agents):
             if agent not in actions:
                 raise ValueError(f"no action for {agent}: every live rover must act each step")
-            action = np.asarray(actions[agent], dtype=np.float64)
-            if action.shape != (ACTION_DIM,):
-                raise ValueError(f"action of {agent}: expected shape ({ACTION_DIM},), got {action.shape}")
-            batch[0, i] = action
-        unknown = set(actions) - set(self.possible_agents)
-        if unknown:
-            raise ValueError(f"actions for unknown agents {sorted(unknown)}")
+            batch[0, i] = rover_action(actions[agent], agent)
         obs, reward, terminated, truncated, info = self.core.step(batch)
         agents = self.agents
         observations = self._per_agent(obs[0])
@@ -124,9 +137,13 @@ def parallel_env(render_mode: str | None = None, **config: Any) -> MultiRoverPar
     return MultiRoverParallelEnv(RoverConfig.from_dict(config), render_mode=render_mode)
 
 
-def env(render_mode: str | None = None, **config: Any):
-    """The AEC form, through PettingZoo's standard conversion."""
+def raw_env(render_mode: str | None = None, **config: Any) -> AECEnv:
+    """The AEC form without PettingZoo's checking wrappers (PettingZoo's `raw_env` convention)."""
     return parallel_to_aec(parallel_env(render_mode=render_mode, **config))
 
 
-raw_env = parallel_env
+def env(render_mode: str | None = None, **config: Any) -> AECEnv:
+    """The AEC form with PettingZoo's usual wrappers: out-of-bounds actions refused, order enforced."""
+    aec = raw_env(render_mode=render_mode, **config)
+    aec = wrappers.AssertOutOfBoundsWrapper(aec)
+    return wrappers.OrderEnforcingWrapper(aec)

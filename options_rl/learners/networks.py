@@ -63,9 +63,12 @@ class StackedQNetwork(nn.Module):
         with torch.no_grad():
             for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
                 weight, bias = state[f"q_net.{2 * layer}.weight"], state[f"q_net.{2 * layer}.bias"]
-                if tuple(weight.T.shape) != tuple(w[agent].shape) or tuple(bias.shape) != (b.shape[-1],):
-                    raise ValueError(f"agent {agent}: layer {layer} has shape {tuple(weight.shape)}, "
+                if tuple(weight.T.shape) != tuple(w[agent].shape):
+                    raise ValueError(f"agent {agent}: layer {layer} weight has shape {tuple(weight.shape)}, "
                                      f"expected {tuple(w[agent].T.shape)}")
+                if tuple(bias.shape) != (b.shape[-1],):
+                    raise ValueError(f"agent {agent}: layer {layer} bias has shape {tuple(bias.shape)}, "
+                                     f"expected {(b.shape[-1],)}")
                 w[agent].copy_(weight.T)
                 b[agent, 0].copy_(bias)
 
@@ -77,5 +80,9 @@ class StackedQNetwork(nn.Module):
         extractor = FlattenExtractor(observation_space)
         net = QNetwork(observation_space, action_space, extractor, features_dim=extractor.features_dim,
                        net_arch=self.hidden_sizes, activation_fn=ACTIVATIONS[self.activation])
-        net.load_state_dict({**self.agent_state_dict(agent)}, strict=False)
+        # SB3's QNetwork also holds its (parameter-free) features extractor: nothing else may differ.
+        result = net.load_state_dict(self.agent_state_dict(agent), strict=False)
+        if result.missing_keys or result.unexpected_keys:
+            raise ValueError(f"agent {agent}: SB3 QNetwork layout differs (missing {result.missing_keys}, "
+                             f"unexpected {result.unexpected_keys})")
         return net

@@ -48,11 +48,20 @@ def _predicate_to_spec(fn: Any, option: str, label: str) -> dict[str, Any] | Non
     raise ValueError(f"option {option!r}: its {label} {fn!r} cannot be saved (use SensorThreshold or None)")
 
 
-def _predicate_from_spec(spec: dict[str, Any] | None, option: str, label: str):
+def _predicate_from_spec(spec: dict[str, Any] | None, option: str, label: str, obs_dim: int):
     if spec is None:
         return None
+    if not isinstance(spec, dict):
+        raise ValueError(f"option {option!r}: {label} spec {spec!r} is not a mapping")
     if spec.get("type") == "sensor_threshold":
-        return SensorThreshold(spec["indices"], spec["threshold"])
+        indices, threshold = spec.get("indices"), spec.get("threshold")
+        if not isinstance(indices, list) or not indices or not all(
+                isinstance(k, int) and not isinstance(k, bool) and 0 <= k < obs_dim for k in indices):
+            raise ValueError(f"option {option!r}: {label} indices {indices!r} must be a non-empty list of "
+                             f"observation indices in [0, {obs_dim})")
+        if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not np.isfinite(threshold):
+            raise ValueError(f"option {option!r}: {label} threshold {threshold!r} must be a finite number")
+        return SensorThreshold(indices, threshold)
     raise ValueError(f"option {option!r}: unknown {label} spec {spec!r}")
 
 
@@ -128,6 +137,15 @@ class OptionLibrary(Sequence[Option]):
         """Read a library; checks its format, shapes and checksums, and (if given) that it was
         made for `observation_space` and `env_config`. Raises ValueError naming what is wrong."""
         meta, arrays = load_npz_with_meta(path, "option library")
+        try:
+            library = cls._from_meta(path, meta, arrays)
+        except (KeyError, TypeError, IndexError) as err:
+            raise ValueError(f"{path}: the library's metadata is malformed ({type(err).__name__}: {err})") from err
+        library.check_compatible(observation_space=observation_space, env_config=env_config, source=str(path))
+        return library
+
+    @classmethod
+    def _from_meta(cls, path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> "OptionLibrary":
         if meta.get("format") != FORMAT:
             raise ValueError(f"{path}: format {meta.get('format')!r} is not {FORMAT!r}")
         if meta.get("version") != VERSION:
@@ -157,15 +175,17 @@ class OptionLibrary(Sequence[Option]):
             if sizes[-1] != act_space.shape[0]:
                 raise ValueError(f"{path}: option {name!r} outputs {sizes[-1]} values, the action space has "
                                  f"{act_space.shape[0]}")
+            for key in (f"option{i}/w{layer}" for layer in range(len(sizes) - 1)):
+                if not np.isfinite(arrays[key]).all():
+                    raise ValueError(f"{path}: option {name!r} array {key!r} holds NaN or infinite weights")
             policy = MLPPolicy(weights, biases, activation=pol["activation"],
                                output_activation=pol["output_activation"], input_indices=indices)
+            obs_dim = int(obs_space.shape[0])
             options.append(Option(policy, name=name, max_steps=spec["max_steps"],
-                                  termination=_predicate_from_spec(spec["termination"], name, "termination"),
-                                  initiation=_predicate_from_spec(spec["initiation"], name, "initiation")))
-        library = cls(options, observation_space=obs_space, action_space=act_space,
-                      env_config=meta.get("env_config"), training=meta.get("training"))
-        library.check_compatible(observation_space=observation_space, env_config=env_config, source=str(path))
-        return library
+                                  termination=_predicate_from_spec(spec["termination"], name, "termination", obs_dim),
+                                  initiation=_predicate_from_spec(spec["initiation"], name, "initiation", obs_dim)))
+        return cls(options, observation_space=obs_space, action_space=act_space,
+                   env_config=meta.get("env_config"), training=meta.get("training"))
 
     def check_compatible(self, *, observation_space: spaces.Box | None = None,
                          env_config: dict[str, Any] | None = None, source: str = "option library") -> None:

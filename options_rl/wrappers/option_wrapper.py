@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from options_rl.options import Option
+from options_rl.wrappers.choices import option_index
 
 
 class OptionWrapper(gym.Wrapper):
@@ -41,9 +42,7 @@ class OptionWrapper(gym.Wrapper):
     def step(self, action):
         if self._obs is None:
             raise RuntimeError("step() called before reset()")
-        if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not an option index in [0, {len(self.options)})")
-        option = self.options[int(action)]
+        option = self.options[option_index(action, len(self.options), "the agent")]
         if not option.can_start(self._obs):
             raise ValueError(f"option {option.name!r} (index {int(action)}) cannot start here: "
                              "the state is outside its initiation set (see info['action_mask'])")

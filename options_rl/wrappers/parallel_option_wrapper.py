@@ -19,6 +19,7 @@ from pettingzoo import ParallelEnv
 
 from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner, SyncEvent
+from options_rl.wrappers.choices import option_index
 
 
 class ParallelEnvAsBatched:
@@ -89,12 +90,17 @@ class ParallelOptionWrapper(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise RuntimeError("step() called before reset() or after the episode ended")
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict {{agent: option index}}, got {type(actions).__name__}")
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if unknown:
+            raise ValueError(f"actions name agents {unknown} that are not in this env ({self.possible_agents})")
         choices = np.full((1, len(self.possible_agents)), -1, dtype=np.int64)
         for i, agent in enumerate(self.possible_agents):
             if self.runner.needs_decision[0, i]:
                 if agent not in actions:
                     raise ValueError(f"no option chosen for {agent}, which needs a decision")
-                choices[0, i] = int(actions[agent])
+                choices[0, i] = option_index(actions[agent], len(self.options), agent)
         running = self.runner.current[0].copy()
         choices_made = np.where(self.runner.needs_decision[0], choices[0], running)
         point = self.runner.step(choices)
