@@ -124,7 +124,7 @@ def rover_skills() -> list[Option]:
 def test_parallel_option_wrapper_passes_the_api_test_in_both_modes():
     parallel_api_test(ParallelOptionWrapper(parallel_env(), rover_skills()), num_cycles=20)
     parallel_api_test(ParallelOptionWrapper(parallel_env(), rover_skills(), decision_mode="termination",
-                                            sync_event=ObservationChanged(range(20, 24))), num_cycles=80)
+                                            sync_event=ObservationChanged(RoverConfig().next_type_indices)), num_cycles=80)
 
 
 def test_fixed_mode_decides_every_ten_steps_with_returns_at_the_end():
@@ -166,7 +166,7 @@ def test_termination_fires_on_arrival_and_on_sequence_advance():
     cfg = RoverConfig()
     core = BatchedRoverCore(cfg, n_envs=1)
     wait = Option(lambda o: np.zeros(2), name="wait", max_steps=10, termination=SensorThreshold(range(0, 4), 0.5))
-    runner = BatchedOptionRunner(core, [wait], decision_mode="termination", sync_event=ObservationChanged(range(20, 24)))
+    runner = BatchedOptionRunner(core, [wait], decision_mode="termination", sync_event=ObservationChanged(RoverConfig().next_type_indices))
     positions = np.full((1, 8, 2), [0.0, -9.0])
     positions[0, :3] = [[-8.0, 4.0], [-8.5, 4.0], [-7.5, 4.0]]  # three at type 0: it is observed at step 1
     positions[0, 3] = [-8.0, 6.5]                               # outside the radius
@@ -177,7 +177,7 @@ def test_termination_fires_on_arrival_and_on_sequence_advance():
 
 def test_batched_runner_and_parallel_wrapper_agree_step_for_step():
     for mode in ("fixed", "termination"):
-        sync = ObservationChanged(range(20, 24))
+        sync = ObservationChanged(RoverConfig().next_type_indices)
         runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=1), rover_skills(), decision_mode=mode,
                                      sync_event=sync)
         wrapper = ParallelOptionWrapper(parallel_env(), rover_skills(), decision_mode=mode, sync_event=sync)

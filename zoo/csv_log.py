@@ -7,8 +7,9 @@ import csv
 import io
 import warnings
 from pathlib import Path
+from typing import Any
 
-from stable_baselines3.common.logger import CSVOutputFormat
+from stable_baselines3.common.logger import CSVOutputFormat, filter_excluded_keys
 
 from options_rl.common_io import atomic_write_text
 
@@ -40,7 +41,8 @@ def kept_rows(path: Path, keep_until: int) -> tuple[list[str], list[list[str]]]:
 
 class AppendingCSVOutputFormat(CSVOutputFormat):
     """SB3's CSV writer; with `keep_until` it continues an existing file (for --resume) after
-    keeping only its rows up to that many episodes."""
+    keeping only its rows up to that many episodes. New columns are added in the order they
+    were recorded (SB3 adds them in set order, which differs between processes)."""
 
     def __init__(self, filename: str, keep_until: int | None = None) -> None:
         path = Path(filename)
@@ -57,3 +59,15 @@ class AppendingCSVOutputFormat(CSVOutputFormat):
         self.keys = list(header)
         self.separator = ","
         self.quotechar = '"'
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
+        extra = [k for k in filter_excluded_keys(key_values, key_excluded, "csv") if k not in self.keys]
+        if extra:
+            self.keys.extend(extra)
+            self.file.seek(0)
+            lines = self.file.readlines()
+            self.file.seek(0)
+            self.file.write(self.separator.join(self.keys) + "\n")
+            for line in lines[1:]:
+                self.file.write(line[:-1] + self.separator * len(extra) + "\n")
+        super().write(key_values, key_excluded, step)

@@ -16,6 +16,7 @@ exits 2; SIGINT / SIGTERM write a checkpoint and exit 130 / 143, saying how to r
 from __future__ import annotations
 
 import argparse
+import copy
 import shutil
 import signal
 import sys
@@ -87,7 +88,7 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
     hp_dict = dict(saved["hyperparams"])
     if args.hyperparams is not None or args.set:
         wanted = apply_overrides(load_hyperparams("selector", ENV_ID, args.hyperparams), args.set) \
-            if args.hyperparams is not None else apply_overrides(dict(hp_dict), args.set)
+            if args.hyperparams is not None else apply_overrides(copy.deepcopy(hp_dict), args.set)
         wanted_hp = SelectorRunHyperparams.from_dict(wanted).to_dict()
         changed = changed_settings(SelectorRunHyperparams.from_dict(hp_dict).to_dict(), wanted_hp)
         if changed:

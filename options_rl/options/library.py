@@ -139,8 +139,12 @@ class OptionLibrary(Sequence[Option]):
         meta, arrays = load_npz_with_meta(path, "option library")
         try:
             library = cls._from_meta(path, meta, arrays)
-        except (KeyError, TypeError, IndexError) as err:
+        except (KeyError, TypeError, IndexError, AttributeError) as err:
             raise ValueError(f"{path}: the library's metadata is malformed ({type(err).__name__}: {err})") from err
+        except ValueError as err:
+            if str(path) in str(err):
+                raise
+            raise ValueError(f"{path}: {err}") from err
         library.check_compatible(observation_space=observation_space, env_config=env_config, source=str(path))
         return library
 

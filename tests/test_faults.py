@@ -1,0 +1,269 @@
+"""Faults: kills during checkpoints, signals, damaged logs, diverging training, races, settings
+changed under a resume, and files readable per the umask."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
+from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig
+from options_rl.learners import persistence
+from options_rl.wrappers import BatchedOptionRunner
+from tests.test_wrappers import rover_skills
+from tests.test_zoo_runs import TINY, library  # noqa: F401  (the fixture)
+from tests.tiny_envs import MatrixGame, index_options
+from zoo import train
+from zoo.run_dirs import RunLock, next_run_dir
+
+REPO = Path(__file__).resolve().parents[1]
+FAST = dict(n_parallel_episodes=8, learning_starts=8, batch_size=16, buffer_size=2000)
+
+
+def rover_model(seed: int = 5, **overrides) -> OptionSelectors:
+    runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())
+    return OptionSelectors(runner, SelectorConfig(**{**FAST, **overrides}), seed=seed)
+
+
+def q_fingerprint(model: OptionSelectors) -> np.ndarray:
+    return model.q_values(BatchedRoverCore(RoverConfig(), n_envs=4).reset(seed=2))
+
+
+# ---------------------------------------------------------------------- checkpoint writes
+@pytest.mark.parametrize("stage", ["model", "buffers", "pointer", "cleanup"])
+def test_a_kill_at_any_stage_of_a_checkpoint_write_leaves_the_previous_one_resumable(tmp_path, monkeypatch, stage):
+    straight = rover_model().learn(48)
+    first = rover_model()
+    first.learn(48, callback=lambda m: m.episodes_done < 16)
+    first.save_checkpoint(tmp_path)  # the complete checkpoint at 16 episodes
+    first.learn(48, callback=lambda m: m.episodes_done < 32)
+
+    class Killed(BaseException):
+        pass
+
+    def die(*args, **kwargs):
+        raise Killed
+
+    target = {"model": "write_zip", "buffers": "save_npz_with_meta", "pointer": "atomic_write_text"}.get(stage)
+    if target is not None:
+        monkeypatch.setattr(persistence, target, die)
+    else:
+        monkeypatch.setattr(Path, "unlink", lambda self, missing_ok=False: die())
+    if stage == "cleanup":
+        with pytest.raises(Killed):
+            first.save_checkpoint(tmp_path)
+        monkeypatch.undo()
+        expected = 32  # the new pointer was in place: the newer checkpoint is the complete one
+    else:
+        with pytest.raises(Killed):
+            first.save_checkpoint(tmp_path)
+        monkeypatch.undo()
+        expected = 16
+    resumed = rover_model()
+    resumed.load_checkpoint(tmp_path)
+    assert resumed.episodes_done == expected
+    resumed.learn(48)
+    np.testing.assert_array_equal(q_fingerprint(straight), q_fingerprint(resumed))
+    assert straight.episode_rewards == resumed.episode_rewards
+
+
+def test_a_damaged_checkpoint_file_is_refused_by_its_checksum(tmp_path):
+    model = rover_model().learn(16)
+    pointer = model.save_checkpoint(tmp_path)
+    with open(tmp_path / pointer["buffers"], "r+b") as f:
+        f.seek(100)
+        f.write(b"\x00\x01\x02")
+    with pytest.raises(ValueError, match="does not match its checksum"):
+        rover_model().load_checkpoint(tmp_path)
+
+
+def test_checkpoints_of_mc_runs_hold_no_next_observations_and_load_back(tmp_path):
+    model = rover_model().learn(24)
+    pointer = model.save_checkpoint(tmp_path)
+    _, _, arrays = persistence.load_checkpoint_unit(tmp_path)
+    assert not [k for k in arrays if "next_observations" in k] and any("observations" in k for k in arrays)
+    assert pointer["bytes"][pointer["buffers"]] == (tmp_path / pointer["buffers"]).stat().st_size
+    smdp = rover_model(target="smdp").learn(16)
+    smdp.save_checkpoint(tmp_path / "smdp")
+    assert [k for k in persistence.load_checkpoint_unit(tmp_path / "smdp")[2] if "next_observations" in k]
+    again = rover_model()
+    again.load_checkpoint(tmp_path)
+    np.testing.assert_array_equal(again.buffers[3].observations, model.buffers[3].observations)
+
+
+def test_stale_temp_files_of_a_killed_write_are_cleaned(tmp_path):
+    (tmp_path / ".model.zip.abc123.tmp").write_bytes(b"half")
+    atomic_write_bytes(tmp_path / "keep.txt", b"x")
+    assert [p.name for p in remove_stale_temp_files(tmp_path)] == [".model.zip.abc123.tmp"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_atomically_written_files_are_readable_per_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        path = atomic_write_bytes(tmp_path / "results.csv", b"a,b\n")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o644
+
+
+# ---------------------------------------------------------------------- non-finite training
+def test_non_finite_configs_are_refused_with_the_field_named():
+    for bad in ({"learning_rate": float("nan")}, {"learning_rate": float("inf")}, {"learning_rate": 1e10},
+                {"per_eps": -1.0}, {"per_alpha": float("inf")}, {"updates_per_episode": float("inf")}):
+        with pytest.raises(ValueError, match=f"SelectorConfig.{next(iter(bad))}="):
+            SelectorConfig(**bad)
+
+
+def test_a_loss_that_turns_nan_stops_training_before_the_update():
+    game = MatrixGame([[0.0, float("nan")], [float("nan"), 1.0]])
+    model = OptionSelectors(BatchedOptionRunner(game, index_options(2)), SelectorConfig(
+        n_parallel_episodes=16, learning_starts=16, batch_size=16, exploration_initial_eps=1.0,
+        exploration_final_eps=1.0), seed=0)
+    with pytest.raises(NonFiniteTrainingError, match="the loss is nan"):
+        model.learn(160)
+    assert all(bool(torch.isfinite(p).all()) for p in model.q_net.parameters())  # the last finite state
+
+
+def test_a_model_with_nan_weights_is_refused_on_load(tmp_path):
+    model = rover_model()
+    with torch.no_grad():
+        model.q_net.weights[0][2, 0, 0] = float("nan")
+    path = model.save(tmp_path / "model.zip")
+    with pytest.raises(ValueError, match="non-finite"):
+        OptionSelectors.load(path, model.runner)
+
+
+# ---------------------------------------------------------------------- run folders
+def test_runs_started_together_get_different_folders(tmp_path):
+    claimed: list[Path] = []
+    barrier = threading.Barrier(16)
+
+    def claim() -> None:
+        barrier.wait()
+        claimed.append(next_run_dir(tmp_path, "selector", "MultiRover-v0"))
+
+    threads = [threading.Thread(target=claim) for _ in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len({p.name for p in claimed}) == 16
+
+
+def test_a_locked_run_folder_refuses_a_second_writer(tmp_path):
+    with RunLock(tmp_path):
+        with pytest.raises(ValueError, match="in use by pid"):
+            RunLock(tmp_path).acquire()
+    RunLock(tmp_path).acquire().release()  # free again
+
+
+def test_resume_refuses_changed_settings_and_a_shorter_budget(library, tmp_path):  # noqa: F811
+    [run] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY])
+    with pytest.raises(ValueError, match=r"selector.learning_rate: 0.001 -> 0.01"):
+        train.main(["selector", "--resume", str(run), "--set", "selector.learning_rate=0.01", "--no-progress"])
+    with pytest.raises(ValueError, match="shorter"):
+        train.main(["selector", "--resume", str(run), "--n-episodes", "50", "--no-progress"])
+    config = run / "config.yml"
+    config.write_text(config.read_text().replace("decision_mode: fixed", "decision_mode: termination"))
+    with pytest.raises(ValueError, match="decision_mode: 'fixed' -> 'termination'"):
+        train.main(["selector", "--resume", str(run), "--no-progress"])
+
+
+def test_a_longer_budget_on_resume_is_applied_and_recorded(library, tmp_path):  # noqa: F811
+    import yaml
+
+    [run] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY])
+    train.main(["selector", "--resume", str(run), "--n-episodes", "150", "--no-progress"])
+    saved = yaml.safe_load((run / "config.yml").read_text())
+    assert saved["hyperparams"]["n_episodes"] == 150 and saved["overrides"][0]["n_episodes"] == 150
+    assert OptionSelectors.read_model(run / "model.zip")[0]["episodes_done"] == 150
+
+
+def test_a_corrupt_last_line_of_progress_csv_survives_resume(library, tmp_path, monkeypatch):  # noqa: F811
+    import signal
+
+    from zoo.cli import RunInterrupted
+    from zoo.selector_training import SelectorRun
+
+    [straight] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "a"), *TINY])
+    evaluate_now = SelectorRun.evaluate_now
+
+    def stop_at_50(self):
+        result = evaluate_now(self)
+        if self.model.episodes_done == 50:
+            self._request_stop(signal.SIGTERM, None)
+        return result
+
+    monkeypatch.setattr(SelectorRun, "evaluate_now", stop_at_50)
+    with pytest.raises(RunInterrupted) as stopped:
+        train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "b"), *TINY])
+    assert stopped.value.exit_code == 143
+    monkeypatch.undo()
+    cut = tmp_path / "b" / "selector" / "MultiRover-v0_1"
+    with open(cut / "progress.csv", "a") as f:
+        f.write("0.25,0.1")  # a partial line, as a full disk leaves it
+    with pytest.warns(UserWarning, match="unreadable"):
+        train.main(["selector", "--resume", str(cut), "--no-progress"])
+    assert (straight / "progress.csv").read_text() == (cut / "progress.csv").read_text()
+
+
+# ---------------------------------------------------------------------- real signals
+def _start_run(library: Path, log: Path, extra: list[str]) -> subprocess.Popen:
+    args = [sys.executable, "-m", "zoo.train", "selector", "--skills", str(library), "-f", str(log),
+            "--n-episodes", "400", "--set", "eval_every=50", "--set", "checkpoint_every=50", "--set",
+            "n_eval_episodes=20", "--set", "selector.n_parallel_episodes=25", "--set", "selector.learning_starts=25",
+            "--no-progress", *extra]
+    return subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
+
+
+def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+    start = time.time()
+    while not (run / "checkpoint.json").exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() - start < timeout
+        time.sleep(0.02)
+
+
+@pytest.mark.parametrize("signum, code", [(15, 143), (9, -9)])
+def test_a_real_signal_mid_run_then_resume_ends_where_an_uninterrupted_run_ends(library, tmp_path, signum, code):  # noqa: F811
+    reference = _start_run(library, tmp_path / "a", [])
+    assert reference.wait(timeout=300) == 0, reference.communicate()
+    proc = _start_run(library, tmp_path / "b", [])
+    cut = tmp_path / "b" / "selector" / "MultiRover-v0_1"
+    _wait_for_checkpoint(cut, proc)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code
+    if signum == 15:
+        assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
+    resumed = subprocess.run([sys.executable, "-m", "zoo.train", "selector", "--resume", str(cut), "--no-progress"],
+                             cwd=REPO, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert resumed.returncode == 0, resumed.stderr
+    straight = tmp_path / "a" / "selector" / "MultiRover-v0_1"
+    _, pa = OptionSelectors.read_model(straight / "model.zip")
+    _, pb = OptionSelectors.read_model(cut / "model.zip")
+    for key in pa:
+        for name in pa[key]:
+            np.testing.assert_array_equal(pa[key][name].numpy(), pb[key][name].numpy())
+    assert (straight / "progress.csv").read_text() == (cut / "progress.csv").read_text()
+
+
+def test_a_bad_input_on_the_command_line_prints_one_line(library, tmp_path):  # noqa: F811
+    result = subprocess.run([sys.executable, "-m", "zoo.train", "selector", "--skills", str(library), "-f",
+                             str(tmp_path), "--set", "selector.learning_rate=abc"], cwd=REPO, capture_output=True,
+                            text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "python -m zoo.train: error: SelectorConfig.learning_rate='abc': must be a number in (0.0, 1.0], not str"]
+    assert not (tmp_path / "selector").exists() or not any((tmp_path / "selector").iterdir())  # no orphan folder
