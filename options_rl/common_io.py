@@ -86,8 +86,9 @@ def meta_digest(meta: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 
 
-def save_npz_with_meta(path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray],
-                       compress: bool = False) -> Path:
+def save_npz_with_meta(
+    path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray], compress: bool = False
+) -> Path:
     """One .npz file: the arrays plus JSON metadata (with a digest of each array, and of the
     metadata itself); `compress` deflates the arrays."""
     if META_KEY in arrays:
@@ -95,7 +96,8 @@ def save_npz_with_meta(path: str | Path, meta: dict[str, Any], arrays: dict[str,
     meta = dict(meta, digests={k: array_digest(v) for k, v in arrays.items()})
     meta["meta_digest"] = meta_digest(meta)
     buffer = io.BytesIO()
-    (np.savez_compressed if compress else np.savez)(buffer, **{META_KEY: np.array(json.dumps(meta))}, **arrays)
+    saver: Any = np.savez_compressed if compress else np.savez
+    saver(buffer, **{META_KEY: np.array(json.dumps(meta))}, **arrays)
     return atomic_write_bytes(path, buffer.getvalue())
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 T = TypeVar("T")
 
@@ -13,7 +13,7 @@ def dataclass_from_dict(cls: type[T], data: dict[str, Any], label: str | None = 
     label = label or cls.__name__
     if not isinstance(data, dict):
         raise ValueError(f"{label}: expected a mapping, got {type(data).__name__}")
-    known = {f.name for f in dataclasses.fields(cls)}
+    known = {f.name for f in dataclasses.fields(cast(Any, cls))}
     unknown = sorted(set(data) - known)
     if unknown:
         raise ValueError(f"{label}: unknown keys {unknown} (known: {sorted(known)})")

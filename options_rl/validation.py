@@ -34,8 +34,15 @@ def check_int(label: str, value: Any, low: int, high: int | None = None, why_hig
     return int(value)
 
 
-def check_real(label: str, value: Any, low: float = -math.inf, high: float = math.inf, *,
-               low_open: bool = False, high_open: bool = False) -> float:
+def check_real(
+    label: str,
+    value: Any,
+    low: float = -math.inf,
+    high: float = math.inf,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
     """A finite real number (Python or numpy) in the interval; returns it as float."""
     interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
     if not is_real(value):

@@ -1,8 +1,28 @@
+from pathlib import Path
+
+import numpy as np
 import pytest
+from gymnasium import spaces
 
 from envs.multi_rover import RoverConfig
+from options_rl.options import OptionLibrary
 
 
 @pytest.fixture
 def config() -> RoverConfig:
     return RoverConfig()
+
+
+@pytest.fixture(scope="session")
+def library(tmp_path_factory) -> Path:
+    """A saved library of the four random rover skills (tests/test_wrappers.py)."""
+    from tests.test_wrappers import rover_skills
+
+    cfg = RoverConfig()
+    lib = OptionLibrary(
+        rover_skills(),
+        observation_space=spaces.Box(0, 1, (cfg.obs_dim,), np.float32),
+        action_space=spaces.Box(-1, 1, (2,), np.float32),
+        env_config=cfg.to_dict(),
+    )
+    return lib.save(tmp_path_factory.mktemp("skills") / "skills.npz")

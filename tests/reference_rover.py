@@ -16,8 +16,9 @@ def reference_move(config: RoverConfig, pos: np.ndarray, heading: np.ndarray, ac
     return np.clip(pos, -bound, bound), heading
 
 
-def reference_observations(config: RoverConfig, pos: np.ndarray, heading: np.ndarray,
-                           progress: np.ndarray, t: int) -> np.ndarray:
+def reference_observations(
+    config: RoverConfig, pos: np.ndarray, heading: np.ndarray, progress: np.ndarray, t: int
+) -> np.ndarray:
     """[B, N, D] observations via angles (arctan2) rather than the kernel's sign tests."""
     B, N = heading.shape
     K = config.n_poi_types
@@ -29,9 +30,7 @@ def reference_observations(config: RoverConfig, pos: np.ndarray, heading: np.nda
     angle = np.arctan2(rel[..., 1], rel[..., 0]) - heading[..., None]
     angle = np.mod(angle, 2 * np.pi)  # 0 = straight ahead, counter-clockwise = left
     # quadrant: front-left [0, pi/2], rear-left (pi/2, pi], rear-right (pi, 3pi/2), front-right [3pi/2, 2pi)
-    quadrant = np.select(
-        [angle <= np.pi / 2, angle <= np.pi, angle < 3 * np.pi / 2], [1, 2, 3], default=0
-    )
+    quadrant = np.select([angle <= np.pi / 2, angle <= np.pi, angle < 3 * np.pi / 2], [1, 2, 3], default=0)
     dist = np.maximum(np.linalg.norm(rel, axis=-1), 1.0)
     self_mask = np.zeros((N, len(poi) + N), dtype=bool)
     self_mask[np.arange(N), len(poi) + np.arange(N)] = True

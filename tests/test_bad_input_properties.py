@@ -21,9 +21,14 @@ from options_rl.wrappers import ParallelOptionWrapper
 from tests.test_wrappers import rover_skills
 
 ANY_VALUE = st.one_of(
-    st.integers(-10**12, 10**12), st.floats(allow_nan=True, allow_infinity=True), st.booleans(), st.none(),
-    st.text(max_size=4), st.lists(st.integers(-5, 40), max_size=4),
-    st.integers(-100, 100).map(np.int64), st.floats(-10, 10).map(np.float32),
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.none(),
+    st.text(max_size=4),
+    st.lists(st.integers(-5, 40), max_size=4),
+    st.integers(-100, 100).map(np.int64),
+    st.floats(-10, 10).map(np.float32),
 )
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -68,8 +73,11 @@ def rover_env():
     return parallel_env(max_cycles=1000)
 
 
-ACTIONS = st.one_of(ANY_VALUE, st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=3),
-                    st.dictionaries(st.text(max_size=2), st.integers(), max_size=2))
+ACTIONS = st.one_of(
+    ANY_VALUE,
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=3),
+    st.dictionaries(st.text(max_size=2), st.integers(), max_size=2),
+)
 
 
 @SETTINGS
@@ -110,8 +118,12 @@ def test_option_choices_are_integers_in_range_or_refused_naming_the_agent(option
 @pytest.fixture(scope="module")
 def saved_library(tmp_path_factory):
     cfg = RoverConfig()
-    lib = OptionLibrary(rover_skills(), observation_space=spaces.Box(0, 1, (cfg.obs_dim,), np.float32),
-                        action_space=spaces.Box(-1, 1, (2,), np.float32), env_config=cfg.to_dict())
+    lib = OptionLibrary(
+        rover_skills(),
+        observation_space=spaces.Box(0, 1, (cfg.obs_dim,), np.float32),
+        action_space=spaces.Box(-1, 1, (2,), np.float32),
+        env_config=cfg.to_dict(),
+    )
     path = lib.save(tmp_path_factory.mktemp("lib") / "skills.npz")
     with np.load(path) as npz:
         contents = {k: npz[k] for k in npz.files}

@@ -37,8 +37,8 @@ def test_difference_rewards_follow_the_sequence_in_time():
     cfg = RoverConfig()
     far = np.stack([np.linspace(-2, 2, 8), np.full(8, -9.5)], axis=-1)
     first, second = far.copy(), far.copy()
-    first[0:3] = [[-8.0, 4.0], [-8.5, 4.0], [-7.5, 4.0]]   # type 0 at step 0
-    second[0:3] = [[8.0, 4.0], [8.5, 4.0], [7.5, 4.0]]     # then type 1 at step 1
+    first[0:3] = [[-8.0, 4.0], [-8.5, 4.0], [-7.5, 4.0]]  # type 0 at step 0
+    second[0:3] = [[8.0, 4.0], [8.5, 4.0], [7.5, 4.0]]  # then type 1 at step 1
     trajectory = np.stack([first, second])[:, None]
     assert sequence_progress(cfg, trajectory, np.ones((1, 8), bool)).tolist() == [2]
     np.testing.assert_allclose(difference_rewards(cfg, trajectory)[0], [0.5] * 3 + [0.0] * 5)
@@ -70,4 +70,7 @@ def test_ccea_runs_on_the_rover_core_and_counts_episodes():
         before = ccea.populations.copy()
         rewards = ccea.generation()
         assert rewards.shape == (20,) and ccea.episodes_per_generation == 20
-        assert not np.array_equal(before, ccea.populations) and ccea.champions().shape == (8, ccea.populations.shape[-1])
+        assert not np.array_equal(before, ccea.populations) and ccea.champions().shape == (
+            8,
+            ccea.populations.shape[-1],
+        )

@@ -27,9 +27,17 @@ class StateMatrixGame(MatrixGame):
 
 def climbing(seed: int = 0, **overrides) -> OptionSelectors:
     runner = BatchedOptionRunner(StateMatrixGame(CLIMBING, n_envs=16), index_options(3))
-    config = dict(n_parallel_episodes=16, learning_starts=16, batch_size=32, buffer_size=4000,
-                  exploration_initial_eps=1.0, exploration_final_eps=0.05, exploration_fraction=0.8,
-                  learning_rate=3e-3, updates_per_episode=0.5)
+    config = dict(
+        n_parallel_episodes=16,
+        learning_starts=16,
+        batch_size=32,
+        buffer_size=4000,
+        exploration_initial_eps=1.0,
+        exploration_final_eps=0.05,
+        exploration_fraction=0.8,
+        learning_rate=3e-3,
+        updates_per_episode=0.5,
+    )
     return OptionSelectors(runner, SelectorConfig(**{**config, **overrides}), seed=seed).learn(2000)
 
 
@@ -37,9 +45,14 @@ def test_plain_independent_learners_miss_the_climbing_optimum():
     assert climbing().predict(GREEDY_OBS).tolist() != [[0, 0]]
 
 
-@pytest.mark.parametrize("variant", [{"hysteretic_weight": 0.1},
-                                     {"lenient": True, "leniency_k": 3.0, "leniency_decay": 0.999},
-                                     {"mixer": "qmix", "hysteretic_weight": 0.05}])
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {"hysteretic_weight": 0.1},
+        {"lenient": True, "leniency_k": 3.0, "leniency_decay": 0.999},
+        {"mixer": "qmix", "hysteretic_weight": 0.05},
+    ],
+)
 def test_cooperative_learners_find_the_climbing_optimum(variant):
     assert climbing(**variant).predict(GREEDY_OBS).tolist() == [[0, 0]]
 
@@ -70,8 +83,12 @@ def test_leniency_by_hand():
 def test_lenient_loss_ignores_forgiven_negative_errors():
     runner = BatchedOptionRunner(MatrixGame([[0, 1], [1, 0]]), index_options(2))
     model = OptionSelectors(runner, SelectorConfig(lenient=True, leniency_k=50.0), seed=0)
-    batch = {"observations": torch.ones(2, 2, 2), "actions": torch.zeros(2, 2, dtype=torch.int64),
-             "rewards": torch.tensor([[10.0, -10.0], [10.0, -10.0]]), "weights": torch.ones(2, 2)}
+    batch = {
+        "observations": torch.ones(2, 2, 2),
+        "actions": torch.zeros(2, 2, dtype=torch.int64),
+        "rewards": torch.tensor([[10.0, -10.0], [10.0, -10.0]]),
+        "weights": torch.ones(2, 2),
+    }
     q = model.q_net(batch["observations"])[..., 0].detach()
     expected = ((batch["rewards"][:, 0] - q[:, 0]) ** 2 / 2).sum()  # the -10 targets are forgiven (leniency ~1)
     loss, _ = model.loss(batch)
@@ -90,10 +107,12 @@ def test_team_exploration_holds_one_option_across_a_group():
 
 def test_mixers_train_and_save_on_the_rover_domain(tmp_path):
     for mixer in ("vdn", "qmix"):
-        runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills(),
-                                     decision_mode="termination")
-        model = OptionSelectors(runner, SelectorConfig(mixer=mixer, n_parallel_episodes=8, learning_starts=8,
-                                                       batch_size=16), seed=0).learn(24)
+        runner = BatchedOptionRunner(
+            BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills(), decision_mode="termination"
+        )
+        model = OptionSelectors(
+            runner, SelectorConfig(mixer=mixer, n_parallel_episodes=8, learning_starts=8, batch_size=16), seed=0
+        ).learn(24)
         assert model.updates_done > 0 and model.joint_buffer.size() > 24
         loaded = OptionSelectors.load(model.save(tmp_path / f"{mixer}.zip"), runner)
         state = torch.as_tensor(runner.env.state())

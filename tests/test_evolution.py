@@ -63,9 +63,14 @@ def test_operators_are_seeded():
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
-@pytest.mark.parametrize("bad, field", [({"population_size": 1}, "population_size=1"),
-                                        ({"mutation_prob": 1.5}, "mutation_prob=1.5"),
-                                        ({"n_elite": 50}, "n_elite=50")])
+@pytest.mark.parametrize(
+    "bad, field",
+    [
+        ({"population_size": 1}, "population_size=1"),
+        ({"mutation_prob": 1.5}, "mutation_prob=1.5"),
+        ({"n_elite": 50}, "n_elite=50"),
+    ],
+)
 def test_bad_evolution_config_is_named(bad, field):
     with pytest.raises(ValueError, match=field):
         EvolutionConfig(**bad)
@@ -88,9 +93,9 @@ def test_population_forward_matches_each_policy():
 def test_type_reward_counts_rovers_in_the_radius_on_hand_placed_states():
     cfg = RoverConfig()
     positions = np.full((2, 8, 2), [0.0, -9.0])
-    positions[0, :3] = [[-8.0, 4.0], [-8.0, 6.0], [-20.0, -4.5]]   # 3 near type 0 (one on the edge)
-    positions[0, 3] = [-8.0, 6.01]                                 # just outside
-    positions[1, :2] = [[8.0, 4.0], [20.0, -4.0]]                  # type 1, not type 0
+    positions[0, :3] = [[-8.0, 4.0], [-8.0, 6.0], [-20.0, -4.5]]  # 3 near type 0 (one on the edge)
+    positions[0, 3] = [-8.0, 6.01]  # just outside
+    positions[1, :2] = [[8.0, 4.0], [20.0, -4.0]]  # type 1, not type 0
     assert type_reward(cfg, positions, 0).tolist() == [3 / 8, 0.0]
     assert type_reward(cfg, positions, 1).tolist() == [0.0, 2 / 8]
 
@@ -101,7 +106,7 @@ def test_arrival_sensor_fires_exactly_inside_the_radius():
     indices, threshold = arrival_sensor(cfg, 2)
     positions = np.full((1, 8, 2), [0.0, 9.0])
     positions[0, 0] = [-8.0, -2.05]  # 1.95 from the type-2 POI at (-8, -4)
-    positions[0, 1] = [-8.0, -1.9]   # 2.1 away
+    positions[0, 1] = [-8.0, -1.9]  # 2.1 away
     obs = core.reset(positions=positions, headings=np.zeros((1, 8)))
     fired = obs[0, :, indices].max(axis=0) >= threshold
     assert fired[:2].tolist() == [True, False]
@@ -120,8 +125,17 @@ def test_training_starts_mix_world_and_crowds():
 
 
 def test_short_evolution_improves_fitness_on_a_tiny_configuration():
-    cfg = RoverConfig(n_rovers=2, coupling=1, max_cycles=20, world_width=16, world_height=8,
-                      poi_positions=((4.0, 0.0), (-4.0, 0.0)), poi_types=(0, 1), n_poi_types=2, sequence=(0, 1))
+    cfg = RoverConfig(
+        n_rovers=2,
+        coupling=1,
+        max_cycles=20,
+        world_width=16,
+        world_height=8,
+        poi_positions=((4.0, 0.0), (-4.0, 0.0)),
+        poi_types=(0, 1),
+        n_poi_types=2,
+        sequence=(0, 1),
+    )
     evo = EvolutionConfig(population_size=20)
     rng = np.random.default_rng(0)
     sizes = [cfg.n_sensors, 8, 2]
@@ -133,8 +147,9 @@ def test_short_evolution_improves_fitness_on_a_tiny_configuration():
         return type_reward(cfg, info["positions"], 0)
 
     def best():
-        return shared_policy_scores(core, pop, sizes, score, input_indices=range(cfg.n_sensors),
-                                    reset_kwargs=starts).mean(axis=1)
+        return shared_policy_scores(
+            core, pop, sizes, score, input_indices=range(cfg.n_sensors), reset_kwargs=starts
+        ).mean(axis=1)
 
     first = best()
     for _ in range(25):

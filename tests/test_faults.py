@@ -16,11 +16,10 @@ import torch
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
-from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig
-from options_rl.learners import persistence
+from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig, persistence
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_wrappers import rover_skills
-from tests.test_zoo_runs import TINY, library  # noqa: F401  (the fixture)
+from tests.test_zoo_runs import TINY
 from tests.tiny_envs import MatrixGame, index_options
 from zoo import train
 from zoo.run_dirs import RunLock, next_run_dir
@@ -118,17 +117,31 @@ def test_atomically_written_files_are_readable_per_the_umask(tmp_path):
 
 # ---------------------------------------------------------------------- non-finite training
 def test_non_finite_configs_are_refused_with_the_field_named():
-    for bad in ({"learning_rate": float("nan")}, {"learning_rate": float("inf")}, {"learning_rate": 1e10},
-                {"per_eps": -1.0}, {"per_alpha": float("inf")}, {"updates_per_episode": float("inf")}):
+    for bad in (
+        {"learning_rate": float("nan")},
+        {"learning_rate": float("inf")},
+        {"learning_rate": 1e10},
+        {"per_eps": -1.0},
+        {"per_alpha": float("inf")},
+        {"updates_per_episode": float("inf")},
+    ):
         with pytest.raises(ValueError, match=f"SelectorConfig.{next(iter(bad))}="):
             SelectorConfig(**bad)
 
 
 def test_a_loss_that_turns_nan_stops_training_before_the_update():
     game = MatrixGame([[0.0, float("nan")], [float("nan"), 1.0]])
-    model = OptionSelectors(BatchedOptionRunner(game, index_options(2)), SelectorConfig(
-        n_parallel_episodes=16, learning_starts=16, batch_size=16, exploration_initial_eps=1.0,
-        exploration_final_eps=1.0), seed=0)
+    model = OptionSelectors(
+        BatchedOptionRunner(game, index_options(2)),
+        SelectorConfig(
+            n_parallel_episodes=16,
+            learning_starts=16,
+            batch_size=16,
+            exploration_initial_eps=1.0,
+            exploration_final_eps=1.0,
+        ),
+        seed=0,
+    )
     with pytest.raises(NonFiniteTrainingError, match="the loss is nan"):
         model.learn(160)
     assert all(bool(torch.isfinite(p).all()) for p in model.q_net.parameters())  # the last finite state
@@ -167,7 +180,7 @@ def test_a_locked_run_folder_refuses_a_second_writer(tmp_path):
     RunLock(tmp_path).acquire().release()  # free again
 
 
-def test_resume_refuses_changed_settings_and_a_shorter_budget(library, tmp_path):  # noqa: F811
+def test_resume_refuses_changed_settings_and_a_shorter_budget(library, tmp_path):
     [run] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY])
     with pytest.raises(ValueError, match=r"selector.learning_rate: 0.001 -> 0.01"):
         train.main(["selector", "--resume", str(run), "--set", "selector.learning_rate=0.01", "--no-progress"])
@@ -179,7 +192,7 @@ def test_resume_refuses_changed_settings_and_a_shorter_budget(library, tmp_path)
         train.main(["selector", "--resume", str(run), "--no-progress"])
 
 
-def test_a_longer_budget_on_resume_is_applied_and_recorded(library, tmp_path):  # noqa: F811
+def test_a_longer_budget_on_resume_is_applied_and_recorded(library, tmp_path):
     import yaml
 
     [run] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY])
@@ -189,7 +202,7 @@ def test_a_longer_budget_on_resume_is_applied_and_recorded(library, tmp_path):  
     assert OptionSelectors.read_model(run / "model.zip")[0]["episodes_done"] == 150
 
 
-def test_a_corrupt_last_line_of_progress_csv_survives_resume(library, tmp_path, monkeypatch):  # noqa: F811
+def test_a_corrupt_last_line_of_progress_csv_survives_resume(library, tmp_path, monkeypatch):
     import signal
 
     from zoo.cli import RunInterrupted
@@ -219,12 +232,38 @@ def test_a_corrupt_last_line_of_progress_csv_survives_resume(library, tmp_path, 
 
 # ---------------------------------------------------------------------- real signals
 def _start_run(library: Path, log: Path, extra: list[str]) -> subprocess.Popen:
-    args = [sys.executable, "-m", "zoo.train", "selector", "--skills", str(library), "-f", str(log),
-            "--n-episodes", "400", "--set", "eval_every=50", "--set", "checkpoint_every=50", "--set",
-            "n_eval_episodes=20", "--set", "selector.n_parallel_episodes=25", "--set", "selector.learning_starts=25",
-            "--no-progress", *extra]
-    return subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": str(REPO)})
+    args = [
+        sys.executable,
+        "-m",
+        "zoo.train",
+        "selector",
+        "--skills",
+        str(library),
+        "-f",
+        str(log),
+        "--n-episodes",
+        "400",
+        "--set",
+        "eval_every=50",
+        "--set",
+        "checkpoint_every=50",
+        "--set",
+        "n_eval_episodes=20",
+        "--set",
+        "selector.n_parallel_episodes=25",
+        "--set",
+        "selector.learning_starts=25",
+        "--no-progress",
+        *extra,
+    ]
+    return subprocess.Popen(
+        args,
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
 
 
 def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, timeout: float = 120.0) -> None:
@@ -236,7 +275,7 @@ def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, timeout: float = 120
 
 
 @pytest.mark.parametrize("signum, code", [(15, 143), (9, -9)])
-def test_a_real_signal_mid_run_then_resume_ends_where_an_uninterrupted_run_ends(library, tmp_path, signum, code):  # noqa: F811
+def test_a_real_signal_mid_run_then_resume_ends_where_an_uninterrupted_run_ends(library, tmp_path, signum, code):
     reference = _start_run(library, tmp_path / "a", [])
     assert reference.wait(timeout=300) == 0, reference.communicate()
     proc = _start_run(library, tmp_path / "b", [])
@@ -247,8 +286,13 @@ def test_a_real_signal_mid_run_then_resume_ends_where_an_uninterrupted_run_ends(
     assert proc.returncode == code
     if signum == 15:
         assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
-    resumed = subprocess.run([sys.executable, "-m", "zoo.train", "selector", "--resume", str(cut), "--no-progress"],
-                             cwd=REPO, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+    resumed = subprocess.run(
+        [sys.executable, "-m", "zoo.train", "selector", "--resume", str(cut), "--no-progress"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     assert resumed.returncode == 0, resumed.stderr
     straight = tmp_path / "a" / "selector" / "MultiRover-v0_1"
     _, pa = OptionSelectors.read_model(straight / "model.zip")
@@ -259,11 +303,27 @@ def test_a_real_signal_mid_run_then_resume_ends_where_an_uninterrupted_run_ends(
     assert (straight / "progress.csv").read_text() == (cut / "progress.csv").read_text()
 
 
-def test_a_bad_input_on_the_command_line_prints_one_line(library, tmp_path):  # noqa: F811
-    result = subprocess.run([sys.executable, "-m", "zoo.train", "selector", "--skills", str(library), "-f",
-                             str(tmp_path), "--set", "selector.learning_rate=abc"], cwd=REPO, capture_output=True,
-                            text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+def test_a_bad_input_on_the_command_line_prints_one_line(library, tmp_path):
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "zoo.train",
+            "selector",
+            "--skills",
+            str(library),
+            "-f",
+            str(tmp_path),
+            "--set",
+            "selector.learning_rate=abc",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        "python -m zoo.train: error: SelectorConfig.learning_rate='abc': must be a number in (0.0, 1.0], not str"]
+        "python -m zoo.train: error: SelectorConfig.learning_rate='abc': must be a number in (0.0, 1.0], not str"
+    ]
     assert not (tmp_path / "selector").exists() or not any((tmp_path / "selector").iterdir())  # no orphan folder

@@ -79,11 +79,15 @@ def test_hysteretic_weights_by_hand():
     np.testing.assert_allclose(hysteretic_weights(td, 0.2).numpy(), [[1.0, 0.2, 1.0, 0.2]])
     assert hysteretic_weights(td, 1.0).tolist() == [[1.0, 1.0, 1.0, 1.0]]
     model = matrix_selectors([[0, 1], [1, 0]], hysteretic_weight=0.2)
-    batch = {"observations": torch.ones(2, 2, 2), "actions": torch.zeros(2, 2, dtype=torch.int64),
-             "rewards": torch.tensor([[10.0, -10.0], [10.0, -10.0]]), "weights": torch.ones(2, 2)}
+    batch = {
+        "observations": torch.ones(2, 2, 2),
+        "actions": torch.zeros(2, 2, dtype=torch.int64),
+        "rewards": torch.tensor([[10.0, -10.0], [10.0, -10.0]]),
+        "weights": torch.ones(2, 2),
+    }
     q = model.q_net(batch["observations"])[..., 0].detach()
     td = batch["rewards"] - q
-    expected = (torch.where(td < 0, 0.2, 1.0) * td ** 2).mean(dim=1).sum()
+    expected = (torch.where(td < 0, 0.2, 1.0) * td**2).mean(dim=1).sum()
     loss, _ = model.loss(batch)
     assert loss.item() == pytest.approx(expected.item(), rel=1e-6)
 
@@ -91,8 +95,9 @@ def test_hysteretic_weights_by_hand():
 # ---------------------------------------------------------------------- files
 def rover_selectors(seed=0, **overrides) -> OptionSelectors:
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())
-    return OptionSelectors(runner, SelectorConfig(**{**FAST, "n_parallel_episodes": 8, "learning_starts": 8,
-                                                      **overrides}), seed=seed)
+    return OptionSelectors(
+        runner, SelectorConfig(**{**FAST, "n_parallel_episodes": 8, "learning_starts": 8, **overrides}), seed=seed
+    )
 
 
 def test_save_load_reproduces_q_values_and_exports_sb3_qnetworks(tmp_path):

@@ -13,7 +13,9 @@ def place(core: BatchedRoverCore, positions, headings=None) -> np.ndarray:
     positions = np.asarray(positions, dtype=float).reshape(core.n_envs, core.n_agents, 2)
     if headings is None:
         headings = np.zeros((core.n_envs, core.n_agents))
-    return core.reset(seed=0, positions=positions, headings=np.asarray(headings, dtype=float).reshape(core.n_envs, core.n_agents))
+    return core.reset(
+        seed=0, positions=positions, headings=np.asarray(headings, dtype=float).reshape(core.n_envs, core.n_agents)
+    )
 
 
 def still(core: BatchedRoverCore) -> np.ndarray:
@@ -41,7 +43,7 @@ def test_turn_then_move(config):
     core = BatchedRoverCore(config)
     place(core, np.zeros((8, 2)))
     actions = still(core)
-    actions[0, 0] = [1.0, 1.0]   # turn +0.5 rad, then move 0.5 along the new heading
+    actions[0, 0] = [1.0, 1.0]  # turn +0.5 rad, then move 0.5 along the new heading
     actions[0, 1] = [-1.0, -1.0]  # turn -0.5 rad, then move backwards
     core.step(actions)
     assert core.headings[0, 0] == pytest.approx(0.5)
@@ -83,12 +85,15 @@ def test_kernels_match_numpy_reference_on_random_states():
         ref_pos, ref_head = reference_move(cfg, pos, head, actions)
         np.testing.assert_allclose(core.positions, ref_pos, atol=1e-12)
         np.testing.assert_allclose(core.headings, ref_head, atol=1e-12)
-        np.testing.assert_allclose(obs, reference_observations(cfg, ref_pos, ref_head, core.progress, 1), rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(
+            obs, reference_observations(cfg, ref_pos, ref_head, core.progress, 1), rtol=1e-6, atol=1e-7
+        )
 
 
 def test_quadrant_layout_of_one_poi(config):
-    cfg = dataclasses.replace(config, poi_positions=((5.0, 0.0),), poi_types=(0,), n_poi_types=1, sequence=(0,),
-                              n_rovers=1, coupling=1)
+    cfg = dataclasses.replace(
+        config, poi_positions=((5.0, 0.0),), poi_types=(0,), n_poi_types=1, sequence=(0,), n_rovers=1, coupling=1
+    )
     core = BatchedRoverCore(cfg)
     # POI straight ahead and slightly right -> front-right; rotated by +pi/2 heading -> POI to the right-rear.
     obs = core.reset(positions=np.array([[[0.0, 0.1]]]), headings=np.array([[0.0]]))
@@ -101,7 +106,6 @@ def test_quadrant_layout_of_one_poi(config):
     assert np.argmax(obs[0, 0, :4]) == 2  # behind and to the left
     obs = core.reset(positions=np.array([[[0.0, -0.1]]]), headings=np.array([[np.pi]]))
     assert np.argmax(obs[0, 0, :4]) == 3  # facing -x, +y is on the right: behind and to the right
-
 
 
 def test_sensor_saturates_inside_unit_distance(config):
@@ -152,7 +156,7 @@ def test_coupling_is_simultaneous_not_accumulated(config):
 def test_out_of_order_types_give_nothing_and_one_advance_per_step(config):
     core = BatchedRoverCore(config)
     positions = far_positions(8)
-    positions[0:3] = [[8.0, 4.0], [8.5, 4.0], [7.5, 4.0]]     # type 1 crowded
+    positions[0:3] = [[8.0, 4.0], [8.5, 4.0], [7.5, 4.0]]  # type 1 crowded
     positions[3:6] = [[-8.0, 4.0], [-8.5, 4.0], [-7.5, 4.0]]  # type 0 crowded
     place(core, positions)
     _, _, _, _, info = core.step(still(core))

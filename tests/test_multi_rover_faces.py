@@ -114,7 +114,7 @@ def test_wrong_action_shape_is_named():
     with pytest.raises(ValueError, match="no action for rover_3"):
         env.step(actions)
     actions["rover_3"] = np.array([0.0, 2.0])
-    with pytest.raises(ValueError, match="rover 3"):
+    with pytest.raises(ValueError, match="rover_3"):
         env.step(actions)
 
 

@@ -19,13 +19,21 @@ def make_policy(seed: int = 0, sizes=(6, 5, 2), input_indices=None) -> MLPPolicy
 
 def make_library(n_options: int = 2) -> OptionLibrary:
     options = [
-        Option(make_policy(i, input_indices=range(6)), name=f"skill_{i}", max_steps=5 + i,
-               termination=SensorThreshold([0, 1], 0.5) if i == 0 else None)
+        Option(
+            make_policy(i, input_indices=range(6)),
+            name=f"skill_{i}",
+            max_steps=5 + i,
+            termination=SensorThreshold([0, 1], 0.5) if i == 0 else None,
+        )
         for i in range(n_options)
     ]
-    return OptionLibrary(options, observation_space=spaces.Box(0, 1, (8,), np.float32),
-                         action_space=spaces.Box(-1, 1, (2,), np.float32),
-                         env_config={"coupling": 3, "sequence": [0, 1]}, training={"seconds": [1.5, 2.0]})
+    return OptionLibrary(
+        options,
+        observation_space=spaces.Box(0, 1, (8,), np.float32),
+        action_space=spaces.Box(-1, 1, (2,), np.float32),
+        env_config={"coupling": 3, "sequence": [0, 1]},
+        training={"seconds": [1.5, 2.0]},
+    )
 
 
 def test_mlp_matches_hand_computation_and_batches():
@@ -57,8 +65,12 @@ def test_option_defaults_and_batched_forms():
     assert opt.act_batch(obs).shape == (4, 2)
     assert not opt.terminates(obs[0]) and opt.can_start(obs[0])
     assert opt.terminates_batch(obs).tolist() == [False] * 4
-    plain = Option(lambda o: np.array([o[0], -o[0]]), name="plain", termination=lambda o: o[0] > 0.5,
-                   initiation=lambda o: o[1] < 0.5)
+    plain = Option(
+        lambda o: np.array([o[0], -o[0]]),
+        name="plain",
+        termination=lambda o: o[0] > 0.5,
+        initiation=lambda o: o[1] < 0.5,
+    )
     np.testing.assert_allclose(plain.act_batch(obs), np.stack([[o[0], -o[0]] for o in obs]))
     assert plain.terminates_batch(obs).tolist() == (obs[:, 0] > 0.5).tolist()
     assert plain.can_start_batch(obs).tolist() == (obs[:, 1] < 0.5).tolist()
@@ -76,8 +88,9 @@ def test_sensor_threshold_predicate():
 def test_library_save_load_round_trips_exactly(tmp_path):
     library = make_library()
     path = library.save(tmp_path / "skills.npz")
-    loaded = OptionLibrary.load(path, observation_space=spaces.Box(0, 1, (8,), np.float32),
-                                env_config={"coupling": 3, "sequence": [0, 1]})
+    loaded = OptionLibrary.load(
+        path, observation_space=spaces.Box(0, 1, (8,), np.float32), env_config={"coupling": 3, "sequence": [0, 1]}
+    )
     assert loaded.names == library.names
     assert [o.max_steps for o in loaded] == [5, 6]
     assert loaded.training == library.training and loaded.env_config == library.env_config
@@ -149,10 +162,16 @@ def test_not_a_library_and_pickles_are_refused(tmp_path):
 
 
 def test_unsavable_options_are_refused(tmp_path):
-    lib = OptionLibrary([Option(lambda o: o, name="lambda")], observation_space=spaces.Box(0, 1, (2,)),
-                        action_space=spaces.Box(-1, 1, (2,)))
+    lib = OptionLibrary(
+        [Option(lambda o: o, name="lambda")],
+        observation_space=spaces.Box(0, 1, (2,)),
+        action_space=spaces.Box(-1, 1, (2,)),
+    )
     with pytest.raises(ValueError, match="only MLPPolicy"):
         lib.save(tmp_path / "x.npz")
     with pytest.raises(ValueError, match="unique"):
-        OptionLibrary([Option(make_policy(), name="a"), Option(make_policy(), name="a")],
-                      observation_space=spaces.Box(0, 1, (6,)), action_space=spaces.Box(-1, 1, (2,)))
+        OptionLibrary(
+            [Option(make_policy(), name="a"), Option(make_policy(), name="a")],
+            observation_space=spaces.Box(0, 1, (6,)),
+            action_space=spaces.Box(-1, 1, (2,)),
+        )

@@ -9,18 +9,17 @@ from stable_baselines3 import DQN, PPO
 from envs.multi_rover import BatchedRoverCore, RoverConfig, SingleRoverEnv, parallel_env
 from options_rl.options import MLPPolicy, Option, SensorThreshold
 from options_rl.options.mlp import n_params
-from options_rl.wrappers import (
-    BatchedOptionRunner,
-    ObservationChanged,
-    OptionWrapper,
-    ParallelOptionWrapper,
-)
+from options_rl.wrappers import BatchedOptionRunner, ObservationChanged, OptionWrapper, ParallelOptionWrapper
 from tests.tiny_envs import Corridor, DiscreteCorridor, KeyCorridor
 
 
 def push(direction: float, max_steps: int = 10, **kwargs) -> Option:
-    return Option(lambda obs: np.array([direction], dtype=np.float32), name=f"push_{direction:+.0f}",
-                  max_steps=max_steps, **kwargs)
+    return Option(
+        lambda obs: np.array([direction], dtype=np.float32),
+        name=f"push_{direction:+.0f}",
+        max_steps=max_steps,
+        **kwargs,
+    )
 
 
 # ---------------------------------------------------------------------- single agent
@@ -82,8 +81,16 @@ def decoy_corridor() -> Corridor:
 
 
 def test_sb3_dqn_with_two_options_solves_what_the_flat_agent_does_not():
-    kwargs = dict(learning_starts=100, exploration_fraction=0.5, train_freq=1, target_update_interval=50,
-                  learning_rate=3e-3, seed=0, verbose=0, policy_kwargs={"net_arch": [32]})
+    kwargs = dict(
+        learning_starts=100,
+        exploration_fraction=0.5,
+        train_freq=1,
+        target_update_interval=50,
+        learning_rate=3e-3,
+        seed=0,
+        verbose=0,
+        policy_kwargs={"net_arch": [32]},
+    )
     options = [push(1), push(-1)]
     model = DQN("MlpPolicy", OptionWrapper(KeyCorridor(), options, gamma=0.99), **kwargs).learn(3000)
     # right x 4 (the key on the 5th step of the 4th), then left x 4 (x = 0 on the 10th step): 0.99^9
@@ -102,7 +109,7 @@ def test_sb3_trained_policy_runs_as_an_option_in_both_wrappers():
     assert info["option_duration"] == 5
     parallel = ParallelOptionWrapper(parallel_env(n_rovers=3, coupling=1), [option, random_skill(1)])
     obs, _ = parallel.reset(seed=0)
-    obs, rewards, *_ , infos = parallel.step({a: 0 for a in parallel.agents})
+    obs, rewards, *_, infos = parallel.step({a: 0 for a in parallel.agents})
     assert infos["rover_0"]["option"] == "ppo" and infos["rover_0"]["option_duration"] == 5
     expected = model.predict(obs["rover_1"], deterministic=True)[0]
     np.testing.assert_allclose(option.act(obs["rover_1"]), expected)
@@ -113,8 +120,12 @@ def random_skill(kind: int, seed: int = 0, max_steps: int = 10) -> Option:
     cfg = RoverConfig()
     sizes = [cfg.n_sensors, 16, 2]
     params = np.random.default_rng([seed, kind]).normal(0, 1.0, n_params(sizes))
-    return Option(MLPPolicy.from_flat(params, sizes, input_indices=range(cfg.n_sensors)), name=f"to_type_{kind}",
-                  max_steps=max_steps, termination=SensorThreshold(range(4 * kind, 4 * kind + 4), 0.5))
+    return Option(
+        MLPPolicy.from_flat(params, sizes, input_indices=range(cfg.n_sensors)),
+        name=f"to_type_{kind}",
+        max_steps=max_steps,
+        termination=SensorThreshold(range(4 * kind, 4 * kind + 4), 0.5),
+    )
 
 
 def rover_skills() -> list[Option]:
@@ -123,8 +134,15 @@ def rover_skills() -> list[Option]:
 
 def test_parallel_option_wrapper_passes_the_api_test_in_both_modes():
     parallel_api_test(ParallelOptionWrapper(parallel_env(), rover_skills()), num_cycles=20)
-    parallel_api_test(ParallelOptionWrapper(parallel_env(), rover_skills(), decision_mode="termination",
-                                            sync_event=ObservationChanged(RoverConfig().next_type_indices)), num_cycles=80)
+    parallel_api_test(
+        ParallelOptionWrapper(
+            parallel_env(),
+            rover_skills(),
+            decision_mode="termination",
+            sync_event=ObservationChanged(RoverConfig().next_type_indices),
+        ),
+        num_cycles=80,
+    )
 
 
 def test_fixed_mode_decides_every_ten_steps_with_returns_at_the_end():
@@ -134,7 +152,8 @@ def test_fixed_mode_decides_every_ten_steps_with_returns_at_the_end():
     while env.agents:
         _, rewards, terms, _, infos = env.step({a: i % 4 for i, a in enumerate(env.agents)})
         decisions += 1
-        assert all(info["option_duration"] == 10 and info["needs_decision"] for info in infos.values())
+        # everyone chooses again every 10 steps; after the last step nobody does
+        assert all(info["option_duration"] == 10 and info["needs_decision"] == bool(env.agents) for info in infos.values())
         assert infos["rover_5"]["option"] == "to_type_1"
     assert decisions == 6 and all(terms.values())
     assert len(set(rewards.values())) == 1  # gamma = 1: every agent gets the final global reward
@@ -142,9 +161,11 @@ def test_fixed_mode_decides_every_ten_steps_with_returns_at_the_end():
 
 def test_termination_mode_asks_only_the_agent_whose_option_ended():
     cfg = RoverConfig()
-    env = ParallelOptionWrapper(parallel_env(), [random_skill(0, max_steps=10),
-                                                 Option(lambda o: np.zeros(2), name="wait", max_steps=3)],
-                                decision_mode="termination")
+    env = ParallelOptionWrapper(
+        parallel_env(),
+        [random_skill(0, max_steps=10), Option(lambda o: np.zeros(2), name="wait", max_steps=3)],
+        decision_mode="termination",
+    )
     obs, infos = env.reset(seed=0)
     assert all(i["needs_decision"] for i in infos.values())
     choice = {a: (1 if a == "rover_2" else 0) for a in env.agents}
@@ -166,10 +187,12 @@ def test_termination_fires_on_arrival_and_on_sequence_advance():
     cfg = RoverConfig()
     core = BatchedRoverCore(cfg, n_envs=1)
     wait = Option(lambda o: np.zeros(2), name="wait", max_steps=10, termination=SensorThreshold(range(0, 4), 0.5))
-    runner = BatchedOptionRunner(core, [wait], decision_mode="termination", sync_event=ObservationChanged(RoverConfig().next_type_indices))
+    runner = BatchedOptionRunner(
+        core, [wait], decision_mode="termination", sync_event=ObservationChanged(RoverConfig().next_type_indices)
+    )
     positions = np.full((1, 8, 2), [0.0, -9.0])
     positions[0, :3] = [[-8.0, 4.0], [-8.5, 4.0], [-7.5, 4.0]]  # three at type 0: it is observed at step 1
-    positions[0, 3] = [-8.0, 6.5]                               # outside the radius
+    positions[0, 3] = [-8.0, 6.5]  # outside the radius
     runner.reset(positions=positions, headings=np.zeros((1, 8)))
     point = runner.step(np.zeros((1, 8), dtype=np.int64))
     assert point.steps == 1 and point.needs_decision.all()  # the sequence advanced: everyone decides
@@ -178,8 +201,9 @@ def test_termination_fires_on_arrival_and_on_sequence_advance():
 def test_batched_runner_and_parallel_wrapper_agree_step_for_step():
     for mode in ("fixed", "termination"):
         sync = ObservationChanged(RoverConfig().next_type_indices)
-        runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=1), rover_skills(), decision_mode=mode,
-                                     sync_event=sync)
+        runner = BatchedOptionRunner(
+            BatchedRoverCore(RoverConfig(), n_envs=1), rover_skills(), decision_mode=mode, sync_event=sync
+        )
         wrapper = ParallelOptionWrapper(parallel_env(), rover_skills(), decision_mode=mode, sync_event=sync)
         point = runner.reset(seed=3)
         obs, _ = wrapper.reset(seed=3)

@@ -7,25 +7,28 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rerun.chunk
-from gymnasium import spaces
 
 from envs.multi_rover import RoverConfig
 from envs.multi_rover.skills import swept_observation
 from options_rl.options import OptionLibrary
-from tests.test_wrappers import rover_skills
 from zoo import enjoy, experiment, explain, plot, train
 from zoo.cli import RunInterrupted
 
-TINY = ["--n-episodes", "100", "--set", "eval_every=50", "--set", "checkpoint_every=50", "--set", "n_eval_episodes=20",
-        "--set", "selector.n_parallel_episodes=25", "--set", "selector.learning_starts=25", "--no-progress"]
-
-
-@pytest.fixture(scope="module")
-def library(tmp_path_factory) -> Path:
-    cfg = RoverConfig()
-    lib = OptionLibrary(rover_skills(), observation_space=spaces.Box(0, 1, (cfg.obs_dim,), np.float32),
-                        action_space=spaces.Box(-1, 1, (2,), np.float32), env_config=cfg.to_dict())
-    return lib.save(tmp_path_factory.mktemp("skills") / "skills.npz")
+TINY = [
+    "--n-episodes",
+    "100",
+    "--set",
+    "eval_every=50",
+    "--set",
+    "checkpoint_every=50",
+    "--set",
+    "n_eval_episodes=20",
+    "--set",
+    "selector.n_parallel_episodes=25",
+    "--set",
+    "selector.learning_starts=25",
+    "--no-progress",
+]
 
 
 @pytest.fixture(scope="module")
@@ -113,18 +116,43 @@ def test_explain_grid_matches_the_q_network_argmax(run_dir, tmp_path):
 
 
 def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
-    out = experiment.main(["quick", "-f", str(tmp_path), "--skills", str(library), "--n-seeds", "2", "--episodes", "100",
-                           "--workers", "1", "--methods", "selector,selector_coordinated,ccea,ccea_d"])
-    for name in ("results.csv", "summary.md", "summary.csv", "fig3_reward_curves.png", "config.yml", "rollout.rrd",
-                 "decision_boundaries.png", "decision_boundary_agent_0.png", "paths_episode_0.png"):
+    out = experiment.main(
+        [
+            "quick",
+            "-f",
+            str(tmp_path),
+            "--skills",
+            str(library),
+            "--n-seeds",
+            "2",
+            "--episodes",
+            "100",
+            "--workers",
+            "1",
+            "--methods",
+            "selector,selector_coordinated,ccea,ccea_d",
+        ]
+    )
+    for name in (
+        "results.csv",
+        "summary.md",
+        "summary.csv",
+        "fig3_reward_curves.png",
+        "config.yml",
+        "rollout.rrd",
+        "decision_boundaries.png",
+        "decision_boundary_agent_0.png",
+        "paths_episode_0.png",
+    ):
         assert (out / name).exists(), name
     lines = (out / "results.csv").read_text().splitlines()
     assert lines[0] == "method,seed,episode,reward" and len(lines) == 1 + 4 * 2 * 100
     (out / "fig3_reward_curves.png").unlink()
     plot.main([str(out), "--window", "10", "--add", f"again={out / 'selector'}"])
     assert (out / "fig3_reward_curves.png").stat().st_size > 10_000
-    np.testing.assert_allclose(plot.read_selector_runs(out / "selector"), plot.read_results(out / "results.csv")["selector"],
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        plot.read_selector_runs(out / "selector"), plot.read_results(out / "results.csv")["selector"], atol=1e-4
+    )
     assert "CCEA (D)" in (out / "summary.md").read_text()
 
 
@@ -166,16 +194,30 @@ def test_seeds_are_values_everywhere_and_a_count_is_n_seeds():
 def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
     from zoo import ablation
 
-    args = ["--skills", str(library), "--variants", "thesis,vdn_term_team", "--episodes", "100", "--workers", "1",
-            "-f", str(tmp_path)]
+    args = [
+        "--skills",
+        str(library),
+        "--variants",
+        "thesis,vdn_term_team",
+        "--episodes",
+        "100",
+        "--workers",
+        "1",
+        "-f",
+        str(tmp_path),
+    ]
     first = ablation.main([*args, "--seeds", "0"])
     second = ablation.main([*args, "--seeds", "1"])
     text = (first / "ablation.md").read_text()
     assert "| thesis | 1 |" in text and "| vdn_term_team | 1 |" in text
     results, variants, episodes = ablation.collect_runs([first, second])
     assert variants == ["thesis", "vdn_term_team"] and episodes == 100
-    assert sorted((r["method"], r["seed"]) for r in results) == [("thesis", 0), ("thesis", 1),
-                                                                 ("vdn_term_team", 0), ("vdn_term_team", 1)]
+    assert sorted((r["method"], r["seed"]) for r in results) == [
+        ("thesis", 0),
+        ("thesis", 1),
+        ("vdn_term_team", 0),
+        ("vdn_term_team", 1),
+    ]
 
 
 def test_benchmarks_print_their_tables(library, capsys):

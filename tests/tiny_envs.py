@@ -11,8 +11,15 @@ class Corridor(gym.Env):
     pays `goal_reward`, reaching 0 (when start > 0) pays the decoy `near_reward`; both end the
     episode. Otherwise `step_reward(t)` per step; truncated after `max_steps`."""
 
-    def __init__(self, length: float = 30.0, max_steps: int = 60, goal_reward: float = 1.0,
-                 step_reward=lambda t: 0.0, start: float = 0.0, near_reward: float = 0.0) -> None:
+    def __init__(
+        self,
+        length: float = 30.0,
+        max_steps: int = 60,
+        goal_reward: float = 1.0,
+        step_reward=lambda t: 0.0,
+        start: float = 0.0,
+        near_reward: float = 0.0,
+    ) -> None:
         self.length, self.max_steps, self.goal_reward, self.step_reward = length, max_steps, goal_reward, step_reward
         self.start, self.near_reward = start, near_reward
         self.observation_space = gym.spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)

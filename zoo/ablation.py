@@ -58,15 +58,26 @@ def collect_runs(folders: list[Path]) -> tuple[list[dict], list[str], int]:
                 with np.load(seed_dir / "evaluations.npz", allow_pickle=False) as ev:
                     evals = {int(e): float(r.mean()) for e, r in zip(ev["timesteps"], ev["results"])}
                 episodes = max(episodes, max(evals))
-                results.append({"method": variant, "seed": int(seed_dir.name[5:]), "evaluations": evals,
-                                "seconds": seconds[variant]})
+                results.append(
+                    {
+                        "method": variant,
+                        "seed": int(seed_dir.name[5:]),
+                        "evaluations": evals,
+                        "seconds": seconds[variant],
+                    }
+                )
     return results, variants, episodes
 
 
 def main(argv: list[str] | None = None) -> Path | None:
     parser = argparse.ArgumentParser(prog="python -m zoo.ablation", description=__doc__.split("\n")[0])
-    parser.add_argument("--report", type=Path, nargs="+", default=None,
-                        help="print one table from finished ablation folders instead of training")
+    parser.add_argument(
+        "--report",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="print one table from finished ablation folders instead of training",
+    )
     parser.add_argument("--skills", type=Path, default=None)
     add_seed_arguments(parser, default="0-4")
     parser.add_argument("--variants", default=None, help="comma-separated names from ablation.yml (default: all)")
@@ -103,9 +114,19 @@ def main(argv: list[str] | None = None) -> Path | None:
             run_dir = out / variant / f"seed_{seed}"
             run_dir.mkdir(parents=True)
             write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
-            jobs.append(Job("zoo.selector_training:train_selector_job",
-                            {"run_dir": str(run_dir), "library": skills, "hyperparams": hp.to_dict(), "seed": seed,
-                             "method": variant}, label=f"{variant} seed {seed}"))
+            jobs.append(
+                Job(
+                    "zoo.selector_training:train_selector_job",
+                    {
+                        "run_dir": str(run_dir),
+                        "library": skills,
+                        "hyperparams": hp.to_dict(),
+                        "seed": seed,
+                        "method": variant,
+                    },
+                    label=f"{variant} seed {seed}",
+                )
+            )
     results = run_jobs(jobs, args.workers, desc="ablation runs")
     if any(r.get("interrupted") for r in results):
         raise RunInterrupted(f"interrupted; the runs keep their checkpoints under {out}", EXIT_SIGINT)

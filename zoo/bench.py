@@ -121,12 +121,18 @@ def bench_options(min_seconds: float, library: str | None) -> None:
     print(f"{'mode':<12s} {'B':>5s} {'agent decisions/s':>18s} {'primitive agent-steps/s':>24s}")
     for mode in ("fixed", "termination"):
         for n_envs in (1, 64, 256):
-            runner = BatchedOptionRunner(BatchedRoverCore(cfg, n_envs=n_envs), list(options), decision_mode=mode,
-                                         sync_event=ObservationChanged(range(cfg.n_sensors, cfg.n_sensors + cfg.n_poi_types)))
+            runner = BatchedOptionRunner(
+                BatchedRoverCore(cfg, n_envs=n_envs),
+                list(options),
+                decision_mode=mode,
+                sync_event=ObservationChanged(cfg.next_type_indices),
+            )
             rng = np.random.default_rng(0)
             counts = {"decisions": 0, "steps": 0}
 
-            def episode() -> int:
+            def episode(
+                runner: BatchedOptionRunner = runner, counts: dict = counts, rng=rng, n_envs: int = n_envs
+            ) -> int:
                 point = runner.reset(seed=0)
                 while not point.done.all():
                     counts["decisions"] += int(point.needs_decision.sum())
@@ -140,18 +146,15 @@ def bench_options(min_seconds: float, library: str | None) -> None:
             while time.perf_counter() - start < min_seconds:
                 episode()
             elapsed = time.perf_counter() - start
-            print(f"{mode:<12s} {n_envs:>5d} {counts['decisions'] / elapsed:>18,.0f} {counts['steps'] / elapsed:>24,.0f}")
+            print(
+                f"{mode:<12s} {n_envs:>5d} {counts['decisions'] / elapsed:>18,.0f} {counts['steps'] / elapsed:>24,.0f}"
+            )
 
 
 def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> None:
     """Quality of a skill library: reach rates, arrival times, scripted split hand-off."""
     from envs.multi_rover.skills import training_starts
-    from zoo.skill_eval import (
-        mean_arrival_step,
-        reach_rate,
-        run_skill,
-        split_handoff_reward,
-    )
+    from zoo.skill_eval import mean_arrival_step, reach_rate, run_skill, split_handoff_reward
 
     warm_up()
     options, source = _library_or_random(library)
@@ -176,14 +179,20 @@ def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> 
         area_dist = np.linalg.norm(area_pos[..., None, :] - poi[types == kind], axis=-1).min(axis=-1)
         optimum = float(np.maximum(np.ceil((area_dist - cfg.obs_radius) / cfg.max_speed), 1).mean())
         world_inside = run_skill(cfg, option, kind, world_pos, world_head)[-1]
-        print(f"{option.name:<10s} {reach_rate(cfg, option, kind, area_pos, area_head):>10.3f} "
-              f"{world_inside.mean():>7.3f} {world_inside[reachable].mean():>7.3f} "
-              f"{reach_rate(cfg, option, kind, crowd_pos, crowd_head):>8.3f} "
-              f"{mean_arrival_step(cfg, option, kind, area_pos, area_head):>8.1f} {optimum:>8.1f}")
-    print("world* = the rovers of whole-world starts that can arrive in time "
-          f"({reachable.mean():.0%} of them); optimum = straight-line steps, no turning")
-    print(f"scripted 4 + 4 split with these skills (switch at step 30), 500 episodes: "
-          f"mean global reward {split_handoff_reward(cfg, list(options), 500):.3f}")
+        print(
+            f"{option.name:<10s} {reach_rate(cfg, option, kind, area_pos, area_head):>10.3f} "
+            f"{world_inside.mean():>7.3f} {world_inside[reachable].mean():>7.3f} "
+            f"{reach_rate(cfg, option, kind, crowd_pos, crowd_head):>8.3f} "
+            f"{mean_arrival_step(cfg, option, kind, area_pos, area_head):>8.1f} {optimum:>8.1f}"
+        )
+    print(
+        "world* = the rovers of whole-world starts that can arrive in time "
+        f"({reachable.mean():.0%} of them); optimum = straight-line steps, no turning"
+    )
+    print(
+        f"scripted 4 + 4 split with these skills (switch at step 30), 500 episodes: "
+        f"mean global reward {split_handoff_reward(cfg, list(options), 500):.3f}"
+    )
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -15,16 +15,22 @@ from options_rl.evolution.ccea import CCEA
 METHODS = {"ccea": "CCEA (G)", "ccea_d": "CCEA (D)"}
 
 
-def make_ccea(config: RoverConfig, credit: str, seed: int, hidden: int = 16,
-              evolution: EvolutionConfig | None = None) -> CCEA:
+def make_ccea(
+    config: RoverConfig, credit: str, seed: int, hidden: int = 16, evolution: EvolutionConfig | None = None
+) -> CCEA:
     evo = evolution or EvolutionConfig()
     sizes = [config.obs_dim, hidden, 2]
 
     def d_rewards(reward: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
         return difference_rewards(config, np.stack([i["positions"] for i in infos]))
 
-    return CCEA(BatchedRoverCore(config, n_envs=evo.population_size), sizes, evo, seed=seed,
-                difference_rewards=d_rewards if credit == "ccea_d" else None)
+    return CCEA(
+        BatchedRoverCore(config, n_envs=evo.population_size),
+        sizes,
+        evo,
+        seed=seed,
+        difference_rewards=d_rewards if credit == "ccea_d" else None,
+    )
 
 
 def evaluate_team(config: RoverConfig, ccea: CCEA, n_episodes: int, seed: int) -> np.ndarray:
@@ -34,8 +40,9 @@ def evaluate_team(config: RoverConfig, ccea: CCEA, n_episodes: int, seed: int) -
     return reward
 
 
-def run_ccea(config: RoverConfig, credit: str, seed: int, n_episodes: int, n_eval_episodes: int = 200,
-             eval_every: int = 500) -> dict[str, Any]:
+def run_ccea(
+    config: RoverConfig, credit: str, seed: int, n_episodes: int, n_eval_episodes: int = 200, eval_every: int = 500
+) -> dict[str, Any]:
     """Train until n_episodes episodes were played; returns per-episode rewards and evaluations."""
     ccea = make_ccea(config, credit, seed)
     start = time.perf_counter()
@@ -47,9 +54,14 @@ def run_ccea(config: RoverConfig, credit: str, seed: int, n_episodes: int, n_eva
         played += ccea.episodes_per_generation
         if played % eval_every < ccea.episodes_per_generation or played >= n_episodes:
             evals[played] = float(evaluate_team(config, ccea, n_eval_episodes, 10_000 + seed).mean())
-    return {"method": credit, "seed": seed, "rewards": np.concatenate(rewards)[:n_episodes],
-            "evaluations": evals, "seconds": time.perf_counter() - start,
-            "episodes_per_batch": ccea.episodes_per_generation}
+    return {
+        "method": credit,
+        "seed": seed,
+        "rewards": np.concatenate(rewards)[:n_episodes],
+        "evaluations": evals,
+        "seconds": time.perf_counter() - start,
+        "episodes_per_batch": ccea.episodes_per_generation,
+    }
 
 
 def ccea_job(credit: str, seed: int, n_episodes: int) -> dict[str, Any]:

@@ -26,21 +26,36 @@ def rover_scene(run: LoadedRun) -> Scene2D:
 
     cfg = run.config
     colours = (np.array([to_rgb(type_colour(k)) for k in cfg.poi_types]) * 255).astype(np.uint8)
-    return Scene2D(bounds=(-cfg.world_width / 2, cfg.world_width / 2, -cfg.world_height / 2, cfg.world_height / 2),
-                   landmarks=np.asarray(cfg.poi_positions), colors=colours,
-                   radii=np.full(cfg.n_pois, cfg.obs_radius), labels=[f"type {k}" for k in cfg.poi_types])
+    return Scene2D(
+        bounds=(-cfg.world_width / 2, cfg.world_width / 2, -cfg.world_height / 2, cfg.world_height / 2),
+        landmarks=np.asarray(cfg.poi_positions),
+        colors=colours,
+        radii=np.full(cfg.n_pois, cfg.obs_radius),
+        labels=[f"type {k}" for k in cfg.poi_types],
+    )
 
 
-def enjoy(run_dir: Path, n_episodes: int = 1, rrd: Path | None = None, spawn: bool = False,
-          out_dir: Path | None = None, seed: int = 20_000) -> tuple[Path | None, list[Path], list[float]]:
+def enjoy(
+    run_dir: Path,
+    n_episodes: int = 1,
+    rrd: Path | None = None,
+    spawn: bool = False,
+    out_dir: Path | None = None,
+    seed: int = 20_000,
+) -> tuple[Path | None, list[Path], list[float]]:
     """Greedy episodes of the run's team; returns (rrd path, path plots, rewards)."""
     run = load_run(run_dir)
     out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "enjoy"
     runner = run.runner(1, env_wrapper=StepRecorder)
     model = run.model(runner)
     agents = [f"rover_{i}" for i in range(run.config.n_rovers)]
-    logger = RerunRolloutLogger("options-rl enjoy", agents, run.library.names,
-                                rrd_path=None if spawn else (rrd or out_dir / "rollout.rrd"), spawn=spawn)
+    logger = RerunRolloutLogger(
+        "options-rl enjoy",
+        agents,
+        run.library.names,
+        rrd_path=None if spawn else (rrd or out_dir / "rollout.rrd"),
+        spawn=spawn,
+    )
     logger.log_scene(rover_scene(run))
     plots, rewards = [], []
     for episode in range(n_episodes):
@@ -56,10 +71,16 @@ def enjoy(run_dir: Path, n_episodes: int = 1, rrd: Path | None = None, spawn: bo
             for k, (_, reward, info) in enumerate(runner.env.drain()):
                 progress = int(info["progress"][0])
                 paths.append(info["positions"][0].copy())
-                logger.log_step(info["positions"][0], runner.current[0], decided if k == 0 else None,
-                                {"progress": progress / len(run.config.sequence), "reward": float(reward[0])})
+                logger.log_step(
+                    info["positions"][0],
+                    runner.current[0],
+                    decided if k == 0 else None,
+                    {"progress": progress / len(run.config.sequence), "reward": float(reward[0])},
+                )
         rewards.append(float(point.episode_return[0]))
-        plots.append(save_paths_plot(run.config, np.stack(paths), rewards[-1], out_dir / f"paths_episode_{episode}.png"))
+        plots.append(
+            save_paths_plot(run.config, np.stack(paths), rewards[-1], out_dir / f"paths_episode_{episode}.png")
+        )
     return logger.close(), plots, rewards
 
 

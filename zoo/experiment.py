@@ -34,8 +34,12 @@ PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
     "thesis": {"seeds": 15, "episodes": 15000, "skill_generations": None, "methods": "selector,ccea,ccea_d"},
     # The README's main job: a few minutes, with the coordinated selector beside the thesis' one.
-    "quick": {"seeds": 3, "episodes": 5000, "skill_generations": 400,
-              "methods": "selector,selector_coordinated,ccea,ccea_d"},
+    "quick": {
+        "seeds": 3,
+        "episodes": 5000,
+        "skill_generations": 400,
+        "methods": "selector,selector_coordinated,ccea,ccea_d",
+    },
 }
 # method -> the hyperparameter yml of a selector method (CCEA methods have none)
 METHODS = {"selector": "selector", "selector_coordinated": "selector_coordinated", "ccea": None, "ccea_d": None}
@@ -54,8 +58,10 @@ def write_results_csv(path: Path, results: list[dict[str, Any]]) -> None:
 def write_summary(run_dir: Path, rows: list[dict[str, Any]], episodes: int, n_eval: int) -> str:
     from zoo.plot import LABELS
 
-    text = (f"Greedy evaluation ({n_eval} episodes per seed), {ENV_ID}; solved = seeds >= {SOLVED}.\n\n"
-            + markdown_table(rows, episodes, labels=LABELS))
+    text = (
+        f"Greedy evaluation ({n_eval} episodes per seed), {ENV_ID}; solved = seeds >= {SOLVED}.\n\n"
+        + markdown_table(rows, episodes, labels=LABELS)
+    )
     atomic_write_text(run_dir / "summary.md", text)
     out = io.StringIO()
     writer = csv.DictWriter(out, fieldnames=sorted({k for r in rows for k in r}), lineterminator="\n")
@@ -70,10 +76,15 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("name", choices=sorted(PRESETS), help="thesis: the full protocol; quick: a short default")
     parser.add_argument("-f", "--log-folder", default="logs")
     add_seed_arguments(parser, default="0..the preset's count - 1")
-    parser.add_argument("--episodes", type=positive_int, default=None, help="episode budget per run (default: the preset's)")
+    parser.add_argument(
+        "--episodes", type=positive_int, default=None, help="episode budget per run (default: the preset's)"
+    )
     parser.add_argument("--skills", type=Path, default=None, help="reuse this OptionLibrary instead of training skills")
-    parser.add_argument("--methods", default=None, help="comma-separated from selector, selector_coordinated, ccea, "
-                                                        "ccea_d (default: the preset's)")
+    parser.add_argument(
+        "--methods",
+        default=None,
+        help="comma-separated from selector, selector_coordinated, ccea, ccea_d (default: the preset's)",
+    )
     parser.add_argument("--workers", type=positive_int, default=2)
     args = parser.parse_args(argv)
     preset = PRESETS[args.name]
@@ -95,8 +106,17 @@ def main(argv: list[str] | None = None) -> Path:
         load_skills(args.skills, RoverConfig())  # refuse a bad library before any folder exists
     start = time.perf_counter()
     run_dir = next_run_dir(args.log_folder, "experiments", args.name)
-    write_run_metadata(run_dir, {"env_id": ENV_ID, "preset": args.name, "seeds": seeds, "episodes": episodes,
-                                 "methods": methods, "skills": str(args.skills) if args.skills else "trained here"})
+    write_run_metadata(
+        run_dir,
+        {
+            "env_id": ENV_ID,
+            "preset": args.name,
+            "seeds": seeds,
+            "episodes": episodes,
+            "methods": methods,
+            "skills": str(args.skills) if args.skills else "trained here",
+        },
+    )
 
     library = args.skills
     if library is None:
@@ -121,25 +141,47 @@ def main(argv: list[str] | None = None) -> Path:
                 seed_dir = run_dir / method / f"seed_{seed}"
                 seed_dir.mkdir(parents=True)
                 skills = str(Path(library).resolve())
-                write_run_metadata(seed_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills,
-                                              "hyperparams": hp.to_dict()})
-                jobs.append(Job("zoo.selector_training:train_selector_job",
-                                {"run_dir": str(seed_dir), "library": skills, "hyperparams": hp.to_dict(),
-                                 "seed": seed, "method": method}, label=f"{method} seed {seed}"))
+                write_run_metadata(
+                    seed_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()}
+                )
+                jobs.append(
+                    Job(
+                        "zoo.selector_training:train_selector_job",
+                        {
+                            "run_dir": str(seed_dir),
+                            "library": skills,
+                            "hyperparams": hp.to_dict(),
+                            "seed": seed,
+                            "method": method,
+                        },
+                        label=f"{method} seed {seed}",
+                    )
+                )
             else:
-                jobs.append(Job("zoo.ccea_training:ccea_job", {"credit": method, "seed": seed, "n_episodes": episodes},
-                                label=f"{method} seed {seed}"))
+                jobs.append(
+                    Job(
+                        "zoo.ccea_training:ccea_job",
+                        {"credit": method, "seed": seed, "n_episodes": episodes},
+                        label=f"{method} seed {seed}",
+                    )
+                )
     results = run_jobs(jobs, args.workers, desc="experiment runs")
     stopped = [r for r in results if r.get("interrupted")]
     if stopped:
-        raise RunInterrupted(f"interrupted: {len(stopped)} of {len(results)} runs did not finish; the selector runs "
-                             f"keep their checkpoints under {run_dir}", EXIT_SIGINT)
+        raise RunInterrupted(
+            f"interrupted: {len(stopped)} of {len(results)} runs did not finish; the selector runs "
+            f"keep their checkpoints under {run_dir}",
+            EXIT_SIGINT,
+        )
     write_results_csv(run_dir / "results.csv", results)
     rows = summary_rows(results, methods, episodes)
     n_eval = min((hp.n_eval_episodes for hp in selector_hp.values()), default=200)
     table = write_summary(run_dir, rows, episodes, n_eval)
-    figure = plot_reward_curves(read_results(run_dir / "results.csv"), run_dir / "fig3_reward_curves.png",
-                                window=max(10, min(200, episodes // 20)))
+    figure = plot_reward_curves(
+        read_results(run_dir / "results.csv"),
+        run_dir / "fig3_reward_curves.png",
+        window=max(10, min(200, episodes // 20)),
+    )
     artefacts = []
     selectors = [r for r in results if r["method"].startswith("selector")]
     if selectors:

@@ -35,7 +35,7 @@ def reference_observations(run, model, n_episodes: int = 20, seed: int = 30_000)
         seen.append(point.obs[point.needs_decision])
         point = runner.step(model.predict(point.obs))
     obs = np.concatenate(seen)
-    onehot = obs[:, cfg.n_sensors: cfg.n_sensors + cfg.n_poi_types]
+    onehot = obs[:, cfg.n_sensors : cfg.n_sensors + cfg.n_poi_types]
     refs = {}
     for k in range(cfg.n_poi_types):
         rows = obs[onehot[:, k] == 1]
@@ -61,11 +61,20 @@ def explain(run_dir: Path, resolution: int = 60, out_dir: Path | None = None, ma
         grids.append(choices)
     grids = np.stack(grids)  # [types, agents, len(ys), len(xs)]
     names = run.library.names
-    panel = plot_panel(out_dir / "decision_boundary_agent_0.png", grids[0, 0], xs, ys, names,
-                       "rover_0, next type 0", XLABEL, YLABEL)
-    grid = plot_grid(out_dir / "decision_boundaries.png", grids, xs, ys, names,
-                     [f"next type {k}" for k in range(cfg.n_poi_types)], [f"rover_{i}" for i in range(cfg.n_rovers)],
-                     "rover dist.", "POI dist.")
+    panel = plot_panel(
+        out_dir / "decision_boundary_agent_0.png", grids[0, 0], xs, ys, names, "rover_0, next type 0", XLABEL, YLABEL
+    )
+    grid = plot_grid(
+        out_dir / "decision_boundaries.png",
+        grids,
+        xs,
+        ys,
+        names,
+        [f"next type {k}" for k in range(cfg.n_poi_types)],
+        [f"rover_{i}" for i in range(cfg.n_rovers)],
+        "rover dist.",
+        "POI dist.",
+    )
     return panel, grid, grids, xs, ys
 
 

@@ -41,7 +41,7 @@ def apply_overrides(hp: dict[str, Any], assignments: list[str]) -> dict[str, Any
         for depth, parent in enumerate(parents):
             node = node.setdefault(parent, {})
             if not isinstance(node, dict):
-                raise ValueError(f"--set {assignment!r}: {'.'.join(parents[:depth + 1])} is not a mapping")
+                raise ValueError(f"--set {assignment!r}: {'.'.join(parents[: depth + 1])} is not a mapping")
         try:
             node[leaf] = yaml.safe_load(value)
         except yaml.YAMLError as err:

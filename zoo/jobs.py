@@ -65,8 +65,10 @@ def run_jobs(jobs: list[Job], workers: int = 2, desc: str = "runs", progress: bo
         else:
             _run_in_pool(jobs, min(workers, len(jobs)), results, bar)
     stopped = next((r["interrupted"] for r in results if r is not None and r.get("interrupted")), None)
-    return [r if r is not None else {"job": jobs[k].label, "interrupted": stopped, "started": False}
-            for k, r in enumerate(results)]
+    return [
+        r if r is not None else {"job": jobs[k].label, "interrupted": stopped, "started": False}
+        for k, r in enumerate(results)
+    ]
 
 
 def _run_in_pool(jobs: list[Job], workers: int, results: list[dict[str, Any] | None], bar: Any) -> None:
@@ -80,8 +82,11 @@ def _run_in_pool(jobs: list[Job], workers: int, results: list[dict[str, Any] | N
                     os.kill(process.pid, signal.SIGINT)  # SIGINT: jobs that cannot checkpoint ignore it
 
     pool = mp.get_context("spawn").Pool(workers)
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)} \
-        if threading.current_thread() is threading.main_thread() else {}
+    previous = (
+        {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        if threading.current_thread() is threading.main_thread()
+        else {}
+    )
     try:
         queue = list(enumerate(jobs))
         running: dict[int, Any] = {}

@@ -24,8 +24,12 @@ from options_rl.common_io import atomic_write_text, save_figure
 from zoo.cli import run_cli
 
 COLOURS = {"selector": "tab:blue", "selector_coordinated": "tab:green", "ccea": "tab:red", "ccea_d": "tab:orange"}
-LABELS = {"selector": "Q-network selection (thesis)", "selector_coordinated": "coordinated selection (QMIX, term.)",
-          "ccea": "CCEA (G)", "ccea_d": "CCEA (D)"}
+LABELS = {
+    "selector": "Q-network selection (thesis)",
+    "selector_coordinated": "coordinated selection (QMIX, term.)",
+    "ccea": "CCEA (G)",
+    "ccea_d": "CCEA (D)",
+}
 
 
 def read_results(path: Path) -> dict[str, np.ndarray]:
@@ -46,9 +50,10 @@ def equal_length(curves: list[np.ndarray], what: str) -> np.ndarray:
     cut to the shortest, with a warning that says so."""
     lengths = sorted({len(c) for c in curves})
     if len(lengths) > 1:
-        warnings.warn(f"{what}: seeds have {lengths} episodes; the curve stops at {lengths[0]}, the shortest",
-                      stacklevel=2)
-    return np.stack([c[:lengths[0]] for c in curves])
+        warnings.warn(
+            f"{what}: seeds have {lengths} episodes; the curve stops at {lengths[0]}, the shortest", stacklevel=2
+        )
+    return np.stack([c[: lengths[0]] for c in curves])
 
 
 def read_selector_runs(folder: Path) -> np.ndarray:
@@ -86,8 +91,12 @@ def plot_reward_curves(results: dict[str, np.ndarray], path: Path, window: int =
         colour = COLOURS.get(method)
         ax.plot(episodes, mean, color=colour, label=f"{LABELS.get(method, method)} ({n} seeds)", linewidth=1.5)
         ax.fill_between(episodes, mean - half, mean + half, color=colour, alpha=0.25, linewidth=0)
-    ax.set(xlabel="episode", ylabel=f"global reward (moving average, {window} episodes)", ylim=(-0.02, 1.02),
-           title="Global reward per episode, mean over seeds with 95% CI (training, exploration included)")
+    ax.set(
+        xlabel="episode",
+        ylabel=f"global reward (moving average, {window} episodes)",
+        ylim=(-0.02, 1.02),
+        title="Global reward per episode, mean over seeds with 95% CI (training, exploration included)",
+    )
     ax.title.set_fontsize(9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
@@ -123,8 +132,11 @@ def plot_fitness(path: Path, results: list[dict]) -> Path:
     for r in results:
         gens = [row["generation"] for row in r["history"]]
         ax_fit.plot(gens, [row["best_fitness"] for row in r["history"]], label=f"type {r['kind']}", linewidth=0.8)
-        val = [(row["generation"], row["validation_reach"]) for row in r["history"]
-               if not np.isnan(row["validation_reach"])]
+        val = [
+            (row["generation"], row["validation_reach"])
+            for row in r["history"]
+            if not np.isnan(row["validation_reach"])
+        ]
         ax_val.plot(*zip(*val), marker=".", label=f"type {r['kind']}")
     ax_fit.set(xlabel="generation", ylabel="best fitness (eq. 8, per step)", title="training fitness")
     ax_val.set(xlabel="generation", ylabel="reach rate at T", title="validation of the elite", ylim=(0, 1))
@@ -137,8 +149,13 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m zoo.plot", description="Redraw Figure 3 from results.csv.")
     parser.add_argument("experiment", type=Path, help="an experiment folder holding results.csv")
     parser.add_argument("--window", type=int, default=200, help="moving-average window in episodes")
-    parser.add_argument("--add", action="append", default=[], metavar="NAME=FOLDER",
-                        help="also plot the selector runs below FOLDER as method NAME")
+    parser.add_argument(
+        "--add",
+        action="append",
+        default=[],
+        metavar="NAME=FOLDER",
+        help="also plot the selector runs below FOLDER as method NAME",
+    )
     args = parser.parse_args(argv)
     results = read_results(args.experiment / "results.csv")
     added: dict[str, list[np.ndarray]] = {}

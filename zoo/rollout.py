@@ -32,7 +32,9 @@ def main(argv: list[str] | None = None) -> None:
     paths = [core.positions[0].copy()]
     reward = 0.0
     while env.agents:
-        targets = scripted.nearest_poi_of_type(config, core.positions, scripted.split_schedule_types(config, core.progress))
+        targets = scripted.nearest_poi_of_type(
+            config, core.positions, scripted.split_schedule_types(config, core.progress)
+        )
         actions = scripted.drive_to(config, core.positions, core.headings, targets)[0]
         _, rewards, *_ = env.step({a: actions[i] for i, a in enumerate(env.possible_agents)})
         paths.append(core.positions[0].copy())

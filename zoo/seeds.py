@@ -37,8 +37,12 @@ def positive_int(text: str) -> int:
 def add_seed_arguments(parser: argparse.ArgumentParser, default: str | None = None) -> None:
     """--seeds RANGE|LIST, or --n-seeds N meaning seeds 0..N-1 (mutually exclusive)."""
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--seeds", type=parse_seeds, default=None,
-                       help=f"seed values, e.g. 0-14 or 0,2,5{f' (default: {default})' if default else ''}")
+    group.add_argument(
+        "--seeds",
+        type=parse_seeds,
+        default=None,
+        help=f"seed values, e.g. 0-14 or 0,2,5{f' (default: {default})' if default else ''}",
+    )
     group.add_argument("--n-seeds", type=positive_int, default=None, help="seeds 0..N-1")
 
 

@@ -62,7 +62,7 @@ class SelectorRunHyperparams:
             raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of RoverConfig fields")
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "SelectorRunHyperparams":
+    def from_dict(cls, data: dict[str, Any]) -> SelectorRunHyperparams:
         if not isinstance(data, dict):
             raise ValueError(f"selector hyperparameters: expected a mapping, got {type(data).__name__}")
         data = dict(data)
@@ -70,8 +70,10 @@ class SelectorRunHyperparams:
         return dataclass_from_dict(cls, data, "selector hyperparameters")
 
     def to_dict(self) -> dict[str, Any]:
-        return {**{f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "selector"},
-                "selector": self.selector.to_dict()}
+        return {
+            **{f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "selector"},
+            "selector": self.selector.to_dict(),
+        }
 
 
 # Env settings the skills never see (they read the quadrant sensors only): a library trained
@@ -82,17 +84,30 @@ SKILL_BLIND_FIELDS = ("time_feature", "sequence")
 def load_skills(path: str | Path, config: RoverConfig) -> OptionLibrary:
     wanted = {k: v for k, v in config.to_dict().items() if k not in SKILL_BLIND_FIELDS}
     library = OptionLibrary.load(path)
-    library.check_compatible(env_config={**{k: library.env_config.get(k) for k in SKILL_BLIND_FIELDS}, **wanted},
-                             source=str(path))
+    library.check_compatible(
+        env_config={**{k: library.env_config.get(k) for k in SKILL_BLIND_FIELDS}, **wanted}, source=str(path)
+    )
     return library
 
 
-def make_runner(config: RoverConfig, library: OptionLibrary, decision_mode: str, n_envs: int,
-                period: int | None = None, gamma: float = 1.0) -> BatchedOptionRunner:
+def make_runner(
+    config: RoverConfig,
+    library: OptionLibrary,
+    decision_mode: str,
+    n_envs: int,
+    period: int | None = None,
+    gamma: float = 1.0,
+) -> BatchedOptionRunner:
     """Rovers run the library's skills; in termination mode they also all choose again when the
     sequence advances (the next-type one-hot in their observation changes)."""
-    return BatchedOptionRunner(BatchedRoverCore(config, n_envs=n_envs), list(library), decision_mode=decision_mode,
-                               period=period, gamma=gamma, sync_event=ObservationChanged(config.next_type_indices))
+    return BatchedOptionRunner(
+        BatchedRoverCore(config, n_envs=n_envs),
+        list(library),
+        decision_mode=decision_mode,
+        period=period,
+        gamma=gamma,
+        sync_event=ObservationChanged(config.next_type_indices),
+    )
 
 
 def changed_settings(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> list[str]:
@@ -115,10 +130,12 @@ class SelectorRun:
         self.config = RoverConfig.from_dict(hp.env_kwargs)
         self.library = load_skills(library_path, self.config)
         gamma = hp.selector.gamma
-        runner = make_runner(self.config, self.library, hp.decision_mode, hp.selector.n_parallel_episodes,
-                             hp.decision_period, gamma)
-        self.eval_runner = make_runner(self.config, self.library, hp.decision_mode, hp.n_eval_episodes,
-                                       hp.decision_period, gamma)
+        runner = make_runner(
+            self.config, self.library, hp.decision_mode, hp.selector.n_parallel_episodes, hp.decision_period, gamma
+        )
+        self.eval_runner = make_runner(
+            self.config, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma
+        )
         self.model = OptionSelectors(runner, hp.selector, seed=self.seed)
         self.eval_episodes: list[int] = []
         self.eval_results: list[np.ndarray] = []
@@ -150,8 +167,10 @@ class SelectorRun:
             raise FileNotFoundError(f"{self.run_dir} holds no checkpoint to resume from")
         metadata = self.model.load_checkpoint(self.run_dir)
         saved_run = metadata.get("run", {})
-        changed = changed_settings({k: v for k, v in saved_run.items() if k != "n_episodes"},
-                                   {k: v for k, v in self.hp.to_dict().items() if k != "n_episodes"})
+        changed = changed_settings(
+            {k: v for k, v in saved_run.items() if k != "n_episodes"},
+            {k: v for k, v in self.hp.to_dict().items() if k != "n_episodes"},
+        )
         if changed:
             raise ValueError(f"{self.run_dir}: the checkpoint was made with other settings ({'; '.join(changed)})")
         path = self.run_dir / "evaluations.npz"
@@ -178,10 +197,21 @@ class SelectorRun:
         hp = self.hp
         if resume:
             self.resume()
-        logger = Logger(str(self.run_dir), [AppendingCSVOutputFormat(str(self.run_dir / "progress.csv"),
-                                                                     keep_until=self.model.episodes_done if resume else None)])
-        bar = progress_bar(total=hp.n_episodes, initial=self.model.episodes_done, desc=f"selector seed {self.seed}",
-                           unit="ep", disable=not progress)
+        logger = Logger(
+            str(self.run_dir),
+            [
+                AppendingCSVOutputFormat(
+                    str(self.run_dir / "progress.csv"), keep_until=self.model.episodes_done if resume else None
+                )
+            ],
+        )
+        bar = progress_bar(
+            total=hp.n_episodes,
+            initial=self.model.episodes_done,
+            desc=f"selector seed {self.seed}",
+            unit="ep",
+            disable=not progress,
+        )
         start = time.perf_counter()
         if not resume:
             self.evaluate_now()
@@ -194,8 +224,9 @@ class SelectorRun:
                 bar.set_postfix(greedy=f"{self.eval_results[-1].mean():.3f}")
             if model.episodes_done % hp.checkpoint_every < per_batch or self.stop_requested:
                 self.checkpoint()
-                bar.set_postfix(greedy=f"{self.eval_results[-1].mean():.3f}",
-                                checkpoint=bytes_text(self.last_checkpoint_bytes))
+                bar.set_postfix(
+                    greedy=f"{self.eval_results[-1].mean():.3f}", checkpoint=bytes_text(self.last_checkpoint_bytes)
+                )
             return not self.stop_requested
 
         handlers = self._install_signal_handlers()
@@ -206,7 +237,8 @@ class SelectorRun:
             raise NonFiniteTrainingError(
                 f"seed {self.seed}: training diverged at {self.model.episodes_done} episodes: {err}. "
                 + (f"The last finite networks are in {last}; " if last else "")
-                + f"the newest checkpoint in {self.run_dir} is from before; lower selector.learning_rate") from err
+                + f"the newest checkpoint in {self.run_dir} is from before; lower selector.learning_rate"
+            ) from err
         finally:
             for signum, previous in handlers.items():
                 signal.signal(signum, previous)
@@ -218,11 +250,18 @@ class SelectorRun:
                 self.evaluate_now()
             self.model.save(self.run_dir / "model.zip")
             self.checkpoint()
-        return {"seed": self.seed, "episodes": self.model.episodes_done, "seconds": seconds,
-                "final_greedy": float(self.eval_results[-1].mean()), "interrupted": self.stop_signal,
-                "run_dir": str(self.run_dir), "rewards": np.asarray(self.model.episode_rewards),
-                "episodes_per_batch": per_batch, "checkpoint_bytes": self.last_checkpoint_bytes,
-                "evaluations": {int(e): float(r.mean()) for e, r in zip(self.eval_episodes, self.eval_results)}}
+        return {
+            "seed": self.seed,
+            "episodes": self.model.episodes_done,
+            "seconds": seconds,
+            "final_greedy": float(self.eval_results[-1].mean()),
+            "interrupted": self.stop_signal,
+            "run_dir": str(self.run_dir),
+            "rewards": np.asarray(self.model.episode_rewards),
+            "episodes_per_batch": per_batch,
+            "checkpoint_bytes": self.last_checkpoint_bytes,
+            "evaluations": {int(e): float(r.mean()) for e, r in zip(self.eval_episodes, self.eval_results)},
+        }
 
     def _finite(self) -> bool:
         return all(bool(torch.isfinite(p).all()) for p in self.model.q_net.parameters())
@@ -238,8 +277,9 @@ class SelectorRun:
         self.stop_signal = signum
 
 
-def train_selector_job(run_dir: str, library: str, hyperparams: dict[str, Any], seed: int, method: str = "selector",
-                       resume: bool = False) -> dict[str, Any]:
+def train_selector_job(
+    run_dir: str, library: str, hyperparams: dict[str, Any], seed: int, method: str = "selector", resume: bool = False
+) -> dict[str, Any]:
     """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes)."""
     run = SelectorRun(Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hyperparams), seed)
     return {**run.train(progress=False, resume=resume), "method": method}

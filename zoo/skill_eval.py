@@ -9,8 +9,9 @@ from envs.multi_rover.skills import within_radius_of_type
 from options_rl.options import Option
 
 
-def run_skill(config: RoverConfig, option: Option, kind: int, positions: np.ndarray,
-              headings: np.ndarray) -> np.ndarray:
+def run_skill(
+    config: RoverConfig, option: Option, kind: int, positions: np.ndarray, headings: np.ndarray
+) -> np.ndarray:
     """Every rover runs `option` (the skill of POI type `kind`) from the given starts; returns
     the inside-radius flags [T, E, N] for that type."""
     core = BatchedRoverCore(config, n_envs=len(positions))
@@ -27,8 +28,9 @@ def reach_rate(config: RoverConfig, option: Option, kind: int, positions: np.nda
     return float(run_skill(config, option, kind, positions, headings)[-1].mean())
 
 
-def mean_arrival_step(config: RoverConfig, option: Option, kind: int, positions: np.ndarray,
-                      headings: np.ndarray) -> float:
+def mean_arrival_step(
+    config: RoverConfig, option: Option, kind: int, positions: np.ndarray, headings: np.ndarray
+) -> float:
     """Mean first step (1-based) at which a rover is inside the radius; T + 1 for rovers that never arrive."""
     inside = run_skill(config, option, kind, positions, headings)
     arrived = inside.any(axis=0)
@@ -36,8 +38,9 @@ def mean_arrival_step(config: RoverConfig, option: Option, kind: int, positions:
     return float(first.mean())
 
 
-def split_handoff_reward(config: RoverConfig, options: list[Option], n_episodes: int = 500, seed: int = 0,
-                         switch_step: int = 30) -> float:
+def split_handoff_reward(
+    config: RoverConfig, options: list[Option], n_episodes: int = 500, seed: int = 0, switch_step: int = 30
+) -> float:
     """Mean global reward of the scripted 4 + 4 split using the skills: group A runs skill 0 for
     `switch_step` steps then skill 2; group B skill 1 then skill 3 (the skills issue's check)."""
     core = BatchedRoverCore(config, n_envs=n_episodes)

@@ -46,8 +46,13 @@ class SkillHyperparams:
         def label(name: str) -> str:
             return f"skills hyperparameter {name}"
 
-        for name, high in (("generations", 1_000_000), ("envs_per_individual", 10_000), ("option_max_steps", 1_000_000),
-                           ("validate_every", 1_000_000), ("n_validation_envs", 1_000_000)):
+        for name, high in (
+            ("generations", 1_000_000),
+            ("envs_per_individual", 10_000),
+            ("option_max_steps", 1_000_000),
+            ("validate_every", 1_000_000),
+            ("n_validation_envs", 1_000_000),
+        ):
             object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, high))
         object.__setattr__(self, "crowded_fraction", check_real(label("crowded_fraction"), self.crowded_fraction, 0, 1))
         object.__setattr__(self, "hidden_sizes", check_int_list(label("hidden_sizes"), self.hidden_sizes, 1, 4096))
@@ -57,7 +62,7 @@ class SkillHyperparams:
             raise ValueError(f"{label('evolution')}={self.evolution!r}: must be a mapping of EvolutionConfig fields")
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "SkillHyperparams":
+    def from_dict(cls, data: dict[str, Any]) -> SkillHyperparams:
         data = dict(data)
         if "evolution" in data:
             data["evolution"] = EvolutionConfig.from_dict(data["evolution"])
@@ -77,12 +82,12 @@ def skill_option(config: RoverConfig, kind: int, params: np.ndarray, hp: SkillHy
     """Freeze evolved parameters into an Option that ends on arrival at a POI of `kind`."""
     policy = MLPPolicy.from_flat(params, layer_sizes(config, hp), input_indices=range(config.n_sensors))
     indices, threshold = arrival_sensor(config, kind)
-    return Option(policy, name=f"to_type_{kind}", max_steps=hp.option_max_steps,
-                  termination=SensorThreshold(indices, threshold))
+    return Option(
+        policy, name=f"to_type_{kind}", max_steps=hp.option_max_steps, termination=SensorThreshold(indices, threshold)
+    )
 
 
-def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int,
-                 ticks: Any = None) -> dict[str, Any]:
+def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int, ticks: Any = None) -> dict[str, Any]:
     """Evolve the skill for POI type `kind`. Returns its parameters and per-generation history."""
     rng = np.random.default_rng([seed, kind])
     evo = hp.evolution
@@ -90,8 +95,9 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
     pop_size, per = evo.population_size, hp.envs_per_individual
     core = BatchedRoverCore(config, n_envs=pop_size * per)
     population = initial_population(n_params(sizes), evo, rng)
-    val_pos, val_head = training_starts(config, kind, hp.n_validation_envs, np.random.default_rng([seed, kind, 1]),
-                                        hp.crowded_fraction)
+    val_pos, val_head = training_starts(
+        config, kind, hp.n_validation_envs, np.random.default_rng([seed, kind, 1]), hp.crowded_fraction
+    )
     inputs = list(range(config.n_sensors))
 
     def score(obs, reward, info):
@@ -103,10 +109,16 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
     for generation in range(hp.generations):
         pos, head = training_starts(config, kind, per, rng, hp.crowded_fraction)
         reset = {"positions": np.tile(pos, (pop_size, 1, 1)), "headings": np.tile(head, (pop_size, 1))}
-        fitness = shared_policy_scores(core, population, sizes, score, input_indices=inputs,
-                                       reset_kwargs=reset).mean(axis=1)
-        row = {"generation": generation, "best_fitness": float(fitness.max()), "mean_fitness": float(fitness.mean()),
-               "validation_reach": float("nan"), "seconds": time.perf_counter() - start}
+        fitness = shared_policy_scores(core, population, sizes, score, input_indices=inputs, reset_kwargs=reset).mean(
+            axis=1
+        )
+        row = {
+            "generation": generation,
+            "best_fitness": float(fitness.max()),
+            "mean_fitness": float(fitness.mean()),
+            "validation_reach": float("nan"),
+            "seconds": time.perf_counter() - start,
+        }
         if generation % hp.validate_every == 0 or generation == hp.generations - 1:
             elite = population[int(np.argmax(fitness))]
             reach = reach_rate(config, skill_option(config, kind, elite, hp), kind, val_pos, val_head)
@@ -117,9 +129,14 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         population = next_generation(population, fitness, evo, rng)
         if ticks is not None:
             ticks.put(1)
-    return {"kind": kind, "params": best["params"], "validation_reach": best["validation"],
-            "best_generation": best["generation"], "history": history,
-            "seconds": time.perf_counter() - start}
+    return {
+        "kind": kind,
+        "params": best["params"],
+        "validation_reach": best["validation"],
+        "best_generation": best["generation"],
+        "history": history,
+        "seconds": time.perf_counter() - start,
+    }
 
 
 def _evolve_worker(args: tuple) -> dict[str, Any]:
@@ -127,8 +144,9 @@ def _evolve_worker(args: tuple) -> dict[str, Any]:
     return evolve_skill(RoverConfig.from_dict(config_dict), kind, SkillHyperparams.from_dict(hp_dict), seed, ticks)
 
 
-def train_skills(config: RoverConfig, hp: SkillHyperparams, seed: int, workers: int = 2,
-                 progress: bool = True) -> tuple[OptionLibrary, list[dict[str, Any]]]:
+def train_skills(
+    config: RoverConfig, hp: SkillHyperparams, seed: int, workers: int = 2, progress: bool = True
+) -> tuple[OptionLibrary, list[dict[str, Any]]]:
     """Evolve one skill per POI type (in `workers` processes) and freeze them into a library."""
     kinds = list(range(config.n_poi_types))
     ctx = mp.get_context("spawn")
@@ -136,8 +154,9 @@ def train_skills(config: RoverConfig, hp: SkillHyperparams, seed: int, workers: 
         ticks = manager.Queue()
         jobs = [(config.to_dict(), k, hp.to_dict(), seed, ticks) for k in kinds]
         pending = pool.map_async(_evolve_worker, jobs)
-        with progress_bar(total=hp.generations * len(kinds), desc="evolving skills", unit="gen",
-                          disable=not progress) as bar:
+        with progress_bar(
+            total=hp.generations * len(kinds), desc="evolving skills", unit="gen", disable=not progress
+        ) as bar:
             while not pending.ready() or not ticks.empty():
                 try:
                     ticks.get(timeout=0.2)
@@ -155,6 +174,11 @@ def train_skills(config: RoverConfig, hp: SkillHyperparams, seed: int, workers: 
         "best_generation": [r["best_generation"] for r in results],
         "seconds": [r["seconds"] for r in results],
     }
-    library = OptionLibrary(options, observation_space=face.observation_space(agent),
-                            action_space=face.action_space(agent), env_config=config.to_dict(), training=training)
+    library = OptionLibrary(
+        options,
+        observation_space=face.observation_space(agent),
+        action_space=face.action_space(agent),
+        env_config=config.to_dict(),
+        training=training,
+    )
     return library, results

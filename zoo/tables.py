@@ -14,8 +14,10 @@ def score_at(evaluations: dict[int, float], budget: int, label: str, batch: int 
     hits = [e for e in evaluations if budget <= e < budget + max(1, batch)]
     if not hits:
         last = max(evaluations, default=0)
-        raise ValueError(f"{label}: no evaluation at {budget} episodes (the run has evaluations up to {last}); "
-                         "a shorter run cannot stand in for that budget")
+        raise ValueError(
+            f"{label}: no evaluation at {budget} episodes (the run has evaluations up to {last}); "
+            "a shorter run cannot stand in for that budget"
+        )
     return evaluations[min(hits)]
 
 
@@ -28,14 +30,23 @@ def summary_rows(results: list[dict], methods: list[str], episodes: int, key: st
         if not runs:
             continue
 
-        def at(budget: int) -> np.ndarray:
-            return np.array([score_at(r["evaluations"], budget, f"{method} seed {r['seed']}",
-                                      r.get("episodes_per_batch", 1)) for r in runs])
+        def at(budget: int, runs: list[dict] = runs, method: str = method) -> np.ndarray:
+            return np.array(
+                [
+                    score_at(r["evaluations"], budget, f"{method} seed {r['seed']}", r.get("episodes_per_batch", 1))
+                    for r in runs
+                ]
+            )
 
         final = at(episodes)
-        row = {key: method, "seeds": len(runs), "final_mean": float(final.mean()), "final_std": float(final.std()),
-               "solved": int((final >= SOLVED).sum()),
-               "seconds_per_seed": float(np.mean([r["seconds"] for r in runs]))}
+        row = {
+            key: method,
+            "seeds": len(runs),
+            "final_mean": float(final.mean()),
+            "final_std": float(final.std()),
+            "solved": int((final >= SOLVED).sum()),
+            "seconds_per_seed": float(np.mean([r["seconds"] for r in runs])),
+        }
         if episodes > 5000:
             early = at(5000)
             row.update(at5k_mean=float(early.mean()), at5k_std=float(early.std()))
@@ -45,10 +56,14 @@ def summary_rows(results: list[dict], methods: list[str], episodes: int, key: st
 
 def markdown_table(rows: list[dict], episodes: int, key: str = "method", labels: dict[str, str] | None = None) -> str:
     labels = labels or {}
-    lines = [f"| {key} | seeds | at 5k | at {episodes:,} | solved at {episodes:,} | wall s / seed |",
-             "|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"| {key} | seeds | at 5k | at {episodes:,} | solved at {episodes:,} | wall s / seed |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
         early = f"{r['at5k_mean']:.3f} +- {r['at5k_std']:.3f}" if "at5k_mean" in r else "-"
-        lines.append(f"| {labels.get(r[key], r[key])} | {r['seeds']} | {early} | {r['final_mean']:.3f} +- "
-                     f"{r['final_std']:.3f} | {r['solved']}/{r['seeds']} | {r['seconds_per_seed']:.1f} |")
+        lines.append(
+            f"| {labels.get(r[key], r[key])} | {r['seeds']} | {early} | {r['final_mean']:.3f} +- "
+            f"{r['final_std']:.3f} | {r['solved']}/{r['seeds']} | {r['seconds_per_seed']:.1f} |"
+        )
     return "\n".join(lines) + "\n\n(+- is the standard deviation over seeds, ddof 0.)\n"

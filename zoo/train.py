@@ -47,10 +47,10 @@ def train_skills_command(args: argparse.Namespace) -> Path:
     config = RoverConfig.from_dict(hp.env_kwargs)
     run_dir = next_run_dir(args.log_folder, "skills", ENV_ID)  # claimed before evolving: a bad folder fails first
     try:
-        write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": args.seed, "env": config.to_dict(),
-                                     "hyperparams": hp.to_dict()})
-        library, results = train_skills(config, hp, seed=args.seed, workers=args.workers,
-                                        progress=not args.no_progress)
+        write_run_metadata(
+            run_dir, {"env_id": ENV_ID, "seed": args.seed, "env": config.to_dict(), "hyperparams": hp.to_dict()}
+        )
+        library, results = train_skills(config, hp, seed=args.seed, workers=args.workers, progress=not args.no_progress)
     except BaseException:
         shutil.rmtree(run_dir, ignore_errors=True)  # nothing of value was written yet
         raise
@@ -66,17 +66,15 @@ def train_skills_command(args: argparse.Namespace) -> Path:
 def interrupted_message(result: dict[str, Any]) -> RunInterrupted:
     signum = result["interrupted"]
     name = signal.Signals(signum).name
-    return RunInterrupted(f"{name}: seed {result['seed']} stopped at {result['episodes']} episodes, checkpoint saved; "
-                          f"continue with: python -m zoo.train selector --resume {result['run_dir']}",
-                          EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM)
+    return RunInterrupted(
+        f"{name}: seed {result['seed']} stopped at {result['episodes']} episodes, checkpoint saved; "
+        f"continue with: python -m zoo.train selector --resume {result['run_dir']}",
+        EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM,
+    )
 
 
 def resume_selector_command(args: argparse.Namespace) -> list[Path]:
-    from zoo.selector_training import (
-        SelectorRun,
-        SelectorRunHyperparams,
-        changed_settings,
-    )
+    from zoo.selector_training import SelectorRun, SelectorRunHyperparams, changed_settings
 
     run_dir = Path(args.resume)
     config_path = run_dir / "config.yml"
@@ -87,26 +85,35 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
         raise ValueError(f"{config_path}: expected the keys hyperparams, skills and seed")
     hp_dict = dict(saved["hyperparams"])
     if args.hyperparams is not None or args.set:
-        wanted = apply_overrides(load_hyperparams("selector", ENV_ID, args.hyperparams), args.set) \
-            if args.hyperparams is not None else apply_overrides(copy.deepcopy(hp_dict), args.set)
+        wanted = (
+            apply_overrides(load_hyperparams("selector", ENV_ID, args.hyperparams), args.set)
+            if args.hyperparams is not None
+            else apply_overrides(copy.deepcopy(hp_dict), args.set)
+        )
         wanted_hp = SelectorRunHyperparams.from_dict(wanted).to_dict()
         changed = changed_settings(SelectorRunHyperparams.from_dict(hp_dict).to_dict(), wanted_hp)
         if changed:
-            raise ValueError(f"--resume {run_dir}: a run continues with its own settings; refusing the changes "
-                             f"{changed} (start a new run instead)")
+            raise ValueError(
+                f"--resume {run_dir}: a run continues with its own settings; refusing the changes "
+                f"{changed} (start a new run instead)"
+            )
     overrides = list(saved.get("overrides", []))
     if args.n_episodes is not None and args.n_episodes != hp_dict["n_episodes"]:
         if args.n_episodes < hp_dict["n_episodes"]:
-            raise ValueError(f"--n-episodes {args.n_episodes} is shorter than the run's {hp_dict['n_episodes']}: "
-                             "a resumed run can only be made longer")
+            raise ValueError(
+                f"--n-episodes {args.n_episodes} is shorter than the run's {hp_dict['n_episodes']}: "
+                "a resumed run can only be made longer"
+            )
         overrides.append({"n_episodes": args.n_episodes, "command": command_line(sys.argv)})
         hp_dict["n_episodes"] = args.n_episodes
     hp = SelectorRunHyperparams.from_dict(hp_dict)
     run = SelectorRun(run_dir, Path(saved["skills"]), hp, saved["seed"])
     if overrides != saved.get("overrides", []):
         with RunLock(run_dir):  # record the longer budget only if nobody else is training here
-            atomic_write_text(config_path, yaml.safe_dump({**saved, "hyperparams": hp.to_dict(),
-                                                           "overrides": overrides}, sort_keys=False))
+            atomic_write_text(
+                config_path,
+                yaml.safe_dump({**saved, "hyperparams": hp.to_dict(), "overrides": overrides}, sort_keys=False),
+            )
     result = run.train(progress=not args.no_progress, resume=True)
     if result["interrupted"]:
         raise interrupted_message(result)
@@ -115,10 +122,7 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
 
 
 def train_selector_command(args: argparse.Namespace) -> list[Path]:
-    from zoo.selector_training import (
-        SelectorRunHyperparams,
-        load_skills,
-    )
+    from zoo.selector_training import SelectorRunHyperparams, load_skills
 
     if args.resume is not None:
         return resume_selector_command(args)
@@ -135,20 +139,29 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     for seed in seeds:
         run_dir = next_run_dir(args.log_folder, "selector", ENV_ID)
         write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
-        jobs.append(Job("zoo.selector_training:train_selector_job",
-                        {"run_dir": str(run_dir), "library": skills, "hyperparams": hp.to_dict(), "seed": seed},
-                        label=f"seed {seed}"))
+        jobs.append(
+            Job(
+                "zoo.selector_training:train_selector_job",
+                {"run_dir": str(run_dir), "library": skills, "hyperparams": hp.to_dict(), "seed": seed},
+                label=f"seed {seed}",
+            )
+        )
     if len(jobs) == 1:
         from zoo.selector_training import SelectorRun
 
-        results = [SelectorRun(Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0])
-                   .train(progress=not args.no_progress)]
+        results = [
+            SelectorRun(Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0]).train(
+                progress=not args.no_progress
+            )
+        ]
     else:
         results = run_jobs(jobs, workers=args.workers, desc="selector seeds", progress=not args.no_progress)
     for r in results:
         if r.get("started", True) and not r["interrupted"]:
-            print(f"seed {r['seed']}: {r['episodes']} episodes in {r['seconds']:.1f} s, greedy reward "
-                  f"{r['final_greedy']:.3f} -> {r['run_dir']}")
+            print(
+                f"seed {r['seed']}: {r['episodes']} episodes in {r['seconds']:.1f} s, greedy reward "
+                f"{r['final_greedy']:.3f} -> {r['run_dir']}"
+            )
     stopped = [r for r in results if r["interrupted"]]
     if stopped:
         started = [r for r in stopped if r.get("started", True)]
@@ -179,9 +192,16 @@ def build_parser() -> argparse.ArgumentParser:
     add_seed_arguments(selector)
     selector.add_argument("--workers", type=positive_int, default=2)
     selector.add_argument("--n-episodes", type=positive_int, default=None, help="override the yaml's n_episodes")
-    selector.add_argument("--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/selector.yml)")
-    selector.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                          help="override a hyperparameter, e.g. selector.replay=prioritized")
+    selector.add_argument(
+        "--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/selector.yml)"
+    )
+    selector.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a hyperparameter, e.g. selector.replay=prioritized",
+    )
     selector.add_argument("--resume", default=None, help="continue the run in this folder from its checkpoint")
     selector.add_argument("--no-progress", action="store_true")
     selector.set_defaults(run=train_selector_command)

@@ -16,10 +16,14 @@ import yaml
 SENSOR_MODELS = ("closest", "density")
 
 DEFAULT_POI_POSITIONS: tuple[tuple[float, float], ...] = (
-    (-8.0, 4.0), (-20.0, -4.0),   # type 0
-    (8.0, 4.0), (20.0, -4.0),     # type 1
-    (-8.0, -4.0), (-20.0, 4.0),   # type 2
-    (8.0, -4.0), (20.0, 4.0),     # type 3
+    (-8.0, 4.0),
+    (-20.0, -4.0),  # type 0
+    (8.0, 4.0),
+    (20.0, -4.0),  # type 1
+    (-8.0, -4.0),
+    (-20.0, 4.0),  # type 2
+    (8.0, -4.0),
+    (20.0, 4.0),  # type 3
 )
 DEFAULT_POI_TYPES: tuple[int, ...] = (0, 0, 1, 1, 2, 2, 3, 3)
 
@@ -52,8 +56,12 @@ def _positions(value: Any) -> tuple[tuple[float, float], ...]:
         raise ValueError(f"RoverConfig.poi_positions={value!r}: must be a list of [x, y] pairs")
     out = []
     for i, pos in enumerate(value):
-        if isinstance(pos, (str, bytes)) or not isinstance(pos, Sequence) or len(pos) != 2 \
-                or not all(_is_real(c) and math.isfinite(c) for c in pos):
+        if (
+            isinstance(pos, (str, bytes))
+            or not isinstance(pos, Sequence)
+            or len(pos) != 2
+            or not all(_is_real(c) and math.isfinite(c) for c in pos)
+        ):
             raise ValueError(f"RoverConfig.poi_positions[{i}]={pos!r}: must be two finite numbers [x, y]")
         out.append((float(pos[0]), float(pos[1])))
     return tuple(out)
@@ -136,7 +144,9 @@ class RoverConfig:
             fail("poi_types", self.poi_types, f"has {len(self.poi_types)} entries for {len(self.poi_positions)} POIs")
         for i, pos in enumerate(self.poi_positions):
             if abs(pos[0]) > half_w or abs(pos[1]) > half_h:
-                fail(f"poi_positions[{i}]", pos, f"lies outside the world [-{half_w}, {half_w}] x [-{half_h}, {half_h}]")
+                fail(
+                    f"poi_positions[{i}]", pos, f"lies outside the world [-{half_w}, {half_w}] x [-{half_h}, {half_h}]"
+                )
         for i, kind in enumerate(self.poi_types):
             if not 0 <= kind < self.n_poi_types:
                 fail(f"poi_types[{i}]", kind, f"must be an integer in [0, {self.n_poi_types})")
@@ -179,7 +189,7 @@ class RoverConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "RoverConfig":
+    def from_dict(cls, data: dict[str, Any]) -> RoverConfig:
         if not isinstance(data, dict):
             raise ValueError(f"RoverConfig: expected a mapping, got {type(data).__name__}")
         known = {f.name for f in dataclasses.fields(cls)}
@@ -192,5 +202,5 @@ class RoverConfig:
         Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> "RoverConfig":
+    def from_yaml(cls, path: str | Path) -> RoverConfig:
         return cls.from_dict(yaml.safe_load(Path(path).read_text()))

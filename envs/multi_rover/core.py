@@ -20,8 +20,7 @@ from envs.multi_rover.config import RoverConfig
 ACTION_DIM = 2
 
 
-def global_state(config: RoverConfig, positions: np.ndarray, headings: np.ndarray,
-                 progress: np.ndarray) -> np.ndarray:
+def global_state(config: RoverConfig, positions: np.ndarray, headings: np.ndarray, progress: np.ndarray) -> np.ndarray:
     """Global state [B, 4N + L + 1]: per rover (x, y) scaled to [-1, 1], cos and sin of heading, then
     a one-hot of the sequence progress (0 ... L)."""
     scale = np.array([config.world_width / 2, config.world_height / 2])
@@ -65,10 +64,7 @@ class BatchedRoverCore:
 
     # ------------------------------------------------------------------ protocol
     def reset(
-        self,
-        seed: int | None = None,
-        positions: np.ndarray | None = None,
-        headings: np.ndarray | None = None,
+        self, seed: int | None = None, positions: np.ndarray | None = None, headings: np.ndarray | None = None
     ) -> np.ndarray:
         """Start B new episodes; random starts unless `positions` [B, N, 2] / `headings` [B, N] given."""
         if seed is not None:
@@ -99,8 +95,17 @@ class BatchedRoverCore:
             raise RuntimeError("step() called before reset() or after the episode ended")
         actions = self.check_actions(actions)
         cfg = self.config
-        kernels.move_rovers(self.positions, self.headings, self._heading_cos, self._heading_sin, actions,
-                            cfg.max_speed, cfg.max_turn, self._half_w, self._half_h)
+        kernels.move_rovers(
+            self.positions,
+            self.headings,
+            self._heading_cos,
+            self._heading_sin,
+            actions,
+            cfg.max_speed,
+            cfg.max_turn,
+            self._half_w,
+            self._half_h,
+        )
         kernels.observe_pois(self.positions, self.poi_positions, cfg.obs_radius, cfg.coupling, self.observed)
         advanced = np.empty(self.n_envs, dtype=np.bool_)
         kernels.advance_sequence(self.observed, self.poi_types, self.sequence, self.progress, advanced)
@@ -130,9 +135,20 @@ class BatchedRoverCore:
         """Observations [B, N, D] (float32) of the current state."""
         obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
         time_left = (self.config.max_cycles - self.t) / self.config.max_cycles
-        kernels.build_observations(self.positions, self._heading_cos, self._heading_sin, self.poi_positions, self.poi_types,
-                                   self.config.n_poi_types, self.progress, self.sequence,
-                                   self._density, time_left, self.config.time_feature, obs)
+        kernels.build_observations(
+            self.positions,
+            self._heading_cos,
+            self._heading_sin,
+            self.poi_positions,
+            self.poi_types,
+            self.config.n_poi_types,
+            self.progress,
+            self.sequence,
+            self._density,
+            time_left,
+            self.config.time_feature,
+            obs,
+        )
         return obs
 
     # ------------------------------------------------------------------ checks

@@ -37,7 +37,13 @@ class SingleRoverEnv(gym.Env):
     def step(self, action):
         action = rover_action(action, "rover 0")
         obs, reward, terminated, truncated, info = self.core.step(action[None, None])
-        return obs[0, 0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), {"progress": int(info["progress"][0])}
+        return (
+            obs[0, 0],
+            float(reward[0]),
+            bool(terminated[0]),
+            bool(truncated[0]),
+            {"progress": int(info["progress"][0])},
+        )
 
     def render(self):
         if self.render_mode != "rgb_array":

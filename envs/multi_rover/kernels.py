@@ -94,8 +94,9 @@ def _accumulate(acc, slot, d2, density):
 
 
 @njit(cache=True)
-def build_observations(pos, heading_cos, heading_sin, poi_pos, poi_type, n_types, progress, sequence,
-                       density, time_value, with_time, obs):
+def build_observations(
+    pos, heading_cos, heading_sin, poi_pos, poi_type, n_types, progress, sequence, density, time_value, with_time, obs
+):
     """Fill obs [B, N, D] (zeroed on entry) with quadrant sensors, next-type one-hot and time.
 
     Layout: [type 0 quadrants 0-3, ..., type K-1 quadrants, rover quadrants, one-hot(K), time?].
@@ -147,5 +148,17 @@ def warm_up() -> None:
     move_rovers(pos, heading, np.ones((1, 2)), heading.copy(), np.zeros((1, 2, 2)), 0.5, 0.5, 1.0, 1.0)
     observe_pois(pos, poi, 1.0, 1, observed)
     advance_sequence(observed, types, seq, progress, np.zeros(1, dtype=np.bool_))
-    build_observations(pos, np.ones((1, 2)), heading, poi, types, 1, progress, seq, False, 0.0, False,
-                       np.zeros((1, 2, 9), dtype=np.float32))
+    build_observations(
+        pos,
+        np.ones((1, 2)),
+        heading,
+        poi,
+        types,
+        1,
+        progress,
+        seq,
+        False,
+        0.0,
+        False,
+        np.zeros((1, 2, 9), dtype=np.float32),
+    )

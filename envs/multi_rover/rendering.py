@@ -39,13 +39,15 @@ def draw_world(ax, config: RoverConfig) -> None:
         ax.annotate(str(kind), (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8)
 
 
-def render_rgb(config: RoverConfig, positions: np.ndarray, headings: np.ndarray, progress: int,
-               t: int, width_px: int = 640) -> np.ndarray:
+def render_rgb(
+    config: RoverConfig, positions: np.ndarray, headings: np.ndarray, progress: int, t: int, width_px: int = 640
+) -> np.ndarray:
     """An RGB frame [H, W, 3] uint8 of one env: POIs, radii, rovers with heading ticks."""
     fig, ax = _figure(config, width_px)
     draw_world(ax, config)
-    ax.quiver(positions[:, 0], positions[:, 1], np.cos(headings), np.sin(headings),
-              color="tab:blue", scale=40, width=0.004)
+    ax.quiver(
+        positions[:, 0], positions[:, 1], np.cos(headings), np.sin(headings), color="tab:blue", scale=40, width=0.004
+    )
     ax.plot(positions[:, 0], positions[:, 1], "o", color="tab:blue", markersize=4)
     ax.set_title(f"t = {t}/{config.max_cycles}   progress {progress}/{len(config.sequence)}", fontsize=9)
     fig.tight_layout()

@@ -16,8 +16,13 @@ def nearest_poi_of_type(config: RoverConfig, positions: np.ndarray, target_types
     return poi_pos[np.argmin(dist, axis=-1)]
 
 
-def drive_to(config: RoverConfig, positions: np.ndarray, headings: np.ndarray, targets: np.ndarray,
-             stop_within: float | None = None) -> np.ndarray:
+def drive_to(
+    config: RoverConfig,
+    positions: np.ndarray,
+    headings: np.ndarray,
+    targets: np.ndarray,
+    stop_within: float | None = None,
+) -> np.ndarray:
     """Actions [..., 2] that steer each rover to targets [..., 2] and stop it once within `stop_within`."""
     stop_within = 0.5 * config.obs_radius if stop_within is None else stop_within
     delta = targets - positions

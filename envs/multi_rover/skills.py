@@ -12,7 +12,7 @@ def within_radius_of_type(config: RoverConfig, positions: np.ndarray, kind: int)
     """[..., N] bool: each rover is within obs_radius of some POI of type `kind`."""
     poi = np.asarray(config.poi_positions)[np.asarray(config.poi_types) == kind]
     d2 = ((positions[..., None, :] - poi) ** 2).sum(axis=-1)
-    return (d2 <= config.obs_radius ** 2).any(axis=-1)
+    return (d2 <= config.obs_radius**2).any(axis=-1)
 
 
 def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
@@ -20,8 +20,14 @@ def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.nda
     return within_radius_of_type(config, positions, kind).mean(axis=-1)
 
 
-def training_starts(config: RoverConfig, kind: int, n_envs: int, rng: np.random.Generator,
-                    crowded_fraction: float = 0.5, crowd_spread: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def training_starts(
+    config: RoverConfig,
+    kind: int,
+    n_envs: int,
+    rng: np.random.Generator,
+    crowded_fraction: float = 0.5,
+    crowd_spread: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Start states [E, N, 2], [E, N] for training the skill of type `kind`.
 
     The first (1 - crowded_fraction) envs place every rover uniformly over the whole world;
@@ -38,7 +44,7 @@ def training_starts(config: RoverConfig, kind: int, n_envs: int, rng: np.random.
         spread = config.obs_radius if crowd_spread is None else crowd_spread
         centres = poi[rng.choice(others, size=n_crowded)]
         crowd = centres[:, None, :] + rng.uniform(-spread, spread, size=(n_crowded, n, 2))
-        positions[n_envs - n_crowded:] = np.clip(crowd, [-hw, -hh], [hw, hh])
+        positions[n_envs - n_crowded :] = np.clip(crowd, [-hw, -hh], [hw, hh])
     headings = rng.uniform(-np.pi, np.pi, size=(n_envs, n))
     return positions, headings
 
@@ -62,7 +68,7 @@ def sequence_progress(config: RoverConfig, positions: np.ndarray, active: np.nda
     poi = np.asarray(config.poi_positions)
     poi_type = np.asarray(config.poi_types)
     sequence = np.asarray(config.sequence)
-    within = ((positions[..., None, :] - poi) ** 2).sum(-1) <= config.obs_radius ** 2  # [T, B, N, P]
+    within = ((positions[..., None, :] - poi) ** 2).sum(-1) <= config.obs_radius**2  # [T, B, N, P]
     counts = np.einsum("tbnp,...bn->...tbp", within.astype(np.int32), active.astype(np.int32))
     observed = counts >= config.coupling  # [..., T, B, P]
     progress = np.zeros(active.shape[:-1], dtype=np.int64)
@@ -85,8 +91,9 @@ def difference_rewards(config: RoverConfig, positions: np.ndarray) -> np.ndarray
     return g[:, None] - g_without.T
 
 
-def swept_observation(config: RoverConfig, reference: np.ndarray, next_type: int, rover_distance: np.ndarray,
-                      poi_distance: np.ndarray) -> np.ndarray:
+def swept_observation(
+    config: RoverConfig, reference: np.ndarray, next_type: int, rover_distance: np.ndarray, poi_distance: np.ndarray
+) -> np.ndarray:
     """Observations [M, D] for decision-boundary plots (thesis Figs. 5-6).
 
     Start from `reference` [D]; the next type needed is `next_type` (one-hot); the nearest

@@ -9,8 +9,13 @@ import numpy as np
 from options_rl.options.mlp import ACTIVATIONS, unflatten
 
 
-def population_forward(params: np.ndarray, obs: np.ndarray, layer_sizes: Sequence[int],
-                       activation: str = "tanh", output_activation: str = "tanh") -> np.ndarray:
+def population_forward(
+    params: np.ndarray,
+    obs: np.ndarray,
+    layer_sizes: Sequence[int],
+    activation: str = "tanh",
+    output_activation: str = "tanh",
+) -> np.ndarray:
     """params [P, n_params], obs [P, M, in] -> out [P, M, out]: individual p acts on obs[p]."""
     weights, biases = unflatten(params.astype(np.float32, copy=False), layer_sizes)
     hidden_fn, out_fn = ACTIVATIONS[activation], ACTIVATIONS[output_activation]
@@ -22,8 +27,13 @@ def population_forward(params: np.ndarray, obs: np.ndarray, layer_sizes: Sequenc
     return x
 
 
-def per_agent_forward(params: np.ndarray, obs: np.ndarray, layer_sizes: Sequence[int],
-                      activation: str = "tanh", output_activation: str = "tanh") -> np.ndarray:
+def per_agent_forward(
+    params: np.ndarray,
+    obs: np.ndarray,
+    layer_sizes: Sequence[int],
+    activation: str = "tanh",
+    output_activation: str = "tanh",
+) -> np.ndarray:
     """params [B, N, n_params], obs [B, N, in] -> out [B, N, out]: a different net per (env, agent)."""
     weights, biases = unflatten(params.astype(np.float32, copy=False), layer_sizes)
     hidden_fn, out_fn = ACTIVATIONS[activation], ACTIVATIONS[output_activation]

@@ -16,11 +16,7 @@ from typing import Any
 import numpy as np
 
 from options_rl.evolution.batched_mlp import per_agent_forward
-from options_rl.evolution.neuroevolution import (
-    EvolutionConfig,
-    initial_population,
-    next_generation,
-)
+from options_rl.evolution.neuroevolution import EvolutionConfig, initial_population, next_generation
 from options_rl.options.mlp import n_params
 
 # difference_rewards(global_reward [B], infos of every step) -> D [B, N]
@@ -35,9 +31,16 @@ def form_teams(pop_size: int, n_agents: int, rng: np.random.Generator) -> np.nda
 class CCEA:
     """Co-evolve one MLP population per agent against the env's sparse team reward."""
 
-    def __init__(self, env: Any, layer_sizes: Sequence[int], config: EvolutionConfig | None = None, *,
-                 seed: int = 0, input_indices: Sequence[int] | None = None,
-                 difference_rewards: DifferenceRewards | None = None) -> None:
+    def __init__(
+        self,
+        env: Any,
+        layer_sizes: Sequence[int],
+        config: EvolutionConfig | None = None,
+        *,
+        seed: int = 0,
+        input_indices: Sequence[int] | None = None,
+        difference_rewards: DifferenceRewards | None = None,
+    ) -> None:
         self.env = env
         self.config = config if config is not None else EvolutionConfig()
         self.layer_sizes = list(layer_sizes)
@@ -47,8 +50,9 @@ class CCEA:
             raise ValueError(f"env has {env.n_envs} envs, not a multiple of the population size {pop}")
         self.envs_per_team = env.n_envs // pop
         self.rng = np.random.default_rng(seed)
-        self.populations = np.stack([initial_population(n_params(self.layer_sizes), self.config, self.rng)
-                                     for _ in range(self.n_agents)])  # [N, P, n_params]
+        self.populations = np.stack(
+            [initial_population(n_params(self.layer_sizes), self.config, self.rng) for _ in range(self.n_agents)]
+        )  # [N, P, n_params]
         self.input_indices = None if input_indices is None else np.asarray(input_indices)
         self.difference_rewards = difference_rewards
         self.generations_done = 0
@@ -57,8 +61,9 @@ class CCEA:
     def episodes_per_generation(self) -> int:
         return self.env.n_envs
 
-    def rollout(self, team_params: np.ndarray, seed: int | None = None,
-                env: Any = None) -> tuple[np.ndarray, list[dict[str, Any]]]:
+    def rollout(
+        self, team_params: np.ndarray, seed: int | None = None, env: Any = None
+    ) -> tuple[np.ndarray, list[dict[str, Any]]]:
         """Run teams [B, N, n_params] (one per env of `env`, default the training env) for one
         episode; returns (G [B], every step's info)."""
         env = self.env if env is None else env

@@ -31,12 +31,14 @@ class EvolutionConfig:
         setv("population_size", check_int("EvolutionConfig.population_size", self.population_size, 2, 1_000_000))
         setv("mutation_prob", check_real("EvolutionConfig.mutation_prob", self.mutation_prob, 0.0, 1.0))
         setv("mutation_sigma", check_real("EvolutionConfig.mutation_sigma", self.mutation_sigma, 0.0, 1e6))
-        setv("n_elite", check_int("EvolutionConfig.n_elite", self.n_elite, 0, self.population_size - 1,
-                                  " (population_size - 1)"))
+        setv(
+            "n_elite",
+            check_int("EvolutionConfig.n_elite", self.n_elite, 0, self.population_size - 1, " (population_size - 1)"),
+        )
         setv("init_sigma", check_real("EvolutionConfig.init_sigma", self.init_sigma, 0.0, 1e6, low_open=True))
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "EvolutionConfig":
+    def from_dict(cls, data: dict[str, Any]) -> EvolutionConfig:
         return dataclass_from_dict(cls, data)
 
 
@@ -62,8 +64,9 @@ def elite_indices(fitness: np.ndarray, n_elite: int) -> np.ndarray:
     return np.argsort(-fitness, kind="stable")[:n_elite]
 
 
-def next_generation(population: np.ndarray, fitness: np.ndarray, config: EvolutionConfig,
-                    rng: np.random.Generator) -> np.ndarray:
+def next_generation(
+    population: np.ndarray, fitness: np.ndarray, config: EvolutionConfig, rng: np.random.Generator
+) -> np.ndarray:
     """Elite unchanged in the first rows, then mutated tournament winners."""
     if fitness.shape != (len(population),):
         raise ValueError(f"fitness has shape {fitness.shape}, expected ({len(population)},)")

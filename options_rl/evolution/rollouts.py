@@ -28,9 +28,16 @@ class BatchedEnv(Protocol):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]: ...
 
 
-def shared_policy_scores(env: BatchedEnv, params: np.ndarray, layer_sizes: Sequence[int], step_score: StepScore,
-                         *, input_indices: Sequence[int] | None = None, reset_kwargs: dict[str, Any] | None = None,
-                         activation: str = "tanh") -> np.ndarray:
+def shared_policy_scores(
+    env: BatchedEnv,
+    params: np.ndarray,
+    layer_sizes: Sequence[int],
+    step_score: StepScore,
+    *,
+    input_indices: Sequence[int] | None = None,
+    reset_kwargs: dict[str, Any] | None = None,
+    activation: str = "tanh",
+) -> np.ndarray:
     """Mean per-step score [P, E] of each individual on its E envs (all agents share its policy).
 
     step_score(obs, reward, info) -> [B] is called after every step; the episode runs until

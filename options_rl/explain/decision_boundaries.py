@@ -16,8 +16,12 @@ from options_rl.common_io import save_figure
 OPTION_COLOURS = ("#f28e2b", "#59a14f", "#b07aa1", "#e15759", "#4e79a7", "#9c755f", "#edc948", "#76b7b2")
 
 
-def decision_grid(q_fn: Callable[[np.ndarray], np.ndarray], make_obs: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                  xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def decision_grid(
+    q_fn: Callable[[np.ndarray], np.ndarray],
+    make_obs: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    xs: np.ndarray,
+    ys: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Sweep x over columns and y over rows. Returns (choices [N, len(ys), len(xs)], the
     observations [len(ys) * len(xs), D] that were scored, row-major over (y, x))."""
     gx, gy = np.meshgrid(xs, ys)
@@ -32,8 +36,16 @@ def draw_panel(ax, choices: np.ndarray, xs: np.ndarray, ys: np.ndarray, option_n
 
     k = len(option_names)
     cmap = ListedColormap(OPTION_COLOURS[:k])
-    ax.imshow(choices, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]), aspect="auto", cmap=cmap,
-              vmin=-0.5, vmax=k - 0.5, interpolation="nearest")
+    ax.imshow(
+        choices,
+        origin="lower",
+        extent=(xs[0], xs[-1], ys[0], ys[-1]),
+        aspect="auto",
+        cmap=cmap,
+        vmin=-0.5,
+        vmax=k - 0.5,
+        interpolation="nearest",
+    )
 
 
 def _legend(fig, option_names: Sequence[str]) -> None:
@@ -43,8 +55,16 @@ def _legend(fig, option_names: Sequence[str]) -> None:
     fig.legend(handles=handles, loc="lower center", ncol=len(option_names), fontsize=8, frameon=False)
 
 
-def plot_panel(path: Path, choices: np.ndarray, xs: np.ndarray, ys: np.ndarray, option_names: Sequence[str],
-               title: str, xlabel: str, ylabel: str) -> Path:
+def plot_panel(
+    path: Path,
+    choices: np.ndarray,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    option_names: Sequence[str],
+    title: str,
+    xlabel: str,
+    ylabel: str,
+) -> Path:
     """Figure 5: one agent's chosen option over the grid."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -59,8 +79,17 @@ def plot_panel(path: Path, choices: np.ndarray, xs: np.ndarray, ys: np.ndarray, 
     return _save(fig, path)
 
 
-def plot_grid(path: Path, grids: np.ndarray, xs: np.ndarray, ys: np.ndarray, option_names: Sequence[str],
-              row_labels: Sequence[str], col_labels: Sequence[str], xlabel: str, ylabel: str) -> Path:
+def plot_grid(
+    path: Path,
+    grids: np.ndarray,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    option_names: Sequence[str],
+    row_labels: Sequence[str],
+    col_labels: Sequence[str],
+    xlabel: str,
+    ylabel: str,
+) -> Path:
     """Figure 6: grids [rows, cols, len(ys), len(xs)] (e.g. next type x agent)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure

@@ -36,9 +36,11 @@ def default_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(origin="/world", name="world"),
-            rrb.Vertical(rrb.TimeSeriesView(origin="/q_values", name="Q-values"),
-                         rrb.TimeSeriesView(origin="/", contents=["/progress", "/reward"], name="progress"),
-                         rrb.TextLogView(origin="/options", name="option log")),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/q_values", name="Q-values"),
+                rrb.TimeSeriesView(origin="/", contents=["/progress", "/reward"], name="progress"),
+                rrb.TextLogView(origin="/options", name="option log"),
+            ),
             column_shares=[3, 2],
         ),
         collapse_panels=True,
@@ -56,8 +58,15 @@ class RerunRolloutLogger:
     Call `log_scene` once, `start_episode` and `log_step` per primitive step, then `close`.
     """
 
-    def __init__(self, application_id: str, agent_names: Sequence[str], option_names: Sequence[str], *,
-                 rrd_path: str | Path | None = None, spawn: bool = False) -> None:
+    def __init__(
+        self,
+        application_id: str,
+        agent_names: Sequence[str],
+        option_names: Sequence[str],
+        *,
+        rrd_path: str | Path | None = None,
+        spawn: bool = False,
+    ) -> None:
         if (rrd_path is None) == (not spawn):
             raise ValueError("give exactly one of rrd_path or spawn=True")
         self.rec = rr.RecordingStream(application_id)
@@ -76,20 +85,36 @@ class RerunRolloutLogger:
 
     def log_scene(self, scene: Scene2D) -> None:
         xmin, xmax, ymin, ymax = scene.bounds
-        self.rec.log("world/bounds", rr.LineStrips2D([[[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax],
-                                                       [xmin, ymin]]], colors=[[128, 128, 128]]), static=True)
-        self.rec.log("world/landmarks", rr.Points2D(scene.landmarks, colors=scene.colors, radii=0.4,
-                                                    labels=list(scene.labels)), static=True)
-        self.rec.log("world/landmark_radii", rr.LineStrips2D([_circle(c, r) for c, r in zip(scene.landmarks, scene.radii)],
-                                                             colors=scene.colors), static=True)
+        self.rec.log(
+            "world/bounds",
+            rr.LineStrips2D(
+                [[[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax], [xmin, ymin]]], colors=[[128, 128, 128]]
+            ),
+            static=True,
+        )
+        self.rec.log(
+            "world/landmarks",
+            rr.Points2D(scene.landmarks, colors=scene.colors, radii=0.4, labels=list(scene.labels)),
+            static=True,
+        )
+        self.rec.log(
+            "world/landmark_radii",
+            rr.LineStrips2D([_circle(c, r) for c, r in zip(scene.landmarks, scene.radii)], colors=scene.colors),
+            static=True,
+        )
 
     def start_episode(self, episode: int) -> None:
         self._trails = [[] for _ in self.agent_names]
         self._last_option = [None] * len(self.agent_names)
         self.rec.set_time("episode", sequence=episode)
 
-    def log_step(self, positions: np.ndarray, options: Sequence[int], q_values: np.ndarray | None = None,
-                 scalars: dict[str, float] | None = None) -> None:
+    def log_step(
+        self,
+        positions: np.ndarray,
+        options: Sequence[int],
+        q_values: np.ndarray | None = None,
+        scalars: dict[str, float] | None = None,
+    ) -> None:
         """positions [N, 2]; options [N] running now; q_values [N, K] where agents just decided."""
         rec = self.rec
         rec.set_time("step", sequence=self.step)

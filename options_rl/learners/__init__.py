@@ -1,12 +1,7 @@
 """Option selectors (DQN-style, from SB3 parts): controller, exploration, collector, learners,
 replay, persistence; `OptionSelectors` is the entry."""
 
-from options_rl.learners.buffers import (
-           JointReplayBuffer,
-           OptionReplayBuffer,
-           PrioritizedOptionReplayBuffer,
-           SumTree,
-)
+from options_rl.learners.buffers import JointReplayBuffer, OptionReplayBuffer, PrioritizedOptionReplayBuffer, SumTree
 from options_rl.learners.callbacks import SelectorCallback
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.learner_base import NonFiniteTrainingError
@@ -14,6 +9,15 @@ from options_rl.learners.losses import hysteretic_weights
 from options_rl.learners.networks import StackedQNetwork
 from options_rl.learners.selectors import OptionSelectors
 
-__all__ = ["JointReplayBuffer", "NonFiniteTrainingError", "OptionReplayBuffer", "OptionSelectors",
-           "PrioritizedOptionReplayBuffer", "SelectorCallback", "SelectorConfig", "StackedQNetwork", "SumTree",
-           "hysteretic_weights"]
+__all__ = [
+    "JointReplayBuffer",
+    "NonFiniteTrainingError",
+    "OptionReplayBuffer",
+    "OptionSelectors",
+    "PrioritizedOptionReplayBuffer",
+    "SelectorCallback",
+    "SelectorConfig",
+    "StackedQNetwork",
+    "SumTree",
+    "hysteretic_weights",
+]

@@ -23,22 +23,50 @@ class OptionReplayBuffer(ReplayBuffer):
 
     ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "durations")
 
-    def __init__(self, buffer_size: int, observation_space: spaces.Space, action_space: spaces.Discrete,
-                 gamma: float = 1.0, device: str = "cpu") -> None:
-        super().__init__(buffer_size, observation_space, action_space, device=device, n_envs=1,
-                         optimize_memory_usage=False, handle_timeout_termination=False)
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Discrete,
+        gamma: float = 1.0,
+        device: str = "cpu",
+    ) -> None:
+        super().__init__(
+            buffer_size,
+            observation_space,
+            action_space,
+            device=device,
+            n_envs=1,
+            optimize_memory_usage=False,
+            handle_timeout_termination=False,
+        )
         self.gamma = float(gamma)
         self.durations = np.zeros((self.buffer_size, 1), dtype=np.int64)
 
-    def add(self, obs: np.ndarray, next_obs: np.ndarray, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
-            infos: list[dict[str, Any]], duration: int | np.ndarray = 1) -> None:
+    def add(
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+        duration: int | np.ndarray = 1,
+    ) -> None:
         """SB3's add for one transition (n_envs = 1), with the option's duration in primitive steps."""
         pos = self.pos
         super().add(obs, next_obs, action, reward, done, infos)
         self.durations[pos] = np.asarray(duration, dtype=np.int64).reshape(1)
 
-    def extend(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray, next_obs: np.ndarray,
-               dones: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    def extend(  # type: ignore[override]  # batched: M transitions at once, returns their slots
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_obs: np.ndarray,
+        dones: np.ndarray,
+        durations: np.ndarray,
+    ) -> np.ndarray:
         """Append M transitions (obs [M, D], actions [M], ...); returns the slots written."""
         m = len(actions)
         if m == 0:
@@ -137,8 +165,16 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
     importance weights w_i = (n * P(i))^-beta, divided by the batch's largest weight.
     New transitions get the largest priority seen so far."""
 
-    def __init__(self, buffer_size: int, observation_space: spaces.Space, action_space: spaces.Discrete,
-                 gamma: float = 1.0, alpha: float = 0.6, eps: float = 1e-6, device: str = "cpu") -> None:
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Discrete,
+        gamma: float = 1.0,
+        alpha: float = 0.6,
+        eps: float = 1e-6,
+        device: str = "cpu",
+    ) -> None:
         super().__init__(buffer_size, observation_space, action_space, gamma=gamma, device=device)
         if not alpha >= 0:
             raise ValueError(f"alpha={alpha!r}: must be >= 0")
@@ -146,10 +182,10 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         self.tree = SumTree(self.buffer_size)
         self.max_priority = 1.0
 
-    def extend(self, *args: Any, **kwargs: Any) -> np.ndarray:
+    def extend(self, *args: Any, **kwargs: Any) -> np.ndarray:  # type: ignore[override]
         slots = super().extend(*args, **kwargs)
         if len(slots):
-            self.tree.update(slots, np.full(len(slots), self.max_priority ** self.alpha))
+            self.tree.update(slots, np.full(len(slots), self.max_priority**self.alpha))
         return slots
 
     def probabilities(self, inds: np.ndarray) -> np.ndarray:
@@ -162,18 +198,24 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         mass = (np.arange(batch_size) + rng.random(batch_size)) * segment
         inds = self.tree.find(mass)
         if inds.max(initial=0) >= n:
-            raise RuntimeError(f"prioritized replay sampled slot {int(inds.max())} of a buffer holding {n}: "
-                               "the sum tree has priority mass on empty slots")
+            raise RuntimeError(
+                f"prioritized replay sampled slot {int(inds.max())} of a buffer holding {n}: "
+                "the sum tree has priority mass on empty slots"
+            )
         weights = (n * self.probabilities(inds)) ** (-beta)
         return inds, (weights / weights.max()).astype(np.float32)
 
     def update_priorities(self, inds: np.ndarray, td_errors: np.ndarray) -> None:
         priorities = np.abs(td_errors) + self.eps
         self.max_priority = max(self.max_priority, float(priorities.max()))
-        self.tree.update(inds, priorities ** self.alpha)
+        self.tree.update(inds, priorities**self.alpha)
 
     def state(self, bootstrap: bool = True) -> dict[str, np.ndarray]:
-        return {**super().state(bootstrap), "tree": self.tree.tree.copy(), "max_priority": np.array([self.max_priority])}
+        return {
+            **super().state(bootstrap),
+            "tree": self.tree.tree.copy(),
+            "max_priority": np.array([self.max_priority]),
+        }
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         super().restore(state)
@@ -214,8 +256,12 @@ class JointReplayBuffer:
         self.pos = int((self.pos + m) % self.capacity)
 
     def arrays(self, inds: np.ndarray) -> dict[str, np.ndarray]:
-        return {"observations": self.observations[inds], "actions": self.actions[inds],
-                "states": self.states[inds], "returns": self.returns[inds]}
+        return {
+            "observations": self.observations[inds],
+            "actions": self.actions[inds],
+            "states": self.states[inds],
+            "returns": self.returns[inds],
+        }
 
     def state(self) -> dict[str, np.ndarray]:
         return ring_state(self, self.ARRAYS, self.size())

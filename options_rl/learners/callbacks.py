@@ -14,9 +14,9 @@ class SelectorCallback:
     `on_batch_end` runs after each batch of episodes and its updates; returning False stops
     training there (a consistent point: the batch is stored and learned from)."""
 
-    model: "OptionSelectors"
+    model: OptionSelectors
 
-    def init_callback(self, model: "OptionSelectors") -> None:
+    def init_callback(self, model: OptionSelectors) -> None:
         self.model = model
 
     def on_training_start(self) -> None:
@@ -32,14 +32,14 @@ class SelectorCallback:
 class FunctionCallback(SelectorCallback):
     """A plain `fn(model) -> bool | None` as a callback (False stops training)."""
 
-    def __init__(self, fn: Callable[["OptionSelectors"], Any]) -> None:
+    def __init__(self, fn: Callable[[OptionSelectors], Any]) -> None:
         self.fn = fn
 
     def on_batch_end(self) -> bool:
         return self.fn(self.model) is not False
 
 
-def as_callback(callback: SelectorCallback | Callable[["OptionSelectors"], Any] | None) -> SelectorCallback | None:
+def as_callback(callback: SelectorCallback | Callable[[OptionSelectors], Any] | None) -> SelectorCallback | None:
     if callback is None or isinstance(callback, SelectorCallback):
         return callback
     if callable(callback):

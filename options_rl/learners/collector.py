@@ -34,8 +34,14 @@ class SemiMDPCollector:
     def _mask(self, obs: np.ndarray) -> np.ndarray | None:
         return self.runner.action_mask(obs) if self.runner.has_initiation_sets else None
 
-    def collect(self, controller: MultiAgentController, epsilon: float, rng: np.random.Generator, seed: int,
-                plan: ExplorationPlan | None) -> CollectedBatch:
+    def collect(
+        self,
+        controller: MultiAgentController,
+        epsilon: float,
+        rng: np.random.Generator,
+        seed: int,
+        plan: ExplorationPlan | None,
+    ) -> CollectedBatch:
         runner = self.runner
         point = runner.reset(seed=seed)
         shape = point.needs_decision.shape
@@ -57,9 +63,19 @@ class SemiMDPCollector:
             point = runner.step(choices)
             t += point.steps
             segments.append((point.team_return, point.steps))
-            b, i = np.nonzero(point.needs_decision)
-            decisions.append((b, i, pending_obs[b, i], pending_act[b, i], point.option_return[b, i],
-                              point.option_duration[b, i], point.obs[b, i], point.terminated[b]))
+            b, i = np.nonzero(point.ended)
+            decisions.append(
+                (
+                    b,
+                    i,
+                    pending_obs[b, i],
+                    pending_act[b, i],
+                    point.option_return[b, i],
+                    point.option_duration[b, i],
+                    point.next_obs[b, i],
+                    point.agent_terminal[b, i],
+                )
+            )
             if point.done.all():
                 break
         team = self._team_transitions(team_points, segments, shape[0]) if self.team else None
@@ -70,9 +86,9 @@ class SemiMDPCollector:
             # Returns to the episode's end, accumulated backwards over each agent's decisions
             # (the rows stay in this reversed order, as the buffers have always received them).
             future = np.zeros(shape)
-            rows = []
+            rows: list[tuple[np.ndarray, ...]] = []
             for b, i, obs, act, ret, dur, _, terminal in reversed(decisions):
-                g = ret + (self.gamma ** dur) * future[b, i]
+                g = ret + (self.gamma**dur) * future[b, i]
                 future[b, i] = g
                 rows.append((b, i, obs, act, g, dur, obs, np.ones_like(terminal)))
             decisions = rows
@@ -80,14 +96,19 @@ class SemiMDPCollector:
         agent, obs, act, ret, dur, nxt, terminal = fields
         return AgentTransitions(agent, obs, act, ret, dur, nxt, terminal.astype(bool))
 
-    def _team_transitions(self, points: list[tuple[np.ndarray, ...]], segments: list[tuple[np.ndarray, int]],
-                          n_envs: int) -> TeamTransitions:
+    def _team_transitions(
+        self, points: list[tuple[np.ndarray, ...]], segments: list[tuple[np.ndarray, int]], n_envs: int
+    ) -> TeamTransitions:
         """The team's return from each decision point on, discounted from that point's own time."""
         future = np.zeros(n_envs)
         returns = [np.zeros(0)] * len(points)
         for c in range(len(points) - 1, -1, -1):
             seg_return, seg_steps = segments[c]
-            future = seg_return + (self.gamma ** seg_steps) * future
+            future = seg_return + (self.gamma**seg_steps) * future
             returns[c] = future[points[c][0]]
-        return TeamTransitions(np.concatenate([p[1] for p in points]), np.concatenate([p[2] for p in points]),
-                               np.concatenate([p[3] for p in points]), np.concatenate(returns))
+        return TeamTransitions(
+            np.concatenate([p[1] for p in points]),
+            np.concatenate([p[2] for p in points]),
+            np.concatenate([p[3] for p in points]),
+            np.concatenate(returns),
+        )

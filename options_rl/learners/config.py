@@ -7,14 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from options_rl.config_utils import dataclass_from_dict
-from options_rl.validation import (
-    bytes_text,
-    check_bool,
-    check_choice,
-    check_int,
-    check_int_list,
-    check_real,
-)
+from options_rl.validation import bytes_text, check_bool, check_choice, check_int, check_int_list, check_real
 
 TARGETS = ("mc", "smdp")
 REPLAYS = ("uniform", "prioritized")
@@ -77,14 +70,27 @@ class SelectorConfig:
             object.__setattr__(self, name, value)
 
         setv("hidden_sizes", check_int_list(label("hidden_sizes"), self.hidden_sizes, 1, MAX_HIDDEN))
-        for name, choices in (("target", TARGETS), ("replay", REPLAYS), ("loss", LOSSES), ("mixer", MIXERS),
-                              ("activation", ("relu", "tanh"))):
+        for name, choices in (
+            ("target", TARGETS),
+            ("replay", REPLAYS),
+            ("loss", LOSSES),
+            ("mixer", MIXERS),
+            ("activation", ("relu", "tanh")),
+        ):
             check_choice(label(name), getattr(self, name), choices)
         for name in ("double_q", "lenient"):
             setv(name, check_bool(label(name), getattr(self, name)))
-        setv("buffer_size", check_int(label("buffer_size"), self.buffer_size, 1, MAX_BUFFER,
-                                      f" ({MAX_BUFFER:,} transitions of 8 agents with 12 features already need "
-                                      f"{bytes_text(MAX_BUFFER * 8 * 12 * 4 * 2)})"))
+        setv(
+            "buffer_size",
+            check_int(
+                label("buffer_size"),
+                self.buffer_size,
+                1,
+                MAX_BUFFER,
+                f" ({MAX_BUFFER:,} transitions of 8 agents with 12 features already need "
+                f"{bytes_text(MAX_BUFFER * 8 * 12 * 4 * 2)})",
+            ),
+        )
         setv("batch_size", check_int(label("batch_size"), self.batch_size, 1, MAX_BATCH))
         setv("target_update_interval", check_int(label("target_update_interval"), self.target_update_interval, 1))
         setv("n_parallel_episodes", check_int(label("n_parallel_episodes"), self.n_parallel_episodes, 1, MAX_PARALLEL))
@@ -93,30 +99,49 @@ class SelectorConfig:
         # A learning rate above 1 diverges Adam on any task: refuse it rather than train NaNs.
         setv("learning_rate", check_real(label("learning_rate"), self.learning_rate, 0.0, 1.0, low_open=True))
         if self.learning_rate_final is not None:
-            setv("learning_rate_final", check_real(label("learning_rate_final"), self.learning_rate_final, 0.0, 1.0,
-                                                   low_open=True))
-        for name in ("gamma", "exploration_initial_eps", "exploration_final_eps", "exploration_fraction",
-                     "per_beta_initial", "committed_exploration", "team_exploration"):
+            setv(
+                "learning_rate_final",
+                check_real(label("learning_rate_final"), self.learning_rate_final, 0.0, 1.0, low_open=True),
+            )
+        for name in (
+            "gamma",
+            "exploration_initial_eps",
+            "exploration_final_eps",
+            "exploration_fraction",
+            "per_beta_initial",
+            "committed_exploration",
+            "team_exploration",
+        ):
             setv(name, check_real(label(name), getattr(self, name), 0.0, 1.0))
-        setv("updates_per_episode", check_real(label("updates_per_episode"), self.updates_per_episode, 0.0,
-                                               MAX_UPDATES_PER_EPISODE, low_open=True))
-        setv("hysteretic_weight", check_real(label("hysteretic_weight"), self.hysteretic_weight, 0.0, 1.0,
-                                             low_open=True))
+        setv(
+            "updates_per_episode",
+            check_real(
+                label("updates_per_episode"), self.updates_per_episode, 0.0, MAX_UPDATES_PER_EPISODE, low_open=True
+            ),
+        )
+        setv(
+            "hysteretic_weight", check_real(label("hysteretic_weight"), self.hysteretic_weight, 0.0, 1.0, low_open=True)
+        )
         if self.hysteretic_weight_final is not None:
-            setv("hysteretic_weight_final", check_real(label("hysteretic_weight_final"), self.hysteretic_weight_final,
-                                                       0.0, 1.0, low_open=True))
+            setv(
+                "hysteretic_weight_final",
+                check_real(label("hysteretic_weight_final"), self.hysteretic_weight_final, 0.0, 1.0, low_open=True),
+            )
         setv("leniency_k", check_real(label("leniency_k"), self.leniency_k, 0.0, 1e6, low_open=True))
         setv("leniency_decay", check_real(label("leniency_decay"), self.leniency_decay, 0.0, 1.0, low_open=True))
         setv("per_alpha", check_real(label("per_alpha"), self.per_alpha, 0.0, 10.0))
         setv("per_eps", check_real(label("per_eps"), self.per_eps, 0.0, 1.0, low_open=True))
         if self.mixer != "none" and (self.target != "mc" or self.replay != "uniform"):
-            fail("mixer", "the vdn/qmix mixers train on Monte Carlo team returns with uniform replay "
-                          "(target: mc, replay: uniform)")
+            fail(
+                "mixer",
+                "the vdn/qmix mixers train on Monte Carlo team returns with uniform replay "
+                "(target: mc, replay: uniform)",
+            )
         if self.mixer != "none" and self.lenient:
             fail("lenient", "lenient learning applies to independent learners (mixer: none)")
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "SelectorConfig":
+    def from_dict(cls, data: dict[str, Any]) -> SelectorConfig:
         return dataclass_from_dict(cls, data)
 
     def to_dict(self) -> dict[str, Any]:

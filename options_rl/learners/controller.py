@@ -5,11 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from options_rl.learners.exploration import (
-    ExplorationPlan,
-    epsilon_greedy,
-    masked_argmax,
-)
+from options_rl.learners.exploration import ExplorationPlan, epsilon_greedy, masked_argmax
 from options_rl.learners.networks import StackedQNetwork
 
 
@@ -41,7 +37,14 @@ class MultiAgentController:
         """Greedy choices [B, N] among the options that the mask [B, N, K] allows (None: all)."""
         return masked_argmax(self.q_values(obs), mask)
 
-    def explore(self, obs: np.ndarray, epsilon: float, rng: np.random.Generator,
-                plan: ExplorationPlan | None = None, t: int = 0, mask: np.ndarray | None = None) -> np.ndarray:
+    def explore(
+        self,
+        obs: np.ndarray,
+        epsilon: float,
+        rng: np.random.Generator,
+        plan: ExplorationPlan | None = None,
+        t: int = 0,
+        mask: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Exploring choices [B, N]: epsilon-greedy, overridden by the plan where it holds one."""
         return epsilon_greedy(self.q_values(obs), epsilon, rng, plan, t, mask)

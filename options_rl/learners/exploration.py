@@ -23,8 +23,9 @@ class ExplorationPlan:
         return self.explorer & (t >= self.start) & (t < self.end)
 
 
-def committed_plan(rng: np.random.Generator, shape: tuple[int, int], n_options: int, horizon: int,
-                   p_agent: float, p_team: float) -> ExplorationPlan | None:
+def committed_plan(
+    rng: np.random.Generator, shape: tuple[int, int], n_options: int, horizon: int, p_agent: float, p_team: float
+) -> ExplorationPlan | None:
     """Committed exploration: with probability `p_agent` an agent explores this episode by holding
     one random option at every decision inside a random window of primitive steps. Team-coordinated
     exploration: in an env, with probability `p_team`, a random group of 2..N agents holds one
@@ -32,8 +33,12 @@ def committed_plan(rng: np.random.Generator, shape: tuple[int, int], n_options: 
     if p_agent <= 0 and p_team <= 0:
         return None
     start = rng.integers(0, horizon, shape)
-    plan = ExplorationPlan(explorer=rng.random(shape) < p_agent, option=rng.integers(0, n_options, shape),
-                           start=start, end=start + 1 + rng.integers(0, horizon, shape))
+    plan = ExplorationPlan(
+        explorer=rng.random(shape) < p_agent,
+        option=rng.integers(0, n_options, shape),
+        start=start,
+        end=start + 1 + rng.integers(0, horizon, shape),
+    )
     if p_team > 0:
         n_envs, n_agents = shape
         teams = rng.random(n_envs) < p_team
@@ -57,8 +62,9 @@ def masked_argmax(q: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return np.where(mask, q, -np.inf).argmax(axis=-1)
 
 
-def random_allowed(rng: np.random.Generator, shape: tuple[int, ...], n_options: int,
-                   mask: np.ndarray | None) -> np.ndarray:
+def random_allowed(
+    rng: np.random.Generator, shape: tuple[int, ...], n_options: int, mask: np.ndarray | None
+) -> np.ndarray:
     """A uniformly random option per entry [shape], among the allowed ones where a mask is given."""
     if mask is None:
         return rng.integers(0, n_options, shape)
@@ -67,8 +73,14 @@ def random_allowed(rng: np.random.Generator, shape: tuple[int, ...], n_options: 
     return np.where(mask, keys, -1.0).argmax(axis=-1)
 
 
-def epsilon_greedy(q: np.ndarray, epsilon: float, rng: np.random.Generator, plan: ExplorationPlan | None = None,
-                   t: int = 0, mask: np.ndarray | None = None) -> np.ndarray:
+def epsilon_greedy(
+    q: np.ndarray,
+    epsilon: float,
+    rng: np.random.Generator,
+    plan: ExplorationPlan | None = None,
+    t: int = 0,
+    mask: np.ndarray | None = None,
+) -> np.ndarray:
     """Choices [B, N] from Q-values [B, N, K]: greedy, a random option with probability epsilon,
     and the plan's option where the plan holds one at step t (if the mask allows it)."""
     n_options = q.shape[-1]

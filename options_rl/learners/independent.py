@@ -8,10 +8,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.utils import LinearSchedule
 
-from options_rl.learners.buffers import (
-    OptionReplayBuffer,
-    PrioritizedOptionReplayBuffer,
-)
+from options_rl.learners.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.exploration import masked_argmax
 from options_rl.learners.learner_base import GradientLearner
@@ -28,20 +25,43 @@ class IndependentLearner(GradientLearner):
     agents learn exactly as N separate learners would.
     """
 
-    def __init__(self, config: SelectorConfig, q_net: StackedQNetwork, q_target: StackedQNetwork,
-                 observation_space: spaces.Space, rng: np.random.Generator, seed: int, mask_fn=None) -> None:
+    def __init__(
+        self,
+        config: SelectorConfig,
+        q_net: StackedQNetwork,
+        q_target: StackedQNetwork,
+        observation_space: spaces.Space,
+        rng: np.random.Generator,
+        seed: int,
+        mask_fn=None,
+    ) -> None:
         super().__init__(config, q_net.parameters())
         self.q_net, self.q_target, self.rng = q_net, q_target, rng
         self.n_agents = q_net.n_agents
         self.mask_fn = mask_fn  # obs [..., D] -> allowed options [..., K], for the max of SMDP targets
         self.beta_schedule = LinearSchedule(config.per_beta_initial, 1.0, 1.0)
-        self.leniency = (LeniencyTable(self.n_agents, q_net.n_options, q_net.obs_dim, config.leniency_k,
-                                       config.leniency_decay, seed=seed) if config.lenient else None)
-        buffer_cls = PrioritizedOptionReplayBuffer if config.replay == "prioritized" else OptionReplayBuffer
-        extra = {"alpha": config.per_alpha, "eps": config.per_eps} if config.replay == "prioritized" else {}
+        self.leniency = (
+            LeniencyTable(
+                self.n_agents, q_net.n_options, q_net.obs_dim, config.leniency_k, config.leniency_decay, seed=seed
+            )
+            if config.lenient
+            else None
+        )
         act_space = spaces.Discrete(q_net.n_options)
-        self.buffers = [buffer_cls(config.buffer_size, observation_space, act_space, gamma=config.gamma, **extra)
-                        for _ in range(self.n_agents)]
+
+        def make_buffer() -> OptionReplayBuffer:
+            if config.replay == "prioritized":
+                return PrioritizedOptionReplayBuffer(
+                    config.buffer_size,
+                    observation_space,
+                    act_space,
+                    gamma=config.gamma,
+                    alpha=config.per_alpha,
+                    eps=config.per_eps,
+                )
+            return OptionReplayBuffer(config.buffer_size, observation_space, act_space, gamma=config.gamma)
+
+        self.buffers = [make_buffer() for _ in range(self.n_agents)]
 
     # ------------------------------------------------------------------ data
     def store(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> None:
@@ -49,8 +69,14 @@ class IndependentLearner(GradientLearner):
             self.leniency.visit(agents.agent, agents.observations, agents.options)
         for a, buffer in enumerate(self.buffers):
             mine = agents.of_agent(a)
-            buffer.extend(mine.observations, mine.options, mine.returns, mine.next_observations,
-                          mine.terminal.astype(np.float32), mine.durations)
+            buffer.extend(
+                mine.observations,
+                mine.options,
+                mine.returns,
+                mine.next_observations,
+                mine.terminal.astype(np.float32),
+                mine.durations,
+            )
 
     def sample(self, progress_remaining: float) -> dict[str, torch.Tensor] | None:
         """A batch per agent, stacked: observations [N, M, D], actions [N, M], rewards [N, M], ...
@@ -92,7 +118,9 @@ class IndependentLearner(GradientLearner):
                 next_value = next_q.max(dim=-1).values
             return batch["rewards"] + (1 - batch["dones"]) * batch["discounts"] * next_value
 
-    def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> tuple[torch.Tensor, torch.Tensor]:
+    def loss(
+        self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Sum over agents of each agent's weighted mean loss; also the TD errors [N, M]."""
         q = self.q_net(batch["observations"]).gather(-1, batch["actions"][..., None]).squeeze(-1)
         td = self.td_targets(batch) - q
@@ -112,8 +140,8 @@ class IndependentLearner(GradientLearner):
             return None
         loss, td = self.loss(batch, progress_remaining)
         value = self.apply(loss)
-        if self.config.replay == "prioritized":
-            for a, buffer in enumerate(self.buffers):
+        for a, buffer in enumerate(self.buffers):
+            if isinstance(buffer, PrioritizedOptionReplayBuffer):
                 buffer.update_priorities(batch["indices"][a].numpy(), td[a].numpy())
         if self.config.target == "smdp" and self.updates_done % self.config.target_update_interval == 0:
             self.q_target.load_state_dict(self.q_net.state_dict())
@@ -130,7 +158,7 @@ class IndependentLearner(GradientLearner):
     def restore_buffers(self, arrays: dict[str, np.ndarray]) -> None:
         for a, buffer in enumerate(self.buffers):
             prefix = f"agent{a}/"
-            buffer.restore({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)})
+            buffer.restore({k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)})
         if self.leniency is not None:
             self.leniency.temperature[...] = arrays["leniency/temperature"]
 

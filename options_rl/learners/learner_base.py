@@ -36,8 +36,10 @@ class GradientLearner:
         """One gradient step on `loss`; refuses a non-finite loss before touching the parameters."""
         value = loss.item()
         if not math.isfinite(value):
-            raise NonFiniteTrainingError(f"the loss is {value} at update {self.updates_done + 1}; the parameters "
-                                         "are left at their last finite values")
+            raise NonFiniteTrainingError(
+                f"the loss is {value} at update {self.updates_done + 1}; the parameters "
+                "are left at their last finite values"
+            )
         self.optimizer.zero_grad()
         loss.backward()
         self.optimizer.step()
@@ -48,5 +50,6 @@ class GradientLearner:
         """Raise NonFiniteTrainingError if any parameter is NaN or infinite."""
         for p in self.parameters:
             if not bool(torch.isfinite(p).all()):
-                raise NonFiniteTrainingError(f"a parameter of shape {tuple(p.shape)} became non-finite by update "
-                                             f"{self.updates_done}")
+                raise NonFiniteTrainingError(
+                    f"a parameter of shape {tuple(p.shape)} became non-finite by update {self.updates_done}"
+                )

@@ -10,8 +10,17 @@ class LeniencyTable:
     Palmer et al. 2018). A negative TD error (target below Q) is forgiven, i.e. ignored, with
     probability 1 - exp(-k * T(s, o)); T starts at 1 and decays by `decay` at every visit."""
 
-    def __init__(self, n_agents: int, n_options: int, obs_dim: int, k: float = 2.0, decay: float = 0.995,
-                 bins: int = 4, table_size: int = 1 << 16, seed: int = 0) -> None:
+    def __init__(
+        self,
+        n_agents: int,
+        n_options: int,
+        obs_dim: int,
+        k: float = 2.0,
+        decay: float = 0.995,
+        bins: int = 4,
+        table_size: int = 1 << 16,
+        seed: int = 0,
+    ) -> None:
         self.k, self.decay, self.bins, self.table_size = k, decay, bins, table_size
         self.temperature = np.ones((n_agents, table_size, n_options))
         self._weights = np.random.default_rng(seed).integers(1, 2**31 - 1, size=obs_dim, dtype=np.int64)

@@ -18,5 +18,5 @@ def elementwise_loss(td: torch.Tensor, kind: str) -> torch.Tensor:
     if kind == "huber":
         return functional.huber_loss(td, torch.zeros_like(td), reduction="none", delta=1.0)
     if kind == "mse":
-        return td ** 2
+        return td**2
     raise ValueError(f"loss={kind!r}: must be 'mse' or 'huber'")

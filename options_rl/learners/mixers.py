@@ -21,8 +21,14 @@ class QMixer(nn.Module):
     """QMIX (Rashid et al. 2018): Q_tot = w2(s)^T elu(W1(s)^T q + b1(s)) + b2(s), with W1, w2 >= 0
     (absolute values of hypernetwork outputs), so dQ_tot / dQ_i >= 0."""
 
-    def __init__(self, n_agents: int, state_dim: int, embed_dim: int = 32, hyper_hidden: int = 64,
-                 generator: torch.Generator | None = None) -> None:
+    def __init__(
+        self,
+        n_agents: int,
+        state_dim: int,
+        embed_dim: int = 32,
+        hyper_hidden: int = 64,
+        generator: torch.Generator | None = None,
+    ) -> None:
         super().__init__()
         self.n_agents, self.embed_dim = n_agents, embed_dim
         # nn.Linear initialises from torch's global RNG: seed it from `generator` inside a fork,
@@ -35,8 +41,9 @@ class QMixer(nn.Module):
 
     def _build(self, state_dim: int, embed_dim: int, hyper_hidden: int) -> None:
         n_agents = self.n_agents
-        self.hyper_w1 = nn.Sequential(nn.Linear(state_dim, hyper_hidden), nn.ReLU(),
-                                      nn.Linear(hyper_hidden, n_agents * embed_dim))
+        self.hyper_w1 = nn.Sequential(
+            nn.Linear(state_dim, hyper_hidden), nn.ReLU(), nn.Linear(hyper_hidden, n_agents * embed_dim)
+        )
         self.hyper_b1 = nn.Linear(state_dim, embed_dim)
         self.hyper_w2 = nn.Sequential(nn.Linear(state_dim, hyper_hidden), nn.ReLU(), nn.Linear(hyper_hidden, embed_dim))
         self.hyper_b2 = nn.Sequential(nn.Linear(state_dim, embed_dim), nn.ReLU(), nn.Linear(embed_dim, 1))
@@ -49,6 +56,8 @@ class QMixer(nn.Module):
 
     def forward(self, agent_qs: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
         """agent_qs [M, N], state [M, S] -> Q_tot [M]."""
+        if state is None:
+            raise ValueError("QMixer needs the global state [M, S]")
         w1, w2 = self.mixing_weights(state)
         hidden = nn.functional.elu(torch.bmm(agent_qs.unsqueeze(1), w1).squeeze(1) + self.hyper_b1(state))
         return (hidden * w2).sum(dim=-1) + self.hyper_b2(state).squeeze(-1)

@@ -18,10 +18,19 @@ from options_rl.learners.transitions import AgentTransitions, TeamTransitions
 class MixingLearner(GradientLearner):
     """Team loss (G - Q_tot)^2, Q_tot = mixer(Q_i(o_i, a_i) for all i, s), hysteretic on the team error."""
 
-    def __init__(self, config: SelectorConfig, q_net: StackedQNetwork, state_dim: int,
-                 rng: np.random.Generator, generator: torch.Generator) -> None:
-        self.mixer: torch.nn.Module = (VDNMixer() if config.mixer == "vdn" else
-                                       QMixer(q_net.n_agents, state_dim, config.mixer_embed, generator=generator))
+    def __init__(
+        self,
+        config: SelectorConfig,
+        q_net: StackedQNetwork,
+        state_dim: int,
+        rng: np.random.Generator,
+        generator: torch.Generator,
+    ) -> None:
+        self.mixer: torch.nn.Module = (
+            VDNMixer()
+            if config.mixer == "vdn"
+            else QMixer(q_net.n_agents, state_dim, config.mixer_embed, generator=generator)
+        )
         super().__init__(config, list(q_net.parameters()) + list(self.mixer.parameters()))
         self.q_net, self.rng = q_net, rng
         self.joint_buffer = JointReplayBuffer(config.buffer_size, q_net.n_agents, q_net.obs_dim, state_dim)

@@ -19,8 +19,15 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
 class StackedQNetwork(nn.Module):
     """obs [N, M, obs_dim] -> Q-values [N, M, n_options], one MLP per agent."""
 
-    def __init__(self, n_agents: int, obs_dim: int, n_options: int, hidden_sizes: Sequence[int] = (15,),
-                 activation: str = "relu", generator: torch.Generator | None = None) -> None:
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        n_options: int,
+        hidden_sizes: Sequence[int] = (15,),
+        activation: str = "relu",
+        generator: torch.Generator | None = None,
+    ) -> None:
         super().__init__()
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
@@ -32,7 +39,7 @@ class StackedQNetwork(nn.Module):
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
-            bound = 1.0 / fan_in ** 0.5  # torch.nn.Linear's default init, per agent
+            bound = 1.0 / fan_in**0.5  # torch.nn.Linear's default init, per agent
             w = (torch.rand(n_agents, fan_in, fan_out, generator=generator) * 2 - 1) * bound
             b = (torch.rand(n_agents, 1, fan_out, generator=generator) * 2 - 1) * bound
             self.weights.append(nn.Parameter(w))
@@ -64,11 +71,14 @@ class StackedQNetwork(nn.Module):
             for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
                 weight, bias = state[f"q_net.{2 * layer}.weight"], state[f"q_net.{2 * layer}.bias"]
                 if tuple(weight.T.shape) != tuple(w[agent].shape):
-                    raise ValueError(f"agent {agent}: layer {layer} weight has shape {tuple(weight.shape)}, "
-                                     f"expected {tuple(w[agent].T.shape)}")
+                    raise ValueError(
+                        f"agent {agent}: layer {layer} weight has shape {tuple(weight.shape)}, "
+                        f"expected {tuple(w[agent].T.shape)}"
+                    )
                 if tuple(bias.shape) != (b.shape[-1],):
-                    raise ValueError(f"agent {agent}: layer {layer} bias has shape {tuple(bias.shape)}, "
-                                     f"expected {(b.shape[-1],)}")
+                    raise ValueError(
+                        f"agent {agent}: layer {layer} bias has shape {tuple(bias.shape)}, expected {(b.shape[-1],)}"
+                    )
                 w[agent].copy_(weight.T)
                 b[agent, 0].copy_(bias)
 
@@ -78,11 +88,19 @@ class StackedQNetwork(nn.Module):
         from stable_baselines3.dqn.policies import QNetwork
 
         extractor = FlattenExtractor(observation_space)
-        net = QNetwork(observation_space, action_space, extractor, features_dim=extractor.features_dim,
-                       net_arch=self.hidden_sizes, activation_fn=ACTIVATIONS[self.activation])
+        net = QNetwork(
+            observation_space,
+            action_space,
+            extractor,
+            features_dim=extractor.features_dim,
+            net_arch=self.hidden_sizes,
+            activation_fn=ACTIVATIONS[self.activation],
+        )
         # SB3's QNetwork also holds its (parameter-free) features extractor: nothing else may differ.
         result = net.load_state_dict(self.agent_state_dict(agent), strict=False)
         if result.missing_keys or result.unexpected_keys:
-            raise ValueError(f"agent {agent}: SB3 QNetwork layout differs (missing {result.missing_keys}, "
-                             f"unexpected {result.unexpected_keys})")
+            raise ValueError(
+                f"agent {agent}: SB3 QNetwork layout differs (missing {result.missing_keys}, "
+                f"unexpected {result.unexpected_keys})"
+            )
         return net

@@ -95,22 +95,29 @@ def read_model(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
     return data, params
 
 
-def save_checkpoint_unit(folder: str | Path, episodes_done: int, data: dict[str, Any], params: dict[str, Any],
-                         arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+def save_checkpoint_unit(
+    folder: str | Path, episodes_done: int, data: dict[str, Any], params: dict[str, Any], arrays: dict[str, np.ndarray]
+) -> dict[str, Any]:
     """Write a new checkpoint next to the previous one, point to it, then drop the old files.
     Returns the pointer (with each file's size in bytes under "bytes")."""
     folder = Path(folder)
     stem = f"checkpoint-{int(episodes_done):09d}-{uuid.uuid4().hex[:8]}"
     model_path = write_zip(folder / f"{stem}.zip", data, params)
-    buffers_path = save_npz_with_meta(folder / f"{stem}-buffers.npz", {"episodes_done": int(episodes_done)}, arrays,
-                                      compress=True)
-    pointer = {"format": CHECKPOINT_FORMAT, "episodes_done": int(episodes_done), "model": model_path.name,
-               "buffers": buffers_path.name,
-               "sha256": {model_path.name: file_digest(model_path), buffers_path.name: file_digest(buffers_path)},
-               "bytes": {model_path.name: model_path.stat().st_size, buffers_path.name: buffers_path.stat().st_size}}
+    buffers_path = save_npz_with_meta(
+        folder / f"{stem}-buffers.npz", {"episodes_done": int(episodes_done)}, arrays, compress=True
+    )
+    digests = {model_path.name: file_digest(model_path), buffers_path.name: file_digest(buffers_path)}
+    pointer = {
+        "format": CHECKPOINT_FORMAT,
+        "episodes_done": int(episodes_done),
+        "model": model_path.name,
+        "buffers": buffers_path.name,
+        "sha256": digests,
+        "bytes": {model_path.name: model_path.stat().st_size, buffers_path.name: buffers_path.stat().st_size},
+    }
     atomic_write_text(folder / CHECKPOINT_POINTER, json.dumps(pointer, indent=1))
     for old in folder.glob("checkpoint-*"):
-        if old.name not in pointer["sha256"]:
+        if old.name not in digests:
             old.unlink(missing_ok=True)
     return pointer
 
@@ -145,8 +152,10 @@ def load_checkpoint_unit(folder: str | Path) -> tuple[dict[str, Any], dict[str, 
     data, params = read_model(folder / pointer["model"])
     meta, arrays = load_npz_with_meta(folder / pointer["buffers"], "selector checkpoint buffers")
     if meta["episodes_done"] != data["episodes_done"] or data["episodes_done"] != pointer["episodes_done"]:
-        raise ValueError(f"{folder}: buffers ({meta['episodes_done']} episodes) and networks "
-                         f"({data['episodes_done']}) come from different checkpoints")
+        raise ValueError(
+            f"{folder}: buffers ({meta['episodes_done']} episodes) and networks "
+            f"({data['episodes_done']}) come from different checkpoints"
+        )
     return data, params, arrays
 
 

@@ -55,20 +55,30 @@ class OptionSelectors:
     exploration, replay sampling) derives from it.
     """
 
-    def __init__(self, runner: BatchedOptionRunner, config: SelectorConfig | None = None, *, seed: int = 0,
-                 observation_space: spaces.Space | None = None, option_names: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        runner: BatchedOptionRunner,
+        config: SelectorConfig | None = None,
+        *,
+        seed: int = 0,
+        observation_space: spaces.Space | None = None,
+        option_names: list[str] | None = None,
+    ) -> None:
         self.config = cfg = config if config is not None else SelectorConfig()
         if not np.isclose(runner.gamma, cfg.gamma, rtol=0, atol=1e-12):
-            raise ValueError(f"SelectorConfig.gamma={cfg.gamma!r} differs from the runner's gamma={runner.gamma!r}: "
-                             "build the BatchedOptionRunner with the selector's gamma")
+            raise ValueError(
+                f"SelectorConfig.gamma={cfg.gamma!r} differs from the runner's gamma={runner.gamma!r}: "
+                "build the BatchedOptionRunner with the selector's gamma"
+            )
         self.runner = runner
         self.n_agents, self.n_options, self.obs_dim = runner.n_agents, runner.n_options, runner.obs_dim
         self.option_names = option_names or [o.name for o in runner.options]
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         generator = torch.Generator().manual_seed(seed)
-        self.q_net = StackedQNetwork(self.n_agents, self.obs_dim, self.n_options, cfg.hidden_sizes,
-                                     cfg.activation, generator=generator)
+        self.q_net = StackedQNetwork(
+            self.n_agents, self.obs_dim, self.n_options, cfg.hidden_sizes, cfg.activation, generator=generator
+        )
         self.q_target = copy.deepcopy(self.q_net)
         self.controller = MultiAgentController(self.q_net)
         mask_fn = runner.action_mask if runner.has_initiation_sets else None
@@ -79,10 +89,12 @@ class OptionSelectors:
         else:
             state_dim = runner.state_dim if cfg.mixer == "qmix" else 1
             self.learner = MixingLearner(cfg, self.q_net, state_dim, self.rng, generator)
-        self.collector = SemiMDPCollector(runner, cfg.gamma, cfg.target, team=cfg.mixer != "none",
-                                          team_state=cfg.mixer == "qmix")
-        self.epsilon_schedule = LinearSchedule(cfg.exploration_initial_eps, cfg.exploration_final_eps,
-                                               cfg.exploration_fraction)
+        self.collector = SemiMDPCollector(
+            runner, cfg.gamma, cfg.target, team=cfg.mixer != "none", team_state=cfg.mixer == "qmix"
+        )
+        self.epsilon_schedule = LinearSchedule(
+            cfg.exploration_initial_eps, cfg.exploration_final_eps, cfg.exploration_fraction
+        )
         self.episodes_done = 0
         self.batches_done = 0
         self.total_episodes = 0
@@ -134,8 +146,10 @@ class OptionSelectors:
             return None
         horizon = self.runner.horizon
         if horizon is None:
-            raise ValueError("committed and team exploration need the env's horizon: give the env `horizon` or "
-                             "`max_cycles` (primitive steps per episode)")
+            raise ValueError(
+                "committed and team exploration need the env's horizon: give the env `horizon` or "
+                "`max_cycles` (primitive steps per episode)"
+            )
         return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team)
 
     # ------------------------------------------------------------------ training
@@ -154,8 +168,12 @@ class OptionSelectors:
     def train_step(self, progress_remaining: float) -> float | None:
         return self.learner.train_step(progress_remaining)
 
-    def learn(self, total_episodes: int, callback: SelectorCallback | Callable[["OptionSelectors"], Any] | None = None,
-              logger: Logger | None = None) -> "OptionSelectors":
+    def learn(
+        self,
+        total_episodes: int,
+        callback: SelectorCallback | Callable[[OptionSelectors], Any] | None = None,
+        logger: Logger | None = None,
+    ) -> OptionSelectors:
         """Train until `total_episodes` episodes are done (whole batches of runner.n_envs).
         The callback's `on_batch_end` (or a plain `callback(model)`) runs after each batch;
         False stops training at that consistent point. `logger` (SB3's) gets one dump per episode."""
@@ -179,7 +197,9 @@ class OptionSelectors:
                 self.episode_rewards.extend(rewards.tolist())
                 if self.episodes_done >= cfg.learning_starts:
                     n_updates = int(round(cfg.updates_per_episode * per_batch))
-                    losses = [loss for _ in range(n_updates) if (loss := self.train_step(progress_remaining)) is not None]
+                    losses = [
+                        loss for _ in range(n_updates) if (loss := self.train_step(progress_remaining)) is not None
+                    ]
                     if losses:
                         self.last_loss = float(np.mean(losses))
                         self.learner.check_parameters()
@@ -208,9 +228,17 @@ class OptionSelectors:
 
     # ------------------------------------------------------------------ files
     def _model_data(self) -> dict[str, Any]:
-        return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "config": self.config.to_dict(),
-                "n_agents": self.n_agents, "n_options": self.n_options, "obs_dim": self.obs_dim,
-                "option_names": self.option_names, "seed": self.seed, "episodes_done": self.episodes_done}
+        return {
+            "format": MODEL_FORMAT,
+            "version": MODEL_VERSION,
+            "config": self.config.to_dict(),
+            "n_agents": self.n_agents,
+            "n_options": self.n_options,
+            "obs_dim": self.obs_dim,
+            "option_names": self.option_names,
+            "seed": self.seed,
+            "episodes_done": self.episodes_done,
+        }
 
     def save(self, path: str | Path) -> Path:
         """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent."""
@@ -224,12 +252,14 @@ class OptionSelectors:
         return read_model(path)
 
     @classmethod
-    def load(cls, path: str | Path, runner: BatchedOptionRunner, **kwargs: Any) -> "OptionSelectors":
+    def load(cls, path: str | Path, runner: BatchedOptionRunner, **kwargs: Any) -> OptionSelectors:
         """A model saved by `save`, for acting (and further training) over `runner`."""
         data, params = read_model(path)
         if data["n_agents"] != runner.n_agents or data["n_options"] != runner.n_options:
-            raise ValueError(f"{path}: made for {data['n_agents']!r} agents x {data['n_options']!r} options, the "
-                             f"runner has {runner.n_agents} agents x {runner.n_options} options")
+            raise ValueError(
+                f"{path}: made for {data['n_agents']!r} agents x {data['n_options']!r} options, the "
+                f"runner has {runner.n_agents} agents x {runner.n_options} options"
+            )
         names = [o.name for o in runner.options]
         if data["option_names"] != names:
             raise ValueError(f"{path}: trained with options {data['option_names']}, the runner has {names}")
@@ -250,11 +280,21 @@ class OptionSelectors:
         """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one
         consistent unit, with the caller's JSON `metadata`; returns the checkpoint pointer (file
         names, sha256 and sizes in bytes)."""
-        data = {**self._model_data(), "metadata": metadata or {}, "batches_done": self.batches_done, "updates_done": self.updates_done,
-                "total_episodes": self.total_episodes, "last_loss": self.last_loss,
-                "rng_state": self.rng.bit_generator.state, "episode_rewards": self.episode_rewards}
-        params = {"q_net": self.q_net.state_dict(), "q_target": self.q_target.state_dict(),
-                  "optimizer": self.optimizer.state_dict()}
+        data = {
+            **self._model_data(),
+            "metadata": metadata or {},
+            "batches_done": self.batches_done,
+            "updates_done": self.updates_done,
+            "total_episodes": self.total_episodes,
+            "last_loss": self.last_loss,
+            "rng_state": self.rng.bit_generator.state,
+            "episode_rewards": self.episode_rewards,
+        }
+        params = {
+            "q_net": self.q_net.state_dict(),
+            "q_target": self.q_target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+        }
         params.update({name: module.state_dict() for name, module in self.learner.modules().items()})
         return save_checkpoint_unit(folder, self.episodes_done, data, params, self.learner.buffer_arrays())
 

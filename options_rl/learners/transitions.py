@@ -28,7 +28,7 @@ class AgentTransitions:
     def __len__(self) -> int:
         return len(self.agent)
 
-    def of_agent(self, agent: int) -> "AgentTransitions":
+    def of_agent(self, agent: int) -> AgentTransitions:
         sel = self.agent == agent
         return AgentTransitions(*(getattr(self, name)[sel] for name in self.__dataclass_fields__))
 

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-ACTIVATIONS = {"tanh": np.tanh, "identity": lambda x: x, "relu": lambda x: np.maximum(x, 0.0)}
+ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "tanh": np.tanh,
+    "identity": lambda x: x,
+    "relu": lambda x: np.maximum(x, 0.0),
+}
 
 
 def _activation(name: str):
@@ -24,9 +28,15 @@ class MLPPolicy:
 
     batched = True
 
-    def __init__(self, weights: Sequence[np.ndarray], biases: Sequence[np.ndarray], *,
-                 activation: str = "tanh", output_activation: str = "tanh",
-                 input_indices: Sequence[int] | None = None) -> None:
+    def __init__(
+        self,
+        weights: Sequence[np.ndarray],
+        biases: Sequence[np.ndarray],
+        *,
+        activation: str = "tanh",
+        output_activation: str = "tanh",
+        input_indices: Sequence[int] | None = None,
+    ) -> None:
         if len(weights) == 0 or len(weights) != len(biases):
             raise ValueError(f"MLPPolicy: {len(weights)} weight matrices for {len(biases)} bias vectors")
         self.weights = [np.array(w, dtype=np.float32) for w in weights]
@@ -35,8 +45,9 @@ class MLPPolicy:
             if w.ndim != 2 or b.shape != (w.shape[1],):
                 raise ValueError(f"MLPPolicy layer {layer}: weight {w.shape} and bias {b.shape} do not fit")
             if layer > 0 and w.shape[0] != self.weights[layer - 1].shape[1]:
-                raise ValueError(f"MLPPolicy layer {layer}: input {w.shape[0]} != previous output "
-                                 f"{self.weights[layer - 1].shape[1]}")
+                raise ValueError(
+                    f"MLPPolicy layer {layer}: input {w.shape[0]} != previous output {self.weights[layer - 1].shape[1]}"
+                )
             if not (np.isfinite(w).all() and np.isfinite(b).all()):
                 raise ValueError(f"MLPPolicy layer {layer}: weights contain NaN or inf")
         self.activation = activation
@@ -45,8 +56,10 @@ class MLPPolicy:
         self._out_fn = _activation(output_activation)
         self.input_indices = None if input_indices is None else np.asarray(input_indices, dtype=np.int64)
         if self.input_indices is not None and len(self.input_indices) != self.weights[0].shape[0]:
-            raise ValueError(f"MLPPolicy: {len(self.input_indices)} input indices for a first layer of "
-                             f"{self.weights[0].shape[0]} inputs")
+            raise ValueError(
+                f"MLPPolicy: {len(self.input_indices)} input indices for a first layer of "
+                f"{self.weights[0].shape[0]} inputs"
+            )
 
     @property
     def layer_sizes(self) -> list[int]:
@@ -57,7 +70,9 @@ class MLPPolicy:
         if self.input_indices is not None:
             x = x[..., self.input_indices]
         if x.shape[-1] != self.weights[0].shape[0]:
-            raise ValueError(f"MLPPolicy: observation has {x.shape[-1]} inputs, the net expects {self.weights[0].shape[0]}")
+            raise ValueError(
+                f"MLPPolicy: observation has {x.shape[-1]} inputs, the net expects {self.weights[0].shape[0]}"
+            )
         last = len(self.weights) - 1
         for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
             x = x @ w + b
@@ -65,7 +80,7 @@ class MLPPolicy:
         return x
 
     @classmethod
-    def from_flat(cls, params: np.ndarray, layer_sizes: Sequence[int], **kwargs) -> "MLPPolicy":
+    def from_flat(cls, params: np.ndarray, layer_sizes: Sequence[int], **kwargs) -> MLPPolicy:
         """Build from a flat parameter vector laid out as [W0, b0, W1, b1, ...] (row-major)."""
         weights, biases = unflatten(np.asarray(params), layer_sizes)
         return cls(weights, biases, **kwargs)
@@ -83,8 +98,8 @@ def unflatten(params: np.ndarray, layer_sizes: Sequence[int]) -> tuple[list[np.n
     lead = params.shape[:-1]
     weights, biases, at = [], [], 0
     for a, b in zip(layer_sizes[:-1], layer_sizes[1:]):
-        weights.append(params[..., at: at + a * b].reshape(*lead, a, b))
+        weights.append(params[..., at : at + a * b].reshape(*lead, a, b))
         at += a * b
-        biases.append(params[..., at: at + b])
+        biases.append(params[..., at : at + b])
         at += b
     return weights, biases

@@ -43,8 +43,15 @@ class Option:
     initiation(obs) -> bool says where it may start (None: everywhere).
     """
 
-    def __init__(self, policy: Policy, *, name: str, max_steps: int = 10,
-                 termination: Predicate | None = None, initiation: Predicate | None = None) -> None:
+    def __init__(
+        self,
+        policy: Policy,
+        *,
+        name: str,
+        max_steps: int = 10,
+        termination: Predicate | None = None,
+        initiation: Predicate | None = None,
+    ) -> None:
         if not callable(policy):
             raise TypeError(f"Option {name!r}: policy must be callable, got {type(policy).__name__}")
         if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
@@ -78,17 +85,26 @@ class Option:
     def terminates_batch(self, obs: np.ndarray) -> np.ndarray:
         if self.termination is None:
             return np.zeros(np.shape(obs)[:-1], dtype=bool)
-        return np.asarray(_batched(self.termination, obs, lambda x: bool(self.termination(x))), dtype=bool)
+        termination = self.termination
+        return np.asarray(_batched(termination, obs, lambda x: bool(termination(x))), dtype=bool)
 
     def can_start_batch(self, obs: np.ndarray) -> np.ndarray:
         if self.initiation is None:
             return np.ones(np.shape(obs)[:-1], dtype=bool)
-        return np.asarray(_batched(self.initiation, obs, lambda x: bool(self.initiation(x))), dtype=bool)
+        initiation = self.initiation
+        return np.asarray(_batched(initiation, obs, lambda x: bool(initiation(x))), dtype=bool)
 
     # ------------------------------------------------------------------ adapters
     @classmethod
-    def from_sb3(cls, model: Any, *, name: str, max_steps: int = 10,
-                 termination: Predicate | None = None, initiation: Predicate | None = None) -> "Option":
+    def from_sb3(
+        cls,
+        model: Any,
+        *,
+        name: str,
+        max_steps: int = 10,
+        termination: Predicate | None = None,
+        initiation: Predicate | None = None,
+    ) -> Option:
         """Wrap a trained Stable-Baselines3 model: its deterministic `predict` is the policy."""
         if not hasattr(model, "predict"):
             raise TypeError(f"Option.from_sb3: {type(model).__name__} has no predict()")

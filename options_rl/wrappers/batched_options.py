@@ -14,8 +14,12 @@ Decision modes
   `max_steps` or the sync event, instead of deciding again at every step. "level" ends the
   option whenever the predicate holds (the textbook beta(s)). `step` returns as soon as any agent needs a decision; the
   choices of agents that do not need one are ignored.
-An episode's end ends every option. Episodes must run in lockstep (all B envs end at the
-same step), as they do on the multi-rover core.
+An episode's end ends every option of that env. Envs end on their own: a batch is B
+episodes, one per env; an env whose episode ended is left alone (its further steps, e.g.
+after an adapter's auto-reset, are ignored) until every env's episode has ended. An agent
+that leaves its episode early (the env's `alive` mask) ends its option there and decides no
+more. Primitive actions follow the env's action space (Box of any dtype, Discrete,
+MultiDiscrete); `terminated` and `truncated` stay apart, per env and per agent.
 """
 
 from __future__ import annotations
@@ -25,8 +29,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from options_rl.options import Option
+from options_rl.wrappers.protocol import primitive_action_template
 
 DECISION_MODES = ("fixed", "termination")
 SyncEvent = Callable[[np.ndarray, np.ndarray, dict[str, Any]], np.ndarray]
@@ -48,13 +54,16 @@ class ObservationChanged:
 class DecisionPoint:
     """Where the agents stand after `reset` or `step`.
 
-    obs [B, N, D]; needs_decision [B, N]; for agents whose option just ended:
-    option_return [B, N] (discounted with gamma over the option) and option_duration [B, N];
-    done [B] = terminated | truncated; terminated [B]: the task ended (no bootstrapping);
-    truncated [B]: a time limit cut the episode (bootstrap through it);
-    episode_return [B]: the undiscounted team reward (mean over agents) so far;
-    team_return [B]: the team reward of this call's steps, discounted from the call's start;
-    info: the last primitive step's info; steps: primitive steps this call took.
+    obs [B, N, D]; ended [B, N]: options that ended at this point (a transition to record);
+    needs_decision [B, N]: agents that choose now (ended, alive, episode not over);
+    option_return [B, N] (discounted with gamma over the option) and option_duration [B, N]
+    for the ended options; alive [B, N]; done [B] = terminated | truncated: the env's
+    episode is over; terminated [B]: the task ended (no bootstrapping); truncated [B]: a time
+    limit cut it (bootstrap through it); agent_terminal [B, N]: an ended option's agent may
+    not be bootstrapped from (its task ended); next_obs [B, N, D]: where each ended option
+    ended (an env's final observation, before any auto-reset); episode_return [B]: the undiscounted team
+    reward (mean over agents) so far; team_return [B]: this call's team reward, discounted
+    from the call's start; info: the last primitive step's info; steps: primitive steps taken.
     """
 
     obs: np.ndarray
@@ -65,17 +74,29 @@ class DecisionPoint:
     episode_return: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
     steps: int = 0
-    terminated: np.ndarray | None = None
-    truncated: np.ndarray | None = None
-    team_return: np.ndarray | None = None
+    terminated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    truncated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    team_return: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    ended: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    alive: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    agent_terminal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    next_obs: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
 
 
 class BatchedOptionRunner:
     """Runs options for B envs x N agents over an env with the batched protocol."""
 
-    def __init__(self, env: Any, options: Sequence[Option], *, gamma: float = 1.0, decision_mode: str = "fixed",
-                 period: int | None = None, sync_event: SyncEvent | None = None,
-                 termination_trigger: str = "enter") -> None:
+    def __init__(
+        self,
+        env: Any,
+        options: Sequence[Option],
+        *,
+        gamma: float = 1.0,
+        decision_mode: str = "fixed",
+        period: int | None = None,
+        sync_event: SyncEvent | None = None,
+        termination_trigger: str = "enter",
+    ) -> None:
         if len(options) == 0:
             raise ValueError("BatchedOptionRunner needs at least one option")
         if decision_mode not in DECISION_MODES:
@@ -103,9 +124,22 @@ class BatchedOptionRunner:
         self.discount = np.ones(shape)
         self.needs_decision = np.ones(shape, dtype=bool)
         self.fired = np.zeros(shape, dtype=bool)  # each running option's termination at the last step
-        self.obs: np.ndarray | None = None
+        self.alive = np.ones(shape, dtype=bool)
+        self._obs: np.ndarray | None = None
         self.done = np.zeros(env.n_envs, dtype=bool)
+        self.terminated = np.zeros(env.n_envs, dtype=bool)
+        self.truncated = np.zeros(env.n_envs, dtype=bool)
         self.episode_return = np.zeros(env.n_envs)
+        self.action_space: spaces.Space | None = getattr(env, "action_space", None)
+        if callable(self.action_space):  # PettingZoo style: action_space(agent)
+            self.action_space = None
+
+    @property
+    def obs(self) -> np.ndarray:
+        """The agents' observations [B, N, D] now (after reset)."""
+        if self._obs is None:
+            raise RuntimeError("the runner has not been reset")
+        return self._obs
 
     @property
     def n_options(self) -> int:
@@ -142,8 +176,10 @@ class BatchedOptionRunner:
     def state(self) -> np.ndarray:
         """The env's global state [B, S]; a clear error where the env has none."""
         if not self.has_state:
-            raise ValueError(f"{type(self.env).__name__} has no state(): a QMIX mixer needs a global state "
-                             "(use mixer: vdn, or give the env a state())")
+            raise ValueError(
+                f"{type(self.env).__name__} has no state(): a QMIX mixer needs a global state "
+                "(use mixer: vdn, or give the env a state())"
+            )
         return np.asarray(self.env.state())
 
     @property
@@ -161,17 +197,31 @@ class BatchedOptionRunner:
         return any(o.initiation is not None for o in self.options)
 
     def reset(self, **reset_kwargs: Any) -> DecisionPoint:
-        self.obs = self.env.reset(**reset_kwargs)
+        self._obs = np.asarray(self.env.reset(**reset_kwargs))
         self.current[...] = -1
         self.elapsed[...] = 0
-        self.needs_decision[...] = True
+        self.alive[...] = self._env_alive()
+        self.needs_decision[...] = self.alive
         self.done[...] = False
+        self.terminated[...] = False
+        self.truncated[...] = False
         self.episode_return[...] = 0.0
         zeros = np.zeros(self.current.shape)
         no = np.zeros(self.env.n_envs, dtype=bool)
-        return DecisionPoint(self.obs, self.needs_decision.copy(), zeros, zeros.astype(np.int64), self.done.copy(),
-                             self.episode_return.copy(), terminated=no, truncated=no.copy(),
-                             team_return=np.zeros(self.env.n_envs))
+        return DecisionPoint(
+            self._obs,
+            self.needs_decision.copy(),
+            zeros,
+            zeros.astype(np.int64),
+            self.done.copy(),
+            self.episode_return.copy(),
+            terminated=no,
+            truncated=no.copy(),
+            team_return=np.zeros(self.env.n_envs),
+            ended=np.zeros(self.current.shape, dtype=bool),
+            alive=self.alive.copy(),
+            agent_terminal=np.zeros(self.current.shape, dtype=bool),
+        )
 
     def action_mask(self, obs: np.ndarray | None = None) -> np.ndarray:
         """[B, N, K] bool: which options may start at each agent's observation."""
@@ -179,54 +229,95 @@ class BatchedOptionRunner:
         return np.stack([o.can_start_batch(obs) for o in self.options], axis=-1)
 
     def step(self, choices: np.ndarray) -> DecisionPoint:
-        """Start choices[b, i] for every agent that needs a decision, then run until the next one."""
-        if self.obs is None or self.done.all():
+        """Start choices[b, i] for every agent that needs a decision, then run until the next one
+        (or until every env's episode has ended)."""
+        if self._obs is None or self.done.all():
             raise RuntimeError("step() called before reset() or after the episodes ended")
         self._start(np.asarray(choices))
-        obs = self.obs
+        obs = self._obs
         steps = 0
+        active = ~self.done  # envs whose episode goes on
         team_return = np.zeros(self.env.n_envs)
         team_discount = 1.0
+        agent_terminal = np.zeros(self.current.shape, dtype=bool)
         while True:
             actions = self.primitive_actions(obs)
             prev_obs = obs
             obs, reward, terminated, truncated, info = self.env.step(actions)
+            obs = np.asarray(obs)
             steps += 1
             reward = np.asarray(reward, dtype=np.float64)
             if reward.ndim == 1:
                 reward = reward[:, None]
-            team_reward = reward.mean(axis=1)
+            live = active[:, None] & self.alive
+            team_reward = np.where(active, reward.mean(axis=1), 0.0)
             self.episode_return += team_reward
             team_return += team_discount * team_reward
             team_discount *= self.gamma
-            self.option_return += self.discount * reward
-            self.discount *= self.gamma
-            self.elapsed += 1
-            done = np.logical_or(terminated, truncated)
-            if done.any() and not done.all():
-                raise RuntimeError("BatchedOptionRunner needs lockstep episodes: some envs ended before others")
-            ended = self._ended(prev_obs, obs, info) | done[:, None]
+            self.option_return += np.where(live, self.discount * reward, 0.0)
+            self.discount = np.where(live, self.discount * self.gamma, self.discount)
+            self.elapsed += live
+            terminated = np.asarray(terminated, dtype=bool) & active
+            truncated = np.asarray(truncated, dtype=bool) & active & ~terminated
+            finished_env = terminated | truncated
+            still_alive = self._env_alive(info) & ~finished_env[:, None]
+            left = live & ~still_alive  # agents whose episode ended at this step
+            agent_terminal |= left & self._agent_terminated(info, terminated)
+            ended = live & (self._ended(prev_obs, obs, info) | left)
+            self.alive &= still_alive | ~active[:, None]
+            self.terminated |= terminated
+            self.truncated |= truncated
+            self.done |= finished_env
+            active = active & ~finished_env
             if ended.any():
                 break
-        self.obs = obs
-        self.done = done.copy()
-        self.needs_decision = ended
-        return DecisionPoint(obs, ended.copy(), np.where(ended, self.option_return, 0.0),
-                             np.where(ended, self.elapsed, 0), self.done.copy(), self.episode_return.copy(), info,
-                             steps, terminated=np.asarray(terminated, dtype=bool).copy(),
-                             truncated=np.asarray(truncated, dtype=bool).copy(), team_return=team_return)
+        self._obs = obs
+        next_obs = obs  # an env that ended and auto-reset reports its final observation in info
+        final = info.get("final_obs") if isinstance(info, dict) else None
+        if final is not None and finished_env.any():
+            next_obs = np.where(finished_env[:, None, None], np.asarray(final), obs)
+        self.needs_decision = ended & self.alive & active[:, None]
+        return DecisionPoint(
+            obs,
+            self.needs_decision.copy(),
+            np.where(ended, self.option_return, 0.0),
+            np.where(ended, self.elapsed, 0),
+            self.done.copy(),
+            self.episode_return.copy(),
+            info,
+            steps,
+            terminated=self.terminated.copy(),
+            truncated=self.truncated.copy(),
+            team_return=team_return,
+            ended=ended,
+            alive=self.alive.copy(),
+            agent_terminal=agent_terminal,
+            next_obs=next_obs,
+        )
 
     def primitive_actions(self, obs: np.ndarray) -> np.ndarray:
-        """[B, N, A]: each agent's running option applied to its observation."""
-        actions = None
+        """[B, N, *action shape]: each agent's running option applied to its observation, in the
+        env's action space and dtype (where it declares one)."""
+        actions: np.ndarray | None = None
+        running = (self.current >= 0) & self.alive & ~self.done[:, None]
         for k, option in enumerate(self.options):
-            sel = self.current == k
+            sel = running & (self.current == k)
             if not sel.any():
                 continue
-            act = option.act_batch(obs[sel])
+            act = np.asarray(option.act_batch(obs[sel]))
             if actions is None:
-                actions = np.zeros(self.current.shape + act.shape[-1:], dtype=np.float64)
+                actions = primitive_action_template(
+                    self.action_space, self.current.shape, act.shape[-1] if act.ndim > 1 else 1
+                )
+            if actions.dtype.kind in "iu" and act.dtype.kind == "f":
+                if not np.array_equal(act, np.round(act)):
+                    raise ValueError(
+                        f"option {option.name!r} returned non-integer actions {act[:3].tolist()} for a "
+                        f"{type(self.action_space).__name__} action space"
+                    )
             actions[sel] = act
+        if actions is None:
+            actions = primitive_action_template(self.action_space, self.current.shape, 1)
         return actions
 
     # ------------------------------------------------------------------ internals
@@ -239,17 +330,21 @@ class BatchedOptionRunner:
         picked = choices[starting]
         if ((picked < 0) | (picked >= self.n_options)).any():
             b, i = np.argwhere(starting & ((choices < 0) | (choices >= self.n_options)))[0]
-            raise ValueError(f"agent {i} (env {b}) chose {int(choices[b, i])}: must be an option index in "
-                             f"[0, {self.n_options})")
+            raise ValueError(
+                f"agent {i} (env {b}) chose {int(choices[b, i])}: must be an option index in [0, {self.n_options})"
+            )
         for k, option in enumerate(self.options):
             sel = starting & (choices == k)
             if option.initiation is not None and sel.any():
                 allowed = option.can_start_batch(self.obs[sel])
                 if not allowed.all():
                     b, i = np.argwhere(sel)[np.argmin(allowed)]
-                    raise ValueError(f"agent {i} (env {b}) chose option {option.name!r}, whose initiation set "
-                                     "excludes its state (see action_mask)")
+                    raise ValueError(
+                        f"agent {i} (env {b}) chose option {option.name!r}, whose initiation set "
+                        "excludes its state (see action_mask)"
+                    )
         self.current[starting] = choices[starting]
+        self.current[~self.alive] = -1
         if self.decision_mode == "termination":
             self.fired[starting] = self._termination(self.obs)[starting]
         self.elapsed[starting] = 0
@@ -266,6 +361,23 @@ class BatchedOptionRunner:
         if self.sync_event is not None:
             ended |= np.asarray(self.sync_event(prev_obs, obs, info), dtype=bool)[:, None]
         return ended
+
+    def _env_alive(self, info: dict[str, Any] | None = None) -> np.ndarray:
+        """[B, N]: the env's alive mask (info["alive"] or env.alive), all True where it has none."""
+        alive = None if info is None else info.get("alive")
+        if alive is None:
+            alive = getattr(self.env, "alive", None)
+        if alive is None:
+            return np.ones(self.current.shape, dtype=bool)
+        return np.asarray(alive, dtype=bool)
+
+    def _agent_terminated(self, info: dict[str, Any], terminated: np.ndarray) -> np.ndarray:
+        """[B, N]: whether an agent that left did so by termination (info["terminations"] per
+        agent where given, else its env's `terminated`)."""
+        per_agent = info.get("terminations") if isinstance(info, dict) else None
+        if per_agent is not None:
+            return np.asarray(per_agent, dtype=bool)
+        return np.broadcast_to(terminated[:, None], self.current.shape)
 
     def _termination(self, obs: np.ndarray) -> np.ndarray:
         """[B, N]: each agent's running option's termination predicate at obs."""

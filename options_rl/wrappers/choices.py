@@ -13,8 +13,10 @@ def option_index(value: Any, n_options: int, who: str) -> int:
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value[()]
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{who} chose {value!r} ({type(value).__name__}): an option choice must be an integer "
-                         f"index in [0, {n_options})")
+        raise ValueError(
+            f"{who} chose {value!r} ({type(value).__name__}): an option choice must be an integer "
+            f"index in [0, {n_options})"
+        )
     if not 0 <= value < n_options:
         raise ValueError(f"{who} chose {int(value)}: must be an option index in [0, {n_options})")
     return int(value)

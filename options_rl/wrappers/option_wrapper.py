@@ -44,8 +44,10 @@ class OptionWrapper(gym.Wrapper):
             raise RuntimeError("step() called before reset()")
         option = self.options[option_index(action, len(self.options), "the agent")]
         if not option.can_start(self._obs):
-            raise ValueError(f"option {option.name!r} (index {int(action)}) cannot start here: "
-                             "the state is outside its initiation set (see info['action_mask'])")
+            raise ValueError(
+                f"option {option.name!r} (index {int(action)}) cannot start here: "
+                "the state is outside its initiation set (see info['action_mask'])"
+            )
         obs, rewards = self._obs, []
         terminated = truncated = False
         info: dict[str, Any] = {}
@@ -56,6 +58,11 @@ class OptionWrapper(gym.Wrapper):
                 break
         self._obs = obs
         discounted = float(np.polyval(rewards[::-1], self.gamma)) if self.gamma != 1.0 else float(sum(rewards))
-        info = {**info, "option": option.name, "option_duration": len(rewards), "option_rewards": rewards,
-                "action_mask": self.action_mask(obs)}
+        info = {
+            **info,
+            "option": option.name,
+            "option_duration": len(rewards),
+            "option_rewards": rewards,
+            "action_mask": self.action_mask(obs),
+        }
         return obs, discounted, terminated, truncated, info

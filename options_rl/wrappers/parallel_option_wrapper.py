@@ -56,19 +56,35 @@ class ParallelEnvAsBatched:
 class ParallelOptionWrapper(ParallelEnv):
     """Each agent's action space becomes Discrete(len(options))."""
 
-    def __init__(self, env: ParallelEnv, options: Sequence[Option], gamma: float = 1.0, *,
-                 decision_mode: str = "fixed", period: int | None = None, sync_event: SyncEvent | None = None,
-                 termination_trigger: str = "enter") -> None:
+    def __init__(
+        self,
+        env: ParallelEnv,
+        options: Sequence[Option],
+        gamma: float = 1.0,
+        *,
+        decision_mode: str = "fixed",
+        period: int | None = None,
+        sync_event: SyncEvent | None = None,
+        termination_trigger: str = "enter",
+    ) -> None:
         self.env = env
         self.options = list(options)
-        self.metadata = dict(getattr(env, "metadata", {}), name=f"options_{getattr(env, 'metadata', {}).get('name', 'env')}")
+        self.metadata = dict(
+            getattr(env, "metadata", {}), name=f"options_{getattr(env, 'metadata', {}).get('name', 'env')}"
+        )
         self.render_mode = getattr(env, "render_mode", None)
         self.possible_agents = list(env.possible_agents)
         self.agents: list[str] = []
         self._batched = ParallelEnvAsBatched(env)
-        self.runner = BatchedOptionRunner(self._batched, self.options, gamma=gamma, decision_mode=decision_mode,
-                                          period=period, sync_event=sync_event,
-                                          termination_trigger=termination_trigger)
+        self.runner = BatchedOptionRunner(
+            self._batched,
+            self.options,
+            gamma=gamma,
+            decision_mode=decision_mode,
+            period=period,
+            sync_event=sync_event,
+            termination_trigger=termination_trigger,
+        )
         self._action_space = spaces.Discrete(len(self.options))
         if hasattr(env, "state_space"):
             self.state_space = env.state_space
@@ -83,8 +99,10 @@ class ParallelOptionWrapper(ParallelEnv):
         point = self.runner.reset(seed=seed, options=options)
         self.agents = list(self.possible_agents)
         mask = self.runner.action_mask()
-        infos = {a: {**self._batched.infos.get(a, {}), "needs_decision": True, "action_mask": mask[0, i].astype(np.int8)}
-                 for i, a in enumerate(self.agents)}
+        infos = {
+            a: {**self._batched.infos.get(a, {}), "needs_decision": True, "action_mask": mask[0, i].astype(np.int8)}
+            for i, a in enumerate(self.agents)
+        }
         return self._per_agent(point.obs), infos
 
     def step(self, actions: dict[str, Any]):

@@ -1,0 +1,52 @@
+"""The batched protocol: B envs x N agents, as one object (shape names: B envs, N agents,
+D observation features, S state features).
+
+Every fast path (the rover core) and every adapter (VectorParallelEnv over any PettingZoo
+ParallelEnv) implements it; BatchedOptionRunner and the learners need nothing else.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from gymnasium import spaces
+
+
+@runtime_checkable
+class BatchedMultiAgentEnv(Protocol):
+    """reset(seed) -> obs [B, N, D]; step(actions [B, N, *action shape]) -> obs, reward [B] or
+    [B, N], terminated [B], truncated [B], info.
+
+    Optional parts a runner uses where present: `observation_space` / `action_space` (one
+    agent's, homogeneous agents), `horizon` or `max_cycles` (primitive steps per episode),
+    `state()` [B, S] with `state_space`, `alive` [B, N] (agents still in their episode), and
+    in info "terminations" / "truncations" [B, N] per agent.
+    """
+
+    n_envs: int
+    n_agents: int
+
+    def reset(self, seed: int | None = None, **kwargs: Any) -> np.ndarray: ...
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]: ...
+
+
+def primitive_action_template(space: spaces.Space | None, shape: tuple[int, int], width: int) -> np.ndarray:
+    """An array for B x N primitive actions in the space's own dtype and shape, filled with a
+    valid action (ignored for agents that run no option); without a space, float64 [B, N, width]."""
+    if space is None:
+        return np.zeros(shape + (width,), dtype=np.float64)
+    if isinstance(space, spaces.Discrete):
+        return np.full(shape, space.start, dtype=np.int64)
+    if isinstance(space, spaces.MultiDiscrete):
+        return np.broadcast_to(np.asarray(space.start, dtype=np.int64), shape + space.shape).copy()
+    if isinstance(space, spaces.MultiBinary):
+        return np.zeros(shape + tuple(np.atleast_1d(space.n)), dtype=np.int8)
+    if isinstance(space, spaces.Box):
+        filler = np.clip(np.zeros(space.shape), space.low, space.high).astype(space.dtype)
+        return np.broadcast_to(filler, shape + space.shape).copy()
+    raise ValueError(
+        f"primitive actions in a {type(space).__name__} space are not supported "
+        "(Box, Discrete, MultiDiscrete and MultiBinary are)"
+    )
