@@ -153,7 +153,9 @@ def test_fixed_mode_decides_every_ten_steps_with_returns_at_the_end():
         _, rewards, terms, _, infos = env.step({a: i % 4 for i, a in enumerate(env.agents)})
         decisions += 1
         # everyone chooses again every 10 steps; after the last step nobody does
-        assert all(info["option_duration"] == 10 and info["needs_decision"] == bool(env.agents) for info in infos.values())
+        assert all(
+            info["option_duration"] == 10 and info["needs_decision"] == bool(env.agents) for info in infos.values()
+        )
         assert infos["rover_5"]["option"] == "to_type_1"
     assert decisions == 6 and all(terms.values())
     assert len(set(rewards.values())) == 1  # gamma = 1: every agent gets the final global reward

@@ -1,14 +1,18 @@
-"""Option wrappers: Gymnasium (single agent), PettingZoo (parallel), and batched semi-MDP rollouts."""
+"""Option wrappers: Gymnasium (single agent), PettingZoo (parallel), B copies of any
+PettingZoo env as one batched env, and batched semi-MDP rollouts."""
 
 from options_rl.wrappers.batched_options import BatchedOptionRunner, DecisionPoint, ObservationChanged
 from options_rl.wrappers.option_wrapper import OptionWrapper
-from options_rl.wrappers.parallel_option_wrapper import ParallelEnvAsBatched, ParallelOptionWrapper
+from options_rl.wrappers.parallel_option_wrapper import ParallelOptionWrapper
+from options_rl.wrappers.protocol import BatchedMultiAgentEnv
+from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 __all__ = [
+    "BatchedMultiAgentEnv",
     "BatchedOptionRunner",
     "DecisionPoint",
     "ObservationChanged",
     "OptionWrapper",
-    "ParallelEnvAsBatched",
     "ParallelOptionWrapper",
+    "VectorParallelEnv",
 ]

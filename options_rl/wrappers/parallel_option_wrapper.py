@@ -1,11 +1,12 @@
 """ParallelOptionWrapper: a PettingZoo ParallelEnv -> a semi-MDP of option choices per agent.
 
-It runs the same BatchedOptionRunner as batched training (B = 1, through ParallelEnvAsBatched).
+It runs the same BatchedOptionRunner as batched training (B = 1, through VectorParallelEnv).
 
 API in termination mode: `infos[agent]["needs_decision"]` says which agents choose next;
 `step` reads the actions of those agents and ignores the others' (their options go on).
 An agent's reward is the discounted return of its option, reported at the step its option
-ends (0.0 while it is still running); every option ends at the episode's end.
+ends (0.0 while it is still running); every option ends at the episode's end, and an agent
+that leaves the episode early leaves `agents` with its option's return.
 """
 
 from __future__ import annotations
@@ -20,37 +21,7 @@ from pettingzoo import ParallelEnv
 from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner, SyncEvent
 from options_rl.wrappers.choices import option_index
-
-
-class ParallelEnvAsBatched:
-    """The batched protocol (B = 1) over a PettingZoo ParallelEnv whose agents all live to the end."""
-
-    n_envs = 1
-
-    def __init__(self, env: ParallelEnv) -> None:
-        self.env = env
-        self.agents = list(env.possible_agents)
-        self.n_agents = len(self.agents)
-        self.infos: dict[str, Any] = {}
-        self.last_terminated = False
-
-    def reset(self, **kwargs: Any) -> np.ndarray:
-        obs, self.infos = self.env.reset(**kwargs)
-        return self._stack(obs)
-
-    def step(self, actions: np.ndarray):
-        obs, rewards, terms, truncs, self.infos = self.env.step({a: actions[0, i] for i, a in enumerate(self.agents)})
-        missing = [a for a in self.agents if a not in obs]
-        if missing:
-            raise RuntimeError(f"agents {missing} left the episode early: option wrappers need every agent to the end")
-        reward = np.array([[rewards[a] for a in self.agents]], dtype=np.float64)
-        terminated = np.array([all(terms[a] for a in self.agents)])
-        truncated = np.array([all(truncs[a] for a in self.agents)])
-        self.last_terminated = bool(terminated[0])
-        return self._stack(obs), reward, terminated, truncated, {"agent_infos": self.infos}
-
-    def _stack(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return np.stack([np.asarray(obs[a]) for a in self.agents])[None]
+from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 
 class ParallelOptionWrapper(ParallelEnv):
@@ -69,13 +40,12 @@ class ParallelOptionWrapper(ParallelEnv):
     ) -> None:
         self.env = env
         self.options = list(options)
-        self.metadata = dict(
-            getattr(env, "metadata", {}), name=f"options_{getattr(env, 'metadata', {}).get('name', 'env')}"
-        )
+        name = getattr(env, "metadata", {}).get("name", "env")
+        self.metadata = dict(getattr(env, "metadata", {}), name=f"options_{name}")
         self.render_mode = getattr(env, "render_mode", None)
         self.possible_agents = list(env.possible_agents)
         self.agents: list[str] = []
-        self._batched = ParallelEnvAsBatched(env)
+        self._batched = VectorParallelEnv([lambda: env], autoreset=False)
         self.runner = BatchedOptionRunner(
             self._batched,
             self.options,
@@ -97,13 +67,18 @@ class ParallelOptionWrapper(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         point = self.runner.reset(seed=seed, options=options)
-        self.agents = list(self.possible_agents)
+        self.agents = [a for i, a in enumerate(self.possible_agents) if point.alive[0, i]]
         mask = self.runner.action_mask()
+        agent_infos = self._batched.last_infos[0]
         infos = {
-            a: {**self._batched.infos.get(a, {}), "needs_decision": True, "action_mask": mask[0, i].astype(np.int8)}
-            for i, a in enumerate(self.agents)
+            a: {
+                **agent_infos.get(a, {}),
+                "needs_decision": True,
+                "action_mask": mask[0, self.possible_agents.index(a)].astype(np.int8),
+            }
+            for a in self.agents
         }
-        return self._per_agent(point.obs), infos
+        return self._per_agent(point.obs, self.agents), infos
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
@@ -122,13 +97,14 @@ class ParallelOptionWrapper(ParallelEnv):
         running = self.runner.current[0].copy()
         choices_made = np.where(self.runner.needs_decision[0], choices[0], running)
         point = self.runner.step(choices)
-        done = bool(point.done[0])
         mask = self.runner.action_mask()
-        agents = self.agents
-        rewards = {a: float(point.option_return[0, i]) for i, a in enumerate(agents)}
+        agents = self.agents  # the agents that were in the episode when this step began
+        agent_infos = self._batched.last_infos[0]
+        index = {a: self.possible_agents.index(a) for a in agents}
+        rewards = {a: float(point.option_return[0, i]) for a, i in index.items()}
         infos = {
             a: {
-                **self._batched.infos.get(a, {}),
+                **agent_infos.get(a, {}),
                 "needs_decision": bool(point.needs_decision[0, i]),
                 "option": self.options[choices_made[i]].name,
                 "option_index": int(choices_made[i]),
@@ -136,14 +112,13 @@ class ParallelOptionWrapper(ParallelEnv):
                 "primitive_steps": point.steps,
                 "action_mask": mask[0, i].astype(np.int8),
             }
-            for i, a in enumerate(agents)
+            for a, i in index.items()
         }
-        terminated = done and self._batched.last_terminated
-        terminations = {a: terminated for a in agents}
-        truncations = {a: done and not terminated for a in agents}
-        if done:
-            self.agents = []
-        return self._per_agent(point.obs), rewards, terminations, truncations, infos
+        left = {a: not point.alive[0, i] or bool(point.done[0]) for a, i in index.items()}
+        terminations = {a: left[a] and bool(point.agent_terminal[0, i]) for a, i in index.items()}
+        truncations = {a: left[a] and not terminations[a] for a in agents}
+        self.agents = [a for a in agents if not left[a]]
+        return self._per_agent(point.obs, agents), rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
         return self.env.state()
@@ -154,5 +129,6 @@ class ParallelOptionWrapper(ParallelEnv):
     def close(self) -> None:
         self.env.close()
 
-    def _per_agent(self, obs: np.ndarray) -> dict[str, np.ndarray]:
-        return {a: obs[0, i] for i, a in enumerate(self.possible_agents)}
+    def _per_agent(self, obs: np.ndarray, agents: list[str]) -> dict[str, np.ndarray]:
+        shape = self.env.observation_space(agents[0]).shape if agents else None
+        return {a: obs[0, self.possible_agents.index(a)].reshape(shape) for a in agents}

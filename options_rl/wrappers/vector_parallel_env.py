@@ -1,0 +1,143 @@
+"""VectorParallelEnv: B copies of any PettingZoo ParallelEnv as one batched env (the batched
+protocol of options_rl.wrappers.protocol), in the manner of gymnasium's SyncVectorEnv.
+
+    env = VectorParallelEnv([lambda: simple_spread_v3.parallel_env() for _ in range(16)])
+    obs = env.reset(seed=0)                       # [B, N, D]
+    obs, reward, terminated, truncated, info = env.step(actions)   # actions [B, N, ...]
+
+Agents must be homogeneous (same observation and action spaces). An agent that is absent or
+has finished has zeros as its observation and False in `alive` [B, N]; its actions are not
+passed on. When an env's episode ends it is reset at once (with `autoreset`): `obs[b]` is
+the new episode's first observation and info["final_obs"][b] the last one of the ended
+episode. `terminated` and `truncated` [B] stay apart, and per agent in info["terminations"]
+and info["truncations"] [B, N].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+
+class VectorParallelEnv:
+    """B PettingZoo ParallelEnvs stepped together; obs [B, N, D] (observations flattened to D)."""
+
+    def __init__(
+        self, env_fns: Sequence[Callable[[], ParallelEnv]], *, horizon: int | None = None, autoreset: bool = True
+    ) -> None:
+        if len(env_fns) == 0:
+            raise ValueError("VectorParallelEnv needs at least one env factory")
+        self.envs = [fn() for fn in env_fns]
+        first = self.envs[0]
+        for k, env in enumerate(self.envs):
+            if not hasattr(env, "possible_agents") or not callable(getattr(env, "step", None)):
+                raise ValueError(f"env_fns[{k}] made a {type(env).__name__}, not a PettingZoo ParallelEnv")
+            if list(env.possible_agents) != list(first.possible_agents):
+                raise ValueError(f"env_fns[{k}] has agents {env.possible_agents}, env 0 has {first.possible_agents}")
+        self.agents = list(first.possible_agents)
+        self.n_envs, self.n_agents = len(self.envs), len(self.agents)
+        self.observation_space = first.observation_space(self.agents[0])
+        self.action_space = first.action_space(self.agents[0])
+        for agent in self.agents[1:]:
+            for what, mine in (("observation", first.observation_space(agent)), ("action", first.action_space(agent))):
+                reference = self.observation_space if what == "observation" else self.action_space
+                if mine != reference:
+                    raise ValueError(
+                        f"agent {agent!r} has {what} space {mine}, agent {self.agents[0]!r} has "
+                        f"{reference}: option selectors need homogeneous agents"
+                    )
+        if not isinstance(self.observation_space, spaces.Box):
+            raise ValueError(f"observations must be a Box space, got {self.observation_space}")
+        self.obs_dim = int(np.prod(self.observation_space.shape))
+        self.horizon = horizon if horizon is not None else getattr(first, "max_cycles", None)
+        if callable(getattr(first, "state", None)) and getattr(first, "state_space", None) is not None:
+            self.state_space = first.state_space
+        self.autoreset = autoreset
+        self.alive = np.zeros((self.n_envs, self.n_agents), dtype=bool)
+        self.last_infos: list[dict[str, Any]] = [{} for _ in self.envs]
+        self._index = {a: i for i, a in enumerate(self.agents)}
+
+    # ------------------------------------------------------------------ the batched protocol
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> np.ndarray:
+        """Reset every env (env b with seed + b, as SyncVectorEnv does); obs [B, N, D]."""
+        obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
+        for b in range(self.n_envs):
+            obs[b] = self._reset_one(b, None if seed is None else int(seed) + b, options)
+        return obs
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        actions = np.asarray(actions)
+        if actions.shape[:2] != (self.n_envs, self.n_agents):
+            raise ValueError(f"actions: expected shape ({self.n_envs}, {self.n_agents}, ...), got {actions.shape}")
+        shape = (self.n_envs, self.n_agents)
+        obs = np.zeros(shape + (self.obs_dim,), dtype=np.float32)
+        final_obs = np.zeros_like(obs)
+        reward = np.zeros(shape)
+        agent_terms, agent_truncs = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
+        terminated, truncated = np.zeros(self.n_envs, dtype=bool), np.zeros(self.n_envs, dtype=bool)
+        for b, env in enumerate(self.envs):
+            if not env.agents:
+                raise RuntimeError(f"env {b}'s episode is over: call reset() (or use autoreset=True)")
+            step_obs, rewards, terms, truncs, infos = env.step(
+                {a: self._cast(actions[b, self._index[a]], a) for a in env.agents}
+            )
+            self.last_infos[b] = infos
+            for a, o in step_obs.items():
+                obs[b, self._index[a]] = np.asarray(o, dtype=np.float32).reshape(-1)
+            for a, r in rewards.items():
+                reward[b, self._index[a]] = float(r)
+            for a in terms:
+                agent_terms[b, self._index[a]] = bool(terms[a])
+                agent_truncs[b, self._index[a]] = bool(truncs.get(a, False)) and not bool(terms[a])
+            self.alive[b] = [a in env.agents for a in self.agents]
+            if not env.agents:  # the episode is over
+                stepped = [self._index[a] for a in step_obs]
+                truncated[b] = bool(stepped) and bool(agent_truncs[b, stepped].all())
+                terminated[b] = not truncated[b]
+                final_obs[b] = obs[b]
+                if self.autoreset:
+                    obs[b] = self._reset_one(b, None, None)
+        info = {
+            "alive": self.alive.copy(),
+            "terminations": agent_terms,
+            "truncations": agent_truncs,
+            "final_obs": final_obs,
+            "agent_infos": list(self.last_infos),
+        }
+        return obs, reward, terminated, truncated, info
+
+    def state(self) -> np.ndarray:
+        """The envs' global states [B, S] (PettingZoo's `state()`)."""
+        if not callable(getattr(self.envs[0], "state", None)):
+            raise ValueError(f"{type(self.envs[0]).__name__} has no state()")
+        return np.stack([np.asarray(env.state(), dtype=np.float32).reshape(-1) for env in self.envs])
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    # ------------------------------------------------------------------ internals
+    def _reset_one(self, b: int, seed: int | None, options: dict[str, Any] | None) -> np.ndarray:
+        env_obs, infos = self.envs[b].reset(seed=seed, options=options)
+        self.last_infos[b] = infos
+        out = np.zeros((self.n_agents, self.obs_dim), dtype=np.float32)
+        for a, o in env_obs.items():
+            out[self._index[a]] = np.asarray(o, dtype=np.float32).reshape(-1)
+        self.alive[b] = [a in self.envs[b].agents for a in self.agents]
+        return out
+
+    def _cast(self, action: np.ndarray, agent: str) -> Any:
+        """One agent's action in the env's own space and dtype."""
+        space = self.action_space
+        if isinstance(space, spaces.Discrete):
+            value = np.asarray(action).reshape(-1)
+            if value.size != 1 or value[0] != np.round(value[0]):
+                raise ValueError(f"action of {agent}: {action!r} is not one integer for {space}")
+            return int(value[0])
+        if isinstance(space, (spaces.Box, spaces.MultiDiscrete, spaces.MultiBinary)):
+            return np.asarray(action, dtype=space.dtype).reshape(space.shape)
+        return action

@@ -1,0 +1,100 @@
+"""A tiny PettingZoo ParallelEnv for the bring-your-own-env tests: Discrete actions, agents
+that finish early, episodes of different lengths, truncation apart from termination."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from options_rl.options import Option
+
+STAY, LEFT, RIGHT = 0, 1, 2
+
+
+class LineWorld(ParallelEnv):
+    """N agents on the integers 0..length. Discrete(3): stay, left, right. An agent that reaches
+    `length` gets +1, is terminated and leaves; every step costs each agent `step_cost`. The
+    episode is truncated after `max_cycles` steps; it terminates when every agent has left.
+    obs: [position / length, t / max_cycles]; state(): every agent's position / length."""
+
+    metadata = {"name": "line_world_v0", "render_modes": []}
+
+    def __init__(
+        self,
+        n_agents: int = 2,
+        length: int = 3,
+        max_cycles: int = 10,
+        step_cost: float = 0.0,
+        starts: list[int] | None = None,
+    ) -> None:
+        self.possible_agents = [f"agent_{i}" for i in range(n_agents)]
+        self.length, self.max_cycles, self.step_cost = length, max_cycles, step_cost
+        self.starts = starts
+        self.agents: list[str] = []
+        self.state_space = spaces.Box(0.0, 1.0, (n_agents,), np.float32)
+        self._obs_space = spaces.Box(0.0, 1.0, (2,), np.float32)
+        self._act_space = spaces.Discrete(3)
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._act_space
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None or not hasattr(self, "_rng"):
+            self._rng = np.random.default_rng(seed)  # reset(seed=None) continues the stream, as PettingZoo envs do
+        n = len(self.possible_agents)
+        starts = self.starts if self.starts is not None else self._rng.integers(0, self.length, n).tolist()
+        self.pos = {a: int(s) for a, s in zip(self.possible_agents, starts)}
+        self.t = 0
+        self.agents = list(self.possible_agents)
+        return {a: self._obs(a) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        self.t += 1
+        rewards, terms, truncs, obs = {}, {}, {}, {}
+        for a in self.agents:
+            action = actions[a]
+            assert isinstance(action, int) and 0 <= action < 3, f"{a}: {action!r}"
+            self.pos[a] = int(np.clip(self.pos[a] + (action == RIGHT) - (action == LEFT), 0, self.length))
+            arrived = self.pos[a] == self.length
+            rewards[a] = (1.0 if arrived else 0.0) - self.step_cost
+            terms[a] = arrived
+            truncs[a] = self.t >= self.max_cycles and not arrived
+            obs[a] = self._obs(a)
+        self.agents = [a for a in self.agents if not (terms[a] or truncs[a])]
+        return obs, rewards, terms, truncs, {a: {} for a in obs}
+
+    def state(self) -> np.ndarray:
+        return np.array([self.pos[a] / self.length for a in self.possible_agents], dtype=np.float32)
+
+    def _obs(self, agent: str) -> np.ndarray:
+        return np.array([self.pos[agent] / self.length, self.t / self.max_cycles], dtype=np.float32)
+
+
+def constant(action: int):
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return np.full(np.shape(obs)[:-1], action, dtype=np.int64)
+
+    policy.batched = True  # type: ignore[attr-defined]
+    return policy
+
+
+def not_at_start(obs: np.ndarray) -> np.ndarray:
+    return np.asarray(obs)[..., 0] > 0
+
+
+not_at_start.batched = True  # type: ignore[attr-defined]
+
+
+def line_options(max_steps: int = 2) -> list[Option]:
+    """right, stay, and left (whose initiation set excludes position 0)."""
+    return [
+        Option(constant(RIGHT), name="right", max_steps=max_steps),
+        Option(constant(STAY), name="stay", max_steps=max_steps),
+        Option(constant(LEFT), name="left", max_steps=max_steps, initiation=not_at_start),
+    ]
