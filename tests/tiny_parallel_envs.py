@@ -76,25 +76,30 @@ class LineWorld(ParallelEnv):
         return np.array([self.pos[agent] / self.length, self.t / self.max_cycles], dtype=np.float32)
 
 
-def constant(action: int):
-    def policy(obs: np.ndarray) -> np.ndarray:
-        return np.full(np.shape(obs)[:-1], action, dtype=np.int64)
+def go_right(obs: np.ndarray) -> np.ndarray:
+    return np.full(np.shape(obs)[:-1], RIGHT, dtype=np.int64)
 
-    policy.batched = True  # type: ignore[attr-defined]
-    return policy
+
+def stay(obs: np.ndarray) -> np.ndarray:
+    return np.full(np.shape(obs)[:-1], STAY, dtype=np.int64)
+
+
+def go_left(obs: np.ndarray) -> np.ndarray:
+    return np.full(np.shape(obs)[:-1], LEFT, dtype=np.int64)
 
 
 def not_at_start(obs: np.ndarray) -> np.ndarray:
     return np.asarray(obs)[..., 0] > 0
 
 
-not_at_start.batched = True  # type: ignore[attr-defined]
+for _fn in (go_right, stay, go_left, not_at_start):
+    _fn.batched = True  # type: ignore[attr-defined]
 
 
 def line_options(max_steps: int = 2) -> list[Option]:
-    """right, stay, and left (whose initiation set excludes position 0)."""
+    """right, stay, and left (whose initiation set excludes position 0): scripted, saveable by name."""
     return [
-        Option(constant(RIGHT), name="right", max_steps=max_steps),
-        Option(constant(STAY), name="stay", max_steps=max_steps),
-        Option(constant(LEFT), name="left", max_steps=max_steps, initiation=not_at_start),
+        Option(go_right, name="right", max_steps=max_steps),
+        Option(stay, name="stay", max_steps=max_steps),
+        Option(go_left, name="left", max_steps=max_steps, initiation=not_at_start),
     ]

@@ -19,14 +19,15 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.multi_rover import ENV_ID, RoverConfig
+from envs.multi_rover import ENV_ID
 from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
+from zoo.env_registry import EnvSpec
 from zoo.hyperparams_io import load_hyperparams
 from zoo.jobs import Job, run_jobs
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.selector_training import SelectorRunHyperparams, load_skills
+from zoo.selector_training import SelectorRunHyperparams
 from zoo.tables import markdown_table, summary_rows
 
 
@@ -104,7 +105,7 @@ def main(argv: list[str] | None = None) -> Path | None:
         if args.episodes is not None:
             hp_dict["n_episodes"] = args.episodes
         hps[variant] = SelectorRunHyperparams.from_dict(hp_dict)
-        load_skills(args.skills, RoverConfig.from_dict(hps[variant].env_kwargs))
+        EnvSpec(ENV_ID, hps[variant].env_kwargs).load_library(args.skills)
     out = next_run_dir(args.log_folder, "ablation", ENV_ID)
     skills = str(args.skills.resolve())
     write_run_metadata(out, {"skills": skills, "seeds": seeds, "variants": variants})

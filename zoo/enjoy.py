@@ -43,44 +43,46 @@ def enjoy(
     out_dir: Path | None = None,
     seed: int = 20_000,
 ) -> tuple[Path | None, list[Path], list[float]]:
-    """Greedy episodes of the run's team; returns (rrd path, path plots, rewards)."""
+    """Greedy episodes of the run's team; returns (rrd path, path plots, rewards). Rover runs get
+    the 2-D scene and path plots; any other env gets each agent's option, Q-values and the team
+    reward as time series."""
     run = load_run(run_dir)
     out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "enjoy"
     runner = run.runner(1, env_wrapper=StepRecorder)
     model = run.model(runner)
-    agents = [f"rover_{i}" for i in range(run.config.n_rovers)]
     logger = RerunRolloutLogger(
         "options-rl enjoy",
-        agents,
+        run.spec.agent_names(),
         run.library.names,
         rrd_path=None if spawn else (rrd or out_dir / "rollout.rrd"),
         spawn=spawn,
     )
-    logger.log_scene(rover_scene(run))
+    if run.is_rover:
+        logger.log_scene(rover_scene(run))
     plots, rewards = [], []
     for episode in range(n_episodes):
         logger.start_episode(episode)
         point = runner.reset(seed=seed + episode)
-        core = runner.env.env
-        paths = [core.positions[0].copy()]
+        paths = [runner.env.env.positions[0].copy()] if run.is_rover else []
         while not point.done.all():
             q = model.q_values(point.obs)[0]
-            choices = q.argmax(axis=-1)[None]
+            mask = runner.action_mask(point.obs) if runner.has_initiation_sets else None
+            choices = model.predict(point.obs, mask)
             decided = np.where(point.needs_decision[0][:, None], q, np.nan)
             point = runner.step(choices)
             for k, (_, reward, info) in enumerate(runner.env.drain()):
-                progress = int(info["progress"][0])
-                paths.append(info["positions"][0].copy())
-                logger.log_step(
-                    info["positions"][0],
-                    runner.current[0],
-                    decided if k == 0 else None,
-                    {"progress": progress / len(run.config.sequence), "reward": float(reward[0])},
-                )
+                team_reward = float(np.mean(reward[0]))
+                if run.is_rover:
+                    paths.append(info["positions"][0].copy())
+                    scalars = {"progress": int(info["progress"][0]) / len(run.config.sequence), "reward": team_reward}
+                    logger.log_step(info["positions"][0], runner.current[0], decided if k == 0 else None, scalars)
+                else:
+                    logger.log_step(None, runner.current[0], decided if k == 0 else None, {"reward": team_reward})
         rewards.append(float(point.episode_return[0]))
-        plots.append(
-            save_paths_plot(run.config, np.stack(paths), rewards[-1], out_dir / f"paths_episode_{episode}.png")
-        )
+        if run.is_rover:
+            plots.append(
+                save_paths_plot(run.config, np.stack(paths), rewards[-1], out_dir / f"paths_episode_{episode}.png")
+            )
     return logger.close(), plots, rewards
 
 
@@ -93,8 +95,8 @@ def main(argv: list[str] | None = None) -> None:
     target.add_argument("--spawn", action="store_true", help="open the rerun viewer instead of writing a file")
     args = parser.parse_args(argv)
     rrd, plots, rewards = enjoy(args.run, args.n_episodes, args.rrd, args.spawn)
-    for k, (plot, reward) in enumerate(zip(plots, rewards)):
-        print(f"episode {k}: global reward {reward:.2f}, paths {plot}")
+    for k, reward in enumerate(rewards):
+        print(f"episode {k}: team return {reward:.2f}" + (f", paths {plots[k]}" if k < len(plots) else ""))
     if rrd is not None:
         print(f"rerun recording: {rrd}  (view it with: rerun {rrd})")
 

@@ -94,7 +94,8 @@ def main(argv: list[str] | None = None) -> Path:
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ValueError(f"--methods: unknown {unknown} (known: {list(METHODS)})")
-    from zoo.selector_training import SelectorRunHyperparams, load_skills
+    from zoo.env_registry import EnvSpec
+    from zoo.selector_training import SelectorRunHyperparams
 
     selector_hp = {}
     for method in methods:
@@ -103,7 +104,7 @@ def main(argv: list[str] | None = None) -> Path:
             hp_dict["n_episodes"] = episodes
             selector_hp[method] = SelectorRunHyperparams.from_dict(hp_dict)
     if args.skills is not None:
-        load_skills(args.skills, RoverConfig())  # refuse a bad library before any folder exists
+        EnvSpec(ENV_ID).load_library(args.skills)  # refuse a bad library before any folder exists
     start = time.perf_counter()
     run_dir = next_run_dir(args.log_folder, "experiments", args.name)
     write_run_metadata(

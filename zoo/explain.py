@@ -78,11 +78,95 @@ def explain(run_dir: Path, resolution: int = 60, out_dir: Path | None = None, ma
     return panel, grid, grids, xs, ys
 
 
+def decision_observations(run, model, n_episodes: int = 20, seed: int = 30_000) -> np.ndarray:
+    """The observations [M, D] at the team's greedy decision points."""
+    runner = run.runner(n_episodes)
+    point = runner.reset(seed=seed)
+    seen: list[np.ndarray] = []
+    while not point.done.all():
+        seen.append(point.obs[point.needs_decision])
+        mask = runner.action_mask(point.obs) if runner.has_initiation_sets else None
+        point = runner.step(model.predict(point.obs, mask))
+    return np.concatenate(seen)
+
+
+def explain_features(
+    run_dir: Path,
+    features: tuple[int, int],
+    resolution: int = 60,
+    out_dir: Path | None = None,
+    ranges: tuple[float, float, float, float] | None = None,
+):
+    """Any env: sweep observation features i (x) and j (y), the rest at the mean decision-point
+    observation; one panel per agent. Returns (grid path, grids [1, N, ys, xs], xs, ys)."""
+    run = load_run(run_dir)
+    out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "explain"
+    model = run.model(run.runner(1))
+    obs = decision_observations(run, model)
+    i, j = features
+    dim = obs.shape[1]
+    for k in (i, j):
+        if not 0 <= k < dim:
+            raise ValueError(f"--features {i} {j}: feature {k} is outside the {dim}-dim observation")
+    reference = obs.mean(axis=0)
+    if ranges is None:
+        ranges = (float(obs[:, i].min()), float(obs[:, i].max()), float(obs[:, j].min()), float(obs[:, j].max()))
+    xs = np.linspace(ranges[0], ranges[1], resolution)
+    ys = np.linspace(ranges[2], ranges[3], resolution)
+    n_agents = model.n_agents
+
+    def make_obs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        out = np.repeat(reference[None], len(x), axis=0).astype(np.float32)
+        out[:, i], out[:, j] = x, y
+        return out
+
+    def q_fn(o: np.ndarray) -> np.ndarray:
+        return model.q_values(np.repeat(o[:, None], n_agents, axis=1))
+
+    choices, _ = decision_grid(q_fn, make_obs, xs, ys)
+    grids = choices[None]
+    agents = run.spec.agent_names()
+    grid = plot_grid(
+        out_dir / f"decision_boundaries_f{i}_f{j}.png",
+        grids,
+        xs,
+        ys,
+        run.library.names,
+        [f"features {i} (x) and {j} (y)"],
+        agents,
+        f"obs[{i}]",
+        f"obs[{j}]",
+    )
+    return grid, grids, xs, ys
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m zoo.explain", description=__doc__.split("\n")[0])
     parser.add_argument("--run", type=Path, required=True, help="a selector run folder (logs/selector/...)")
     parser.add_argument("--resolution", type=int, default=60, help="grid cells per axis")
+    parser.add_argument(
+        "--features",
+        type=int,
+        nargs=2,
+        default=None,
+        metavar=("I", "J"),
+        help="any env: sweep observation features I (x) and J (y), the rest at their mean",
+    )
+    parser.add_argument(
+        "--ranges",
+        type=float,
+        nargs=4,
+        default=None,
+        metavar=("XLO", "XHI", "YLO", "YHI"),
+        help="the sweep's ranges (default: the values seen at decisions)",
+    )
     args = parser.parse_args(argv)
+    if args.features is not None or not load_run(args.run).is_rover:
+        if args.features is None:
+            raise ValueError("--features I J is needed for an env other than the rovers (two observation indices)")
+        grid, *_ = explain_features(args.run, tuple(args.features), args.resolution, ranges=args.ranges)
+        print(f"wrote {grid}")
+        return
     panel, grid, *_ = explain(args.run, args.resolution)
     print(f"wrote {panel} and {grid}")
 

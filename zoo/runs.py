@@ -1,4 +1,4 @@
-"""Loading a trained selector run folder back: its config, skills, runner and model."""
+"""Loading a trained selector run folder back: its env, config, skills, runner and model."""
 
 from __future__ import annotations
 
@@ -8,26 +8,37 @@ from typing import Any
 
 import yaml
 
-from envs.multi_rover import RoverConfig
 from options_rl.learners import OptionSelectors
 from options_rl.learners.persistence import checkpoint_model_path, has_checkpoint
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner
-from zoo.selector_training import SelectorRunHyperparams, load_skills, make_runner
+from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
+from zoo.selector_training import SelectorRunHyperparams, make_runner
 
 
 @dataclass
 class LoadedRun:
     run_dir: Path
-    config: RoverConfig
+    spec: EnvSpec
     library: OptionLibrary
     hyperparams: SelectorRunHyperparams
     seed: int
     metadata: dict[str, Any]
 
+    @property
+    def is_rover(self) -> bool:
+        return self.spec.env_id == DEFAULT_ENV_ID
+
+    @property
+    def config(self) -> Any:
+        """The rover domain's RoverConfig (only for rover runs)."""
+        if not self.is_rover:
+            raise ValueError(f"{self.run_dir} is a run on {self.spec.env_id!r}, not on the rover domain")
+        return self.spec.hooks.config(self.spec)
+
     def runner(self, n_envs: int, env_wrapper=None) -> BatchedOptionRunner:
         hp = self.hyperparams
-        runner = make_runner(self.config, self.library, hp.decision_mode, n_envs, hp.decision_period)
+        runner = make_runner(self.spec, self.library, hp.decision_mode, n_envs, hp.decision_period, hp.selector.gamma)
         if env_wrapper is not None:
             runner.env = env_wrapper(runner.env)
         return runner
@@ -47,7 +58,9 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     if not config_path.exists():
         raise FileNotFoundError(f"{run_dir} is not a selector run folder (no config.yml)")
     meta = yaml.safe_load(config_path.read_text())
+    if not isinstance(meta, dict) or not {"hyperparams", "skills", "seed"} <= set(meta):
+        raise ValueError(f"{config_path}: expected the keys hyperparams, skills and seed")
     hp = SelectorRunHyperparams.from_dict(meta["hyperparams"])
-    config = RoverConfig.from_dict(hp.env_kwargs)
-    library = load_skills(meta["skills"], config)
-    return LoadedRun(run_dir, config, library, hp, int(meta["seed"]), meta)
+    spec = EnvSpec(meta.get("env_id", DEFAULT_ENV_ID), hp.env_kwargs)
+    library = spec.load_library(meta["skills"])
+    return LoadedRun(run_dir, spec, library, hp, int(meta["seed"]), meta)

@@ -1,4 +1,4 @@
-"""Wiring of option selectors to the multi-rover domain: runners, one seed's run on disk.
+"""Wiring of option selectors to an env (the rovers by default): runners, one seed's run on disk.
 
 A run folder holds config.yml, command.txt, progress.csv, evaluations.npz, model.zip and the
 checkpoint (checkpoint.json naming its files). The folder is locked while a process trains in
@@ -21,16 +21,16 @@ import numpy as np
 import torch
 from stable_baselines3.common.logger import Logger
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig
 from options_rl.learners.persistence import has_checkpoint
 from options_rl.options import OptionLibrary
 from options_rl.validation import bytes_text, check_choice, check_int
-from options_rl.wrappers import BatchedOptionRunner, ObservationChanged
+from options_rl.wrappers import BatchedOptionRunner
 from options_rl.wrappers.batched_options import DECISION_MODES
 from zoo.csv_log import AppendingCSVOutputFormat
+from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
 from zoo.progress import progress_bar
 from zoo.run_dirs import RunLock
 
@@ -59,7 +59,7 @@ class SelectorRunHyperparams:
         for name in ("n_episodes", "eval_every", "n_eval_episodes", "checkpoint_every"):
             object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
         if not isinstance(self.env_kwargs, dict):
-            raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of RoverConfig fields")
+            raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of the env's kwargs")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SelectorRunHyperparams:
@@ -76,37 +76,23 @@ class SelectorRunHyperparams:
         }
 
 
-# Env settings the skills never see (they read the quadrant sensors only): a library trained
-# without them still fits an env that has them.
-SKILL_BLIND_FIELDS = ("time_feature", "sequence")
-
-
-def load_skills(path: str | Path, config: RoverConfig) -> OptionLibrary:
-    wanted = {k: v for k, v in config.to_dict().items() if k not in SKILL_BLIND_FIELDS}
-    library = OptionLibrary.load(path)
-    library.check_compatible(
-        env_config={**{k: library.env_config.get(k) for k in SKILL_BLIND_FIELDS}, **wanted}, source=str(path)
-    )
-    return library
-
-
 def make_runner(
-    config: RoverConfig,
+    spec: EnvSpec,
     library: OptionLibrary,
     decision_mode: str,
     n_envs: int,
     period: int | None = None,
     gamma: float = 1.0,
 ) -> BatchedOptionRunner:
-    """Rovers run the library's skills; in termination mode they also all choose again when the
-    sequence advances (the next-type one-hot in their observation changes)."""
+    """The env's batched form running the library's options; in termination mode the domain's
+    sync event (for the rovers: the sequence advanced) makes every agent of an env choose again."""
     return BatchedOptionRunner(
-        BatchedRoverCore(config, n_envs=n_envs),
+        spec.make_batched(n_envs),
         list(library),
         decision_mode=decision_mode,
         period=period,
         gamma=gamma,
-        sync_event=ObservationChanged(config.next_type_indices),
+        sync_event=spec.sync_event(),
     )
 
 
@@ -125,16 +111,18 @@ def changed_settings(saved: dict[str, Any], wanted: dict[str, Any], prefix: str 
 class SelectorRun:
     """One seed's training run in a folder: progress.csv, evaluations.npz, model.zip, checkpoints."""
 
-    def __init__(self, run_dir: Path, library_path: Path, hp: SelectorRunHyperparams, seed: int) -> None:
+    def __init__(
+        self, run_dir: Path, library_path: Path, hp: SelectorRunHyperparams, seed: int, env_id: str = DEFAULT_ENV_ID
+    ) -> None:
         self.run_dir, self.hp, self.seed = Path(run_dir), hp, check_int("seed", seed, 0)
-        self.config = RoverConfig.from_dict(hp.env_kwargs)
-        self.library = load_skills(library_path, self.config)
+        self.spec = EnvSpec(env_id, hp.env_kwargs)
+        self.library = self.spec.load_library(library_path)
         gamma = hp.selector.gamma
         runner = make_runner(
-            self.config, self.library, hp.decision_mode, hp.selector.n_parallel_episodes, hp.decision_period, gamma
+            self.spec, self.library, hp.decision_mode, hp.selector.n_parallel_episodes, hp.decision_period, gamma
         )
         self.eval_runner = make_runner(
-            self.config, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma
+            self.spec, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma
         )
         self.model = OptionSelectors(runner, hp.selector, seed=self.seed)
         self.eval_episodes: list[int] = []
@@ -278,8 +266,14 @@ class SelectorRun:
 
 
 def train_selector_job(
-    run_dir: str, library: str, hyperparams: dict[str, Any], seed: int, method: str = "selector", resume: bool = False
+    run_dir: str,
+    library: str,
+    hyperparams: dict[str, Any],
+    seed: int,
+    method: str = "selector",
+    resume: bool = False,
+    env_id: str = DEFAULT_ENV_ID,
 ) -> dict[str, Any]:
     """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes)."""
-    run = SelectorRun(Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hyperparams), seed)
+    run = SelectorRun(Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hyperparams), seed, env_id)
     return {**run.train(progress=False, resume=resume), "method": method}

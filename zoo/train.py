@@ -25,11 +25,12 @@ from typing import Any
 
 import yaml
 
-from envs.multi_rover import ENV_ID, RoverConfig
+from envs.multi_rover import RoverConfig
 from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted, run_cli
+from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec, parse_env_kwargs
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import Job, run_jobs
+from zoo.jobs import Job, resolve, run_jobs
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 
@@ -37,18 +38,23 @@ PROG = "python -m zoo.train"
 
 
 def train_skills_command(args: argparse.Namespace) -> Path:
+    env_id = args.env or DEFAULT_ENV_ID
+    if env_id != DEFAULT_ENV_ID:
+        return train_domain_skills(args, env_id)
     from zoo.plot import plot_fitness, write_fitness_csv
     from zoo.skill_training import SkillHyperparams, train_skills
 
-    hp_dict = load_hyperparams("skills", ENV_ID, args.hyperparams)
+    hp_dict = load_hyperparams("skills", env_id, args.hyperparams)
     if args.generations is not None:
         hp_dict["generations"] = args.generations
+    if args.env_kwargs:
+        hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **args.env_kwargs}
     hp = SkillHyperparams.from_dict(hp_dict)
     config = RoverConfig.from_dict(hp.env_kwargs)
-    run_dir = next_run_dir(args.log_folder, "skills", ENV_ID)  # claimed before evolving: a bad folder fails first
+    run_dir = next_run_dir(args.log_folder, "skills", env_id)  # claimed before evolving: a bad folder fails first
     try:
         write_run_metadata(
-            run_dir, {"env_id": ENV_ID, "seed": args.seed, "env": config.to_dict(), "hyperparams": hp.to_dict()}
+            run_dir, {"env_id": env_id, "seed": args.seed, "env": config.to_dict(), "hyperparams": hp.to_dict()}
         )
         library, results = train_skills(config, hp, seed=args.seed, workers=args.workers, progress=not args.no_progress)
     except BaseException:
@@ -60,6 +66,28 @@ def train_skills_command(args: argparse.Namespace) -> Path:
     reach = ", ".join(f"{r['validation_reach']:.3f}" for r in results)
     secs = max(r["seconds"] for r in results)
     print(f"skills: validation reach per type [{reach}], slowest skill {secs:.1f} s; wrote {run_dir / 'skills.npz'}")
+    return run_dir
+
+
+def train_domain_skills(args: argparse.Namespace, env_id: str) -> Path:
+    """Skills of an env whose domain package builds its own library (hooks.build_skills)."""
+    spec = EnvSpec(env_id, dict(args.env_kwargs))
+    if env_id not in SKILL_BUILDERS:
+        raise ValueError(
+            f"--env {env_id!r}: its domain has no skill builder; build an OptionLibrary with "
+            "options_rl (MLP, SB3 or scripted options) and pass it to `selector --skills`"
+        )
+    build = resolve(SKILL_BUILDERS[env_id])
+    spec.make_parallel()  # refuse bad env kwargs before any folder exists
+    run_dir = next_run_dir(args.log_folder, "skills", spec.file_name())
+    try:
+        write_run_metadata(run_dir, {"env_id": env_id, "seed": args.seed, "env_kwargs": spec.env_kwargs})
+        library, summary = build(spec, seed=args.seed, progress=not args.no_progress)
+    except BaseException:
+        shutil.rmtree(run_dir, ignore_errors=True)
+        raise
+    library.save(run_dir / "skills.npz")
+    print(f"skills: {summary}; wrote {run_dir / 'skills.npz'}")
     return run_dir
 
 
@@ -84,9 +112,14 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
     if not isinstance(saved, dict) or not {"hyperparams", "skills", "seed"} <= set(saved):
         raise ValueError(f"{config_path}: expected the keys hyperparams, skills and seed")
     hp_dict = dict(saved["hyperparams"])
+    env_id = saved.get("env_id", DEFAULT_ENV_ID)
+    if args.env is not None and args.env != env_id:
+        raise ValueError(f"--resume {run_dir}: the run is on {env_id!r}, not on --env {args.env!r}")
+    if args.env_kwargs:
+        raise ValueError(f"--resume {run_dir}: a run continues with its own env_kwargs; --env-kwargs is refused")
     if args.hyperparams is not None or args.set:
         wanted = (
-            apply_overrides(load_hyperparams("selector", ENV_ID, args.hyperparams), args.set)
+            apply_overrides(load_hyperparams("selector", env_id, args.hyperparams), args.set)
             if args.hyperparams is not None
             else apply_overrides(copy.deepcopy(hp_dict), args.set)
         )
@@ -107,7 +140,7 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
         overrides.append({"n_episodes": args.n_episodes, "command": command_line(sys.argv)})
         hp_dict["n_episodes"] = args.n_episodes
     hp = SelectorRunHyperparams.from_dict(hp_dict)
-    run = SelectorRun(run_dir, Path(saved["skills"]), hp, saved["seed"])
+    run = SelectorRun(run_dir, Path(saved["skills"]), hp, saved["seed"], env_id)
     if overrides != saved.get("overrides", []):
         with RunLock(run_dir):  # record the longer budget only if nobody else is training here
             atomic_write_text(
@@ -121,28 +154,43 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
     return [run_dir]
 
 
+def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any]:
+    """The yml entry of the env id, with --set, --n-episodes and --env-kwargs applied."""
+    hp_dict = apply_overrides(load_hyperparams("selector", env_id, args.hyperparams), args.set)
+    if args.n_episodes is not None:
+        hp_dict["n_episodes"] = args.n_episodes
+    if args.env_kwargs:
+        hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **args.env_kwargs}
+    return hp_dict
+
+
 def train_selector_command(args: argparse.Namespace) -> list[Path]:
-    from zoo.selector_training import SelectorRunHyperparams, load_skills
+    from zoo.selector_training import SelectorRunHyperparams
 
     if args.resume is not None:
         return resume_selector_command(args)
     if args.skills is None:
         raise ValueError("--skills LIBRARY is required (or --resume RUN_DIR)")
-    hp_dict = apply_overrides(load_hyperparams("selector", ENV_ID, args.hyperparams), args.set)
-    if args.n_episodes is not None:
-        hp_dict["n_episodes"] = args.n_episodes
-    hp = SelectorRunHyperparams.from_dict(hp_dict)
-    load_skills(args.skills, RoverConfig.from_dict(hp.env_kwargs))  # refuse a bad library before any folder exists
+    env_id = args.env or DEFAULT_ENV_ID
+    hp = SelectorRunHyperparams.from_dict(selector_hyperparams(args, env_id))
+    spec = EnvSpec(env_id, hp.env_kwargs)
+    spec.load_library(args.skills)  # refuse a bad env or library before any folder exists
     seeds = resolve_seeds(args, [args.seed])
     skills = str(Path(args.skills).resolve())
     jobs = []
     for seed in seeds:
-        run_dir = next_run_dir(args.log_folder, "selector", ENV_ID)
-        write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
+        run_dir = next_run_dir(args.log_folder, "selector", spec.file_name())
+        write_run_metadata(run_dir, {"env_id": env_id, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
         jobs.append(
             Job(
                 "zoo.selector_training:train_selector_job",
-                {"run_dir": str(run_dir), "library": skills, "hyperparams": hp.to_dict(), "seed": seed},
+                {
+                    "run_dir": str(run_dir),
+                    "library": skills,
+                    "hyperparams": hp.to_dict(),
+                    "seed": seed,
+                    "env_id": env_id,
+                },
                 label=f"seed {seed}",
             )
         )
@@ -150,7 +198,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
         from zoo.selector_training import SelectorRun
 
         results = [
-            SelectorRun(Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0]).train(
+            SelectorRun(Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0], env_id).train(
                 progress=not args.no_progress
             )
         ]
@@ -173,10 +221,24 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     return [Path(job.kwargs["run_dir"]) for job in jobs]
 
 
+def add_env_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--env", default=None, help=f"a PettingZoo registry id or a 'module:factory' path (default {DEFAULT_ENV_ID})"
+    )
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        default=[],
+        metavar="KEY:VALUE",
+        help="keyword arguments of the env, e.g. N:3 max_cycles:25 (values read as yaml)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description="Train skills or selectors.")
     sub = parser.add_subparsers(dest="what", required=True)
     skills = sub.add_parser("skills", help="evolve one skill per POI type (thesis Algorithm 1)")
+    add_env_arguments(skills)
     skills.add_argument("-f", "--log-folder", default="logs")
     skills.add_argument("--seed", type=int, default=0)
     skills.add_argument("--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/skills.yml)")
@@ -186,6 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     skills.set_defaults(run=train_skills_command)
 
     selector = sub.add_parser("selector", help="train per-rover option selectors (thesis Algorithm 2)")
+    add_env_arguments(selector)
     selector.add_argument("--skills", default=None, help="the OptionLibrary (.npz) of the skills to choose from")
     selector.add_argument("-f", "--log-folder", default="logs")
     selector.add_argument("--seed", type=int, default=0, help="the seed of a single run")
@@ -211,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None):
     """Parse and run; returns what the subcommand returns (run folders)."""
     args = build_parser().parse_args(argv)
+    args.env_kwargs = parse_env_kwargs(args.env_kwargs)
     return args.run(args)
 
 

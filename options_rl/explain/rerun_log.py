@@ -110,19 +110,25 @@ class RerunRolloutLogger:
 
     def log_step(
         self,
-        positions: np.ndarray,
+        positions: np.ndarray | None,
         options: Sequence[int],
         q_values: np.ndarray | None = None,
         scalars: dict[str, float] | None = None,
     ) -> None:
-        """positions [N, 2]; options [N] running now; q_values [N, K] where agents just decided."""
+        """positions [N, 2] (None for an env without positions: then each agent's option is a
+        time series `options/<agent>`); options [N] running now; q_values [N, K] where agents
+        just decided (NaN rows for the others)."""
         rec = self.rec
         rec.set_time("step", sequence=self.step)
-        for trail, p in zip(self._trails, positions):
-            trail.append(np.asarray(p, dtype=np.float64))
-        labels = [f"{a}: {self.option_names[o]}" for a, o in zip(self.agent_names, options)]
-        rec.log("world/agents", rr.Points2D(positions, colors=self.colors, radii=0.35, labels=labels))
-        rec.log("world/trails", rr.LineStrips2D([np.stack(t) for t in self._trails], colors=self.colors))
+        if positions is not None:
+            for trail, p in zip(self._trails, positions):
+                trail.append(np.asarray(p, dtype=np.float64))
+            labels = [f"{a}: {self.option_names[o]}" for a, o in zip(self.agent_names, options)]
+            rec.log("world/agents", rr.Points2D(positions, colors=self.colors, radii=0.35, labels=labels))
+            rec.log("world/trails", rr.LineStrips2D([np.stack(t) for t in self._trails], colors=self.colors))
+        else:
+            for agent, option in zip(self.agent_names, options):
+                rec.log(f"options/{agent}", rr.Scalars(float(option)))
         for i, option in enumerate(options):
             if option != self._last_option[i]:
                 rec.log("options/log", rr.TextLog(f"{self.agent_names[i]} -> {self.option_names[option]}"))

@@ -1,8 +1,10 @@
 """OptionLibrary: an ordered list of options plus metadata, saved as one safe .npz file.
 
-The file holds the MLP weights and a JSON description (no pickled code): the options'
-names, step limits, policy layouts and termination/initiation specs, the observation and
-action spaces, the env config the skills were trained on and training figures.
+The file holds the options' arrays and a JSON description (no pickled code): names, step
+limits, each policy (an MLP, a Stable-Baselines3 policy rebuilt from its class, spaces and
+weights, or a scripted function named by "module:function"), termination and initiation
+predicates, the observation and action spaces, the env config the skills were made for and
+training figures. The metadata carries its own checksum, each array one too.
 """
 
 from __future__ import annotations
@@ -15,67 +17,21 @@ import numpy as np
 from gymnasium import spaces
 
 from options_rl.common_io import load_npz_with_meta, save_npz_with_meta
-from options_rl.options.mlp import MLPPolicy
-from options_rl.options.option import Option, SensorThreshold
+from options_rl.options.codecs import (
+    policy_from_spec,
+    policy_to_spec,
+    predicate_from_spec,
+    predicate_to_spec,
+    space_from_spec,
+    space_to_spec,
+)
+from options_rl.options.option import Option
 
 FORMAT = "options-rl/option-library"
-VERSION = 1
+VERSION = 2
+READABLE_VERSIONS = (1, 2)  # version 1: MLP policies only, same layout
 
-
-def space_to_spec(space: spaces.Space) -> dict[str, Any]:
-    if isinstance(space, spaces.Box):
-        return {
-            "type": "Box",
-            "shape": list(space.shape),
-            "dtype": str(space.dtype),
-            "low": space.low.tolist(),
-            "high": space.high.tolist(),
-        }
-    if isinstance(space, spaces.Discrete):
-        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
-    raise ValueError(f"cannot save a {type(space).__name__} space (Box and Discrete are supported)")
-
-
-def space_from_spec(spec: dict[str, Any]) -> spaces.Space:
-    if spec.get("type") == "Box":
-        return spaces.Box(
-            low=np.asarray(spec["low"], dtype=spec["dtype"]),
-            high=np.asarray(spec["high"], dtype=spec["dtype"]),
-            dtype=spec["dtype"],
-        )
-    if spec.get("type") == "Discrete":
-        return spaces.Discrete(spec["n"], start=spec.get("start", 0))
-    raise ValueError(f"unknown space spec {spec!r}")
-
-
-def _predicate_to_spec(fn: Any, option: str, label: str) -> dict[str, Any] | None:
-    if fn is None:
-        return None
-    if hasattr(fn, "to_spec"):
-        return fn.to_spec()
-    raise ValueError(f"option {option!r}: its {label} {fn!r} cannot be saved (use SensorThreshold or None)")
-
-
-def _predicate_from_spec(spec: dict[str, Any] | None, option: str, label: str, obs_dim: int):
-    if spec is None:
-        return None
-    if not isinstance(spec, dict):
-        raise ValueError(f"option {option!r}: {label} spec {spec!r} is not a mapping")
-    if spec.get("type") == "sensor_threshold":
-        indices, threshold = spec.get("indices"), spec.get("threshold")
-        if (
-            not isinstance(indices, list)
-            or not indices
-            or not all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k < obs_dim for k in indices)
-        ):
-            raise ValueError(
-                f"option {option!r}: {label} indices {indices!r} must be a non-empty list of "
-                f"observation indices in [0, {obs_dim})"
-            )
-        if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not np.isfinite(threshold):
-            raise ValueError(f"option {option!r}: {label} threshold {threshold!r} must be a finite number")
-        return SensorThreshold(indices, threshold)
-    raise ValueError(f"option {option!r}: unknown {label} spec {spec!r}")
+__all__ = ["FORMAT", "VERSION", "OptionLibrary", "space_from_spec", "space_to_spec"]
 
 
 class OptionLibrary(Sequence[Option]):
@@ -85,8 +41,8 @@ class OptionLibrary(Sequence[Option]):
         self,
         options: Sequence[Option],
         *,
-        observation_space: spaces.Box,
-        action_space: spaces.Box,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
         env_config: dict[str, Any] | None = None,
         training: dict[str, Any] | None = None,
     ) -> None:
@@ -120,27 +76,15 @@ class OptionLibrary(Sequence[Option]):
         arrays: dict[str, np.ndarray] = {}
         described = []
         for i, option in enumerate(self.options):
-            policy = option.policy
-            if not isinstance(policy, MLPPolicy):
-                raise ValueError(
-                    f"option {option.name!r}: only MLPPolicy policies can be saved, got {type(policy).__name__}"
-                )
-            for layer, (w, b) in enumerate(zip(policy.weights, policy.biases)):
-                arrays[f"option{i}/w{layer}"] = w
-                arrays[f"option{i}/b{layer}"] = b
+            policy_spec, policy_arrays = policy_to_spec(option.policy, f"option{i}", option.name)
+            arrays.update(policy_arrays)
             described.append(
                 {
                     "name": option.name,
                     "max_steps": option.max_steps,
-                    "policy": {
-                        "type": "mlp",
-                        "layer_sizes": policy.layer_sizes,
-                        "activation": policy.activation,
-                        "output_activation": policy.output_activation,
-                        "input_indices": None if policy.input_indices is None else policy.input_indices.tolist(),
-                    },
-                    "termination": _predicate_to_spec(option.termination, option.name, "termination"),
-                    "initiation": _predicate_to_spec(option.initiation, option.name, "initiation"),
+                    "policy": policy_spec,
+                    "termination": predicate_to_spec(option.termination, option.name, "termination"),
+                    "initiation": predicate_to_spec(option.initiation, option.name, "initiation"),
                 }
             )
         meta = {
@@ -156,82 +100,49 @@ class OptionLibrary(Sequence[Option]):
 
     @classmethod
     def load(
-        cls, path: str | Path, *, observation_space: spaces.Box | None = None, env_config: dict[str, Any] | None = None
+        cls,
+        path: str | Path,
+        *,
+        observation_space: spaces.Space | None = None,
+        action_space: spaces.Space | None = None,
+        env_config: dict[str, Any] | None = None,
     ) -> OptionLibrary:
         """Read a library; checks its format, shapes and checksums, and (if given) that it was
-        made for `observation_space` and `env_config`. Raises ValueError naming what is wrong."""
+        made for these spaces and `env_config`. Raises ValueError naming the file and what is wrong."""
         meta, arrays = load_npz_with_meta(path, "option library")
         try:
-            library = cls._from_meta(path, meta, arrays)
+            library = cls._from_meta(meta, arrays)
         except (KeyError, TypeError, IndexError, AttributeError) as err:
             raise ValueError(f"{path}: the library's metadata is malformed ({type(err).__name__}: {err})") from err
         except ValueError as err:
-            if str(path) in str(err):
-                raise
             raise ValueError(f"{path}: {err}") from err
-        library.check_compatible(observation_space=observation_space, env_config=env_config, source=str(path))
+        library.check_compatible(
+            observation_space=observation_space, action_space=action_space, env_config=env_config, source=str(path)
+        )
         return library
 
     @classmethod
-    def _from_meta(cls, path: str | Path, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> OptionLibrary:
+    def _from_meta(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> OptionLibrary:
         if meta.get("format") != FORMAT:
-            raise ValueError(f"{path}: format {meta.get('format')!r} is not {FORMAT!r}")
-        if meta.get("version") != VERSION:
-            raise ValueError(f"{path}: version {meta.get('version')!r} is not supported (expected {VERSION})")
+            raise ValueError(f"format {meta.get('format')!r} is not {FORMAT!r}")
+        if meta.get("version") not in READABLE_VERSIONS:
+            raise ValueError(f"version {meta.get('version')!r} is not supported (expected one of {READABLE_VERSIONS})")
         obs_space = space_from_spec(meta["observation_space"])
         act_space = space_from_spec(meta["action_space"])
-        if not isinstance(obs_space, spaces.Box) or not isinstance(act_space, spaces.Box):
-            raise ValueError(f"{path}: MLP options need Box observation and action spaces")
-        obs_shape, act_shape = obs_space.shape, act_space.shape
+        obs_dim = int(np.prod(obs_space.shape or (0,)))
         options = []
+        if not isinstance(meta["options"], list):
+            raise ValueError(f"options {meta['options']!r} is not a list")
         for i, spec in enumerate(meta["options"]):
             name = spec["name"]
-            pol = spec["policy"]
-            if pol.get("type") != "mlp":
-                raise ValueError(f"{path}: option {name!r} has unknown policy type {pol.get('type')!r}")
-            sizes = pol["layer_sizes"]
-            weights: list[np.ndarray] = []
-            biases: list[np.ndarray] = []
-            for layer, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-                for key, shape, out in (
-                    (f"option{i}/w{layer}", (a, b), weights),
-                    (f"option{i}/b{layer}", (b,), biases),
-                ):
-                    if key not in arrays:
-                        raise ValueError(f"{path}: option {name!r} lacks array {key!r}")
-                    if arrays[key].shape != shape:
-                        raise ValueError(
-                            f"{path}: option {name!r} array {key!r} has shape {arrays[key].shape}, "
-                            f"layer sizes {sizes} need {shape}"
-                        )
-                    out.append(arrays[key])
-            indices = pol.get("input_indices")
-            if indices is not None and (max(indices) >= obs_shape[0] or min(indices) < 0):
-                raise ValueError(
-                    f"{path}: option {name!r} reads input indices outside the {obs_shape[0]}-dim observation"
-                )
-            if sizes[-1] != act_shape[0]:
-                raise ValueError(
-                    f"{path}: option {name!r} outputs {sizes[-1]} values, the action space has {act_shape[0]}"
-                )
-            for key in (f"option{i}/w{layer}" for layer in range(len(sizes) - 1)):
-                if not np.isfinite(arrays[key]).all():
-                    raise ValueError(f"{path}: option {name!r} array {key!r} holds NaN or infinite weights")
-            policy = MLPPolicy(
-                weights,
-                biases,
-                activation=pol["activation"],
-                output_activation=pol["output_activation"],
-                input_indices=indices,
-            )
-            obs_dim = int(obs_shape[0])
+            policy = policy_from_spec(spec["policy"], arrays, f"option{i}", name, obs_space, act_space)
             options.append(
                 Option(
                     policy,
                     name=name,
                     max_steps=spec["max_steps"],
-                    termination=_predicate_from_spec(spec["termination"], name, "termination", obs_dim),
-                    initiation=_predicate_from_spec(spec["initiation"], name, "initiation", obs_dim),
+                    termination=predicate_from_spec(spec["termination"], name, "termination", obs_dim),
+                    initiation=predicate_from_spec(spec["initiation"], name, "initiation", obs_dim),
                 )
             )
         return cls(
@@ -245,16 +156,24 @@ class OptionLibrary(Sequence[Option]):
     def check_compatible(
         self,
         *,
-        observation_space: spaces.Box | None = None,
+        observation_space: spaces.Space | None = None,
+        action_space: spaces.Space | None = None,
         env_config: dict[str, Any] | None = None,
         source: str = "option library",
     ) -> None:
-        """ValueError naming the first mismatch with the env the options are to be used in."""
+        """ValueError naming the first mismatch with the env the options are to be used in: the
+        observation and action spaces, and (for a domain that provides one) its own config."""
         if observation_space is not None and observation_space.shape != self.observation_space.shape:
             raise ValueError(
                 f"{source}: made for observations of shape {self.observation_space.shape}, "
                 f"the env has {observation_space.shape}"
             )
+        if action_space is not None and (
+            type(action_space) is not type(self.action_space)
+            or action_space.shape != self.action_space.shape
+            or getattr(action_space, "n", None) != getattr(self.action_space, "n", None)
+        ):
+            raise ValueError(f"{source}: made for actions in {self.action_space}, the env has {action_space}")
         if env_config is not None:
             for key in sorted(set(env_config) | set(self.env_config)):
                 mine, theirs = self.env_config.get(key), env_config.get(key)

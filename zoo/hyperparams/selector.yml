@@ -23,3 +23,26 @@ MultiRover-v0:
     updates_per_episode: 1
     learning_starts: 100
     replay: uniform
+
+# The particle-spread domain (mpe2's cooperative navigation): independent per-agent selectors
+# over the library of `zoo.train skills --env mpe2.simple_spread_v3:parallel_env`.
+mpe2.simple_spread_v3:parallel_env:
+  env_kwargs: {N: 3, max_cycles: 25, continuous_actions: false}
+  n_episodes: 3000
+  decision_mode: fixed
+  eval_every: 250
+  n_eval_episodes: 200
+  checkpoint_every: 1000
+  selector:
+    hidden_sizes: [64]
+    learning_rate: 0.001
+    buffer_size: 50000
+    batch_size: 64
+    gamma: 1.0
+    target: mc
+    exploration_initial_eps: 0.3
+    exploration_final_eps: 0.02
+    exploration_fraction: 0.5
+    n_parallel_episodes: 50
+    updates_per_episode: 1
+    learning_starts: 100

@@ -28,3 +28,26 @@ MultiRover-v0:
     hysteretic_weight: 0.2
     committed_exploration: 0.6
     team_exploration: 0.3
+
+# The particle-spread domain: QMIX over mpe2's global state, per-agent execution.
+mpe2.simple_spread_v3:parallel_env:
+  env_kwargs: {N: 3, max_cycles: 25, continuous_actions: false}
+  n_episodes: 3000
+  decision_mode: fixed
+  eval_every: 250
+  n_eval_episodes: 200
+  checkpoint_every: 1000
+  selector:
+    hidden_sizes: [64]
+    learning_rate: 0.001
+    buffer_size: 50000
+    batch_size: 64
+    gamma: 1.0
+    target: mc
+    exploration_initial_eps: 0.3
+    exploration_final_eps: 0.02
+    exploration_fraction: 0.5
+    n_parallel_episodes: 50
+    updates_per_episode: 1
+    learning_starts: 100
+    mixer: qmix

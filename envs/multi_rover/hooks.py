@@ -1,0 +1,37 @@
+"""The multi-rover domain's hooks for the zoo: its native batched core, the next-type sync
+indices, the library check against the rover config, agent names."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from envs.multi_rover.config import RoverConfig
+from envs.multi_rover.core import BatchedRoverCore
+
+# Env settings the skills never see (they read the quadrant sensors only): a library trained
+# without them still fits an env that has them.
+SKILL_BLIND_FIELDS = ("time_feature", "sequence")
+
+
+class RoverHooks:
+    def config(self, spec: Any) -> RoverConfig:
+        return RoverConfig.from_dict(spec.env_kwargs)
+
+    def make_batched(self, spec: Any, n_envs: int) -> BatchedRoverCore:
+        return BatchedRoverCore(self.config(spec), n_envs=n_envs)
+
+    def sync_indices(self, spec: Any) -> range:
+        """All rovers choose again when these observation entries change: the one-hot of the
+        next type needed (the sequence advanced)."""
+        return self.config(spec).next_type_indices
+
+    def check_library(self, spec: Any, library: Any, source: str) -> None:
+        wanted = {k: v for k, v in self.config(spec).to_dict().items() if k not in SKILL_BLIND_FIELDS}
+        blind = {k: library.env_config.get(k) for k in SKILL_BLIND_FIELDS}
+        library.check_compatible(env_config={**blind, **wanted}, source=source)
+
+    def agent_names(self, spec: Any) -> list[str]:
+        return [f"rover_{i}" for i in range(self.config(spec).n_rovers)]
+
+
+HOOKS = RoverHooks()
