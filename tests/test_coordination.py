@@ -42,7 +42,8 @@ def climbing(seed: int = 0, **overrides) -> OptionSelectors:
 
 
 def test_plain_independent_learners_miss_the_climbing_optimum():
-    assert climbing().predict(GREEDY_OBS).tolist() != [[0, 0]]
+    for seed in (0, 1, 2):  # a negative claim, so over several seeds
+        assert climbing(seed).predict(GREEDY_OBS).tolist() != [[0, 0]]
 
 
 @pytest.mark.parametrize(
@@ -123,3 +124,15 @@ def test_mixers_train_and_save_on_the_rover_domain(tmp_path):
 def test_mixers_refuse_td_targets():
     with pytest.raises(ValueError, match="mixer='qmix'"):
         SelectorConfig(mixer="qmix", target="smdp")
+
+
+def test_building_a_qmix_mixer_leaves_the_global_torch_rng_alone():
+    from options_rl.learners.mixers import QMixer
+
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    a = QMixer(4, 5, generator=torch.Generator().manual_seed(0))
+    assert torch.equal(torch.rand(3), expected)
+    b = QMixer(4, 5, generator=torch.Generator().manual_seed(0))
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))

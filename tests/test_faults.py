@@ -250,6 +250,8 @@ def _start_run(library: Path, log: Path, extra: list[str]) -> subprocess.Popen:
         "--set",
         "n_eval_episodes=20",
         "--set",
+        "n_test_episodes=40",
+        "--set",
         "selector.n_parallel_episodes=25",
         "--set",
         "selector.learning_starts=25",

@@ -167,3 +167,13 @@ def test_bad_selector_config_is_named():
         SelectorConfig(hysteretic_weight=0.0)
     with pytest.raises(ValueError, match="gamma_typo"):
         SelectorConfig.from_dict({"gamma_typo": 0.9})
+
+
+def test_sb3_style_add_records_option_durations_for_the_discounts():
+    from options_rl.learners import OptionReplayBuffer
+
+    buffer = OptionReplayBuffer(8, spaces.Box(0, 1, (1,)), spaces.Discrete(2), gamma=0.9)
+    buffer.add(np.zeros(1), np.ones(1), np.array([1]), np.array([0.5]), np.array([0.0]), [{}], duration=5)
+    buffer.add(np.zeros(1), np.ones(1), np.array([0]), np.array([0.5]), np.array([0.0]), [{}])  # a primitive step
+    samples = buffer._get_samples(np.array([0, 1]))
+    np.testing.assert_allclose(samples.discounts.numpy().ravel(), [0.9**5, 0.9], rtol=1e-6)

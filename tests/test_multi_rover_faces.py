@@ -41,7 +41,11 @@ def test_render_rgb_array_draws_a_frame():
     env.reset(seed=0)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
-    assert frame.shape[1] == 640 and len(np.unique(frame.reshape(-1, 3), axis=0)) > 5
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 5  # a picture, not a blank canvas
+    for _ in range(10):
+        env.step({a: np.array([1.0, 0.3]) for a in env.agents})
+    moved = env.render()
+    assert moved.shape == frame.shape and (moved != frame).any()  # the frame follows the rovers
     assert parallel_env().render() is None
 
 

@@ -95,8 +95,9 @@ def test_sb3_dqn_with_two_options_solves_what_the_flat_agent_does_not():
     model = DQN("MlpPolicy", OptionWrapper(KeyCorridor(), options, gamma=0.99), **kwargs).learn(3000)
     # right x 4 (the key on the 5th step of the 4th), then left x 4 (x = 0 on the 10th step): 0.99^9
     assert greedy_return(model, OptionWrapper(KeyCorridor(), options, gamma=0.99)) == pytest.approx(0.99**9)
-    flat = DQN("MlpPolicy", DiscreteCorridor(KeyCorridor()), **kwargs).learn(3000)
-    assert greedy_return(flat, DiscreteCorridor(KeyCorridor())) < 0.5  # the decoy, or nothing
+    for seed in (0, 1, 2):  # a negative claim, so over several seeds
+        flat = DQN("MlpPolicy", DiscreteCorridor(KeyCorridor()), **{**kwargs, "seed": seed}).learn(3000)
+        assert greedy_return(flat, DiscreteCorridor(KeyCorridor())) < 0.5  # the decoy, or nothing
 
 
 # ---------------------------------------------------------------------- SB3 policies as options
@@ -111,8 +112,14 @@ def test_sb3_trained_policy_runs_as_an_option_in_both_wrappers():
     obs, _ = parallel.reset(seed=0)
     obs, rewards, *_, infos = parallel.step({a: 0 for a in parallel.agents})
     assert infos["rover_0"]["option"] == "ppo" and infos["rover_0"]["option_duration"] == 5
-    expected = model.predict(obs["rover_1"], deterministic=True)[0]
-    np.testing.assert_allclose(option.act(obs["rover_1"]), expected)
+    # inside the option wrapper the rover follows exactly the trajectory of the model's own actions
+    wrapped, plain = OptionWrapper(SingleRoverEnv(), [option]), SingleRoverEnv()
+    wrapped.reset(seed=3)
+    o, _ = plain.reset(seed=3)
+    wrapped.step(0)
+    for _ in range(5):
+        o, *_ = plain.step(model.predict(o, deterministic=True)[0])
+    np.testing.assert_array_equal(wrapped.env.core.positions, plain.core.positions)
 
 
 # ---------------------------------------------------------------------- multi-agent
@@ -162,7 +169,6 @@ def test_fixed_mode_decides_every_ten_steps_with_returns_at_the_end():
 
 
 def test_termination_mode_asks_only_the_agent_whose_option_ended():
-    cfg = RoverConfig()
     env = ParallelOptionWrapper(
         parallel_env(),
         [random_skill(0, max_steps=10), Option(lambda o: np.zeros(2), name="wait", max_steps=3)],
@@ -180,9 +186,10 @@ def test_termination_mode_asks_only_the_agent_whose_option_ended():
     # Actions of agents that do not need a decision are ignored: an out-of-range one does no harm.
     _, _, _, _, infos2 = env.step({a: (99 if a in waiting else 1) for a in env.agents})
     assert all(infos2[a]["option"] == "to_type_0" for a in waiting)
+    positions = env.env.core.positions.copy()
     with pytest.raises(ValueError, match="chose 7"):
         env.step({a: 7 for a in env.agents})
-    assert cfg.n_rovers == len(env.agents)
+    np.testing.assert_array_equal(env.env.core.positions, positions)  # a refused choice moves nobody
 
 
 def test_termination_fires_on_arrival_and_on_sequence_advance():

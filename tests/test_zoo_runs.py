@@ -24,6 +24,8 @@ TINY = [
     "--set",
     "n_eval_episodes=20",
     "--set",
+    "n_test_episodes=40",
+    "--set",
     "selector.n_parallel_episodes=25",
     "--set",
     "selector.learning_starts=25",
@@ -36,6 +38,21 @@ def run_dir(library, tmp_path_factory) -> Path:
     logs = tmp_path_factory.mktemp("logs")
     [run] = train.main(["selector", "--skills", str(library), "-f", str(logs), "--seed", "1", *TINY])
     return run
+
+
+def test_the_final_test_uses_held_out_starts_that_validation_never_sees(run_dir):
+    from envs.multi_rover import BatchedRoverCore
+    from zoo.selector_training import EVALUATION_SEED_BASE, MAX_SEED, TEST_STARTS_SEED
+
+    with np.load(run_dir / "test.npz") as test:
+        assert test["returns"].shape == (40,) and int(test["starts_seed"]) == TEST_STARTS_SEED
+    assert not EVALUATION_SEED_BASE <= TEST_STARTS_SEED < EVALUATION_SEED_BASE + MAX_SEED
+    core = BatchedRoverCore(RoverConfig(), n_envs=200)
+    core.reset(seed=TEST_STARTS_SEED)
+    test_starts = {tuple(p.round(6).ravel()) for p in core.positions}
+    for seed in range(15):
+        core.reset(seed=EVALUATION_SEED_BASE + seed)
+        assert not test_starts & {tuple(p.round(6).ravel()) for p in core.positions}
 
 
 def test_selector_run_writes_the_zoo_layout(run_dir):
@@ -223,9 +240,12 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
 def test_benchmarks_print_their_tables(library, capsys):
     from zoo import bench
 
-    bench.main(["env", "--seconds", "0.05"])
-    bench.main(["options", "--seconds", "0.05", "--library", str(library)])
+    env_rates = bench.main(["env", "--seconds", "0.05"])
+    option_rates = bench.main(["options", "--seconds", "0.05", "--library", str(library)])
     bench.main(["skills", "--library", str(library)])
     out = capsys.readouterr().out
+    assert len(env_rates) == 7 and all(np.isfinite(r) and r > 0 for r in env_rates.values())
+    assert sorted(option_rates) == sorted((m, b) for m in ("fixed", "termination") for b in (1, 64, 256))
+    assert all(np.isfinite(r) and r > 0 for r in option_rates.values())
     assert "batched core, B=1024" in out and "PettingZoo face loop" in out
     assert out.count("termination") >= 3 and "to_type_3" in out and "scripted 4 + 4 split" in out

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
-import io
 import sys
 from pathlib import Path
 
@@ -24,11 +23,11 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
 from zoo.env_registry import EnvSpec
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import Job, run_jobs
+from zoo.jobs import run_jobs
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.selector_training import SelectorRunHyperparams
-from zoo.tables import markdown_table, summary_rows
+from zoo.selector_training import SelectorRunHyperparams, selector_job
+from zoo.tables import markdown_table, summary_rows, write_csv_rows
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -114,31 +113,14 @@ def main(argv: list[str] | None = None) -> Path | None:
         for seed in seeds:
             run_dir = out / variant / f"seed_{seed}"
             run_dir.mkdir(parents=True)
-            write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
-            jobs.append(
-                Job(
-                    "zoo.selector_training:train_selector_job",
-                    {
-                        "run_dir": str(run_dir),
-                        "library": skills,
-                        "hyperparams": hp.to_dict(),
-                        "seed": seed,
-                        "method": variant,
-                    },
-                    label=f"{variant} seed {seed}",
-                )
-            )
+            jobs.append(selector_job(run_dir, skills, hp, seed, method=variant, env_id=ENV_ID))
     results = run_jobs(jobs, args.workers, desc="ablation runs")
     if any(r.get("interrupted") for r in results):
         raise RunInterrupted(f"interrupted; the runs keep their checkpoints under {out}", EXIT_SIGINT)
     episodes = max(hp.n_episodes for hp in hps.values())
     text, rows = table(results, variants, episodes)
     atomic_write_text(out / "ablation.md", text)
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=sorted({k for r in rows for k in r}), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(out / "ablation.csv", buffer.getvalue())
+    write_csv_rows(out / "ablation.csv", rows)
     print(text)
     print(f"wrote {out / 'ablation.md'}")
     return out

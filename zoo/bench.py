@@ -54,7 +54,8 @@ class SkillMLPs:
         return out.reshape(self.n_skills, B, N // self.n_skills, 2).transpose(1, 2, 0, 3).reshape(B, N, 2)
 
 
-def bench_env(min_seconds: float) -> None:
+def bench_env(min_seconds: float) -> dict[str, float]:
+    """Agent-steps per second of the rover core at B = 1, 64, 1024 and of the PettingZoo face."""
     warm_up()
     cfg = RoverConfig()
     n = cfg.n_rovers
@@ -94,6 +95,7 @@ def bench_env(min_seconds: float) -> None:
     print(f"{'multi-rover env (8 rovers, 8 POIs, T=60), one core':<44s} {'agent-steps/s':>14s} {'vs PZ loop':>11s}")
     for name, rate in rows:
         print(f"{name:<44s} {rate:>14,.0f} {rate / pz_rate:>10.1f}x")
+    return dict(rows)
 
 
 def _library_or_random(path: str | None):
@@ -110,7 +112,7 @@ def _library_or_random(path: str | None):
     return options, "random MLPs (no --library given)"
 
 
-def bench_options(min_seconds: float, library: str | None) -> None:
+def bench_options(min_seconds: float, library: str | None) -> dict[tuple[str, int], float]:
     """Agent decisions per second of the batched semi-MDP rollouts (4 skills, 8 rovers)."""
     from options_rl.wrappers import BatchedOptionRunner, ObservationChanged
 
@@ -119,6 +121,7 @@ def bench_options(min_seconds: float, library: str | None) -> None:
     cfg = RoverConfig()
     print(f"batched semi-MDP rollouts, options: {source}, one core")
     print(f"{'mode':<12s} {'B':>5s} {'agent decisions/s':>18s} {'primitive agent-steps/s':>24s}")
+    rates: dict[tuple[str, int], float] = {}
     for mode in ("fixed", "termination"):
         for n_envs in (1, 64, 256):
             runner = BatchedOptionRunner(
@@ -146,9 +149,11 @@ def bench_options(min_seconds: float, library: str | None) -> None:
             while time.perf_counter() - start < min_seconds:
                 episode()
             elapsed = time.perf_counter() - start
+            rates[(mode, n_envs)] = counts["decisions"] / elapsed
             print(
                 f"{mode:<12s} {n_envs:>5d} {counts['decisions'] / elapsed:>18,.0f} {counts['steps'] / elapsed:>24,.0f}"
             )
+    return rates
 
 
 def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> None:
@@ -195,18 +200,18 @@ def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> 
     )
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m zoo.bench", description=__doc__)
     parser.add_argument("what", choices=["env", "options", "skills"], help="which benchmark to run")
     parser.add_argument("--seconds", type=float, default=1.0, help="minimum timing per row")
     parser.add_argument("--library", default=None, help="an OptionLibrary .npz (skills, options)")
     args = parser.parse_args(argv)
     if args.what == "env":
-        bench_env(args.seconds)
-    elif args.what == "options":
-        bench_options(args.seconds, args.library)
-    else:
-        bench_skills(args.library)
+        return bench_env(args.seconds)
+    if args.what == "options":
+        return bench_options(args.seconds, args.library)
+    bench_skills(args.library)
+    return {}
 
 
 if __name__ == "__main__":

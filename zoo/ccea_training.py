@@ -41,10 +41,16 @@ def evaluate_team(config: RoverConfig, ccea: CCEA, n_episodes: int, seed: int) -
 
 
 def run_ccea(
-    config: RoverConfig, credit: str, seed: int, n_episodes: int, n_eval_episodes: int = 200, eval_every: int = 500
+    config: RoverConfig,
+    credit: str,
+    seed: int,
+    n_episodes: int,
+    n_eval_episodes: int = 200,
+    eval_every: int = 500,
+    evolution: EvolutionConfig | None = None,
 ) -> dict[str, Any]:
     """Train until n_episodes episodes were played; returns per-episode rewards and evaluations."""
-    ccea = make_ccea(config, credit, seed)
+    ccea = make_ccea(config, credit, seed, evolution=evolution)
     start = time.perf_counter()
     rewards: list[np.ndarray] = []
     evals: dict[int, float] = {}
@@ -64,6 +70,8 @@ def run_ccea(
     }
 
 
-def ccea_job(credit: str, seed: int, n_episodes: int) -> dict[str, Any]:
-    """A job for zoo.jobs: one CCEA run on the default rover task."""
-    return run_ccea(RoverConfig(), credit, seed, n_episodes)
+def ccea_job(credit: str, seed: int, n_episodes: int, init_sigma: float | None = None) -> dict[str, Any]:
+    """A job for zoo.jobs: one CCEA run on the default rover task (init_sigma: the initial weight
+    scale, default EvolutionConfig's, the one tuned for the skills)."""
+    evolution = EvolutionConfig() if init_sigma is None else EvolutionConfig(init_sigma=init_sigma)
+    return run_ccea(RoverConfig(), credit, seed, n_episodes, evolution=evolution)

@@ -28,7 +28,7 @@ from zoo.jobs import Job, run_jobs
 from zoo.plot import plot_reward_curves, read_results
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.tables import SOLVED, markdown_table, summary_rows
+from zoo.tables import SOLVED, markdown_table, summary_rows, write_csv_rows
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -63,11 +63,7 @@ def write_summary(run_dir: Path, rows: list[dict[str, Any]], episodes: int, n_ev
         + markdown_table(rows, episodes, labels=LABELS)
     )
     atomic_write_text(run_dir / "summary.md", text)
-    out = io.StringIO()
-    writer = csv.DictWriter(out, fieldnames=sorted({k for r in rows for k in r}), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(run_dir / "summary.csv", out.getvalue())
+    write_csv_rows(run_dir / "summary.csv", rows)
     return text
 
 
@@ -86,6 +82,12 @@ def main(argv: list[str] | None = None) -> Path:
         help="comma-separated from selector, selector_coordinated, ccea, ccea_d (default: the preset's)",
     )
     parser.add_argument("--workers", type=positive_int, default=2)
+    parser.add_argument(
+        "--ccea-init-sigma",
+        type=float,
+        default=None,
+        help="CCEA's initial weight scale (default: EvolutionConfig's, as for the skills)",
+    )
     args = parser.parse_args(argv)
     preset = PRESETS[args.name]
     seeds = resolve_seeds(args, list(range(preset["seeds"])))
@@ -95,7 +97,7 @@ def main(argv: list[str] | None = None) -> Path:
     if unknown:
         raise ValueError(f"--methods: unknown {unknown} (known: {list(METHODS)})")
     from zoo.env_registry import EnvSpec
-    from zoo.selector_training import SelectorRunHyperparams
+    from zoo.selector_training import SelectorRunHyperparams, selector_job
 
     selector_hp = {}
     for method in methods:
@@ -142,27 +144,12 @@ def main(argv: list[str] | None = None) -> Path:
                 seed_dir = run_dir / method / f"seed_{seed}"
                 seed_dir.mkdir(parents=True)
                 skills = str(Path(library).resolve())
-                write_run_metadata(
-                    seed_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()}
-                )
-                jobs.append(
-                    Job(
-                        "zoo.selector_training:train_selector_job",
-                        {
-                            "run_dir": str(seed_dir),
-                            "library": skills,
-                            "hyperparams": hp.to_dict(),
-                            "seed": seed,
-                            "method": method,
-                        },
-                        label=f"{method} seed {seed}",
-                    )
-                )
+                jobs.append(selector_job(seed_dir, skills, hp, seed, method=method, env_id=ENV_ID))
             else:
                 jobs.append(
                     Job(
                         "zoo.ccea_training:ccea_job",
-                        {"credit": method, "seed": seed, "n_episodes": episodes},
+                        {"credit": method, "seed": seed, "n_episodes": episodes, "init_sigma": args.ccea_init_sigma},
                         label=f"{method} seed {seed}",
                     )
                 )

@@ -52,14 +52,23 @@ class LoadedRun:
         return OptionSelectors.load(path, runner)
 
 
-def load_run(run_dir: str | Path) -> LoadedRun:
-    run_dir = Path(run_dir)
-    config_path = run_dir / "config.yml"
-    if not config_path.exists():
+def read_run_config(run_dir: str | Path) -> dict[str, Any]:
+    """A selector run folder's config.yml; errors name the folder or the file."""
+    config_path = Path(run_dir) / "config.yml"
+    if not config_path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a selector run folder (no config.yml)")
-    meta = yaml.safe_load(config_path.read_text())
+    try:
+        meta = yaml.safe_load(config_path.read_text())
+    except yaml.YAMLError as err:
+        raise ValueError(f"{config_path}: not valid yaml ({err})") from None
     if not isinstance(meta, dict) or not {"hyperparams", "skills", "seed"} <= set(meta):
         raise ValueError(f"{config_path}: expected the keys hyperparams, skills and seed")
+    return meta
+
+
+def load_run(run_dir: str | Path) -> LoadedRun:
+    run_dir = Path(run_dir)
+    meta = read_run_config(run_dir)
     hp = SelectorRunHyperparams.from_dict(meta["hyperparams"])
     spec = EnvSpec(meta.get("env_id", DEFAULT_ENV_ID), hp.env_kwargs)
     library = spec.load_library(meta["skills"])

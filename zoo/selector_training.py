@@ -31,10 +31,16 @@ from options_rl.wrappers import BatchedOptionRunner
 from options_rl.wrappers.batched_options import DECISION_MODES
 from zoo.csv_log import AppendingCSVOutputFormat
 from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
+from zoo.jobs import Job
 from zoo.progress import progress_bar
-from zoo.run_dirs import RunLock
+from zoo.run_dirs import RunLock, write_run_metadata
 
 EVALUATION_SEED_BASE = 10_000  # validation starts of seed s: the seed stream 10_000 + s
+# Test starts: one fixed seed, the same for every method and training seed, so that runs are
+# compared on the same held-out start states; validation (10_000 + s, s < MAX_SEED) and the
+# training batches (SeedSequence([s, batch]) hashes) never use it.
+TEST_STARTS_SEED = 987_654_321
+MAX_SEED = 1_000_000
 MAX_EPISODES = 100_000_000
 
 
@@ -46,6 +52,7 @@ class SelectorRunHyperparams:
     decision_period: int | None = None  # fixed mode: steps between decisions (None: the options' max_steps)
     eval_every: int = 500
     n_eval_episodes: int = 200
+    n_test_episodes: int = 1000  # the final test, once, on the held-out TEST_STARTS_SEED starts
     checkpoint_every: int = 2500
     selector: SelectorConfig = SelectorConfig()
 
@@ -56,7 +63,7 @@ class SelectorRunHyperparams:
         if self.decision_period is not None:
             object.__setattr__(self, "decision_period", check_int(label("decision_period"), self.decision_period, 1))
         check_choice(label("decision_mode"), self.decision_mode, DECISION_MODES)
-        for name in ("n_episodes", "eval_every", "n_eval_episodes", "checkpoint_every"):
+        for name in ("n_episodes", "eval_every", "n_eval_episodes", "checkpoint_every", "n_test_episodes"):
             object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
         if not isinstance(self.env_kwargs, dict):
             raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of the env's kwargs")
@@ -114,7 +121,7 @@ class SelectorRun:
     def __init__(
         self, run_dir: Path, library_path: Path, hp: SelectorRunHyperparams, seed: int, env_id: str = DEFAULT_ENV_ID
     ) -> None:
-        self.run_dir, self.hp, self.seed = Path(run_dir), hp, check_int("seed", seed, 0)
+        self.run_dir, self.hp, self.seed = Path(run_dir), hp, check_int("seed", seed, 0, MAX_SEED - 1)
         self.spec = EnvSpec(env_id, hp.env_kwargs)
         self.library = self.spec.load_library(library_path)
         gamma = hp.selector.gamma
@@ -238,6 +245,7 @@ class SelectorRun:
                 self.evaluate_now()
             self.model.save(self.run_dir / "model.zip")
             self.checkpoint()
+            test = self.test_now()
         return {
             "seed": self.seed,
             "episodes": self.model.episodes_done,
@@ -249,7 +257,21 @@ class SelectorRun:
             "episodes_per_batch": per_batch,
             "checkpoint_bytes": self.last_checkpoint_bytes,
             "evaluations": {int(e): float(r.mean()) for e, r in zip(self.eval_episodes, self.eval_results)},
+            "test_mean": None if self.stop_requested else float(test.mean()),
         }
+
+    def test_now(self) -> np.ndarray:
+        """The final test: greedy returns [n_test_episodes] on the held-out starts, written to test.npz."""
+        returns = test_returns(self.model, self.spec, self.library, self.hp)
+        buffer = io.BytesIO()
+        np.savez(
+            buffer,
+            returns=returns,
+            episodes_done=np.array(self.model.episodes_done),
+            starts_seed=np.array(TEST_STARTS_SEED),
+        )
+        atomic_write_bytes(self.run_dir / "test.npz", buffer.getvalue())
+        return returns
 
     def _finite(self) -> bool:
         return all(bool(torch.isfinite(p).all()) for p in self.model.q_net.parameters())
@@ -263,6 +285,43 @@ class SelectorRun:
 
     def _request_stop(self, signum: int, frame: Any) -> None:
         self.stop_signal = signum
+
+
+def test_returns(
+    model: OptionSelectors, spec: EnvSpec, library: OptionLibrary, hp: SelectorRunHyperparams, chunk: int = 1000
+) -> np.ndarray:
+    """Greedy team returns [hp.n_test_episodes] on the test starts (in batches of `chunk` envs,
+    batch c from seed TEST_STARTS_SEED + c)."""
+    out = []
+    for c, lo in enumerate(range(0, hp.n_test_episodes, chunk)):
+        n = min(chunk, hp.n_test_episodes - lo)
+        runner = make_runner(spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma)
+        out.append(model.evaluate(runner, seed=TEST_STARTS_SEED + c))
+    return np.concatenate(out)
+
+
+def selector_job(
+    run_dir: Path,
+    skills: str,
+    hp: SelectorRunHyperparams,
+    seed: int,
+    method: str = "selector",
+    env_id: str = DEFAULT_ENV_ID,
+) -> Job:
+    """Write the run folder's config.yml and command.txt and return the job that trains it."""
+    write_run_metadata(run_dir, {"env_id": env_id, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
+    return Job(
+        "zoo.selector_training:train_selector_job",
+        {
+            "run_dir": str(run_dir),
+            "library": skills,
+            "hyperparams": hp.to_dict(),
+            "seed": seed,
+            "method": method,
+            "env_id": env_id,
+        },
+        label=f"{method} seed {seed}",
+    )
 
 
 def train_selector_job(

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import csv
+import io
+from pathlib import Path
+
 import numpy as np
+
+from options_rl.common_io import atomic_write_text
 
 SOLVED = 0.9  # a seed "solves" the task when its greedy reward is at least this
 
@@ -67,3 +73,12 @@ def markdown_table(rows: list[dict], episodes: int, key: str = "method", labels:
             f"{r['final_std']:.3f} | {r['solved']}/{r['seeds']} | {r['seconds_per_seed']:.1f} |"
         )
     return "\n".join(lines) + "\n\n(+- is the standard deviation over seeds, ddof 0.)\n"
+
+
+def write_csv_rows(path: Path, rows: list[dict]) -> None:
+    """Rows of dicts as a CSV (columns sorted), written atomically."""
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=sorted({k for r in rows for k in r}), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, out.getvalue())

@@ -30,7 +30,7 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted, run_cli
 from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec, parse_env_kwargs
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import Job, resolve, run_jobs
+from zoo.jobs import resolve, run_jobs
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 
@@ -102,15 +102,12 @@ def interrupted_message(result: dict[str, Any]) -> RunInterrupted:
 
 
 def resume_selector_command(args: argparse.Namespace) -> list[Path]:
+    from zoo.runs import read_run_config
     from zoo.selector_training import SelectorRun, SelectorRunHyperparams, changed_settings
 
     run_dir = Path(args.resume)
     config_path = run_dir / "config.yml"
-    if not config_path.is_file():
-        raise FileNotFoundError(f"--resume {run_dir}: not a selector run folder (no config.yml)")
-    saved = yaml.safe_load(config_path.read_text())
-    if not isinstance(saved, dict) or not {"hyperparams", "skills", "seed"} <= set(saved):
-        raise ValueError(f"{config_path}: expected the keys hyperparams, skills and seed")
+    saved = read_run_config(run_dir)
     hp_dict = dict(saved["hyperparams"])
     env_id = saved.get("env_id", DEFAULT_ENV_ID)
     if args.env is not None and args.env != env_id:
@@ -165,7 +162,7 @@ def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any
 
 
 def train_selector_command(args: argparse.Namespace) -> list[Path]:
-    from zoo.selector_training import SelectorRunHyperparams
+    from zoo.selector_training import SelectorRunHyperparams, selector_job
 
     if args.resume is not None:
         return resume_selector_command(args)
@@ -180,20 +177,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     jobs = []
     for seed in seeds:
         run_dir = next_run_dir(args.log_folder, "selector", spec.file_name())
-        write_run_metadata(run_dir, {"env_id": env_id, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
-        jobs.append(
-            Job(
-                "zoo.selector_training:train_selector_job",
-                {
-                    "run_dir": str(run_dir),
-                    "library": skills,
-                    "hyperparams": hp.to_dict(),
-                    "seed": seed,
-                    "env_id": env_id,
-                },
-                label=f"seed {seed}",
-            )
-        )
+        jobs.append(selector_job(run_dir, skills, hp, seed, env_id=env_id))
     if len(jobs) == 1:
         from zoo.selector_training import SelectorRun
 

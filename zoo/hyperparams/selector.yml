@@ -35,7 +35,7 @@ mpe2.simple_spread_v3:parallel_env:
   checkpoint_every: 1000
   selector:
     hidden_sizes: [64]
-    learning_rate: 0.001
+    learning_rate: 0.0003          # chosen on training seeds 0-1 (validation starts) among 1e-3, 3e-4
     buffer_size: 50000
     batch_size: 64
     gamma: 1.0

@@ -39,7 +39,7 @@ mpe2.simple_spread_v3:parallel_env:
   checkpoint_every: 1000
   selector:
     hidden_sizes: [64]
-    learning_rate: 0.001
+    learning_rate: 0.0003          # chosen on training seed 0 among 5 QMIX variants (lr, updates, hysteresis, embed)
     buffer_size: 50000
     batch_size: 64
     gamma: 1.0
@@ -48,6 +48,6 @@ mpe2.simple_spread_v3:parallel_env:
     exploration_final_eps: 0.02
     exploration_fraction: 0.5
     n_parallel_episodes: 50
-    updates_per_episode: 1
+    updates_per_episode: 2
     learning_starts: 100
     mixer: qmix

@@ -1,0 +1,255 @@
+"""The particle-spread study: option selectors on an env from another package (mpe2's
+cooperative navigation, simple_spread_v3) against random option choice, the best scripted
+assignment of options, and a flat learner on the primitive actions (SB3 PPO with parameter
+sharing through SuperSuit) at the same number of env steps; every figure on the same
+held-out test starts.
+
+    python -m zoo.particle_study -f logs [--seeds 0-4] [--episodes 3000] [--skills LIB] [--out docs/results]
+
+Writes logs/particle_study/<n>/ (skills, one run folder per method and seed, results.csv,
+particle_spread.md) and copies the table to --out (the README includes it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from options_rl.common_io import atomic_write_text
+from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
+from zoo.env_registry import EnvSpec
+from zoo.hyperparams_io import load_hyperparams
+from zoo.jobs import Job, run_jobs
+from zoo.run_dirs import next_run_dir, write_run_metadata
+from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
+from zoo.selector_training import EVALUATION_SEED_BASE, TEST_STARTS_SEED, SelectorRunHyperparams, make_runner
+
+ENV_ID = "mpe2.simple_spread_v3:parallel_env"
+METHODS = {"independent": "selector", "qmix": "selector_coordinated"}
+
+
+def option_policy_returns(spec: EnvSpec, library: Any, choose, n_episodes: int, seed: int) -> np.ndarray:
+    """Team returns [n] of a fixed option-choosing rule `choose(point, rng) -> [B, N]`."""
+    runner = make_runner(spec, library, "fixed", n_episodes)
+    point = runner.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    while not point.done.all():
+        point = runner.step(choose(point, rng))
+    return point.episode_return
+
+
+def scripted_baselines(spec: EnvSpec, library: Any, n_test: int) -> dict[str, Any]:
+    """Random option choice, and the best fixed assignment agent i -> scripted to_landmark_perm[i]
+    (chosen on validation starts, reported on the test starts)."""
+    n_agents = len(spec.make_parallel().possible_agents)
+    scripted = [k for k, name in enumerate(library.names) if name.startswith("to_landmark_")]
+    random = option_policy_returns(
+        spec, library, lambda p, rng: rng.integers(0, len(library), p.needs_decision.shape), n_test, TEST_STARTS_SEED
+    )
+    best, best_val = None, -np.inf
+    for perm in itertools.permutations(scripted, n_agents):
+        fixed = np.array(perm)
+        val = option_policy_returns(
+            spec, library, lambda p, rng, f=fixed: np.tile(f, (p.obs.shape[0], 1)), 200, EVALUATION_SEED_BASE
+        ).mean()
+        if val > best_val:
+            best, best_val = fixed, val
+    assignment = option_policy_returns(
+        spec, library, lambda p, rng: np.tile(best, (p.obs.shape[0], 1)), n_test, TEST_STARTS_SEED
+    )
+    return {"random": random, "assignment": assignment, "perm": [library.names[k] for k in best]}
+
+
+def flat_ppo_job(seed: int, env_kwargs: dict[str, Any], env_steps: int, n_test: int, run_dir: str) -> dict[str, Any]:
+    """SB3 PPO on the primitive actions, one network shared by all agents (SuperSuit's vector env
+    of agents), for `env_steps` env steps; greedy team returns on the test starts."""
+    import supersuit as ss
+    import torch
+    from mpe2 import simple_spread_v3
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import set_random_seed
+
+    torch.set_num_threads(1)
+    start = time.perf_counter()
+    base = simple_spread_v3.parallel_env(**env_kwargs)
+    n_agents = len(base.possible_agents)
+    venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(base), 8, num_cpus=1, base_class="stable_baselines3")
+    # SuperSuit's SB3 wrapper has no seed() (which SB3 calls when given a seed): seed torch,
+    # numpy and the envs here instead.
+    set_random_seed(seed)
+    venv.venv.reset(seed=seed)
+    model = PPO("MlpPolicy", venv, n_steps=100, batch_size=600, learning_rate=1e-3, gamma=0.95, verbose=0)
+    model.learn(total_timesteps=env_steps * n_agents)  # SB3 counts agent-steps here: N per env step
+    model.save(Path(run_dir) / "ppo_shared.zip")
+    returns = np.zeros(n_test)
+    env = simple_spread_v3.parallel_env(**env_kwargs)
+    for b in range(n_test):  # the starts VectorParallelEnv gives env b for reset(seed=TEST_STARTS_SEED)
+        obs, _ = env.reset(seed=TEST_STARTS_SEED + b)
+        total = 0.0
+        while env.agents:
+            stacked = np.stack([obs[a] for a in env.agents])
+            actions, _ = model.predict(stacked, deterministic=True)
+            obs, rewards, *_ = env.step({a: int(u) for a, u in zip(env.agents, actions)})
+            total += float(np.mean([rewards[a] for a in rewards]))
+        returns[b] = total
+    return {
+        "method": "flat_ppo",
+        "seed": seed,
+        "test_mean": float(returns.mean()),
+        "seconds": time.perf_counter() - start,
+        "interrupted": None,
+    }
+
+
+def table(
+    rows: list[dict[str, Any]], random: float, best: float, episodes: int, max_cycles: int, n_test: int, perm: list[str]
+) -> str:
+    gap = best - random
+    lines = [
+        f"Team return per episode (sum over {max_cycles} steps of the mean agent reward; higher is better), "
+        f"greedy, on {n_test} held-out test starts; mean +- standard deviation (ddof 0) over training seeds. "
+        f"Gap closed = (method - random) / (best scripted - random).",
+        "",
+        "| method | seeds | env steps | test return | gap closed | wall s / seed |",
+        "|---|---:|---:|---:|---:|---:|",
+        f"| random option choice | - | 0 | {random:.2f} | 0% | - |",
+        f"| best scripted assignment ({', '.join(perm)}) | - | 0 | {best:.2f} | 100% | - |",
+    ]
+    labels = {
+        "independent": "independent selectors (MC, per-agent Q-nets)",
+        "qmix": "QMIX selectors (MC team value)",
+        "flat_ppo": "flat PPO, shared parameters (SuperSuit), primitive actions",
+    }
+    for method in ("independent", "qmix", "flat_ppo"):
+        runs = [r for r in rows if r["method"] == method]
+        if not runs:
+            continue
+        scores = np.array([r["test_mean"] for r in runs])
+        closed = (scores - random) / gap
+        lines.append(
+            f"| {labels[method]} | {len(runs)} | {episodes * max_cycles:,} | {scores.mean():.2f} +- "
+            f"{scores.std():.2f} | {100 * closed.mean():.0f}% (min {100 * closed.min():.0f}%) | "
+            f"{np.mean([r['seconds'] for r in runs]):.0f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> Path:
+    parser = argparse.ArgumentParser(prog="python -m zoo.particle_study", description=__doc__.split("\n")[0])
+    parser.add_argument("-f", "--log-folder", default="logs")
+    add_seed_arguments(parser, default="0-4")
+    parser.add_argument("--episodes", type=positive_int, default=None, help="selector episodes (default: the yml's)")
+    parser.add_argument("--skills", type=Path, default=None, help="reuse this library instead of building one")
+    parser.add_argument("--methods", default="independent,qmix,flat_ppo")
+    parser.add_argument("--n-test", type=positive_int, default=1000)
+    parser.add_argument("--workers", type=positive_int, default=2)
+    parser.add_argument("--out", type=Path, default=None, help="also copy the table here (e.g. docs/results)")
+    args = parser.parse_args(argv)
+    seeds = resolve_seeds(args, list(range(5)))
+    methods = args.methods.split(",")
+    unknown = [m for m in methods if m not in (*METHODS, "flat_ppo")]
+    if unknown:
+        raise ValueError(f"--methods: unknown {unknown} (known: {[*METHODS, 'flat_ppo']})")
+    hps = {}
+    for method, yml in METHODS.items():
+        hp_dict = load_hyperparams(yml, ENV_ID)
+        if args.episodes is not None:
+            hp_dict["n_episodes"] = args.episodes
+        hp_dict["n_test_episodes"] = args.n_test
+        hps[method] = SelectorRunHyperparams.from_dict(hp_dict)
+    env_kwargs = hps["independent"].env_kwargs
+    spec = EnvSpec(ENV_ID, env_kwargs)
+    if args.skills is not None:
+        spec.load_library(args.skills)
+    out = next_run_dir(args.log_folder, "particle_study", "simple_spread_v3")
+    write_run_metadata(out, {"env_id": ENV_ID, "env_kwargs": env_kwargs, "seeds": seeds, "methods": methods})
+    start = time.perf_counter()
+    library_path = args.skills
+    if library_path is None:
+        from zoo.particle_skills import build_skills
+
+        library, summary = build_skills(spec, seed=0)
+        library_path = library.save(out / "skills" / "skills.npz")
+        print(f"skills: {summary}")
+    library = spec.load_library(library_path)
+    baselines = scripted_baselines(spec, library, args.n_test)
+    episodes = hps["independent"].n_episodes
+    max_cycles = int(env_kwargs.get("max_cycles", 25))
+    jobs = []
+    for method in methods:
+        for seed in seeds:
+            run_dir = out / method / f"seed_{seed}"
+            run_dir.mkdir(parents=True)
+            if method == "flat_ppo":
+                jobs.append(
+                    Job(
+                        "zoo.particle_study:flat_ppo_job",
+                        {
+                            "seed": seed,
+                            "env_kwargs": env_kwargs,
+                            "env_steps": episodes * max_cycles,
+                            "n_test": args.n_test,
+                            "run_dir": str(run_dir),
+                        },
+                        label=f"{method} seed {seed}",
+                    )
+                )
+                continue
+            hp = hps[method]
+            skills = str(Path(library_path).resolve())
+            write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
+            jobs.append(
+                Job(
+                    "zoo.selector_training:train_selector_job",
+                    {
+                        "run_dir": str(run_dir),
+                        "library": skills,
+                        "hyperparams": hp.to_dict(),
+                        "seed": seed,
+                        "method": method,
+                        "env_id": ENV_ID,
+                    },
+                    label=f"{method} seed {seed}",
+                )
+            )
+    results = run_jobs(jobs, args.workers, desc="particle study runs")
+    if any(r.get("interrupted") for r in results):
+        raise RunInterrupted(f"interrupted; the selector runs keep their checkpoints under {out}", EXIT_SIGINT)
+    csv_rows = ["method,seed,test_mean,seconds"] + [
+        f"{r['method']},{r['seed']},{r['test_mean']:.4f},{r['seconds']:.1f}" for r in results
+    ]
+    csv_rows += [
+        f"random,-,{baselines['random'].mean():.4f},0",
+        f"best_scripted,-,{baselines['assignment'].mean():.4f},0",
+    ]
+    atomic_write_text(out / "results.csv", "\n".join(csv_rows) + "\n")
+    text = table(
+        results,
+        float(baselines["random"].mean()),
+        float(baselines["assignment"].mean()),
+        episodes,
+        max_cycles,
+        args.n_test,
+        baselines["perm"],
+    )
+    text += (
+        f"\nGenerated by `python -m zoo.particle_study -f logs --seeds {args.seeds and ','.join(map(str, seeds)) or '0-4'}`"
+        f" ({time.perf_counter() - start:.0f} s on this machine).\n"
+    )
+    atomic_write_text(out / "particle_spread.md", text)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(out / "particle_spread.md", args.out / "particle_spread.md")
+    print(text)
+    return out
+
+
+if __name__ == "__main__":
+    run_cli("python -m zoo.particle_study", main, sys.argv[1:])
