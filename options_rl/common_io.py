@@ -96,8 +96,14 @@ def save_npz_with_meta(
     meta = dict(meta, digests={k: array_digest(v) for k, v in arrays.items()})
     meta["meta_digest"] = meta_digest(meta)
     buffer = io.BytesIO()
-    saver: Any = np.savez_compressed if compress else np.savez
-    saver(buffer, **{META_KEY: np.array(json.dumps(meta))}, **arrays)
+    entries = {META_KEY: np.array(json.dumps(meta)), **arrays}
+    # An .npz is a zip of .npy files; written here so that compression can use deflate level 1
+    # (np.savez_compressed's level 6 costs 3x the time for a 7% smaller file).
+    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(buffer, "w", compression=method, compresslevel=1 if compress else None) as archive:
+        for name, value in entries.items():
+            with archive.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
     return atomic_write_bytes(path, buffer.getvalue())
 
 

@@ -249,3 +249,9 @@ def test_benchmarks_print_their_tables(library, capsys):
     assert all(np.isfinite(r) and r > 0 for r in option_rates.values())
     assert "batched core, B=1024" in out and "PettingZoo face loop" in out
     assert out.count("termination") >= 3 and "to_type_3" in out and "scripted 4 + 4 split" in out
+
+
+def test_the_readme_tables_are_the_generated_files():
+    from zoo import readme_tables
+
+    assert readme_tables.main(["--check"])  # exits 1 where README.md and docs/results/ differ

@@ -23,7 +23,7 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
 from zoo.env_registry import EnvSpec
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import run_jobs
+from zoo.jobs import add_runner_arguments, read_sweep, runner_from_args, write_sweep
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.selector_training import SelectorRunHyperparams, selector_job
@@ -82,13 +82,40 @@ def main(argv: list[str] | None = None) -> Path | None:
     add_seed_arguments(parser, default="0-4")
     parser.add_argument("--variants", default=None, help="comma-separated names from ablation.yml (default: all)")
     parser.add_argument("--episodes", type=positive_int, default=None)
-    parser.add_argument("--workers", type=positive_int, default=2)
+    add_runner_arguments(parser)
     parser.add_argument("-f", "--log-folder", default="logs")
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="ABLATION_FOLDER",
+        help="continue this ablation: finished runs are kept, partial ones resume",
+    )
     args = parser.parse_args(argv)
     if args.report is not None:
         results, variants, episodes = collect_runs(args.report)
         print(table(results, variants, episodes)[0])
         return None
+    if args.resume is not None:
+        out = args.resume
+        jobs, meta = read_sweep(out)
+    else:
+        out, jobs, meta = build_ablation(args)
+    report = runner_from_args(args, "ablation runs").run(jobs, results_dir=out / "results")
+    if report.retried:
+        print(f"retried after a worker died: {report.retried}")
+    if report.interrupted:
+        raise RunInterrupted(f"interrupted; continue with: python -m zoo.ablation --resume {out}", EXIT_SIGINT)
+    text, rows = table(report.results, meta["variants"], meta["episodes"])
+    atomic_write_text(out / "ablation.md", text)
+    write_csv_rows(out / "ablation.csv", rows)
+    print(text)
+    print(f"wrote {out / 'ablation.md'}")
+    return out
+
+
+def build_ablation(args: argparse.Namespace) -> tuple[Path, list, dict]:
+    """Validate every variant, claim the folder and list the jobs (one per variant and seed)."""
     if args.skills is None:
         raise ValueError("--skills LIBRARY is required (or --report FOLDERS)")
     seeds = resolve_seeds(args, list(range(5)))
@@ -114,16 +141,9 @@ def main(argv: list[str] | None = None) -> Path | None:
             run_dir = out / variant / f"seed_{seed}"
             run_dir.mkdir(parents=True)
             jobs.append(selector_job(run_dir, skills, hp, seed, method=variant, env_id=ENV_ID))
-    results = run_jobs(jobs, args.workers, desc="ablation runs")
-    if any(r.get("interrupted") for r in results):
-        raise RunInterrupted(f"interrupted; the runs keep their checkpoints under {out}", EXIT_SIGINT)
-    episodes = max(hp.n_episodes for hp in hps.values())
-    text, rows = table(results, variants, episodes)
-    atomic_write_text(out / "ablation.md", text)
-    write_csv_rows(out / "ablation.csv", rows)
-    print(text)
-    print(f"wrote {out / 'ablation.md'}")
-    return out
+    meta = {"variants": variants, "episodes": max(hp.n_episodes for hp in hps.values())}
+    write_sweep(out, jobs, meta)
+    return out, jobs, meta
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from envs.multi_rover import ENV_ID, RoverConfig
 from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import Job, run_jobs
+from zoo.jobs import Job, add_runner_arguments, read_sweep, runner_from_args, write_sweep
 from zoo.plot import plot_reward_curves, read_results
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
@@ -81,14 +81,43 @@ def main(argv: list[str] | None = None) -> Path:
         default=None,
         help="comma-separated from selector, selector_coordinated, ccea, ccea_d (default: the preset's)",
     )
-    parser.add_argument("--workers", type=positive_int, default=2)
+    add_runner_arguments(parser)
     parser.add_argument(
         "--ccea-init-sigma",
         type=float,
         default=None,
         help="CCEA's initial weight scale (default: EvolutionConfig's, as for the skills)",
     )
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="EXPERIMENT_FOLDER",
+        help="continue this experiment: finished runs are kept, partial ones resume",
+    )
     args = parser.parse_args(argv)
+    start = time.perf_counter()
+    if args.resume is not None:
+        run_dir = args.resume
+        jobs, meta = read_sweep(run_dir)
+    else:
+        run_dir, jobs, meta = build_experiment(args)
+    report = runner_from_args(args, "experiment runs").run(jobs, results_dir=run_dir / "results")
+    if report.retried:
+        print(f"retried after a worker died: {report.retried}")
+    stopped = [r for r in report.results if r.get("interrupted")]
+    if stopped:
+        raise RunInterrupted(
+            f"interrupted: {len(stopped)} of {len(jobs)} runs did not finish; continue with: "
+            f"python -m zoo.experiment {meta['preset']} --resume {run_dir}",
+            EXIT_SIGINT,
+        )
+    finish_experiment(run_dir, report.results, meta, start)
+    return run_dir
+
+
+def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[str, Any]]:
+    """Validate everything, claim the folder, train the skills if none are given, and list the jobs."""
     preset = PRESETS[args.name]
     seeds = resolve_seeds(args, list(range(preset["seeds"])))
     episodes = args.episodes or preset["episodes"]
@@ -107,7 +136,6 @@ def main(argv: list[str] | None = None) -> Path:
             selector_hp[method] = SelectorRunHyperparams.from_dict(hp_dict)
     if args.skills is not None:
         EnvSpec(ENV_ID).load_library(args.skills)  # refuse a bad library before any folder exists
-    start = time.perf_counter()
     run_dir = next_run_dir(args.log_folder, "experiments", args.name)
     write_run_metadata(
         run_dir,
@@ -120,7 +148,6 @@ def main(argv: list[str] | None = None) -> Path:
             "skills": str(args.skills) if args.skills else "trained here",
         },
     )
-
     library = args.skills
     if library is None:
         from zoo.plot import plot_fitness, write_fitness_csv
@@ -135,16 +162,14 @@ def main(argv: list[str] | None = None) -> Path:
         library = lib.save(run_dir / "skills" / "skills.npz")
         write_fitness_csv(run_dir / "skills" / "fitness.csv", skill_results)
         plot_fitness(run_dir / "skills" / "fitness.png", skill_results)
-
+    skills = str(Path(library).resolve())
     jobs: list[Job] = []
     for method in methods:
         for seed in seeds:
             if method in selector_hp:
-                hp = selector_hp[method]
                 seed_dir = run_dir / method / f"seed_{seed}"
                 seed_dir.mkdir(parents=True)
-                skills = str(Path(library).resolve())
-                jobs.append(selector_job(seed_dir, skills, hp, seed, method=method, env_id=ENV_ID))
+                jobs.append(selector_job(seed_dir, skills, selector_hp[method], seed, method=method, env_id=ENV_ID))
             else:
                 jobs.append(
                     Job(
@@ -153,18 +178,18 @@ def main(argv: list[str] | None = None) -> Path:
                         label=f"{method} seed {seed}",
                     )
                 )
-    results = run_jobs(jobs, args.workers, desc="experiment runs")
-    stopped = [r for r in results if r.get("interrupted")]
-    if stopped:
-        raise RunInterrupted(
-            f"interrupted: {len(stopped)} of {len(results)} runs did not finish; the selector runs "
-            f"keep their checkpoints under {run_dir}",
-            EXIT_SIGINT,
-        )
+    n_eval = min((hp.n_eval_episodes for hp in selector_hp.values()), default=200)
+    meta = {"preset": args.name, "methods": methods, "episodes": episodes, "n_eval": n_eval}
+    write_sweep(run_dir, jobs, meta)
+    return run_dir, jobs, meta
+
+
+def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[str, Any], start: float) -> None:
+    """results.csv, the summary table, Figure 3 and the showcase of the best selector run."""
+    methods, episodes = meta["methods"], meta["episodes"]
     write_results_csv(run_dir / "results.csv", results)
     rows = summary_rows(results, methods, episodes)
-    n_eval = min((hp.n_eval_episodes for hp in selector_hp.values()), default=200)
-    table = write_summary(run_dir, rows, episodes, n_eval)
+    table = write_summary(run_dir, rows, episodes, meta["n_eval"])
     figure = plot_reward_curves(
         read_results(run_dir / "results.csv"),
         run_dir / "fig3_reward_curves.png",
@@ -184,7 +209,6 @@ def main(argv: list[str] | None = None) -> Path:
     print(f"  results: {run_dir / 'results.csv'}")
     for path in artefacts:
         print(f"  {path.suffix[1:]:<7s}  {path}")
-    return run_dir
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from envs.particle_spread.controllers import ToLandmark
+from envs.particle_spread.controllers import AtLandmark, ToLandmark
 from envs.particle_spread.single_agent import GoToLandmarkEnv
 from options_rl.options import Option, OptionLibrary
 
@@ -52,8 +52,12 @@ def build_skills(
     start = time.perf_counter()
     ppo = train_ppo_skill(dict(spec.env_kwargs), seed, timesteps)
     seconds = time.perf_counter() - start
-    options = [Option(ToLandmark(k), name=f"to_landmark_{k}", max_steps=OPTION_STEPS) for k in range(n_landmarks)]
-    options.append(Option.from_sb3(ppo, name="ppo_to_landmark_0", max_steps=OPTION_STEPS))
+    # The terminations (arrival at the landmark) matter in decision_mode: termination only.
+    options = [
+        Option(ToLandmark(k), name=f"to_landmark_{k}", max_steps=OPTION_STEPS, termination=AtLandmark(k))
+        for k in range(n_landmarks)
+    ]
+    options.append(Option.from_sb3(ppo, name="ppo_to_landmark_0", max_steps=OPTION_STEPS, termination=AtLandmark(0)))
     training = {"seed": seed, "ppo_timesteps": timesteps, "ppo_seconds": seconds}
     library = OptionLibrary(
         options,

@@ -180,14 +180,15 @@ class SelectorRun:
         self.eval_episodes = timesteps[keep].tolist()
         self.eval_results = list(results[keep])
 
-    def train(self, progress: bool = True, resume: bool = False) -> dict[str, Any]:
-        """Train to hp.n_episodes (or until SIGINT / SIGTERM, after a checkpoint); the result has
-        "interrupted" set to the signal's number when stopped early."""
+    def train(self, progress: bool = True, resume: bool = False, stop_at: int | None = None) -> dict[str, Any]:
+        """Train to hp.n_episodes (or until SIGINT / SIGTERM, after a checkpoint; or to `stop_at`
+        episodes, after a checkpoint); the result has "interrupted" set to the signal's number
+        when a signal stopped it, and "finished" False when it stopped before hp.n_episodes."""
         with RunLock(self.run_dir):
             remove_stale_temp_files(self.run_dir)
-            return self._train_locked(progress, resume)
+            return self._train_locked(progress, resume, stop_at)
 
-    def _train_locked(self, progress: bool, resume: bool) -> dict[str, Any]:
+    def _train_locked(self, progress: bool, resume: bool, stop_at: int | None = None) -> dict[str, Any]:
         torch.set_num_threads(1)
         hp = self.hp
         if resume:
@@ -217,12 +218,13 @@ class SelectorRun:
             if model.episodes_done % hp.eval_every < per_batch:
                 self.evaluate_now()
                 bar.set_postfix(greedy=f"{self.eval_results[-1].mean():.3f}")
-            if model.episodes_done % hp.checkpoint_every < per_batch or self.stop_requested:
+            staged = stop_at is not None and model.episodes_done >= stop_at and model.episodes_done < hp.n_episodes
+            if model.episodes_done % hp.checkpoint_every < per_batch or self.stop_requested or staged:
                 self.checkpoint()
                 bar.set_postfix(
                     greedy=f"{self.eval_results[-1].mean():.3f}", checkpoint=bytes_text(self.last_checkpoint_bytes)
                 )
-            return not self.stop_requested
+            return not (self.stop_requested or staged)
 
         handlers = self._install_signal_handlers()
         try:
@@ -240,7 +242,8 @@ class SelectorRun:
             bar.close()
             logger.close()
         seconds = time.perf_counter() - start
-        if not self.stop_requested:
+        finished = self.model.episodes_done >= hp.n_episodes and not self.stop_requested
+        if finished:
             if not self.eval_episodes or self.eval_episodes[-1] != self.model.episodes_done:
                 self.evaluate_now()
             self.model.save(self.run_dir / "model.zip")
@@ -257,7 +260,8 @@ class SelectorRun:
             "episodes_per_batch": per_batch,
             "checkpoint_bytes": self.last_checkpoint_bytes,
             "evaluations": {int(e): float(r.mean()) for e, r in zip(self.eval_episodes, self.eval_results)},
-            "test_mean": None if self.stop_requested else float(test.mean()),
+            "test_mean": float(test.mean()) if finished else None,
+            "finished": finished,
         }
 
     def test_now(self) -> np.ndarray:
@@ -308,7 +312,7 @@ def selector_job(
     method: str = "selector",
     env_id: str = DEFAULT_ENV_ID,
 ) -> Job:
-    """Write the run folder's config.yml and command.txt and return the job that trains it."""
+    """Write the run folder's config.yml and command.txt and return the (resumable) job that trains it."""
     write_run_metadata(run_dir, {"env_id": env_id, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
     return Job(
         "zoo.selector_training:train_selector_job",
@@ -321,6 +325,7 @@ def selector_job(
             "env_id": env_id,
         },
         label=f"{method} seed {seed}",
+        resumable=True,
     )
 
 
@@ -332,7 +337,12 @@ def train_selector_job(
     method: str = "selector",
     resume: bool = False,
     env_id: str = DEFAULT_ENV_ID,
+    stop_at: int | None = None,
 ) -> dict[str, Any]:
-    """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes)."""
+    """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes).
+    With `resume`, it continues from the folder's checkpoint where there is one (a retried or
+    resumed job), else starts afresh; with `stop_at`, it checkpoints and stops there (a stage
+    of a pruned search) and continues to hp.n_episodes on a later resume."""
     run = SelectorRun(Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hyperparams), seed, env_id)
-    return {**run.train(progress=False, resume=resume), "method": method}
+    result = run.train(progress=False, resume=resume and has_checkpoint(run_dir), stop_at=stop_at)
+    return {**result, "method": method}

@@ -30,7 +30,7 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted, run_cli
 from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec, parse_env_kwargs
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import resolve, run_jobs
+from zoo.jobs import add_runner_arguments, resolve, runner_from_args
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 
@@ -187,7 +187,12 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
             )
         ]
     else:
-        results = run_jobs(jobs, workers=args.workers, desc="selector seeds", progress=not args.no_progress)
+        runner = runner_from_args(args, "selector seeds")
+        runner.progress = not args.no_progress
+        report = runner.run(jobs)
+        if report.retried:
+            print(f"retried after a worker died: {report.retried}")
+        results = report.results
     for r in results:
         if r.get("started", True) and not r["interrupted"]:
             print(
@@ -237,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     selector.add_argument("-f", "--log-folder", default="logs")
     selector.add_argument("--seed", type=int, default=0, help="the seed of a single run")
     add_seed_arguments(selector)
-    selector.add_argument("--workers", type=positive_int, default=2)
+    add_runner_arguments(selector)
     selector.add_argument("--n-episodes", type=positive_int, default=None, help="override the yaml's n_episodes")
     selector.add_argument(
         "--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/selector.yml)"

@@ -161,7 +161,7 @@ class BatchedRoverCore:
         if not np.abs(a).max() <= 1.0:  # one pass; False for NaN too
             b, i, _ = np.argwhere(~(np.abs(a) <= 1.0))[0]
             raise ValueError(
-                f"action of rover {i} (env {b}) is {a[b, i].tolist()}: each component must be finite and in [-1, 1]"
+                f"action of rover_{i} (env {b}) is {a[b, i].tolist()}: each component must be finite and in [-1, 1]"
             )
         return a
 

@@ -35,7 +35,7 @@ class SingleRoverEnv(gym.Env):
         return obs[0, 0], {"progress": 0}
 
     def step(self, action):
-        action = rover_action(action, "rover 0")
+        action = rover_action(action, "rover_0")
         obs, reward, terminated, truncated, info = self.core.step(action[None, None])
         return (
             obs[0, 0],

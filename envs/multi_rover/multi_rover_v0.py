@@ -41,9 +41,7 @@ def rover_action(value: Any, agent: str) -> np.ndarray:
         raise ValueError(f"action of {agent}: expected 2 numbers, got {value!r}") from None
     if action.shape != (ACTION_DIM,):
         raise ValueError(f"action of {agent}: expected shape ({ACTION_DIM},), got {action.shape}")
-    if not (np.isfinite(action).all() and np.abs(action).max() <= 1.0):
-        raise ValueError(f"action of {agent} is {action.tolist()}: each component must be finite and in [-1, 1]")
-    return action
+    return action  # finite and in [-1, 1]: checked once for the whole batch by the core, naming the rover
 
 
 class MultiRoverParallelEnv(ParallelEnv):

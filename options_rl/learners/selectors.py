@@ -84,7 +84,7 @@ class OptionSelectors:
         mask_fn = runner.action_mask if runner.has_initiation_sets else None
         self.learner: IndependentLearner | MixingLearner
         if cfg.mixer == "none":
-            obs_space = observation_space or spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
+            obs_space = observation_space or spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)  # flat [D]
             self.learner = IndependentLearner(cfg, self.q_net, self.q_target, obs_space, self.rng, seed, mask_fn)
         else:
             state_dim = runner.state_dim if cfg.mixer == "qmix" else 1

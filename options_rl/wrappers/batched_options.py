@@ -161,6 +161,14 @@ class BatchedOptionRunner:
         return int(np.prod(self.env.observation_space.shape))
 
     @property
+    def observation_space(self) -> spaces.Space:
+        """One agent's observation space: the env's where it declares one, else an unbounded Box [D]."""
+        space = getattr(self.env, "observation_space", None)
+        if isinstance(space, spaces.Space):
+            return space
+        return spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
+
+    @property
     def horizon(self) -> int | None:
         """The env's episode length in primitive steps (`horizon` or PettingZoo's `max_cycles`), or None."""
         for name in ("horizon", "max_cycles"):
@@ -249,22 +257,43 @@ class BatchedOptionRunner:
             reward = np.asarray(reward, dtype=np.float64)
             if reward.ndim == 1:
                 reward = reward[:, None]
-            live = active[:, None] & self.alive
-            team_reward = np.where(active, reward.mean(axis=1), 0.0)
-            self.episode_return += team_reward
-            team_return += team_discount * team_reward
-            team_discount *= self.gamma
-            self.option_return += np.where(live, self.discount * reward, 0.0)
-            self.discount = np.where(live, self.discount * self.gamma, self.discount)
-            self.elapsed += live
-            terminated = np.asarray(terminated, dtype=bool) & active
-            truncated = np.asarray(truncated, dtype=bool) & active & ~terminated
-            finished_env = terminated | truncated
-            still_alive = self._env_alive(info) & ~finished_env[:, None]
-            left = live & ~still_alive  # agents whose episode ended at this step
-            agent_terminal |= left & self._agent_terminated(info, terminated)
-            ended = live & (self._ended(prev_obs, obs, info) | left)
-            self.alive &= still_alive | ~active[:, None]
+            terminated = np.asarray(terminated, dtype=bool)
+            truncated = np.asarray(truncated, dtype=bool)
+            alive_info = info.get("alive") if isinstance(info, dict) else None
+            if alive_info is None and self.alive.all() and active.all():
+                # Fast path (e.g. the rover core): every env runs and no agent can leave early.
+                team_reward = reward.mean(axis=1)
+                self.episode_return += team_reward
+                team_return += team_discount * team_reward
+                team_discount *= self.gamma
+                self.option_return += self.discount * reward
+                self.discount *= self.gamma
+                self.elapsed += 1
+                truncated = truncated & ~terminated
+                finished_env = terminated | truncated
+                ended = self._ended(prev_obs, obs, info)
+                if finished_env.any():
+                    ended = ended | finished_env[:, None]
+                    agent_terminal |= np.broadcast_to(terminated[:, None], ended.shape) & finished_env[:, None]
+                    self.alive &= ~finished_env[:, None]
+            else:
+                live = active[:, None] & self.alive
+                team_reward = np.where(active, reward.mean(axis=1), 0.0)
+                self.episode_return += team_reward
+                team_return += team_discount * team_reward
+                team_discount *= self.gamma
+                self.option_return += np.where(live, self.discount * reward, 0.0)
+                self.discount = np.where(live, self.discount * self.gamma, self.discount)
+                self.elapsed += live
+                terminated = terminated & active
+                truncated = truncated & active & ~terminated
+                finished_env = terminated | truncated
+                still_alive = self._env_alive(info) & ~finished_env[:, None]
+                left = live & ~still_alive  # agents whose episode ended at this step
+                if left.any():
+                    agent_terminal |= left & self._agent_terminated(info, terminated)
+                ended = live & (self._ended(prev_obs, obs, info) | left)
+                self.alive &= still_alive | ~active[:, None]
             self.terminated |= terminated
             self.truncated |= truncated
             self.done |= finished_env
@@ -299,9 +328,10 @@ class BatchedOptionRunner:
         """[B, N, *action shape]: each agent's running option applied to its observation, in the
         env's action space and dtype (where it declares one)."""
         actions: np.ndarray | None = None
-        running = (self.current >= 0) & self.alive & ~self.done[:, None]
+        everyone = self.alive.all() and not self.done.any()
+        running = None if everyone else (self.current >= 0) & self.alive & ~self.done[:, None]
         for k, option in enumerate(self.options):
-            sel = running & (self.current == k)
+            sel = self.current == k if running is None else running & (self.current == k)
             if not sel.any():
                 continue
             act = np.asarray(option.act_batch(obs[sel]))

@@ -1,0 +1,202 @@
+"""Sweeps: the job runner's backends, retries of killed workers, Ctrl-C then --resume, and
+hyperparameter search with Optuna (shared storage, median pruning)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from options_rl.learners import OptionSelectors
+from tests.test_zoo_runs import TINY
+from zoo.jobs import JobRunner
+from zoo.selector_training import SelectorRunHyperparams, selector_job
+
+REPO = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": str(REPO)}
+TINY_HP = {
+    "n_episodes": 100,
+    "eval_every": 50,
+    "checkpoint_every": 50,
+    "n_eval_episodes": 20,
+    "n_test_episodes": 20,
+    "selector": {"n_parallel_episodes": 25, "learning_starts": 25},
+}
+
+
+def two_jobs(library: Path, root: Path) -> list:
+    hp = SelectorRunHyperparams.from_dict(TINY_HP)
+    jobs = []
+    for seed in (0, 1):
+        run_dir = root / f"seed_{seed}"
+        run_dir.mkdir(parents=True)
+        jobs.append(selector_job(run_dir, str(library), hp, seed))
+    return jobs
+
+
+def same_models(a: Path, b: Path) -> None:
+    _, pa = OptionSelectors.read_model(a / "model.zip")
+    _, pb = OptionSelectors.read_model(b / "model.zip")
+    for key in pa:
+        for name in pa[key]:
+            np.testing.assert_array_equal(pa[key][name].numpy(), pb[key][name].numpy())
+
+
+def test_local_and_ray_backends_give_the_same_per_seed_results(library, tmp_path):
+    pytest.importorskip("ray")
+    import ray
+
+    local = JobRunner("local", 2, progress=False).run(two_jobs(library, tmp_path / "local"))
+    try:
+        on_ray = JobRunner("ray", 2, progress=False).run(two_jobs(library, tmp_path / "ray"))
+    finally:
+        ray.shutdown()
+    for a, b in zip(local.results, on_ray.results):
+        assert a["seed"] == b["seed"] and a["evaluations"] == b["evaluations"] and a["test_mean"] == b["test_mean"]
+        same_models(Path(a["run_dir"]), Path(b["run_dir"]))
+
+
+def _sweep(args: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", *args], cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def _wait_for(path_glob: str, root: Path, proc: subprocess.Popen, timeout: float = 120.0) -> Path:
+    start = time.time()
+    while True:
+        hits = sorted(root.glob(path_glob))
+        if hits:
+            return hits[0]
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() - start < timeout
+        time.sleep(0.02)
+
+
+LONG = ["--n-episodes", "300", *TINY[2:]]
+
+
+def test_a_killed_worker_is_retried_from_its_checkpoint_and_the_sweep_ends_as_an_uninterrupted_one(library, tmp_path):
+    straight = _sweep(
+        ["zoo.train", "selector", "--skills", str(library), "-f", str(tmp_path / "a"), "--seeds", "0-1", *LONG]
+    )
+    assert straight.wait(timeout=300) == 0, straight.communicate()
+    proc = _sweep(
+        ["zoo.train", "selector", "--skills", str(library), "-f", str(tmp_path / "b"), "--seeds", "0-1", *LONG]
+    )
+    pointer = _wait_for("selector/*/checkpoint.json", tmp_path / "b", proc)
+    pid = int((pointer.parent / ".lock").read_text().split()[1])
+    os.kill(pid, signal.SIGKILL)  # the worker dies mid-job, after its first checkpoint
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert "retried after a worker died" in out
+    for run in ("MultiRover-v0_1", "MultiRover-v0_2"):
+        same_models(tmp_path / "a" / "selector" / run, tmp_path / "b" / "selector" / run)
+
+
+def test_ctrl_c_then_resume_finishes_a_sweep_with_nothing_lost(library, tmp_path):
+    args = [
+        "zoo.ablation",
+        "--skills",
+        str(library),
+        "--variants",
+        "thesis,hysteretic_committed",
+        "--seeds",
+        "0",
+        "--episodes",
+        "300",
+        "--workers",
+        "2",
+    ]
+    straight = _sweep([*args, "-f", str(tmp_path / "a")])
+    assert straight.wait(timeout=300) == 0, straight.communicate()
+    proc = _sweep([*args, "-f", str(tmp_path / "b")])
+    _wait_for("ablation/*/*/seed_0/checkpoint.json", tmp_path / "b", proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130 and "--resume" in err, err
+    folder = next((tmp_path / "b" / "ablation").iterdir())
+    resumed = subprocess.run(
+        [sys.executable, "-m", "zoo.ablation", "--resume", str(folder)],
+        cwd=REPO,
+        env=ENV,
+        capture_output=True,
+        text=True,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    reference = next((tmp_path / "a" / "ablation").iterdir())
+    for variant in ("thesis", "hysteretic_committed"):
+        same_models(reference / variant / "seed_0", folder / variant / "seed_0")
+    table = (reference / "ablation.md").read_text().splitlines()
+    again = (folder / "ablation.md").read_text().splitlines()
+    strip = [line.rsplit("|", 2)[0] for line in table]  # all but the wall-seconds column
+    assert strip == [line.rsplit("|", 2)[0] for line in again]
+
+
+def test_two_processes_share_one_journal_storage(library, tmp_path):
+    pytest.importorskip("optuna")
+    import optuna
+
+    from zoo.optimize import make_storage
+
+    storage = tmp_path / "study.log"
+    args = [
+        "zoo.optimize",
+        "--skills",
+        str(library),
+        "-f",
+        str(tmp_path),
+        "--storage",
+        str(storage),
+        "--study-name",
+        "shared",
+        "--n-trials",
+        "2",
+        "--n-episodes",
+        "100",
+        "--n-evaluations",
+        "2",
+        "--n-seeds-per-trial",
+        "1",
+        "--workers",
+        "1",
+        "--pruner",
+        "none",
+        "--set",
+        "eval_every=50",
+        "--set",
+        "n_eval_episodes=10",
+        "--set",
+        "n_test_episodes=10",
+        "--set",
+        "selector.n_parallel_episodes=25",
+        "--set",
+        "selector.learning_starts=25",
+    ]
+    procs = [_sweep(args), _sweep(args)]
+    for p in procs:
+        assert p.wait(timeout=300) == 0, p.communicate()
+    study = optuna.load_study(study_name="shared", storage=make_storage(str(storage)))
+    assert sorted(t.number for t in study.trials) == [0, 1, 2, 3]
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
+    assert (tmp_path / "optimize" / "shared" / "best_hyperparams.yml").exists()
+
+
+def test_the_median_pruner_stops_a_trial_that_falls_behind():
+    optuna = pytest.importorskip("optuna")
+    from zoo.optimize import make_pruner, staged_objective
+
+    def stage(trial, budget: int) -> float:  # trials 0-4 keep improving; trial 5 stalls at 0
+        return 0.0 if trial.number == 5 else budget / 1000
+
+    study = optuna.create_study(direction="maximize", pruner=make_pruner("median", n_evaluations=3))
+    study.optimize(staged_objective(stage, [1000, 2000, 3000]), n_trials=6)
+    states = [t.state for t in study.trials]
+    assert states[:5] == [optuna.trial.TrialState.COMPLETE] * 5
+    assert states[5] == optuna.trial.TrialState.PRUNED

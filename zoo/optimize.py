@@ -1,0 +1,328 @@
+"""Hyperparameter search with Optuna, in rl-baselines3-zoo's manner.
+
+    python -m zoo.optimize --skills LIB [--algo selector_coordinated] -f logs --n-trials 20
+        [--sampler tpe|random] [--pruner median|halving|none] [--n-evaluations 5]
+        [--storage logs/optimize/study.log | sqlite:///study.db] [--study-name NAME]
+        [--n-seeds-per-trial 3] [--n-episodes 5000] [--max-total-trials N] [--n-jobs 1]
+        [--backend local|ray] [--workers 2]
+    python -m zoo.optimize --storage ... --study-name NAME --trial-id 7     # export one trial's parameters
+
+Each trial samples the learner's search space (zoo/hyperparams/search_spaces.yml) into its
+preset's yml entry and trains `--n-seeds-per-trial` seeds through the job runner in
+`--n-evaluations` stages: after each, the mean greedy reward on the seeds' validation starts
+is reported to Optuna, whose pruner may stop the trial; its runs continue from their
+checkpoints otherwise (a staged run ends exactly where an unstaged one would). Several
+processes or machines share a study through `--storage` (a `*.log` path is Optuna's
+JournalStorage file backend, the zero-set-up default). The best parameters are written as a
+hyperparameter yml ready for `zoo.train selector --hyperparams`; calling them better needs
+fresh seeds and the held-out test starts (`zoo.train selector --seeds ...`, test.npz).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from options_rl.common_io import atomic_write_text
+from zoo.cli import run_cli
+from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
+from zoo.hyperparams_io import apply_overrides, load_hyperparams
+from zoo.jobs import JobRunner, add_runner_arguments, runner_from_args
+from zoo.seeds import positive_int
+
+SAMPLERS = ("tpe", "random")
+PRUNERS = ("median", "halving", "none")
+TRIAL_SEED_BASE = 100_000  # trial t trains seeds TRIAL_SEED_BASE + 10 t + k: never a reporting seed
+
+
+def load_search_space(algo: str, path: Path | None = None) -> dict[str, dict[str, Any]]:
+    text = (
+        Path(path).read_text()
+        if path is not None
+        else resources.files("zoo").joinpath("hyperparams", "search_spaces.yml").read_text()
+    )
+    spaces = yaml.safe_load(text) or {}
+    if algo not in spaces:
+        raise ValueError(f"no search space for {algo!r} (found: {list(spaces)})")
+    for key, spec in spaces[algo].items():
+        if not isinstance(spec, dict) or spec.get("type") not in ("float", "int", "categorical"):
+            raise ValueError(f"search space {algo}.{key}={spec!r}: needs type float, int or categorical")
+    return spaces[algo]
+
+
+def sample(trial: Any, space: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """{dotted key: value} drawn by the trial from the search space."""
+    params = {}
+    for key, spec in space.items():
+        if spec["type"] == "float":
+            params[key] = trial.suggest_float(key, spec["low"], spec["high"], log=spec.get("log", False))
+        elif spec["type"] == "int":
+            params[key] = trial.suggest_int(key, spec["low"], spec["high"], log=spec.get("log", False))
+        else:
+            params[key] = trial.suggest_categorical(key, spec["choices"])
+    return params
+
+
+def with_params(base: dict[str, Any], params: dict[str, Any]) -> dict[str, Any]:
+    return apply_overrides(
+        copy.deepcopy(base), [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip()}" for k, v in params.items()]
+    )
+
+
+def make_sampler(name: str, seed: int | None, n_startup_trials: int = 5) -> Any:
+    import optuna
+
+    if name == "tpe":
+        return optuna.samplers.TPESampler(n_startup_trials=n_startup_trials, seed=seed, multivariate=True)
+    if name == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    raise ValueError(f"--sampler {name!r}: must be one of {SAMPLERS}")
+
+
+def make_pruner(name: str, n_evaluations: int, n_startup_trials: int = 5) -> Any:
+    import optuna
+
+    if name == "median":
+        return optuna.pruners.MedianPruner(n_startup_trials=n_startup_trials, n_warmup_steps=n_evaluations // 3)
+    if name == "halving":
+        return optuna.pruners.SuccessiveHalvingPruner(min_resource=1, reduction_factor=4, min_early_stopping_rate=0)
+    if name == "none":
+        return optuna.pruners.NopPruner()
+    raise ValueError(f"--pruner {name!r}: must be one of {PRUNERS}")
+
+
+def make_storage(storage: str | None) -> Any:
+    """None (in memory), an RDB URL, or a *.log path: Optuna's JournalStorage on a file."""
+    if storage is None or "://" in storage:
+        return storage
+    if not storage.endswith(".log"):
+        raise ValueError(f"--storage {storage!r}: give an RDB URL (sqlite:///study.db) or a *.log file path")
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    Path(storage).parent.mkdir(parents=True, exist_ok=True)
+    return JournalStorage(JournalFileBackend(storage))
+
+
+def staged_objective(evaluate_stage: Callable[[int, int], float], budgets: list[int]) -> Callable[[Any], float]:
+    """An Optuna objective that calls evaluate_stage(trial_number, budget) at each budget,
+    reports the value and prunes where the pruner says so; its value is the last stage's."""
+    import optuna
+
+    def objective(trial: Any) -> float:
+        value = float("nan")
+        for budget in budgets:
+            value = evaluate_stage(trial, budget)
+            trial.report(value, step=budget)
+            if trial.should_prune():
+                raise optuna.TrialPruned()
+        return value
+
+    return objective
+
+
+class SelectorTrials:
+    """Trains a trial's seeds in stages through the job runner; the value of a stage is the mean
+    greedy reward on the seeds' validation starts at that budget."""
+
+    def __init__(
+        self,
+        base: dict[str, Any],
+        space: dict[str, dict[str, Any]],
+        skills: str,
+        env_id: str,
+        folder: Path,
+        n_seeds: int,
+        runner: JobRunner,
+    ) -> None:
+        self.base, self.space, self.skills, self.env_id = base, space, skills, env_id
+        self.folder, self.n_seeds, self.runner = folder, n_seeds, runner
+
+    def __call__(self, trial: Any, budget: int) -> float:
+        from zoo.selector_training import SelectorRunHyperparams, selector_job
+
+        params = sample(trial, self.space)  # the same values at every stage: Optuna repeats a trial's suggestions
+        hp = SelectorRunHyperparams.from_dict(with_params(self.base, params))
+        jobs = []
+        for k in range(self.n_seeds):
+            seed = TRIAL_SEED_BASE + 10 * trial.number + k
+            run_dir = self.folder / f"trial_{trial.number}" / f"seed_{seed}"
+            run_dir.mkdir(parents=True, exist_ok=True)
+            job = selector_job(run_dir, self.skills, hp, seed, method=f"trial {trial.number}", env_id=self.env_id)
+            jobs.append(
+                type(job)(
+                    job.target,
+                    {**job.kwargs, "resume": True, "stop_at": budget},
+                    job.label,
+                    job.resources,
+                    job.resumable,
+                )
+            )
+        report = self.runner.run(jobs)
+        if report.interrupted:
+            raise KeyboardInterrupt
+        scores = []
+        for r in report.results:
+            at = [e for e in r["evaluations"] if budget <= e < budget + r["episodes_per_batch"]]
+            if not at:
+                raise ValueError(
+                    f"trial {trial.number}: no evaluation at {budget} episodes; make the stage budgets "
+                    f"multiples of eval_every"
+                )
+            scores.append(r["evaluations"][min(at)])
+        return float(sum(scores) / len(scores))
+
+
+def main(argv: list[str] | None = None) -> Any:
+    parser = argparse.ArgumentParser(prog="python -m zoo.optimize", description=__doc__.split("\n")[0])
+    parser.add_argument("--algo", default="selector_coordinated", help="the learner preset (a zoo/hyperparams yml)")
+    parser.add_argument("--env", default=DEFAULT_ENV_ID)
+    parser.add_argument("--skills", default=None)
+    parser.add_argument("--hyperparams", type=Path, default=None, help="the base yml (default: the preset's)")
+    parser.add_argument("--search-space", type=Path, default=None, help="default zoo/hyperparams/search_spaces.yml")
+    parser.add_argument("-f", "--log-folder", default="logs")
+    parser.add_argument("--n-trials", type=positive_int, default=20, help="trials this process runs")
+    parser.add_argument(
+        "--max-total-trials",
+        type=positive_int,
+        default=None,
+        help="stop when the study (all processes) holds this many finished or pruned trials",
+    )
+    parser.add_argument("--n-jobs", type=positive_int, default=1, help="trials at once in this process")
+    parser.add_argument("--sampler", choices=SAMPLERS, default="tpe")
+    parser.add_argument("--pruner", choices=PRUNERS, default="median")
+    parser.add_argument("--n-startup-trials", type=int, default=5)
+    parser.add_argument("--n-evaluations", type=positive_int, default=5, help="pruning stages per trial")
+    parser.add_argument("--storage", default=None, help="an RDB URL or a *.log JournalStorage file")
+    parser.add_argument("--study-name", default=None)
+    parser.add_argument("--trial-id", type=int, default=None, help="export this trial's parameters as a yml")
+    parser.add_argument("--n-seeds-per-trial", type=positive_int, default=3)
+    parser.add_argument("--n-episodes", type=positive_int, default=None, help="budget per trial (default: the yml's)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="fixed overrides of the base")
+    parser.add_argument("--seed", type=int, default=None, help="the sampler's seed")
+    add_runner_arguments(parser)
+    args = parser.parse_args(argv)
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    base = apply_overrides(load_hyperparams(args.algo, args.env, args.hyperparams), args.set)
+    if args.n_episodes is not None:
+        base["n_episodes"] = args.n_episodes
+    space = load_search_space(args.algo, args.search_space)
+    study_name = args.study_name or f"{args.algo}_{EnvSpec(args.env).file_name()}"
+    storage = make_storage(args.storage)
+    folder = Path(args.log_folder) / "optimize" / study_name
+    if args.trial_id is not None:
+        return export_trial(
+            optuna.load_study(study_name=study_name, storage=storage), args.trial_id, base, args.env, folder
+        )
+    if args.skills is None:
+        raise ValueError("--skills LIBRARY is required (or --trial-id N to export a trial)")
+    from zoo.selector_training import SelectorRunHyperparams
+
+    hp = SelectorRunHyperparams.from_dict(base)
+    EnvSpec(args.env, hp.env_kwargs).load_library(args.skills)  # refuse a bad library before any trial
+    step = hp.n_episodes // args.n_evaluations
+    if step < hp.eval_every or step % hp.eval_every:
+        raise ValueError(
+            f"n_episodes={hp.n_episodes} / --n-evaluations {args.n_evaluations} = {step}: each stage "
+            f"must be a multiple of eval_every={hp.eval_every}"
+        )
+    budgets = [step * (k + 1) for k in range(args.n_evaluations)]
+    study = optuna.create_study(
+        study_name=study_name,
+        storage=storage,
+        load_if_exists=True,
+        direction="maximize",
+        sampler=make_sampler(args.sampler, args.seed, args.n_startup_trials),
+        pruner=make_pruner(args.pruner, args.n_evaluations, args.n_startup_trials),
+    )
+    runner = runner_from_args(args, "trial seeds")
+    runner.reuse_pool, runner.progress = True, False
+    trials = SelectorTrials(
+        base, space, str(Path(args.skills).resolve()), args.env, folder, args.n_seeds_per_trial, runner
+    )
+    callbacks = []
+    if args.max_total_trials is not None:
+        callbacks.append(
+            optuna.study.MaxTrialsCallback(
+                args.max_total_trials, states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+            )
+        )
+    try:
+        study.optimize(
+            staged_objective(trials, budgets), n_trials=args.n_trials, n_jobs=args.n_jobs, callbacks=callbacks, catch=()
+        )
+    except KeyboardInterrupt:
+        print("interrupted: the study keeps every finished trial; run the same command to go on", file=sys.stderr)
+    finally:
+        runner.close()
+    return write_report(study, base, args.env, folder)
+
+
+def best_hyperparams(study: Any, base: dict[str, Any], env_id: str, trial: Any = None) -> dict[str, Any]:
+    trial = trial if trial is not None else study.best_trial
+    return {env_id: with_params(base, dict(trial.params))}
+
+
+def write_report(study: Any, base: dict[str, Any], env_id: str, folder: Path) -> Path:
+    """report.md (trials, pruned share, best value and parameters, importances) and
+    best_hyperparams.yml; returns the folder."""
+    import optuna
+
+    folder.mkdir(parents=True, exist_ok=True)
+    states = [t.state for t in study.trials]
+    complete = sum(s == optuna.trial.TrialState.COMPLETE for s in states)
+    pruned = sum(s == optuna.trial.TrialState.PRUNED for s in states)
+    lines = [
+        f"# Study {study.study_name}",
+        "",
+        f"trials: {len(states)} ({complete} complete, {pruned} pruned: {pruned / max(len(states), 1):.0%})",
+    ]
+    if complete:
+        best = study.best_trial
+        lines += [
+            "",
+            f"best: trial {best.number}, mean validation greedy reward {best.value:.3f}",
+            "",
+            "| parameter | value |",
+            "|---|---|",
+        ] + [f"| {k} | {v} |" for k, v in best.params.items()]
+        atomic_write_text(
+            folder / "best_hyperparams.yml",
+            "# the best trial's parameters: re-evaluate on fresh seeds and the test starts first\n"
+            + yaml.safe_dump(best_hyperparams(study, base, env_id), sort_keys=False),
+        )
+        if complete >= 2:
+            try:
+                importances = optuna.importance.get_param_importances(study)
+                lines += ["", "| parameter | importance (fANOVA) |", "|---|---:|"] + [
+                    f"| {k} | {v:.3f} |" for k, v in importances.items()
+                ]
+            except (RuntimeError, ValueError) as err:  # too few distinct trials for the estimator
+                lines += ["", f"importances: not available ({err})"]
+    text = "\n".join(lines) + "\n"
+    atomic_write_text(folder / "report.md", text)
+    print(text)
+    return folder
+
+
+def export_trial(study: Any, trial_id: int, base: dict[str, Any], env_id: str, folder: Path) -> Path:
+    trials = {t.number: t for t in study.trials}
+    if trial_id not in trials:
+        raise ValueError(f"--trial-id {trial_id}: the study has trials {sorted(trials)}")
+    path = folder / f"trial_{trial_id}_hyperparams.yml"
+    atomic_write_text(path, yaml.safe_dump(best_hyperparams(study, base, env_id, trials[trial_id]), sort_keys=False))
+    print(f"wrote {path} (train it with: python -m zoo.train selector --hyperparams {path} ...)")
+    return path
+
+
+if __name__ == "__main__":
+    run_cli("python -m zoo.optimize", main, sys.argv[1:])
