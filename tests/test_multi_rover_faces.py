@@ -98,7 +98,7 @@ def test_bad_action_value_names_the_rover(bad):
     core.reset(seed=0)
     actions = np.zeros((2, 8, 2))
     actions[1, 5, 1] = bad
-    with pytest.raises(ValueError, match=r"rover 5 \(env 1\)"):
+    with pytest.raises(ValueError, match=r"rover_5 \(env 1\)"):
         core.step(actions)
     assert core.t == 0  # nothing moved
 

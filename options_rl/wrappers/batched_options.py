@@ -126,6 +126,7 @@ class BatchedOptionRunner:
         self.fired = np.zeros(shape, dtype=bool)  # each running option's termination at the last step
         self.alive = np.ones(shape, dtype=bool)
         self._obs: np.ndarray | None = None
+        self._env_has_alive = False
         self.done = np.zeros(env.n_envs, dtype=bool)
         self.terminated = np.zeros(env.n_envs, dtype=bool)
         self.truncated = np.zeros(env.n_envs, dtype=bool)
@@ -206,6 +207,7 @@ class BatchedOptionRunner:
 
     def reset(self, **reset_kwargs: Any) -> DecisionPoint:
         self._obs = np.asarray(self.env.reset(**reset_kwargs))
+        self._env_has_alive = getattr(self.env, "alive", None) is not None
         self.current[...] = -1
         self.elapsed[...] = 0
         self.alive[...] = self._env_alive()
@@ -248,8 +250,11 @@ class BatchedOptionRunner:
         team_return = np.zeros(self.env.n_envs)
         team_discount = 1.0
         agent_terminal = np.zeros(self.current.shape, dtype=bool)
+        # Fast path (e.g. the rover core): no alive mask, every env running and every agent in
+        # it; nothing of that changes inside this call, since an env's end ends the call.
+        fast = not self._env_has_alive and bool(self.alive.all()) and bool(active.all())
         while True:
-            actions = self.primitive_actions(obs)
+            actions = self.primitive_actions(obs, everyone=fast)
             prev_obs = obs
             obs, reward, terminated, truncated, info = self.env.step(actions)
             obs = np.asarray(obs)
@@ -259,9 +264,7 @@ class BatchedOptionRunner:
                 reward = reward[:, None]
             terminated = np.asarray(terminated, dtype=bool)
             truncated = np.asarray(truncated, dtype=bool)
-            alive_info = info.get("alive") if isinstance(info, dict) else None
-            if alive_info is None and self.alive.all() and active.all():
-                # Fast path (e.g. the rover core): every env runs and no agent can leave early.
+            if fast:
                 team_reward = reward.mean(axis=1)
                 self.episode_return += team_reward
                 team_return += team_discount * team_reward
@@ -269,13 +272,18 @@ class BatchedOptionRunner:
                 self.option_return += self.discount * reward
                 self.discount *= self.gamma
                 self.elapsed += 1
-                truncated = truncated & ~terminated
-                finished_env = terminated | truncated
                 ended = self._ended(prev_obs, obs, info)
+                finished_env = terminated | truncated
                 if finished_env.any():
+                    truncated = truncated & ~terminated
                     ended = ended | finished_env[:, None]
                     agent_terminal |= np.broadcast_to(terminated[:, None], ended.shape) & finished_env[:, None]
                     self.alive &= ~finished_env[:, None]
+                    self._finish(terminated, truncated, finished_env)
+                    active = active & ~finished_env
+                if ended.any():
+                    break
+                continue
             else:
                 live = active[:, None] & self.alive
                 team_reward = np.where(active, reward.mean(axis=1), 0.0)
@@ -294,9 +302,7 @@ class BatchedOptionRunner:
                     agent_terminal |= left & self._agent_terminated(info, terminated)
                 ended = live & (self._ended(prev_obs, obs, info) | left)
                 self.alive &= still_alive | ~active[:, None]
-            self.terminated |= terminated
-            self.truncated |= truncated
-            self.done |= finished_env
+            self._finish(terminated, truncated, finished_env)
             active = active & ~finished_env
             if ended.any():
                 break
@@ -324,11 +330,12 @@ class BatchedOptionRunner:
             next_obs=next_obs,
         )
 
-    def primitive_actions(self, obs: np.ndarray) -> np.ndarray:
+    def primitive_actions(self, obs: np.ndarray, everyone: bool | None = None) -> np.ndarray:
         """[B, N, *action shape]: each agent's running option applied to its observation, in the
         env's action space and dtype (where it declares one)."""
         actions: np.ndarray | None = None
-        everyone = self.alive.all() and not self.done.any()
+        if everyone is None:
+            everyone = bool(self.alive.all()) and not self.done.any()
         running = None if everyone else (self.current >= 0) & self.alive & ~self.done[:, None]
         for k, option in enumerate(self.options):
             sel = self.current == k if running is None else running & (self.current == k)
@@ -374,7 +381,8 @@ class BatchedOptionRunner:
                         "excludes its state (see action_mask)"
                     )
         self.current[starting] = choices[starting]
-        self.current[~self.alive] = -1
+        if not self.alive.all():
+            self.current[~self.alive] = -1
         if self.decision_mode == "termination":
             self.fired[starting] = self._termination(self.obs)[starting]
         self.elapsed[starting] = 0
@@ -391,6 +399,11 @@ class BatchedOptionRunner:
         if self.sync_event is not None:
             ended |= np.asarray(self.sync_event(prev_obs, obs, info), dtype=bool)[:, None]
         return ended
+
+    def _finish(self, terminated: np.ndarray, truncated: np.ndarray, finished: np.ndarray) -> None:
+        self.terminated |= terminated
+        self.truncated |= truncated
+        self.done |= finished
 
     def _env_alive(self, info: dict[str, Any] | None = None) -> np.ndarray:
         """[B, N]: the env's alive mask (info["alive"] or env.alive), all True where it has none."""
