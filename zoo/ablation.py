@@ -20,10 +20,10 @@ import numpy as np
 
 from envs.multi_rover import ENV_ID
 from options_rl.common_io import atomic_write_text
-from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
+from zoo.cli import run_cli
 from zoo.env_registry import EnvSpec
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import add_runner_arguments, read_sweep, runner_from_args, write_sweep
+from zoo.jobs import add_runner_arguments, run_sweep, write_sweep
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.selector_training import SelectorRunHyperparams, selector_job
@@ -96,16 +96,7 @@ def main(argv: list[str] | None = None) -> Path | None:
         results, variants, episodes = collect_runs(args.report)
         print(table(results, variants, episodes)[0])
         return None
-    if args.resume is not None:
-        out = args.resume
-        jobs, meta = read_sweep(out)
-    else:
-        out, jobs, meta = build_ablation(args)
-    report = runner_from_args(args, "ablation runs").run(jobs, results_dir=out / "results")
-    if report.retried:
-        print(f"retried after a worker died: {report.retried}")
-    if report.interrupted:
-        raise RunInterrupted(f"interrupted; continue with: python -m zoo.ablation --resume {out}", EXIT_SIGINT)
+    out, report, meta = run_sweep(args, build_ablation, "ablation runs", "python -m zoo.ablation")
     text, rows = table(report.results, meta["variants"], meta["episodes"])
     atomic_write_text(out / "ablation.md", text)
     write_csv_rows(out / "ablation.csv", rows)

@@ -22,9 +22,9 @@ from typing import Any
 
 from envs.multi_rover import ENV_ID, RoverConfig
 from options_rl.common_io import atomic_write_text
-from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
+from zoo.cli import run_cli
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import Job, add_runner_arguments, read_sweep, runner_from_args, write_sweep
+from zoo.jobs import Job, add_runner_arguments, run_sweep, write_sweep
 from zoo.plot import plot_reward_curves, read_results
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
@@ -97,21 +97,8 @@ def main(argv: list[str] | None = None) -> Path:
     )
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    if args.resume is not None:
-        run_dir = args.resume
-        jobs, meta = read_sweep(run_dir)
-    else:
-        run_dir, jobs, meta = build_experiment(args)
-    report = runner_from_args(args, "experiment runs").run(jobs, results_dir=run_dir / "results")
-    if report.retried:
-        print(f"retried after a worker died: {report.retried}")
-    stopped = [r for r in report.results if r.get("interrupted")]
-    if stopped:
-        raise RunInterrupted(
-            f"interrupted: {len(stopped)} of {len(jobs)} runs did not finish; continue with: "
-            f"python -m zoo.experiment {meta['preset']} --resume {run_dir}",
-            EXIT_SIGINT,
-        )
+    resume_command = f"python -m zoo.experiment {args.name}"
+    run_dir, report, meta = run_sweep(args, build_experiment, "experiment runs", resume_command)
     finish_experiment(run_dir, report.results, meta, start)
     return run_dir
 

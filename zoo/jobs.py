@@ -381,3 +381,29 @@ def runner_from_args(args: Any, desc: str) -> JobRunner:
         except ImportError:
             raise ValueError("--backend ray needs Ray: pip install -e '.[ray]'") from None
     return JobRunner(args.backend, args.workers, max_retries=args.max_retries, ray_address=args.ray_address, desc=desc)
+
+
+def run_sweep(
+    args: Any, build: Callable[[Any], tuple[Path, list[Job], dict[str, Any]]], desc: str, resume_command: str
+) -> tuple[Path, SweepReport, dict[str, Any]]:
+    """A sweep command's body: build the sweep (or read it back with `--resume FOLDER`), run
+    its jobs, print the retried ones, and stop with exit 130 and the resume command when
+    interrupted."""
+    from zoo.cli import EXIT_SIGINT, RunInterrupted
+
+    if args.resume is not None:
+        folder = Path(args.resume)
+        jobs, meta = read_sweep(folder)
+    else:
+        folder, jobs, meta = build(args)
+    report = runner_from_args(args, desc).run(jobs, results_dir=folder / "results")
+    if report.retried:
+        print(f"retried after a worker died: {report.retried}")
+    if report.interrupted:
+        stopped = sum(1 for r in report.results if r.get("interrupted"))
+        raise RunInterrupted(
+            f"interrupted: {stopped} of {len(jobs)} runs did not finish; continue with: "
+            f"{resume_command} --resume {folder}",
+            EXIT_SIGINT,
+        )
+    return folder, report, meta
