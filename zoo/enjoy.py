@@ -13,26 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.multi_rover.rendering import type_colour
 from options_rl.explain import RerunRolloutLogger, Scene2D
 from options_rl.wrappers.recording import StepRecorder
 from zoo.cli import run_cli
 from zoo.plot import save_paths_plot
-from zoo.runs import LoadedRun, load_run
-
-
-def rover_scene(run: LoadedRun) -> Scene2D:
-    from matplotlib.colors import to_rgb
-
-    cfg = run.config
-    colours = (np.array([to_rgb(type_colour(k)) for k in cfg.poi_types]) * 255).astype(np.uint8)
-    return Scene2D(
-        bounds=(-cfg.world_width / 2, cfg.world_width / 2, -cfg.world_height / 2, cfg.world_height / 2),
-        landmarks=np.asarray(cfg.poi_positions),
-        colors=colours,
-        radii=np.full(cfg.n_pois, cfg.obs_radius),
-        labels=[f"type {k}" for k in cfg.poi_types],
-    )
+from zoo.runs import load_run
 
 
 def enjoy(
@@ -57,8 +42,9 @@ def enjoy(
         rrd_path=None if spawn else (rrd or out_dir / "rollout.rrd"),
         spawn=spawn,
     )
-    if run.is_rover:
-        logger.log_scene(rover_scene(run))
+    scene = getattr(run.spec.hooks, "scene", None)  # a domain hook; envs without one get time series only
+    if scene is not None:
+        logger.log_scene(Scene2D(**scene(run.spec)))
     plots, rewards = [], []
     for episode in range(n_episodes):
         logger.start_episode(episode)

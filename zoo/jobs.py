@@ -131,6 +131,7 @@ class JobRunner:
         ray_address: str | None = None,
         progress: bool = True,
         desc: str = "runs",
+        resources: dict[str, float] | None = None,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r}: must be one of {BACKENDS}")
@@ -140,6 +141,7 @@ class JobRunner:
             raise ValueError(f"max_retries={max_retries!r}: must be an integer >= 0")
         self.backend, self.workers, self.max_retries = backend, workers, max_retries
         self.ray_address, self.progress, self.desc = ray_address, progress, desc
+        self.resources = resources  # Ray resources of every job (None: each job's own)
         self._stop: list[int] = []
         self._executor: ProcessPoolExecutor | None = None
         self.reuse_pool = False  # keep the local processes between run() calls (a search runs many)
@@ -262,7 +264,7 @@ class JobRunner:
         while queue or running:
             while queue and not self._stop and len(running) < max(self.workers, 1) * 4:
                 k, job = queue.pop(0)
-                running[remote.options(**job.resources).remote(job)] = (k, job)
+                running[remote.options(**(self.resources or job.resources)).remote(job)] = (k, job)
             if not running:
                 break
             ready, _ = ray.wait(list(running), num_returns=1, timeout=0.2)
@@ -372,6 +374,8 @@ def add_runner_arguments(parser: Any) -> None:
     parser.add_argument(
         "--max-retries", type=int, default=2, help="runs of a job whose worker died, from its checkpoint"
     )
+    parser.add_argument("--job-cpus", type=float, default=1.0, help="CPUs each job asks of Ray")
+    parser.add_argument("--job-gpus", type=float, default=0.0, help="GPUs each job asks of Ray (e.g. 0.25)")
 
 
 def runner_from_args(args: Any, desc: str) -> JobRunner:
@@ -380,7 +384,15 @@ def runner_from_args(args: Any, desc: str) -> JobRunner:
             import ray  # noqa: F401
         except ImportError:
             raise ValueError("--backend ray needs Ray: pip install -e '.[ray]'") from None
-    return JobRunner(args.backend, args.workers, max_retries=args.max_retries, ray_address=args.ray_address, desc=desc)
+    resources = {"num_cpus": args.job_cpus, **({"num_gpus": args.job_gpus} if args.job_gpus else {})}
+    return JobRunner(
+        args.backend,
+        args.workers,
+        max_retries=args.max_retries,
+        ray_address=args.ray_address,
+        desc=desc,
+        resources=resources,
+    )
 
 
 def run_sweep(

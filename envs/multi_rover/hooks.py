@@ -1,9 +1,11 @@
 """The multi-rover domain's hooks for the zoo: its native batched core, the next-type sync
-indices, the library check against the rover config, agent names."""
+indices, its rerun scene, the library check against the rover config, agent names."""
 
 from __future__ import annotations
 
 from typing import Any
+
+import numpy as np
 
 from envs.multi_rover.config import RoverConfig
 from envs.multi_rover.core import BatchedRoverCore
@@ -29,6 +31,22 @@ class RoverHooks:
         wanted = {k: v for k, v in self.config(spec).to_dict().items() if k not in SKILL_BLIND_FIELDS}
         blind = {k: library.env_config.get(k) for k in SKILL_BLIND_FIELDS}
         library.check_compatible(env_config={**blind, **wanted}, source=source)
+
+    def scene(self, spec: Any) -> dict[str, Any]:
+        """The static 2-D scene for rerun: bounds, the POIs with their type colours, radii, labels."""
+        from matplotlib.colors import to_rgb
+
+        from envs.multi_rover.rendering import type_colour
+
+        cfg = self.config(spec)
+        colours = (np.array([to_rgb(type_colour(k)) for k in cfg.poi_types]) * 255).astype(np.uint8)
+        return {
+            "bounds": (-cfg.world_width / 2, cfg.world_width / 2, -cfg.world_height / 2, cfg.world_height / 2),
+            "landmarks": np.asarray(cfg.poi_positions),
+            "colors": colours,
+            "radii": np.full(cfg.n_pois, cfg.obs_radius),
+            "labels": [f"type {k}" for k in cfg.poi_types],
+        }
 
     def agent_names(self, spec: Any) -> list[str]:
         return [f"rover_{i}" for i in range(self.config(spec).n_rovers)]
