@@ -247,6 +247,10 @@ def test_benchmarks_print_their_tables(library, capsys):
     assert len(env_rates) == 7 and all(np.isfinite(r) and r > 0 for r in env_rates.values())
     assert sorted(option_rates) == sorted((m, b) for m in ("fixed", "termination") for b in (1, 64, 256))
     assert all(np.isfinite(r) and r > 0 for r in option_rates.values())
+    selector = bench.main(["selector", "--episodes", "100", "--library", str(library)])
+    for row in selector.values():
+        shares = [row[k] for k in ("env", "acting", "buffer", "updates", "other")]
+        assert row["episodes_per_s"] > 0 and all(0 <= s <= 1 for s in shares) and sum(shares) == pytest.approx(1.0)
     assert "batched core, B=1024" in out and "PettingZoo face loop" in out
     assert out.count("termination") >= 3 and "to_type_3" in out and "scripted 4 + 4 split" in out
 

@@ -200,9 +200,76 @@ def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> 
     )
 
 
+class _Timed:
+    """Wraps a callable and adds the seconds spent in it to `totals[name]`."""
+
+    def __init__(self, fn: Callable, totals: dict[str, float], name: str) -> None:
+        self.fn, self.totals, self.name = fn, totals, name
+
+    def __call__(self, *args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.totals[self.name] += time.perf_counter() - start
+
+
+def bench_selector(library: str | None, n_episodes: int = 2000) -> dict[str, dict[str, float]]:
+    """Episodes per second of one training seed (the thesis' learner and the coordinated
+    selector, S = 1, one core), and where a batch's time goes: env stepping, option acting
+    (the skills' MLPs), buffer work, gradient updates, and the rest (exploration, Python)."""
+    import torch
+
+    from options_rl.learners import OptionSelectors
+    from zoo.env_registry import EnvSpec
+    from zoo.hyperparams_io import load_hyperparams
+    from zoo.selector_training import SelectorRunHyperparams, make_runner
+
+    torch.set_num_threads(1)
+    warm_up()
+    options, source = _library_or_random(library)
+    out: dict[str, dict[str, float]] = {}
+    print(f"selector training, one seed, one core, {n_episodes} episodes; skills: {source}")
+    print(
+        f"{'learner':<22s} {'episodes/s':>10s} {'s per 15k':>9s} {'env':>6s} {'acting':>7s} {'buffer':>7s} "
+        f"{'updates':>8s} {'other':>6s}"
+    )
+    for name, yml in (("thesis", "selector"), ("coordinated", "selector_coordinated")):
+        hp = SelectorRunHyperparams.from_dict(load_hyperparams(yml, "MultiRover-v0"))
+        runner = make_runner(
+            EnvSpec("MultiRover-v0"),
+            options,
+            hp.decision_mode,
+            hp.selector.n_parallel_episodes,
+            hp.decision_period,
+            hp.selector.gamma,
+        )
+        model = OptionSelectors(runner, hp.selector, seed=0)
+        totals = dict.fromkeys(("env", "acting", "buffer", "updates"), 0.0)
+        runner.env.step = _Timed(runner.env.step, totals, "env")
+        runner.primitive_actions = _Timed(runner.primitive_actions, totals, "acting")
+        model.learner.store = _Timed(model.learner.store, totals, "buffer")
+        model.learner.train_step = _Timed(model.learner.train_step, totals, "updates")
+        start = time.perf_counter()
+        model.learn(n_episodes)
+        wall = time.perf_counter() - start
+        shares = {k: v / wall for k, v in totals.items()}
+        shares["other"] = 1.0 - sum(shares.values())
+        out[name] = {"episodes_per_s": n_episodes / wall, "seconds_per_15k": 15_000 * wall / n_episodes, **shares}
+        print(
+            f"{name:<22s} {n_episodes / wall:>10,.0f} {15_000 * wall / n_episodes:>9.1f} "
+            + " ".join(
+                f"{100 * shares[k]:>{w}.0f}%"
+                for k, w in (("env", 5), ("acting", 6), ("buffer", 6), ("updates", 7), ("other", 5))
+            )
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m zoo.bench", description=__doc__)
-    parser.add_argument("what", choices=["env", "options", "skills"], help="which benchmark to run")
+    parser.add_argument("what", choices=["env", "options", "skills", "selector"], help="which benchmark to run")
+    parser.add_argument("--episodes", type=int, default=2000, help="selector: training episodes timed per learner")
     parser.add_argument("--seconds", type=float, default=1.0, help="minimum timing per row")
     parser.add_argument("--library", default=None, help="an OptionLibrary .npz (skills, options)")
     args = parser.parse_args(argv)
@@ -210,6 +277,8 @@ def main(argv: list[str] | None = None) -> dict:
         return bench_env(args.seconds)
     if args.what == "options":
         return bench_options(args.seconds, args.library)
+    if args.what == "selector":
+        return bench_selector(args.library, args.episodes)
     bench_skills(args.library)
     return {}
 
