@@ -198,6 +198,25 @@ class JobRunner:
         ]
         return SweepReport(out, retried, time.perf_counter() - start)
 
+    def connect(self) -> None:
+        """For Ray: join the cluster at `ray_address` (or start a local instance) now, so that a
+        wrong address is refused before any run folder exists."""
+        if self.backend != "ray":
+            return
+        try:
+            import ray
+        except ImportError:
+            raise ValueError("--backend ray needs Ray: pip install -e '.[ray]'") from None
+        if ray.is_initialized():
+            return
+        try:
+            if self.ray_address is not None:
+                ray.init(address=self.ray_address, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise ValueError(f"--ray-address {self.ray_address!r}: cannot join the Ray cluster ({err})") from None
+
     def close(self) -> None:
         if self._executor is not None:
             self._executor.shutdown(wait=True, cancel_futures=True)
@@ -253,11 +272,7 @@ class JobRunner:
     def _run_ray(self, jobs: list[Job], todo: list[int], finished: Callable, retried: dict[str, int]) -> None:
         import ray
 
-        if not ray.is_initialized():
-            if self.ray_address is not None:
-                ray.init(address=self.ray_address, include_dashboard=False, log_to_driver=False)
-            else:
-                ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
+        self.connect()
         remote = ray.remote(max_retries=0)(_ray_task)
         queue = [(k, jobs[k]) for k in todo]
         running: dict[Any, tuple[int, Job]] = {}
@@ -379,13 +394,9 @@ def add_runner_arguments(parser: Any) -> None:
 
 
 def runner_from_args(args: Any, desc: str) -> JobRunner:
-    if args.backend == "ray":
-        try:
-            import ray  # noqa: F401
-        except ImportError:
-            raise ValueError("--backend ray needs Ray: pip install -e '.[ray]'") from None
+    """The runner the command line asks for, already joined to its Ray cluster where it uses one."""
     resources = {"num_cpus": args.job_cpus, **({"num_gpus": args.job_gpus} if args.job_gpus else {})}
-    return JobRunner(
+    runner = JobRunner(
         args.backend,
         args.workers,
         max_retries=args.max_retries,
@@ -393,6 +404,8 @@ def runner_from_args(args: Any, desc: str) -> JobRunner:
         desc=desc,
         resources=resources,
     )
+    runner.connect()
+    return runner
 
 
 def run_sweep(
@@ -403,12 +416,13 @@ def run_sweep(
     interrupted."""
     from zoo.cli import EXIT_SIGINT, RunInterrupted
 
+    runner = runner_from_args(args, desc)  # a wrong Ray address fails before any folder exists
     if args.resume is not None:
         folder = Path(args.resume)
         jobs, meta = read_sweep(folder)
     else:
         folder, jobs, meta = build(args)
-    report = runner_from_args(args, desc).run(jobs, results_dir=folder / "results")
+    report = runner.run(jobs, results_dir=folder / "results")
     if report.retried:
         print(f"retried after a worker died: {report.retried}")
     if report.interrupted:

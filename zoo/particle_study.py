@@ -168,6 +168,7 @@ def main(argv: list[str] | None = None) -> Path:
     spec = EnvSpec(ENV_ID, env_kwargs)
     if args.skills is not None:
         spec.load_library(args.skills)
+    runner = runner_from_args(args, "particle study runs")  # joins Ray before any folder exists
     out = next_run_dir(args.log_folder, "particle_study", "simple_spread_v3")
     write_run_metadata(out, {"env_id": ENV_ID, "env_kwargs": env_kwargs, "seeds": seeds, "methods": methods})
     start = time.perf_counter()
@@ -219,7 +220,7 @@ def main(argv: list[str] | None = None) -> Path:
                     label=f"{method} seed {seed}",
                 )
             )
-    results = runner_from_args(args, "particle study runs").run(jobs).results
+    results = runner.run(jobs).results
     if any(r.get("interrupted") for r in results):
         raise RunInterrupted(f"interrupted; the selector runs keep their checkpoints under {out}", EXIT_SIGINT)
     csv_rows = ["method,seed,test_mean,seconds"] + [

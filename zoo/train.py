@@ -174,6 +174,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     spec.load_library(args.skills)  # refuse a bad env or library before any folder exists
     seeds = resolve_seeds(args, [args.seed])
     skills = str(Path(args.skills).resolve())
+    runner = runner_from_args(args, "selector seeds") if len(seeds) > 1 else None  # joins Ray before any folder
     jobs = []
     for seed in seeds:
         run_dir = next_run_dir(args.log_folder, "selector", spec.file_name())
@@ -187,7 +188,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
             )
         ]
     else:
-        runner = runner_from_args(args, "selector seeds")
+        assert runner is not None
         runner.progress = not args.no_progress
         report = runner.run(jobs)
         if report.retried:
