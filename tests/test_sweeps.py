@@ -200,3 +200,29 @@ def test_the_median_pruner_stops_a_trial_that_falls_behind():
     states = [t.state for t in study.trials]
     assert states[:5] == [optuna.trial.TrialState.COMPLETE] * 5
     assert states[5] == optuna.trial.TrialState.PRUNED
+
+
+def test_one_trials_parameters_export_as_a_hyperparameter_file(tmp_path):
+    optuna = pytest.importorskip("optuna")
+    import yaml
+
+    from zoo import optimize
+
+    storage = str(tmp_path / "study.log")
+    study = optuna.create_study(study_name="s", storage=optimize.make_storage(storage), direction="maximize")
+    study.add_trial(
+        optuna.trial.create_trial(
+            params={"selector.learning_rate": 0.002, "decision_mode": "fixed"},
+            value=0.5,
+            distributions={
+                "selector.learning_rate": optuna.distributions.FloatDistribution(1e-4, 3e-3, log=True),
+                "decision_mode": optuna.distributions.CategoricalDistribution(["fixed", "termination"]),
+            },
+        )
+    )
+    path = optimize.main(["--storage", storage, "--study-name", "s", "--trial-id", "0", "-f", str(tmp_path)])
+    hp = yaml.safe_load(path.read_text())["MultiRover-v0"]
+    assert hp["selector"]["learning_rate"] == 0.002 and hp["decision_mode"] == "fixed"
+    assert hp["selector"]["mixer"] == "qmix"  # the rest is the preset's (selector_coordinated)
+    with pytest.raises(ValueError, match="--trial-id 5"):
+        optimize.main(["--storage", storage, "--study-name", "s", "--trial-id", "5", "-f", str(tmp_path)])
