@@ -23,10 +23,11 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import run_cli
 from zoo.env_registry import EnvSpec
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import add_runner_arguments, run_sweep, write_sweep
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.selector_training import SelectorRunHyperparams, selector_job
+from zoo.sweep_files import write_sweep
+from zoo.sweeps import add_runner_arguments, run_sweep
 from zoo.tables import markdown_table, summary_rows, write_csv_rows
 
 

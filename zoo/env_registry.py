@@ -14,12 +14,12 @@ import importlib
 from dataclasses import dataclass, field
 from typing import Any
 
-import yaml
 from pettingzoo import ParallelEnv
 
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import ObservationChanged, VectorParallelEnv
-from options_rl.wrappers.batched_options import SyncEvent
+from options_rl.wrappers.decision_points import SyncEvent
+from zoo.hyperparams_io import parse_yaml_value
 
 DEFAULT_ENV_ID = "MultiRover-v0"
 # env id -> the module of its domain hooks (an env not listed gets GenericHooks)
@@ -35,10 +35,7 @@ def parse_env_kwargs(items: list[str]) -> dict[str, Any]:
         key, sep, value = item.partition(":")
         if not sep or not key:
             raise ValueError(f"--env-kwargs {item!r}: expected key:value")
-        try:
-            out[key] = yaml.safe_load(value)
-        except yaml.YAMLError as err:
-            raise ValueError(f"--env-kwargs {item!r}: the value is not valid yaml ({err})") from None
+        out[key] = parse_yaml_value(value, f"--env-kwargs {item!r}")
     return out
 
 

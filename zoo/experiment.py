@@ -24,10 +24,12 @@ from envs.multi_rover import ENV_ID, RoverConfig
 from options_rl.common_io import atomic_write_text
 from zoo.cli import run_cli
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import Job, add_runner_arguments, run_sweep, write_sweep
+from zoo.jobs import Job
 from zoo.plot import plot_reward_curves, read_results
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
+from zoo.sweep_files import write_sweep
+from zoo.sweeps import add_runner_arguments, run_sweep
 from zoo.tables import SOLVED, markdown_table, summary_rows, write_csv_rows
 
 PRESETS = {

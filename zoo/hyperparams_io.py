@@ -30,6 +30,14 @@ def load_hyperparams(name: str, env_id: str, path: str | Path | None = None) -> 
     return dict(data[env_id])
 
 
+def parse_yaml_value(text: str, what: str) -> Any:
+    """A command-line value read as yaml (never eval); ValueError naming `what` if it is not yaml."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f"{what}: the value is not valid yaml ({err})") from None
+
+
 def apply_overrides(hp: dict[str, Any], assignments: list[str]) -> dict[str, Any]:
     """--set a.b=value (value parsed as yaml) into the nested hyperparameter mapping."""
     for assignment in assignments:
@@ -42,8 +50,5 @@ def apply_overrides(hp: dict[str, Any], assignments: list[str]) -> dict[str, Any
             node = node.setdefault(parent, {})
             if not isinstance(node, dict):
                 raise ValueError(f"--set {assignment!r}: {'.'.join(parents[: depth + 1])} is not a mapping")
-        try:
-            node[leaf] = yaml.safe_load(value)
-        except yaml.YAMLError as err:
-            raise ValueError(f"--set {assignment!r}: the value is not valid yaml ({err})") from None
+        node[leaf] = parse_yaml_value(value, f"--set {assignment!r}")
     return hp

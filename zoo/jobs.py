@@ -13,7 +13,6 @@ starts, and the jobs not run come back marked `started: False`.
 from __future__ import annotations
 
 import importlib
-import json
 import multiprocessing as mp
 import os
 import signal
@@ -22,14 +21,12 @@ import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from options_rl.common_io import atomic_write_text
 from zoo.progress import progress_bar
+from zoo.sweep_files import load_result, save_result
 
 BACKENDS = ("local", "ray")
 
@@ -47,8 +44,9 @@ class Job:
     resources: dict[str, float] = field(default_factory=lambda: {"num_cpus": 1})
     resumable: bool = False
 
-    def with_resume(self) -> Job:
-        return Job(self.target, {**self.kwargs, "resume": True}, self.label, self.resources, self.resumable)
+    def with_kwargs(self, **kwargs: Any) -> Job:
+        """The same job with these arguments added or replaced."""
+        return replace(self, kwargs={**self.kwargs, **kwargs})
 
 
 class JobFailed(RuntimeError):
@@ -69,40 +67,6 @@ def run_job(job: Job) -> dict[str, Any]:
 def _worker(job: Job) -> dict[str, Any]:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the runner passes stops on; a job that checkpoints listens
     return run_job(job)
-
-
-# ---------------------------------------------------------------------- results on disk
-def _to_json(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return {"__array__": value.tolist(), "dtype": str(value.dtype)}
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, dict):
-        return {str(k): _to_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_to_json(v) for v in value]
-    return value
-
-
-def _from_json(value: Any) -> Any:
-    if isinstance(value, dict):
-        if set(value) == {"__array__", "dtype"}:
-            return np.asarray(value["__array__"], dtype=value["dtype"])
-        return {k: _from_json(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_from_json(v) for v in value]
-    return value
-
-
-def save_result(path: Path, result: dict[str, Any]) -> None:
-    atomic_write_text(path, json.dumps(_to_json(result)))
-
-
-def load_result(path: Path) -> dict[str, Any]:
-    result = _from_json(json.loads(Path(path).read_text()))
-    if "evaluations" in result:  # JSON keys are strings; evaluation budgets are episode counts
-        result["evaluations"] = {int(k): v for k, v in result["evaluations"].items()}
-    return result
 
 
 # ---------------------------------------------------------------------- the runner
@@ -259,7 +223,7 @@ class JobRunner:
             raise JobFailed(
                 f"job {job.label!r}: its worker died {retried[job.label]} times (max_retries={self.max_retries})"
             )
-        return job.with_resume() if job.resumable else job
+        return job.with_kwargs(resume=True) if job.resumable else job
 
     def _kill_signal_to_workers(self, signum: int) -> None:
         executor = self._executor
@@ -336,100 +300,3 @@ class JobRunner:
 
 def _ray_task(job: Job) -> dict[str, Any]:
     return run_job(job)
-
-
-def run_jobs(
-    jobs: list[Job],
-    workers: int = 2,
-    desc: str = "runs",
-    progress: bool = True,
-    *,
-    backend: str = "local",
-    ray_address: str | None = None,
-    max_retries: int = 2,
-    results_dir: Path | None = None,
-) -> list[dict[str, Any]]:
-    """Run the jobs with a JobRunner and return their results in the jobs' order."""
-    runner = JobRunner(backend, workers, max_retries=max_retries, ray_address=ray_address, progress=progress, desc=desc)
-    try:
-        report = runner.run(jobs, results_dir)
-    finally:
-        runner.close()
-    if report.retried:
-        print(f"{desc}: retried after a worker died: {report.retried}")
-    return report.results
-
-
-def write_sweep(folder: Path, jobs: list[Job], meta: dict[str, Any]) -> None:
-    """The sweep's jobs, so that `--resume FOLDER` can run what is missing."""
-    atomic_write_text(
-        Path(folder) / "sweep.json", json.dumps({"meta": _to_json(meta), "jobs": [asdict(j) for j in jobs]}, indent=1)
-    )
-
-
-def read_sweep(folder: Path) -> tuple[list[Job], dict[str, Any]]:
-    path = Path(folder) / "sweep.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"--resume {folder}: not a sweep folder (no sweep.json)")
-    data = json.loads(path.read_text())
-    return [Job(**j) for j in data["jobs"]], _from_json(data["meta"])
-
-
-def add_runner_arguments(parser: Any) -> None:
-    """--workers, --backend local|ray, --ray-address, --max-retries: how a command runs its jobs."""
-    from zoo.seeds import positive_int
-
-    parser.add_argument("--workers", type=positive_int, default=2, help="jobs at a time (local backend; Ray CPUs)")
-    parser.add_argument(
-        "--backend", choices=BACKENDS, default="local", help="local processes, or Ray (pip install -e '.[ray]')"
-    )
-    parser.add_argument(
-        "--ray-address", default=None, help="a Ray cluster: 'auto' or HOST:PORT (default: start a local Ray instance)"
-    )
-    parser.add_argument(
-        "--max-retries", type=int, default=2, help="runs of a job whose worker died, from its checkpoint"
-    )
-    parser.add_argument("--job-cpus", type=float, default=1.0, help="CPUs each job asks of Ray")
-    parser.add_argument("--job-gpus", type=float, default=0.0, help="GPUs each job asks of Ray (e.g. 0.25)")
-
-
-def runner_from_args(args: Any, desc: str) -> JobRunner:
-    """The runner the command line asks for, already joined to its Ray cluster where it uses one."""
-    resources = {"num_cpus": args.job_cpus, **({"num_gpus": args.job_gpus} if args.job_gpus else {})}
-    runner = JobRunner(
-        args.backend,
-        args.workers,
-        max_retries=args.max_retries,
-        ray_address=args.ray_address,
-        desc=desc,
-        resources=resources,
-    )
-    runner.connect()
-    return runner
-
-
-def run_sweep(
-    args: Any, build: Callable[[Any], tuple[Path, list[Job], dict[str, Any]]], desc: str, resume_command: str
-) -> tuple[Path, SweepReport, dict[str, Any]]:
-    """A sweep command's body: build the sweep (or read it back with `--resume FOLDER`), run
-    its jobs, print the retried ones, and stop with exit 130 and the resume command when
-    interrupted."""
-    from zoo.cli import EXIT_SIGINT, RunInterrupted
-
-    runner = runner_from_args(args, desc)  # a wrong Ray address fails before any folder exists
-    if args.resume is not None:
-        folder = Path(args.resume)
-        jobs, meta = read_sweep(folder)
-    else:
-        folder, jobs, meta = build(args)
-    report = runner.run(jobs, results_dir=folder / "results")
-    if report.retried:
-        print(f"retried after a worker died: {report.retried}")
-    if report.interrupted:
-        stopped = sum(1 for r in report.results if r.get("interrupted"))
-        raise RunInterrupted(
-            f"interrupted: {stopped} of {len(jobs)} runs did not finish; continue with: "
-            f"{resume_command} --resume {folder}",
-            EXIT_SIGINT,
-        )
-    return folder, report, meta

@@ -34,8 +34,9 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import run_cli
 from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import JobRunner, add_runner_arguments, runner_from_args
+from zoo.jobs import JobRunner
 from zoo.seeds import positive_int
+from zoo.sweeps import add_runner_arguments, runner_from_args
 
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "halving", "none")
@@ -156,15 +157,7 @@ class SelectorTrials:
             run_dir = self.folder / f"trial_{trial.number}" / f"seed_{seed}"
             run_dir.mkdir(parents=True, exist_ok=True)
             job = selector_job(run_dir, self.skills, hp, seed, method=f"trial {trial.number}", env_id=self.env_id)
-            jobs.append(
-                type(job)(
-                    job.target,
-                    {**job.kwargs, "resume": True, "stop_at": budget},
-                    job.label,
-                    job.resources,
-                    job.resumable,
-                )
-            )
+            jobs.append(job.with_kwargs(resume=True, stop_at=budget))
         report = self.runner.run(jobs)
         if report.interrupted:
             raise KeyboardInterrupt

@@ -26,10 +26,17 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
 from zoo.env_registry import EnvSpec
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import Job, add_runner_arguments, runner_from_args
+from zoo.jobs import Job
 from zoo.run_dirs import command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.selector_training import EVALUATION_SEED_BASE, TEST_STARTS_SEED, SelectorRunHyperparams, make_runner
+from zoo.selector_training import (
+    EVALUATION_SEED_BASE,
+    TEST_STARTS_SEED,
+    SelectorRunHyperparams,
+    make_runner,
+    selector_job,
+)
+from zoo.sweeps import add_runner_arguments, runner_from_args
 
 ENV_ID = "mpe2.simple_spread_v3:parallel_env"
 METHODS = {"independent": "selector", "qmix": "selector_coordinated"}
@@ -203,23 +210,8 @@ def main(argv: list[str] | None = None) -> Path:
                     )
                 )
                 continue
-            hp = hps[method]
             skills = str(Path(library_path).resolve())
-            write_run_metadata(run_dir, {"env_id": ENV_ID, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
-            jobs.append(
-                Job(
-                    "zoo.selector_training:train_selector_job",
-                    {
-                        "run_dir": str(run_dir),
-                        "library": skills,
-                        "hyperparams": hp.to_dict(),
-                        "seed": seed,
-                        "method": method,
-                        "env_id": ENV_ID,
-                    },
-                    label=f"{method} seed {seed}",
-                )
-            )
+            jobs.append(selector_job(run_dir, skills, hps[method], seed, method=method, env_id=ENV_ID))
     results = runner.run(jobs).results
     if any(r.get("interrupted") for r in results):
         raise RunInterrupted(f"interrupted; the selector runs keep their checkpoints under {out}", EXIT_SIGINT)

@@ -28,7 +28,7 @@ from options_rl.learners.persistence import has_checkpoint
 from options_rl.options import OptionLibrary
 from options_rl.validation import bytes_text, check_choice, check_int
 from options_rl.wrappers import BatchedOptionRunner
-from options_rl.wrappers.batched_options import DECISION_MODES
+from options_rl.wrappers.decision_points import DECISION_MODES
 from zoo.csv_log import AppendingCSVOutputFormat
 from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
 from zoo.jobs import Job

@@ -30,9 +30,10 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted, run_cli
 from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec, parse_env_kwargs
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import add_runner_arguments, resolve, runner_from_args
+from zoo.jobs import resolve
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
+from zoo.sweeps import add_runner_arguments, runner_from_args
 
 PROG = "python -m zoo.train"
 

@@ -1,7 +1,8 @@
 """Option wrappers: Gymnasium (single agent), PettingZoo (parallel), B copies of any
 PettingZoo env as one batched env, and batched semi-MDP rollouts."""
 
-from options_rl.wrappers.batched_options import BatchedOptionRunner, DecisionPoint, ObservationChanged
+from options_rl.wrappers.batched_options import BatchedOptionRunner
+from options_rl.wrappers.decision_points import DecisionPoint, ObservationChanged
 from options_rl.wrappers.option_wrapper import OptionWrapper
 from options_rl.wrappers.parallel_option_wrapper import ParallelOptionWrapper
 from options_rl.wrappers.protocol import BatchedMultiAgentEnv

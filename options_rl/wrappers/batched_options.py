@@ -24,63 +24,15 @@ MultiDiscrete); `terminated` and `truncated` stay apart, per env and per agent.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
 from options_rl.options import Option
+from options_rl.wrappers.decision_points import DECISION_MODES, DecisionPoint, SyncEvent
 from options_rl.wrappers.protocol import primitive_action_template
-
-DECISION_MODES = ("fixed", "termination")
-SyncEvent = Callable[[np.ndarray, np.ndarray, dict[str, Any]], np.ndarray]
-
-
-class ObservationChanged:
-    """Sync event: fires for env b when obs[b, :, indices] changed in the last primitive step
-    (for the rover domain: the one-hot of the next type needed, i.e. the sequence advanced)."""
-
-    def __init__(self, indices: Sequence[int]) -> None:
-        self.indices = np.asarray(indices, dtype=np.int64)
-
-    def __call__(self, prev_obs: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        idx = self.indices
-        return np.any(prev_obs[..., idx] != obs[..., idx], axis=(1, 2))
-
-
-@dataclass
-class DecisionPoint:
-    """Where the agents stand after `reset` or `step`.
-
-    obs [B, N, D]; ended [B, N]: options that ended at this point (a transition to record);
-    needs_decision [B, N]: agents that choose now (ended, alive, episode not over);
-    option_return [B, N] (discounted with gamma over the option) and option_duration [B, N]
-    for the ended options; alive [B, N]; done [B] = terminated | truncated: the env's
-    episode is over; terminated [B]: the task ended (no bootstrapping); truncated [B]: a time
-    limit cut it (bootstrap through it); agent_terminal [B, N]: an ended option's agent may
-    not be bootstrapped from (its task ended); next_obs [B, N, D]: where each ended option
-    ended (an env's final observation, before any auto-reset); episode_return [B]: the undiscounted team
-    reward (mean over agents) so far; team_return [B]: this call's team reward, discounted
-    from the call's start; info: the last primitive step's info; steps: primitive steps taken.
-    """
-
-    obs: np.ndarray
-    needs_decision: np.ndarray
-    option_return: np.ndarray
-    option_duration: np.ndarray
-    done: np.ndarray
-    episode_return: np.ndarray
-    info: dict[str, Any] = field(default_factory=dict)
-    steps: int = 0
-    terminated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
-    truncated: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
-    team_return: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    ended: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
-    alive: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
-    agent_terminal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
-    next_obs: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
 
 
 class BatchedOptionRunner:

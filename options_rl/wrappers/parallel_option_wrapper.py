@@ -19,8 +19,9 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from options_rl.options import Option
-from options_rl.wrappers.batched_options import BatchedOptionRunner, SyncEvent
+from options_rl.wrappers.batched_options import BatchedOptionRunner
 from options_rl.wrappers.choices import option_index
+from options_rl.wrappers.decision_points import SyncEvent
 from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 
