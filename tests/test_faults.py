@@ -18,8 +18,8 @@ from envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
 from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig, persistence
 from options_rl.wrappers import BatchedOptionRunner
+from tests.helpers import TINY, same_models, signal_at
 from tests.test_wrappers import rover_skills
-from tests.test_zoo_runs import TINY
 from tests.tiny_envs import MatrixGame, index_options
 from zoo import train
 from zoo.run_dirs import RunLock, next_run_dir
@@ -206,18 +206,9 @@ def test_a_corrupt_last_line_of_progress_csv_survives_resume(library, tmp_path, 
     import signal
 
     from zoo.cli import RunInterrupted
-    from zoo.selector_training import SelectorRun
 
     [straight] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "a"), *TINY])
-    evaluate_now = SelectorRun.evaluate_now
-
-    def stop_at_50(self):
-        result = evaluate_now(self)
-        if self.model.episodes_done == 50:
-            self._request_stop(signal.SIGTERM, None)
-        return result
-
-    monkeypatch.setattr(SelectorRun, "evaluate_now", stop_at_50)
+    signal_at(monkeypatch, 50, signal.SIGTERM)
     with pytest.raises(RunInterrupted) as stopped:
         train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "b"), *TINY])
     assert stopped.value.exit_code == 143
@@ -285,11 +276,7 @@ def test_a_real_signal_mid_run_then_resume_ends_where_an_uninterrupted_run_ends(
     )
     assert resumed.returncode == 0, resumed.stderr
     straight = tmp_path / "a" / "selector" / "MultiRover-v0_1"
-    _, pa = OptionSelectors.read_model(straight / "model.zip")
-    _, pb = OptionSelectors.read_model(cut / "model.zip")
-    for key in pa:
-        for name in pa[key]:
-            np.testing.assert_array_equal(pa[key][name].numpy(), pb[key][name].numpy())
+    same_models(straight, cut)
     assert (straight / "progress.csv").read_text() == (cut / "progress.csv").read_text()
 
 

@@ -10,11 +10,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from options_rl.learners import OptionSelectors
-from tests.test_zoo_runs import TINY
+from tests.helpers import TINY, same_models
 from zoo.jobs import JobRunner
 from zoo.selector_training import SelectorRunHyperparams, selector_job
 
@@ -38,14 +36,6 @@ def two_jobs(library: Path, root: Path) -> list:
         run_dir.mkdir(parents=True)
         jobs.append(selector_job(run_dir, str(library), hp, seed))
     return jobs
-
-
-def same_models(a: Path, b: Path) -> None:
-    _, pa = OptionSelectors.read_model(a / "model.zip")
-    _, pb = OptionSelectors.read_model(b / "model.zip")
-    for key in pa:
-        for name in pa[key]:
-            np.testing.assert_array_equal(pa[key][name].numpy(), pb[key][name].numpy())
 
 
 def test_local_and_ray_backends_give_the_same_per_seed_results(library, tmp_path):

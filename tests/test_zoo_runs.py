@@ -11,26 +11,9 @@ import rerun.chunk
 from envs.multi_rover import RoverConfig
 from envs.multi_rover.skills import swept_observation
 from options_rl.options import OptionLibrary
+from tests.helpers import TINY, same_models, signal_at
 from zoo import enjoy, experiment, explain, plot, train
 from zoo.cli import RunInterrupted
-
-TINY = [
-    "--n-episodes",
-    "100",
-    "--set",
-    "eval_every=50",
-    "--set",
-    "checkpoint_every=50",
-    "--set",
-    "n_eval_episodes=20",
-    "--set",
-    "n_test_episodes=40",
-    "--set",
-    "selector.n_parallel_episodes=25",
-    "--set",
-    "selector.learning_starts=25",
-    "--no-progress",
-]
 
 
 @pytest.fixture(scope="module")
@@ -67,32 +50,20 @@ def test_selector_run_writes_the_zoo_layout(run_dir):
 def test_ctrl_c_saves_and_resume_ends_where_the_uninterrupted_run_ends(library, tmp_path, monkeypatch):
     from options_rl.learners import OptionSelectors
     from options_rl.learners.persistence import checkpoint_model_path
-    from zoo.selector_training import SelectorRun
 
     [straight] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "a"), *TINY])
-    evaluate_now = SelectorRun.evaluate_now
-
-    def interrupt_at_50(self):
-        result = evaluate_now(self)
-        if self.model.episodes_done == 50:
-            self._request_stop(signal.SIGINT, None)  # what the SIGINT handler does on Ctrl-C
-        return result
-
-    monkeypatch.setattr(SelectorRun, "evaluate_now", interrupt_at_50)
+    signal_at(monkeypatch, 50, signal.SIGINT)
     with pytest.raises(RunInterrupted, match="--resume") as stopped:
         train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "b"), *TINY])
     assert stopped.value.exit_code == 130
     cut = tmp_path / "b" / "selector" / "MultiRover-v0_1"
     assert not (cut / "model.zip").exists() and (cut / "checkpoint.json").exists()
     assert OptionSelectors.read_model(checkpoint_model_path(cut))[0]["episodes_done"] == 50
-    monkeypatch.setattr(SelectorRun, "evaluate_now", evaluate_now)
+    monkeypatch.undo()
     train.main(["selector", "--resume", str(cut), "--no-progress"])
-    a, pa = OptionSelectors.read_model(straight / "model.zip")
-    b, pb = OptionSelectors.read_model(cut / "model.zip")
-    assert a["episodes_done"] == b["episodes_done"] == 100
-    for key in pa:
-        for name in pa[key]:
-            np.testing.assert_array_equal(pa[key][name].numpy(), pb[key][name].numpy())
+    assert OptionSelectors.read_model(straight / "model.zip")[0]["episodes_done"] == 100
+    assert OptionSelectors.read_model(cut / "model.zip")[0]["episodes_done"] == 100
+    same_models(straight, cut)
     assert (straight / "progress.csv").read_text() == (cut / "progress.csv").read_text()
     with np.load(straight / "evaluations.npz") as ea, np.load(cut / "evaluations.npz") as eb:
         np.testing.assert_array_equal(ea["results"], eb["results"])

@@ -1,0 +1,47 @@
+"""What several test modules share: tiny zoo budgets, model comparison, a stop at an episode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from options_rl.learners import OptionSelectors
+
+# Overrides that make a selector run take a second or two.
+TINY_SETS = [
+    "--set",
+    "n_eval_episodes=20",
+    "--set",
+    "n_test_episodes=40",
+    "--set",
+    "selector.n_parallel_episodes=25",
+    "--set",
+    "selector.learning_starts=25",
+]
+TINY = ["--n-episodes", "100", "--set", "eval_every=50", "--set", "checkpoint_every=50", *TINY_SETS, "--no-progress"]
+
+
+def same_models(a: Path, b: Path) -> None:
+    """Assert that the model.zip of run folders a and b hold identical parameters."""
+    _, pa = OptionSelectors.read_model(Path(a) / "model.zip")
+    _, pb = OptionSelectors.read_model(Path(b) / "model.zip")
+    assert pa.keys() == pb.keys()
+    for key in pa:
+        for name in pa[key]:
+            np.testing.assert_array_equal(pa[key][name].numpy(), pb[key][name].numpy())
+
+
+def signal_at(monkeypatch, episodes: int, signum: int) -> None:
+    """Make every SelectorRun act as if `signum` arrived right after its evaluation at `episodes`."""
+    from zoo.selector_training import SelectorRun
+
+    evaluate_now = SelectorRun.evaluate_now
+
+    def evaluate_then_signal(self):
+        result = evaluate_now(self)
+        if self.model.episodes_done == episodes:
+            self._request_stop(signum, None)  # what the SIGINT / SIGTERM handler does
+        return result
+
+    monkeypatch.setattr(SelectorRun, "evaluate_now", evaluate_then_signal)
