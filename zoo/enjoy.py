@@ -52,8 +52,7 @@ def enjoy(
         paths = [runner.env.env.positions[0].copy()] if run.is_rover else []
         while not point.done.all():
             q = model.q_values(point.obs)[0]
-            mask = runner.action_mask(point.obs) if runner.has_initiation_sets else None
-            choices = model.predict(point.obs, mask)
+            choices = model.predict(point.obs, runner.initiation_mask(point.obs))
             decided = np.where(point.needs_decision[0][:, None], q, np.nan)
             point = runner.step(choices)
             for k, (_, reward, info) in enumerate(runner.env.drain()):

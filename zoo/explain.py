@@ -85,8 +85,7 @@ def decision_observations(run, model, n_episodes: int = 20, seed: int = 30_000) 
     seen: list[np.ndarray] = []
     while not point.done.all():
         seen.append(point.obs[point.needs_decision])
-        mask = runner.action_mask(point.obs) if runner.has_initiation_sets else None
-        point = runner.step(model.predict(point.obs, mask))
+        point = runner.step(model.predict(point.obs, runner.initiation_mask(point.obs)))
     return np.concatenate(seen)
 
 

@@ -225,12 +225,13 @@ class JobRunner:
             )
         return job.with_kwargs(resume=True) if job.resumable else job
 
-    def _kill_signal_to_workers(self, signum: int) -> None:
+    def _interrupt_workers(self) -> None:
+        """SIGINT to every local worker: a job that checkpoints stops after one; others ignore it."""
         executor = self._executor
         processes = getattr(executor, "_processes", None) or {}
         for process in list(processes.values()):
             if process.pid is not None and process.is_alive():
-                os.kill(process.pid, signal.SIGINT)  # jobs that cannot checkpoint ignore it
+                os.kill(process.pid, signal.SIGINT)
 
     # ------------------------------------------------------------------ Ray
     def _run_ray(self, jobs: list[Job], todo: list[int], finished: Callable, retried: dict[str, int]) -> None:
@@ -295,7 +296,7 @@ class JobRunner:
         if not self._stop:
             self._stop.append(signum)
             if self.backend == "local":
-                self._kill_signal_to_workers(signum)
+                self._interrupt_workers()
 
 
 def _ray_task(job: Job) -> dict[str, Any]:

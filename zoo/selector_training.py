@@ -278,7 +278,12 @@ class SelectorRun:
         return returns
 
     def _finite(self) -> bool:
-        return all(bool(torch.isfinite(p).all()) for p in self.model.q_net.parameters())
+        """Whether every trained parameter (Q-networks and mixer) is finite: the learner's own check."""
+        try:
+            self.model.learner.check_parameters()
+        except NonFiniteTrainingError:
+            return False
+        return True
 
     def _install_signal_handlers(self) -> dict[int, Any]:
         """SIGINT and SIGTERM ask for a checkpoint and a stop at the end of the current batch

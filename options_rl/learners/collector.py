@@ -31,9 +31,6 @@ class SemiMDPCollector:
         self.runner, self.gamma, self.target = runner, float(gamma), target
         self.team, self.team_state = team, team_state
 
-    def _mask(self, obs: np.ndarray) -> np.ndarray | None:
-        return self.runner.action_mask(obs) if self.runner.has_initiation_sets else None
-
     def collect(
         self,
         controller: MultiAgentController,
@@ -53,7 +50,7 @@ class SemiMDPCollector:
         segments: list[tuple[np.ndarray, int]] = []
         while True:
             nd = point.needs_decision
-            choices = controller.explore(point.obs, epsilon, rng, plan, t, self._mask(point.obs))
+            choices = controller.explore(point.obs, epsilon, rng, plan, t, runner.initiation_mask(point.obs))
             pending_obs[nd] = point.obs[nd]
             pending_act[nd] = choices[nd]
             if self.team:

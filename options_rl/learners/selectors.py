@@ -221,9 +221,8 @@ class OptionSelectors:
     def evaluate(self, runner: BatchedOptionRunner, seed: int = 10_000) -> np.ndarray:
         """Greedy episodes on `runner` (one batch of runner.n_envs); returns their team returns [B]."""
         point = runner.reset(seed=seed)
-        masked = runner.has_initiation_sets
         while not point.done.all():
-            point = runner.step(self.predict(point.obs, runner.action_mask(point.obs) if masked else None))
+            point = runner.step(self.predict(point.obs, runner.initiation_mask(point.obs)))
         return point.episode_return
 
     # ------------------------------------------------------------------ files

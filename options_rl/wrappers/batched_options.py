@@ -190,6 +190,10 @@ class BatchedOptionRunner:
         obs = self.obs if obs is None else obs
         return np.stack([o.can_start_batch(obs) for o in self.options], axis=-1)
 
+    def initiation_mask(self, obs: np.ndarray | None = None) -> np.ndarray | None:
+        """`action_mask(obs)` where an option has an initiation set, None where every option may start."""
+        return self.action_mask(obs) if self.has_initiation_sets else None
+
     def step(self, choices: np.ndarray) -> DecisionPoint:
         """Start choices[b, i] for every agent that needs a decision, then run until the next one
         (or until every env's episode has ended)."""
