@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
 from envs.multi_rover.skills import difference_rewards
+from options_rl.common_io import atomic_write_text
 from options_rl.evolution import EvolutionConfig
 from options_rl.evolution.ccea import CCEA
+from zoo.evaluation_log import EvaluationLog
 
 METHODS = {"ccea": "CCEA (G)", "ccea_d": "CCEA (D)"}
 
@@ -48,30 +53,65 @@ def run_ccea(
     n_eval_episodes: int = 200,
     eval_every: int = 500,
     evolution: EvolutionConfig | None = None,
+    run_dir: Path | None = None,
+    n_test_episodes: int = 1000,
+    test_every: int = 1000,
 ) -> dict[str, Any]:
-    """Train until n_episodes episodes were played; returns per-episode rewards and evaluations."""
+    """Train until n_episodes episodes were played; returns per-episode rewards and evaluations.
+    The team of champions is evaluated on the run's validation starts (as a selector run's) and
+    tested on the held-out test starts; with `run_dir`, evaluations.npz, test.npz and
+    progress.csv (one row per generation) are written there as for a selector run."""
+    from zoo.selector_training import EVALUATION_SEED_BASE, TEST_STARTS_SEED, write_summary
+
     ccea = make_ccea(config, credit, seed, evolution=evolution)
+    folder = Path(run_dir) if run_dir is not None else Path(tempfile.mkdtemp(prefix="ccea-"))
+    validation = EvaluationLog(folder / "evaluations.npz")
+    test = EvaluationLog(folder / "test.npz", extra={"starts_seed": np.array(TEST_STARTS_SEED)})
     start = time.perf_counter()
     rewards: list[np.ndarray] = []
-    evals: dict[int, float] = {}
+    rows = ["episode,train/reward_mean"]
     played = 0
+    per = ccea.episodes_per_generation
     while played < n_episodes:
         rewards.append(ccea.generation())
-        played += ccea.episodes_per_generation
-        if played % eval_every < ccea.episodes_per_generation or played >= n_episodes:
-            evals[played] = float(evaluate_team(config, ccea, n_eval_episodes, 10_000 + seed).mean())
+        played += per
+        rows.append(f"{played},{float(rewards[-1].mean()):.6f}")
+        last = played >= n_episodes
+        if played % eval_every < per or last:
+            validation.add(played, evaluate_team(config, ccea, n_eval_episodes, EVALUATION_SEED_BASE + seed))
+        if played % test_every < per or last:
+            test.add(played, evaluate_team(config, ccea, n_test_episodes, TEST_STARTS_SEED))
+    seconds = time.perf_counter() - start
+    if run_dir is not None:
+        atomic_write_text(folder / "progress.csv", "\n".join(rows) + "\n")
+        write_summary(folder, seconds, per, played)
+    else:
+        shutil.rmtree(folder, ignore_errors=True)
     return {
         "method": credit,
         "seed": seed,
         "rewards": np.concatenate(rewards)[:n_episodes],
-        "evaluations": evals,
-        "seconds": time.perf_counter() - start,
-        "episodes_per_batch": ccea.episodes_per_generation,
+        "evaluations": validation.means(),
+        "tests": test.means(),
+        "test_mean": test.last_mean,
+        "seconds": seconds,
+        "episodes_per_batch": per,
+        "run_dir": str(run_dir) if run_dir is not None else None,
+        "finished": True,
+        "interrupted": None,
     }
 
 
-def ccea_job(credit: str, seed: int, n_episodes: int, init_sigma: float | None = None) -> dict[str, Any]:
-    """A job for zoo.jobs: one CCEA run on the default rover task (init_sigma: the initial weight
-    scale, default EvolutionConfig's, the one tuned for the skills)."""
+def ccea_job(
+    credit: str,
+    seed: int,
+    n_episodes: int,
+    init_sigma: float | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    run_dir: str | None = None,
+) -> dict[str, Any]:
+    """A job for zoo.jobs: one CCEA run on a rover task (env_kwargs: RoverConfig overrides;
+    init_sigma: the initial weight scale, default EvolutionConfig's, the one tuned for the skills)."""
     evolution = EvolutionConfig() if init_sigma is None else EvolutionConfig(init_sigma=init_sigma)
-    return run_ccea(RoverConfig(), credit, seed, n_episodes, evolution=evolution)
+    config = RoverConfig.from_dict(env_kwargs or {})
+    return run_ccea(config, credit, seed, n_episodes, evolution=evolution, run_dir=Path(run_dir) if run_dir else None)

@@ -4,7 +4,7 @@
     python -m zoo.experiment quick -f logs        # the README's main job: a few minutes
 
 writes logs/experiments/<name>_<n>/: results.csv (method, seed, episode, training reward),
-summary.md and summary.csv (greedy reward at 5k and at the end, mean +- std, seeds solved),
+summary.md and report/ (test-set tables with rliable IQM and CIs, figures, CSV, marl-eval JSON),
 fig3_reward_curves.png, the skills (or a link to the reused library), one folder per run,
 and, from the selector run with the best final reward, a rerun recording, a path plot and
 decision boundaries.
@@ -30,7 +30,6 @@ from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.tables import SOLVED, markdown_table, summary_rows, write_csv_rows
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -43,8 +42,18 @@ PRESETS = {
         "methods": "selector,selector_coordinated,ccea,ccea_d",
     },
 }
-# method -> the hyperparameter yml of a selector method (CCEA methods have none)
+# method -> the hyperparameter yml of a selector method (CCEA methods have none); any variant
+# of zoo/hyperparams/ablation.yml is a method too (its overrides on selector.yml)
 METHODS = {"selector": "selector", "selector_coordinated": "selector_coordinated", "ccea": None, "ccea_d": None}
+
+
+def method_hyperparams(method: str, variants: dict[str, Any]) -> dict[str, Any]:
+    """The hyperparameter mapping of a selector method: its yml, or an ablation variant's overrides."""
+    from zoo.ablation import merge
+
+    if method in METHODS:
+        return load_hyperparams(METHODS[method], ENV_ID)
+    return merge(load_hyperparams("selector", ENV_ID), variants[method] or {})
 
 
 def write_results_csv(path: Path, results: list[dict[str, Any]]) -> None:
@@ -55,18 +64,6 @@ def write_results_csv(path: Path, results: list[dict[str, Any]]) -> None:
         for episode, reward in enumerate(r["rewards"], start=1):
             writer.writerow([r["method"], r["seed"], episode, f"{reward:.4f}"])
     atomic_write_text(path, out.getvalue())
-
-
-def write_summary(run_dir: Path, rows: list[dict[str, Any]], episodes: int, n_eval: int) -> str:
-    from zoo.plot import LABELS
-
-    text = (
-        f"Greedy evaluation ({n_eval} episodes per seed), {ENV_ID}; solved = seeds >= {SOLVED}.\n\n"
-        + markdown_table(rows, episodes, labels=LABELS)
-    )
-    atomic_write_text(run_dir / "summary.md", text)
-    write_csv_rows(run_dir / "summary.csv", rows)
-    return text
 
 
 def main(argv: list[str] | None = None) -> Path:
@@ -83,6 +80,7 @@ def main(argv: list[str] | None = None) -> Path:
         default=None,
         help="comma-separated from selector, selector_coordinated, ccea, ccea_d (default: the preset's)",
     )
+    parser.add_argument("--task", default="default", help="a rover task of zoo/hyperparams/tasks.yml")
     add_runner_arguments(parser)
     parser.add_argument(
         "--ccea-init-sigma",
@@ -107,30 +105,38 @@ def main(argv: list[str] | None = None) -> Path:
 
 def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[str, Any]]:
     """Validate everything, claim the folder, train the skills if none are given, and list the jobs."""
+    from zoo.env_registry import EnvSpec
+    from zoo.selector_training import SelectorRunHyperparams, selector_job
+    from zoo.task_suite import get_task
+
     preset = PRESETS[args.name]
     seeds = resolve_seeds(args, list(range(preset["seeds"])))
     episodes = args.episodes or preset["episodes"]
     methods = (args.methods or preset["methods"]).split(",")
-    unknown = [m for m in methods if m not in METHODS]
+    variants = load_hyperparams("ablation", ENV_ID)
+    unknown = [m for m in methods if m not in METHODS and m not in variants]
     if unknown:
-        raise ValueError(f"--methods: unknown {unknown} (known: {list(METHODS)})")
-    from zoo.env_registry import EnvSpec
-    from zoo.selector_training import SelectorRunHyperparams, selector_job
-
+        raise ValueError(f"--methods: unknown {unknown} (known: {list(METHODS)} and the variants {list(variants)})")
+    task = get_task(args.task)
     selector_hp = {}
     for method in methods:
-        if method.startswith("selector"):
-            hp_dict = load_hyperparams(METHODS[method], ENV_ID)
+        if METHODS.get(method, "variant") is not None:
+            hp_dict = method_hyperparams(method, variants)
             hp_dict["n_episodes"] = episodes
+            hp_dict["env_kwargs"] = {**task.env_kwargs, **(hp_dict.get("env_kwargs") or {})}
             selector_hp[method] = SelectorRunHyperparams.from_dict(hp_dict)
-    if args.skills is not None:
-        EnvSpec(ENV_ID).load_library(args.skills)  # refuse a bad library before any folder exists
-    run_dir = next_run_dir(args.log_folder, "experiments", args.name)
+    if args.skills is not None:  # refuse a bad library before any folder exists
+        for hp in selector_hp.values():
+            EnvSpec(ENV_ID, hp.env_kwargs).load_library(args.skills)
+    run_dir = next_run_dir(
+        args.log_folder, "experiments", args.name if task.name == "default" else f"{args.name}_{task.name}"
+    )
     write_run_metadata(
         run_dir,
         {
             "env_id": ENV_ID,
             "preset": args.name,
+            "task": task.name,
             "seeds": seeds,
             "episodes": episodes,
             "methods": methods,
@@ -145,6 +151,7 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
         hp_dict = load_hyperparams("skills", ENV_ID)
         if preset["skill_generations"] is not None:
             hp_dict["generations"] = preset["skill_generations"]
+        hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **task.env_kwargs}
         hp = SkillHyperparams.from_dict(hp_dict)
         lib, skill_results = train_skills(RoverConfig.from_dict(hp.env_kwargs), hp, seed=0, workers=args.workers)
         (run_dir / "skills").mkdir()
@@ -155,30 +162,56 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
     jobs: list[Job] = []
     for method in methods:
         for seed in seeds:
+            seed_dir = run_dir / method / f"seed_{seed}"
+            seed_dir.mkdir(parents=True)
             if method in selector_hp:
-                seed_dir = run_dir / method / f"seed_{seed}"
-                seed_dir.mkdir(parents=True)
-                jobs.append(selector_job(seed_dir, skills, selector_hp[method], seed, method=method, env_id=ENV_ID))
+                jobs.append(
+                    selector_job(
+                        seed_dir, skills, selector_hp[method], seed, method=method, env_id=ENV_ID, task=task.name
+                    )
+                )
             else:
+                write_run_metadata(
+                    seed_dir,
+                    {
+                        "env_id": ENV_ID,
+                        "seed": seed,
+                        "method": method,
+                        "task": task.name,
+                        "env_kwargs": task.env_kwargs,
+                        "n_episodes": episodes,
+                        "init_sigma": args.ccea_init_sigma,
+                    },
+                )
                 jobs.append(
                     Job(
                         "zoo.ccea_training:ccea_job",
-                        {"credit": method, "seed": seed, "n_episodes": episodes, "init_sigma": args.ccea_init_sigma},
+                        {
+                            "credit": method,
+                            "seed": seed,
+                            "n_episodes": episodes,
+                            "init_sigma": args.ccea_init_sigma,
+                            "env_kwargs": task.env_kwargs,
+                            "run_dir": str(seed_dir),
+                        },
                         label=f"{method} seed {seed}",
                     )
                 )
-    n_eval = min((hp.n_eval_episodes for hp in selector_hp.values()), default=200)
-    meta = {"preset": args.name, "methods": methods, "episodes": episodes, "n_eval": n_eval}
+    meta = {"preset": args.name, "methods": methods, "episodes": episodes, "task": task.name}
     write_sweep(run_dir, jobs, meta)
     return run_dir, jobs, meta
 
 
 def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[str, Any], start: float) -> None:
-    """results.csv, the summary table, Figure 3 and the showcase of the best selector run."""
-    methods, episodes = meta["methods"], meta["episodes"]
+    """results.csv, the report (tables and figures on the test starts), Figure 3 and the
+    showcase of the best selector run (best on its validation starts)."""
+    from zoo.report import build_report, collect
+
+    episodes = meta["episodes"]
     write_results_csv(run_dir / "results.csv", results)
-    rows = summary_rows(results, methods, episodes)
-    table = write_summary(run_dir, rows, episodes, meta["n_eval"])
+    budgets = [5000, episodes] if episodes > 5000 else [episodes]
+    table, _ = build_report(collect([run_dir]), run_dir / "report", budgets)
+    atomic_write_text(run_dir / "summary.md", table)
     figure = plot_reward_curves(
         read_results(run_dir / "results.csv"),
         run_dir / "fig3_reward_curves.png",
@@ -194,7 +227,7 @@ def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[s
     print(table)
     print(f"experiment done in {time.perf_counter() - start:.0f} s")
     print(f"  figure:  {figure}")
-    print(f"  table:   {run_dir / 'summary.md'}")
+    print(f"  tables:  {run_dir / 'summary.md'} (figures and CSV in {run_dir / 'report'})")
     print(f"  results: {run_dir / 'results.csv'}")
     for path in artefacts:
         print(f"  {path.suffix[1:]:<7s}  {path}")

@@ -9,7 +9,7 @@ complete checkpoint and refuses one made with other settings.
 from __future__ import annotations
 
 import dataclasses
-import io
+import json
 import signal
 import threading
 import time
@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.logger import Logger
 
-from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
+from options_rl.common_io import atomic_write_text, remove_stale_temp_files
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig
 from options_rl.learners.persistence import has_checkpoint
@@ -31,6 +31,7 @@ from options_rl.wrappers import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DECISION_MODES
 from zoo.csv_log import AppendingCSVOutputFormat
 from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
+from zoo.evaluation_log import EvaluationLog
 from zoo.jobs import Job
 from zoo.progress import progress_bar
 from zoo.run_dirs import RunLock, write_run_metadata
@@ -52,7 +53,8 @@ class SelectorRunHyperparams:
     decision_period: int | None = None  # fixed mode: steps between decisions (None: the options' max_steps)
     eval_every: int = 500
     n_eval_episodes: int = 200
-    n_test_episodes: int = 1000  # the final test, once, on the held-out TEST_STARTS_SEED starts
+    n_test_episodes: int = 1000  # test episodes on the held-out TEST_STARTS_SEED starts
+    test_every: int = 1000  # episodes between tests (for sample-efficiency curves); the last one is the final test
     checkpoint_every: int = 2500
     selector: SelectorConfig = SelectorConfig()
 
@@ -63,7 +65,14 @@ class SelectorRunHyperparams:
         if self.decision_period is not None:
             object.__setattr__(self, "decision_period", check_int(label("decision_period"), self.decision_period, 1))
         check_choice(label("decision_mode"), self.decision_mode, DECISION_MODES)
-        for name in ("n_episodes", "eval_every", "n_eval_episodes", "checkpoint_every", "n_test_episodes"):
+        for name in (
+            "n_episodes",
+            "eval_every",
+            "n_eval_episodes",
+            "checkpoint_every",
+            "n_test_episodes",
+            "test_every",
+        ):
             object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
         if not isinstance(self.env_kwargs, dict):
             raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of the env's kwargs")
@@ -132,35 +141,38 @@ class SelectorRun:
             self.spec, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma
         )
         self.model = OptionSelectors(runner, hp.selector, seed=self.seed)
-        self.eval_episodes: list[int] = []
-        self.eval_results: list[np.ndarray] = []
+        self.validation = EvaluationLog(self.run_dir / "evaluations.npz")
+        self.test = EvaluationLog(self.run_dir / "test.npz", extra={"starts_seed": np.array(TEST_STARTS_SEED)})
         self.stop_signal: int | None = None
         self.last_checkpoint_bytes = 0
+        self.seconds_before = 0.0  # wall seconds of the earlier segments of a resumed run
+        self.segment_start = time.perf_counter()
 
     @property
     def stop_requested(self) -> bool:
         return self.stop_signal is not None
 
     def evaluate_now(self) -> float:
+        """Greedy episodes on the run's validation starts, recorded in evaluations.npz."""
         rewards = self.model.evaluate(self.eval_runner, seed=EVALUATION_SEED_BASE + self.seed)
-        self.eval_episodes.append(self.model.episodes_done)
-        self.eval_results.append(rewards)
-        self._write_evaluations()
-        return float(rewards.mean())
+        return self.validation.add(self.model.episodes_done, rewards)
 
-    def _write_evaluations(self) -> None:
-        buffer = io.BytesIO()
-        np.savez(buffer, timesteps=np.asarray(self.eval_episodes), results=np.stack(self.eval_results))
-        atomic_write_bytes(self.run_dir / "evaluations.npz", buffer.getvalue())
+    def test_now(self) -> float:
+        """Greedy returns [n_test_episodes] on the held-out test starts, recorded in test.npz."""
+        return self.test.add(self.model.episodes_done, test_returns(self.model, self.spec, self.library, self.hp))
 
     def checkpoint(self) -> None:
-        pointer = self.model.save_checkpoint(self.run_dir, metadata={"run": self.hp.to_dict(), "seed": self.seed})
+        seconds = self.seconds_before + time.perf_counter() - self.segment_start
+        pointer = self.model.save_checkpoint(
+            self.run_dir, metadata={"run": self.hp.to_dict(), "seed": self.seed, "seconds": seconds}
+        )
         self.last_checkpoint_bytes = sum(pointer["bytes"].values())
 
     def resume(self) -> None:
         if not has_checkpoint(self.run_dir):
             raise FileNotFoundError(f"{self.run_dir} holds no checkpoint to resume from")
         metadata = self.model.load_checkpoint(self.run_dir)
+        self.seconds_before = float(metadata.get("seconds", 0.0))
         saved_run = metadata.get("run", {})
         changed = changed_settings(
             {k: v for k, v in saved_run.items() if k != "n_episodes"},
@@ -168,17 +180,9 @@ class SelectorRun:
         )
         if changed:
             raise ValueError(f"{self.run_dir}: the checkpoint was made with other settings ({'; '.join(changed)})")
-        path = self.run_dir / "evaluations.npz"
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} is missing: the run's evaluations cannot be continued")
-        try:
-            with np.load(path, allow_pickle=False) as ev:
-                timesteps, results = ev["timesteps"], ev["results"]
-        except Exception as err:  # numpy raises several types for a damaged npz
-            raise ValueError(f"{path} is corrupt ({type(err).__name__}: {err})") from err
-        keep = timesteps <= self.model.episodes_done
-        self.eval_episodes = timesteps[keep].tolist()
-        self.eval_results = list(results[keep])
+        self.validation.restore(self.model.episodes_done)
+        if self.test.path.is_file():
+            self.test.restore(self.model.episodes_done)
 
     def train(self, progress: bool = True, resume: bool = False, stop_at: int | None = None) -> dict[str, Any]:
         """Train to hp.n_episodes (or until SIGINT / SIGTERM, after a checkpoint; or to `stop_at`
@@ -208,21 +212,24 @@ class SelectorRun:
             unit="ep",
             disable=not progress,
         )
-        start = time.perf_counter()
+        self.segment_start = start = time.perf_counter()
         if not resume:
             self.evaluate_now()
+            self.test_now()
         per_batch = self.model.runner.n_envs
 
         def callback(model: OptionSelectors) -> bool:
             bar.update(per_batch)
             if model.episodes_done % hp.eval_every < per_batch:
                 self.evaluate_now()
-                bar.set_postfix(greedy=f"{self.eval_results[-1].mean():.3f}")
+                bar.set_postfix(greedy=f"{self.validation.last_mean:.3f}")
+            if model.episodes_done % hp.test_every < per_batch:
+                self.test_now()
             staged = stop_at is not None and model.episodes_done >= stop_at and model.episodes_done < hp.n_episodes
             if model.episodes_done % hp.checkpoint_every < per_batch or self.stop_requested or staged:
                 self.checkpoint()
                 bar.set_postfix(
-                    greedy=f"{self.eval_results[-1].mean():.3f}", checkpoint=bytes_text(self.last_checkpoint_bytes)
+                    greedy=f"{self.validation.last_mean:.3f}", checkpoint=bytes_text(self.last_checkpoint_bytes)
                 )
             return not (self.stop_requested or staged)
 
@@ -244,38 +251,28 @@ class SelectorRun:
         seconds = time.perf_counter() - start
         finished = self.model.episodes_done >= hp.n_episodes and not self.stop_requested
         if finished:
-            if not self.eval_episodes or self.eval_episodes[-1] != self.model.episodes_done:
+            if self.validation.last_episodes != self.model.episodes_done:
                 self.evaluate_now()
+            if self.test.last_episodes != self.model.episodes_done:
+                self.test_now()
             self.model.save(self.run_dir / "model.zip")
             self.checkpoint()
-            test = self.test_now()
+            write_summary(self.run_dir, self.seconds_before + seconds, per_batch, self.model.episodes_done)
         return {
             "seed": self.seed,
             "episodes": self.model.episodes_done,
             "seconds": seconds,
-            "final_greedy": float(self.eval_results[-1].mean()),
+            "final_greedy": self.validation.last_mean,
             "interrupted": self.stop_signal,
             "run_dir": str(self.run_dir),
             "rewards": np.asarray(self.model.episode_rewards),
             "episodes_per_batch": per_batch,
             "checkpoint_bytes": self.last_checkpoint_bytes,
-            "evaluations": {int(e): float(r.mean()) for e, r in zip(self.eval_episodes, self.eval_results)},
-            "test_mean": float(test.mean()) if finished else None,
+            "evaluations": self.validation.means(),
+            "tests": self.test.means(),
+            "test_mean": self.test.last_mean if finished else None,
             "finished": finished,
         }
-
-    def test_now(self) -> np.ndarray:
-        """The final test: greedy returns [n_test_episodes] on the held-out starts, written to test.npz."""
-        returns = test_returns(self.model, self.spec, self.library, self.hp)
-        buffer = io.BytesIO()
-        np.savez(
-            buffer,
-            returns=returns,
-            episodes_done=np.array(self.model.episodes_done),
-            starts_seed=np.array(TEST_STARTS_SEED),
-        )
-        atomic_write_bytes(self.run_dir / "test.npz", buffer.getvalue())
-        return returns
 
     def _finite(self) -> bool:
         """Whether every trained parameter (Q-networks and mixer) is finite: the learner's own check."""
@@ -294,6 +291,15 @@ class SelectorRun:
 
     def _request_stop(self, signum: int, frame: Any) -> None:
         self.stop_signal = signum
+
+
+def write_summary(run_dir: Path, seconds: float, episodes_per_batch: int, episodes: int) -> None:
+    """summary.json of a finished run: its wall seconds (every segment of a resumed run, tests
+    and evaluations included), episodes and episodes per batch, for the report."""
+    atomic_write_text(
+        Path(run_dir) / "summary.json",
+        json.dumps({"seconds": seconds, "episodes": episodes, "episodes_per_batch": episodes_per_batch}),
+    )
 
 
 def test_returns(
@@ -316,9 +322,12 @@ def selector_job(
     seed: int,
     method: str = "selector",
     env_id: str = DEFAULT_ENV_ID,
+    task: str | None = None,
 ) -> Job:
-    """Write the run folder's config.yml and command.txt and return the (resumable) job that trains it."""
-    write_run_metadata(run_dir, {"env_id": env_id, "seed": seed, "skills": skills, "hyperparams": hp.to_dict()})
+    """Write the run folder's config.yml (with the method's and the task's names, for the report)
+    and command.txt, and return the (resumable) job that trains it."""
+    meta = {"env_id": env_id, "seed": seed, "skills": skills, "method": method, "hyperparams": hp.to_dict()}
+    write_run_metadata(run_dir, meta if task is None else {**meta, "task": task})
     return Job(
         "zoo.selector_training:train_selector_job",
         {

@@ -53,3 +53,20 @@ def split_handoff_reward(
         actions = np.where(group_a[None, :, None], a_skill.act_batch(obs), b_skill.act_batch(obs))
         obs, reward, *_ = core.step(actions)
     return float(reward.mean())
+
+
+def reactive_split_reward(config: RoverConfig, options: list[Option], n_episodes: int = 1000, seed: int = 0) -> float:
+    """Mean global reward of the scripted split team using the skills (option k goes to POI
+    type k): every step each rover runs the skill of its group's next type
+    (`envs.multi_rover.scripted.split_schedule_types`), reacting to the sequence's progress."""
+    from envs.multi_rover.scripted import split_schedule_types
+
+    core = BatchedRoverCore(config, n_envs=n_episodes)
+    obs = core.reset(seed=seed)
+    reward = np.zeros(n_episodes)
+    for _ in range(config.max_cycles):
+        types = split_schedule_types(config, core.progress)  # [B, N]
+        every = np.stack([option.act_batch(obs) for option in options])  # [K, B, N, 2]
+        actions = np.take_along_axis(every, types[None, :, :, None], axis=0)[0]
+        obs, reward, *_ = core.step(actions)
+    return float(reward.mean())

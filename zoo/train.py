@@ -223,6 +223,23 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY:VALUE",
         help="keyword arguments of the env, e.g. N:3 max_cycles:25 (values read as yaml)",
     )
+    parser.add_argument(
+        "--task",
+        default=None,
+        help="a rover task of zoo/hyperparams/tasks.yml (its env kwargs, under any --env-kwargs)",
+    )
+
+
+def resolve_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """--env-kwargs over the --task's env kwargs (tasks are rover layouts)."""
+    kwargs = parse_env_kwargs(args.env_kwargs)
+    if args.task is None:
+        return kwargs
+    if (args.env or DEFAULT_ENV_ID) != DEFAULT_ENV_ID:
+        raise ValueError(f"--task {args.task!r}: tasks are layouts of {DEFAULT_ENV_ID}, not of --env {args.env!r}")
+    from zoo.task_suite import get_task
+
+    return {**get_task(args.task).env_kwargs, **kwargs}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -265,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None):
     """Parse and run; returns what the subcommand returns (run folders)."""
     args = build_parser().parse_args(argv)
-    args.env_kwargs = parse_env_kwargs(args.env_kwargs)
+    args.env_kwargs = resolve_env_kwargs(args)
     return args.run(args)
 
 

@@ -10,9 +10,9 @@ import numpy as np
 from envs.multi_rover.config import RoverConfig
 from envs.multi_rover.core import BatchedRoverCore
 
-# Env settings the skills never see (they read the quadrant sensors only): a library trained
+# Env settings the skills never see (they read the quadrant sensors only, not the time): a library trained
 # without them still fits an env that has them.
-SKILL_BLIND_FIELDS = ("time_feature", "sequence")
+SKILL_BLIND_FIELDS = ("time_feature", "sequence", "max_cycles")
 
 
 class RoverHooks:

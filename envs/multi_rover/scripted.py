@@ -35,17 +35,33 @@ def drive_to(
     return np.stack([speed, turn], axis=-1)
 
 
-def split_schedule_types(config: RoverConfig, progress: np.ndarray) -> np.ndarray:
-    """Target type per rover [B, N] for the 4 + 4 split: group A does type 0 then 2, group B 1 then 3.
+def split_groups(config: RoverConfig) -> np.ndarray:
+    """Group index per rover [N] for the split team: n_rovers // coupling groups (at least one),
+    sizes as equal as possible, consecutive rovers together (8 rovers, coupling 3: 4 + 4)."""
+    n_groups = max(1, config.n_rovers // config.coupling)
+    return np.arange(config.n_rovers) * n_groups // config.n_rovers
 
-    Each group reacts to the sequence: A heads for type 0 until it is observed, then type 2;
-    B waits at type 1 until it is observed, then heads for type 3.
-    """
-    n = config.n_rovers
-    group_a = np.arange(n) < n // 2
-    a_type = np.where(progress >= 1, 2, 0)[:, None]
-    b_type = np.where(progress >= 2, 3, 1)[:, None]
-    return np.where(group_a[None, :], a_type, b_type)
+
+def split_schedule_types(config: RoverConfig, progress: np.ndarray) -> np.ndarray:
+    """Target type per rover [B, N] for the split team: sequence step j belongs to group
+    j mod G, and each group heads for the type of its first step not yet observed, so that the
+    group of the next step waits there while the others go ahead to theirs (the default: group
+    A does type 0 then 2, group B waits at type 1 until type 0 is observed, then type 3).
+    A group with no step left stays at its last type."""
+    groups = split_groups(config)
+    n_groups = int(groups.max()) + 1
+    sequence = np.asarray(config.sequence)
+    steps = np.arange(len(sequence))
+    progress = np.asarray(progress)
+    out = np.empty((len(progress), config.n_rovers), dtype=np.int64)
+    for g in range(n_groups):
+        mine = steps[steps % n_groups == g]
+        if len(mine) == 0:  # more groups than steps: this group idles with the first
+            mine = steps[:1]
+        # the first of the group's steps at or after the progress, else its last one
+        pending = np.searchsorted(mine, progress)
+        out[:, groups == g] = sequence[mine[np.minimum(pending, len(mine) - 1)]][:, None]
+    return out
 
 
 def together_schedule_types(config: RoverConfig, progress: np.ndarray) -> np.ndarray:

@@ -176,7 +176,8 @@ class OptionSelectors:
     ) -> OptionSelectors:
         """Train until `total_episodes` episodes are done (whole batches of runner.n_envs).
         The callback's `on_batch_end` (or a plain `callback(model)`) runs after each batch;
-        False stops training at that consistent point. `logger` (SB3's) gets one dump per episode."""
+        False stops training at that consistent point. `logger` (SB3's) gets one dump per batch:
+        episodes done, the batch's mean and std training reward, epsilon and the last loss."""
         if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 1:
             raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 1")
         self.total_episodes = int(total_episodes)
@@ -203,13 +204,13 @@ class OptionSelectors:
                     if losses:
                         self.last_loss = float(np.mean(losses))
                         self.learner.check_parameters()
-                if logger is not None:
-                    for k, reward in enumerate(rewards):
-                        logger.record("episode", first_episode + k + 1)
-                        logger.record("train/reward", float(reward))
-                        logger.record("train/epsilon", epsilon)
-                        logger.record("train/loss", self.last_loss)
-                        logger.dump(step=first_episode + k + 1)
+                if logger is not None:  # one dump per batch (SB3's rollout-level logging)
+                    logger.record("episode", self.episodes_done)
+                    logger.record("train/reward_mean", float(rewards.mean()))
+                    logger.record("train/reward_std", float(rewards.std()))
+                    logger.record("train/epsilon", epsilon)
+                    logger.record("train/loss", self.last_loss)
+                    logger.dump(step=self.episodes_done)
                 if hooks is not None and hooks.on_batch_end() is False:
                     break
         finally:
