@@ -74,7 +74,7 @@ def test_the_zoo_trains_enjoys_and_explains_on_the_second_domain(spread_library,
     )
     assert run.name == "simple_spread_v3_1"
     with np.load(run / "test.npz") as test:
-        assert test["returns"].shape == (20,) and np.isfinite(test["returns"]).all()
+        assert test["results"].shape == (2, 20) and np.isfinite(test["results"]).all()
     qmix = train.main(
         [
             "selector",

@@ -27,8 +27,9 @@ def test_the_final_test_uses_held_out_starts_that_validation_never_sees(run_dir)
     from envs.multi_rover import BatchedRoverCore
     from zoo.selector_training import EVALUATION_SEED_BASE, MAX_SEED, TEST_STARTS_SEED
 
-    with np.load(run_dir / "test.npz") as test:
-        assert test["returns"].shape == (40,) and int(test["starts_seed"]) == TEST_STARTS_SEED
+    with np.load(run_dir / "test.npz") as test:  # tested before training and at the end (test_every 1000)
+        assert test["timesteps"].tolist() == [0, 100] and test["results"].shape == (2, 40)
+        assert int(test["starts_seed"]) == TEST_STARTS_SEED
     assert not EVALUATION_SEED_BASE <= TEST_STARTS_SEED < EVALUATION_SEED_BASE + MAX_SEED
     core = BatchedRoverCore(RoverConfig(), n_envs=200)
     core.reset(seed=TEST_STARTS_SEED)
@@ -42,7 +43,8 @@ def test_selector_run_writes_the_zoo_layout(run_dir):
     for name in ("progress.csv", "evaluations.npz", "model.zip", "checkpoint.json", "config.yml", "command.txt"):
         assert (run_dir / name).exists(), name
     lines = (run_dir / "progress.csv").read_text().splitlines()
-    assert len(lines) == 101 and "train/epsilon" in lines[0]
+    assert len(lines) == 1 + 4 and "train/epsilon" in lines[0] and "train/reward_mean" in lines[0]  # one row per batch
+    assert [int(line.split(",")[lines[0].split(",").index("episode")]) for line in lines[1:]] == [25, 50, 75, 100]
     with np.load(run_dir / "evaluations.npz") as ev:
         assert ev["timesteps"].tolist() == [0, 50, 100] and ev["results"].shape == (3, 20)
 
@@ -124,7 +126,9 @@ def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
     for name in (
         "results.csv",
         "summary.md",
-        "summary.csv",
+        "report/report.md",
+        "report/default_sample_efficiency.png",
+        "report/marl_eval.json",
         "fig3_reward_curves.png",
         "config.yml",
         "rollout.rrd",
@@ -136,12 +140,13 @@ def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
     lines = (out / "results.csv").read_text().splitlines()
     assert lines[0] == "method,seed,episode,reward" and len(lines) == 1 + 4 * 2 * 100
     (out / "fig3_reward_curves.png").unlink()
-    plot.main([str(out), "--window", "10", "--add", f"again={out / 'selector'}"])
+    plot.main([str(out), "--window", "10"])
     assert (out / "fig3_reward_curves.png").stat().st_size > 10_000
-    np.testing.assert_allclose(
-        plot.read_selector_runs(out / "selector"), plot.read_results(out / "results.csv")["selector"], atol=1e-4
-    )
-    assert "CCEA (D)" in (out / "summary.md").read_text()
+    summary = (out / "summary.md").read_text()
+    assert "CCEA (D)" in summary and "IQM at 100 [95% CI]" in summary
+    for method in ("selector", "selector_coordinated", "ccea", "ccea_d"):
+        for seed in (0, 1):
+            assert (out / method / f"seed_{seed}" / "test.npz").exists(), (method, seed)
 
 
 def test_train_skills_writes_the_library_and_curves(tmp_path):
@@ -197,15 +202,18 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
     first = ablation.main([*args, "--seeds", "0"])
     second = ablation.main([*args, "--seeds", "1"])
     text = (first / "ablation.md").read_text()
-    assert "| thesis | 1 |" in text and "| vdn_term_team | 1 |" in text
-    results, variants, episodes = ablation.collect_runs([first, second])
-    assert variants == ["thesis", "vdn_term_team"] and episodes == 100
-    assert sorted((r["method"], r["seed"]) for r in results) == [
-        ("thesis", 0),
-        ("thesis", 1),
-        ("vdn_term_team", 0),
-        ("vdn_term_team", 1),
+    assert "| thesis | 1 |" in text and "| VDN (termination, team exploration) | 1 |" in text
+    from zoo.report import collect
+
+    runs = collect([first, second])
+    assert sorted((r.method, r.seed, r.task) for r in runs) == [
+        ("thesis", 0, "default"),
+        ("thesis", 1, "default"),
+        ("vdn_term_team", 0, "default"),
+        ("vdn_term_team", 1, "default"),
     ]
+    ablation.main(["--report", str(first), str(second)])
+    assert "| thesis | 2 |" in (first / "report" / "report.md").read_text()
 
 
 def test_benchmarks_print_their_tables(library, capsys):

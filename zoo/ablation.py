@@ -1,22 +1,20 @@
-"""Selector ablations over seeds: a table of greedy reward at 5k and at the end.
+"""Selector ablations over seeds: tables of the greedy test return at 5k and at the end.
 
     python -m zoo.ablation --skills LIB --seeds 0-14 [--variants thesis,qmix_term] [--episodes 15000] -f logs
     python -m zoo.ablation --report logs/ablation/MultiRover-v0_1 logs/ablation/MultiRover-v0_2 ...
 
 Variants are the entries of zoo/hyperparams/ablation.yml (overrides on selector.yml). Writes
 logs/ablation/MultiRover-v0_<n>/: one run folder per variant and seed, ablation.md and
-ablation.csv (mean +- std over seeds, seeds >= 0.9, wall seconds per seed).
+report/ (zoo.report: IQM with 95% CIs on the held-out test starts, seeds >= 0.9, P(variant >
+thesis), wall seconds per seed, figures, CSV and marl-eval JSON).
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
-import csv
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from envs.multi_rover import ENV_ID
 from options_rl.common_io import atomic_write_text
@@ -28,7 +26,7 @@ from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.selector_training import SelectorRunHyperparams, selector_job
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.tables import markdown_table, summary_rows, write_csv_rows
+from zoo.train import add_tensorboard_argument
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -38,38 +36,6 @@ def merge(base: dict, overrides: dict) -> dict:
     return out
 
 
-def table(results: list[dict], variants: list[str], episodes: int) -> tuple[str, list[dict]]:
-    rows = summary_rows(results, variants, episodes, key="variant")
-    return markdown_table(rows, episodes, key="variant"), rows
-
-
-def collect_runs(folders: list[Path]) -> tuple[list[dict], list[str], int]:
-    """Re-read finished ablation folders: every variant/seed_*/evaluations.npz, and the wall
-    seconds per seed from each folder's ablation.csv. Seeds of a variant may span folders."""
-    results, variants, episodes = [], [], 0
-    for folder in folders:
-        seconds = {}
-        with open(folder / "ablation.csv", newline="") as f:
-            for row in csv.DictReader(f):
-                seconds[row["variant"]] = float(row["seconds_per_seed"])
-        for variant in seconds:
-            if variant not in variants:
-                variants.append(variant)
-            for seed_dir in sorted((folder / variant).glob("seed_*")):
-                with np.load(seed_dir / "evaluations.npz", allow_pickle=False) as ev:
-                    evals = {int(e): float(r.mean()) for e, r in zip(ev["timesteps"], ev["results"])}
-                episodes = max(episodes, max(evals))
-                results.append(
-                    {
-                        "method": variant,
-                        "seed": int(seed_dir.name[5:]),
-                        "evaluations": evals,
-                        "seconds": seconds[variant],
-                    }
-                )
-    return results, variants, episodes
-
-
 def main(argv: list[str] | None = None) -> Path | None:
     parser = argparse.ArgumentParser(prog="python -m zoo.ablation", description=__doc__.split("\n")[0])
     parser.add_argument(
@@ -77,13 +43,14 @@ def main(argv: list[str] | None = None) -> Path | None:
         type=Path,
         nargs="+",
         default=None,
-        help="print one table from finished ablation folders instead of training",
+        help="print the tables of finished ablation folders instead of training (zoo.report)",
     )
     parser.add_argument("--skills", type=Path, default=None)
     add_seed_arguments(parser, default="0-4")
     parser.add_argument("--variants", default=None, help="comma-separated names from ablation.yml (default: all)")
     parser.add_argument("--episodes", type=positive_int, default=None)
     add_runner_arguments(parser)
+    add_tensorboard_argument(parser)
     parser.add_argument("-f", "--log-folder", default="logs")
     parser.add_argument(
         "--resume",
@@ -94,16 +61,25 @@ def main(argv: list[str] | None = None) -> Path | None:
     )
     args = parser.parse_args(argv)
     if args.report is not None:
-        results, variants, episodes = collect_runs(args.report)
-        print(table(results, variants, episodes)[0])
+        from zoo.report import main as report_main
+
+        report_main([str(f) for f in args.report])
         return None
-    out, report, meta = run_sweep(args, build_ablation, "ablation runs", "python -m zoo.ablation")
-    text, rows = table(report.results, meta["variants"], meta["episodes"])
-    atomic_write_text(out / "ablation.md", text)
-    write_csv_rows(out / "ablation.csv", rows)
+    out, _, meta = run_sweep(args, build_ablation, "ablation runs", "python -m zoo.ablation")
+    text = ablation_report(out, meta["episodes"])
     print(text)
-    print(f"wrote {out / 'ablation.md'}")
+    print(f"wrote {out / 'ablation.md'} (figures and CSV in {out / 'report'})")
     return out
+
+
+def ablation_report(out: Path, episodes: int) -> str:
+    """The ablation's tables on the held-out test starts (zoo.report), the thesis variant as reference."""
+    from zoo.report import build_report, collect
+
+    budgets = [5000, episodes] if episodes > 5000 else [episodes]
+    text, _ = build_report(collect([out]), out / "report", budgets, reference="thesis")
+    atomic_write_text(out / "ablation.md", text)
+    return text
 
 
 def build_ablation(args: argparse.Namespace) -> tuple[Path, list, dict]:
@@ -132,7 +108,11 @@ def build_ablation(args: argparse.Namespace) -> tuple[Path, list, dict]:
         for seed in seeds:
             run_dir = out / variant / f"seed_{seed}"
             run_dir.mkdir(parents=True)
-            jobs.append(selector_job(run_dir, skills, hp, seed, method=variant, env_id=ENV_ID))
+            jobs.append(
+                selector_job(
+                    run_dir, skills, hp, seed, method=variant, env_id=ENV_ID, tensorboard_log=args.tensorboard_log
+                )
+            )
     meta = {"variants": variants, "episodes": max(hp.n_episodes for hp in hps.values())}
     write_sweep(out, jobs, meta)
     return out, jobs, meta

@@ -30,6 +30,7 @@ from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
+from zoo.train import add_tensorboard_argument
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -82,6 +83,7 @@ def main(argv: list[str] | None = None) -> Path:
     )
     parser.add_argument("--task", default="default", help="a rover task of zoo/hyperparams/tasks.yml")
     add_runner_arguments(parser)
+    add_tensorboard_argument(parser)
     parser.add_argument(
         "--ccea-init-sigma",
         type=float,

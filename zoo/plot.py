@@ -1,10 +1,9 @@
 """Figure 3 of the thesis from saved results, without retraining.
 
-    python -m zoo.plot logs/experiments/thesis_<n> [--window 200] [--add NAME=FOLDER ...]
+    python -m zoo.plot logs/experiments/thesis_<n> [--window 200]
 
-reads results.csv (method, seed, episode, reward) and writes fig3_reward_curves.png.
-`--add selector_coordinated=logs/ablation/MultiRover-v0_1/qmix_term` adds the selector runs
-found under FOLDER (each a folder with progress.csv) as one more method.
+reads results.csv (method, seed, episode, reward) and writes fig3_reward_curves.png. The
+test-set figures of any set of runs come from `python -m zoo.report`.
 """
 
 from __future__ import annotations
@@ -54,18 +53,6 @@ def equal_length(curves: list[np.ndarray], what: str) -> np.ndarray:
             f"{what}: seeds have {lengths} episodes; the curve stops at {lengths[0]}, the shortest", stacklevel=2
         )
     return np.stack([c[: lengths[0]] for c in curves])
-
-
-def read_selector_runs(folder: Path) -> np.ndarray:
-    """Training rewards [n_runs, n_episodes] from the progress.csv of every run folder below `folder`."""
-    curves = []
-    for progress in sorted(Path(folder).glob("**/progress.csv")):
-        with open(progress, newline="") as f:
-            rows = sorted((int(float(r["episode"])), float(r["train/reward"])) for r in csv.DictReader(f))
-        curves.append(np.array([reward for _, reward in rows]))
-    if not curves:
-        raise FileNotFoundError(f"no progress.csv below {folder}")
-    return equal_length(curves, f"selector runs below {folder}")
 
 
 def moving_average(x: np.ndarray, window: int) -> np.ndarray:
@@ -149,21 +136,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m zoo.plot", description="Redraw Figure 3 from results.csv.")
     parser.add_argument("experiment", type=Path, help="an experiment folder holding results.csv")
     parser.add_argument("--window", type=int, default=200, help="moving-average window in episodes")
-    parser.add_argument(
-        "--add",
-        action="append",
-        default=[],
-        metavar="NAME=FOLDER",
-        help="also plot the selector runs below FOLDER as method NAME",
-    )
     args = parser.parse_args(argv)
     results = read_results(args.experiment / "results.csv")
-    added: dict[str, list[np.ndarray]] = {}
-    for item in args.add:  # the same NAME may be given for several folders (seeds run apart)
-        name, _, folder = item.partition("=")
-        added.setdefault(name, []).append(read_selector_runs(Path(folder)))
-    for name, parts in added.items():
-        results[name] = equal_length([row for p in parts for row in p], f"--add {name}")
     out = plot_reward_curves(results, args.experiment / "fig3_reward_curves.png", args.window)
     print(f"wrote {out}")
 

@@ -38,7 +38,7 @@ from options_rl.common_io import atomic_write_text, save_figure
 from zoo.cli import run_cli
 from zoo.evaluation_log import read_evaluations
 from zoo.statistics import Estimate, aggregate, iqm_curve, performance_profile, probability_of_improvement
-from zoo.tables import SOLVED, write_csv_rows
+from zoo.tables import SOLVED, evaluation_at_budget, write_csv_rows
 
 REFERENCE = "selector"  # the thesis' learner: P(method > it) is reported for every other method
 LABELS = {
@@ -67,8 +67,9 @@ class RunRecord:
     env_id: str = "MultiRover-v0"
 
     def score_at(self, budget: int) -> float | None:
-        hits = [e for e in self.tests if budget <= e < budget + max(1, self.batch)]
-        return float(self.tests[min(hits)].mean()) if hits else None
+        """The mean test return at `budget` episodes, None if the run stopped before it."""
+        at = evaluation_at_budget(self.tests, budget, self.batch)
+        return None if at is None else float(self.tests[at].mean())
 
     @property
     def last_episodes(self) -> int:
@@ -363,9 +364,9 @@ def plot_training(task: str, runs: list[RunRecord], path: Path, window: int = 20
         curves = [r.training for r in runs if r.method == method and r.training is not None]
         if not curves:
             continue
-        grid = np.arange(window, int(min(c[0][-1] for c in curves)) + 1, max(1, window // 4))
-        if len(grid) == 0:
-            continue
+        shortest = int(min(c[0][-1] for c in curves))
+        window = min(window, max(1, shortest // 4))  # short runs get a shorter window
+        grid = np.arange(window, shortest + 1, max(1, window // 4))
         # per run: the mean batch reward over the last `window` episodes at each grid point
         smooth = np.array(
             [[c[1][(c[0] > g - window) & (c[0] <= g)].mean() for g in grid] for c in curves]
@@ -377,7 +378,7 @@ def plot_training(task: str, runs: list[RunRecord], path: Path, window: int = 20
         drawn = True
     if not drawn:
         return None
-    ax.set(xlabel="episode", ylabel=f"training reward (mean over {window} episodes)", ylim=(-0.02, 1.02))
+    ax.set(xlabel="episode", ylabel="training reward (moving mean over episodes)", ylim=(-0.02, 1.02))
     ax.set_title(f"{task}: training reward (exploration included), mean over seeds with 95% CI", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.logger import KVWriter, Logger, TensorBoardOutputFormat
 
 from options_rl.common_io import atomic_write_text, remove_stale_temp_files
 from options_rl.config_utils import dataclass_from_dict
@@ -128,9 +128,18 @@ class SelectorRun:
     """One seed's training run in a folder: progress.csv, evaluations.npz, model.zip, checkpoints."""
 
     def __init__(
-        self, run_dir: Path, library_path: Path, hp: SelectorRunHyperparams, seed: int, env_id: str = DEFAULT_ENV_ID
+        self,
+        run_dir: Path,
+        library_path: Path,
+        hp: SelectorRunHyperparams,
+        seed: int,
+        env_id: str = DEFAULT_ENV_ID,
+        tensorboard_log: str | Path | None = None,
     ) -> None:
+        """`tensorboard_log`: a folder for TensorBoard event files beside progress.csv (the run
+        logs into a subfolder named after its run folder, as rl-baselines3-zoo does)."""
         self.run_dir, self.hp, self.seed = Path(run_dir), hp, check_int("seed", seed, 0, MAX_SEED - 1)
+        self.tensorboard_log = None if tensorboard_log is None else Path(tensorboard_log)
         self.spec = EnvSpec(env_id, hp.env_kwargs)
         self.library = self.spec.load_library(library_path)
         gamma = hp.selector.gamma
@@ -151,6 +160,13 @@ class SelectorRun:
     @property
     def stop_requested(self) -> bool:
         return self.stop_signal is not None
+
+    def tensorboard_folder(self) -> Path:
+        """tensorboard_log/<the run folder's path below the log folder, joined by '_'>."""
+        assert self.tensorboard_log is not None
+        parts = self.run_dir.resolve().parts
+        name = "_".join(parts[-3:]) if self.run_dir.name.startswith("seed_") else self.run_dir.name
+        return self.tensorboard_log / name
 
     def evaluate_now(self) -> float:
         """Greedy episodes on the run's validation starts, recorded in evaluations.npz."""
@@ -197,14 +213,14 @@ class SelectorRun:
         hp = self.hp
         if resume:
             self.resume()
-        logger = Logger(
-            str(self.run_dir),
-            [
-                AppendingCSVOutputFormat(
-                    str(self.run_dir / "progress.csv"), keep_until=self.model.episodes_done if resume else None
-                )
-            ],
-        )
+        formats: list[KVWriter] = [
+            AppendingCSVOutputFormat(
+                str(self.run_dir / "progress.csv"), keep_until=self.model.episodes_done if resume else None
+            )
+        ]
+        if self.tensorboard_log is not None:
+            formats.append(TensorBoardOutputFormat(str(self.tensorboard_folder())))
+        logger = Logger(str(self.run_dir), formats)
         bar = progress_bar(
             total=hp.n_episodes,
             initial=self.model.episodes_done,
@@ -323,6 +339,7 @@ def selector_job(
     method: str = "selector",
     env_id: str = DEFAULT_ENV_ID,
     task: str | None = None,
+    tensorboard_log: str | None = None,
 ) -> Job:
     """Write the run folder's config.yml (with the method's and the task's names, for the report)
     and command.txt, and return the (resumable) job that trains it."""
@@ -337,6 +354,7 @@ def selector_job(
             "seed": seed,
             "method": method,
             "env_id": env_id,
+            "tensorboard_log": None if tensorboard_log is None else str(tensorboard_log),
         },
         label=f"{method} seed {seed}",
         resumable=True,
@@ -352,11 +370,14 @@ def train_selector_job(
     resume: bool = False,
     env_id: str = DEFAULT_ENV_ID,
     stop_at: int | None = None,
+    tensorboard_log: str | None = None,
 ) -> dict[str, Any]:
     """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes).
     With `resume`, it continues from the folder's checkpoint where there is one (a retried or
     resumed job), else starts afresh; with `stop_at`, it checkpoints and stops there (a stage
     of a pruned search) and continues to hp.n_episodes on a later resume."""
-    run = SelectorRun(Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hyperparams), seed, env_id)
+    run = SelectorRun(
+        Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hyperparams), seed, env_id, tensorboard_log
+    )
     result = run.train(progress=False, resume=resume and has_checkpoint(run_dir), stop_at=stop_at)
     return {**result, "method": method}

@@ -60,13 +60,15 @@ def _intervals(
 
 
 def aggregate(scores: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, Estimate]:
-    """IQM, mean and median of `scores` [runs, tasks] (or [runs]) with 95% stratified-bootstrap CIs."""
+    """IQM, mean and median of `scores` [runs, tasks] (or [runs]) with 95% stratified-bootstrap CIs.
+    The median is that of all run-task scores (for one task: the median seed), not rliable's
+    median of per-task means, which for one task would be the mean again."""
     _, metrics = _rliable()
     matrix = _check(scores, "aggregate")
     names = ("iqm", "mean", "median")
 
     def func(x: np.ndarray) -> np.ndarray:
-        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_median(x)])
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), np.median(x)])
 
     points, intervals = _intervals({"m": matrix}, func, reps, seed)
     return {

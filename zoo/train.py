@@ -138,7 +138,7 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
         overrides.append({"n_episodes": args.n_episodes, "command": command_line(sys.argv)})
         hp_dict["n_episodes"] = args.n_episodes
     hp = SelectorRunHyperparams.from_dict(hp_dict)
-    run = SelectorRun(run_dir, Path(saved["skills"]), hp, saved["seed"], env_id)
+    run = SelectorRun(run_dir, Path(saved["skills"]), hp, saved["seed"], env_id, args.tensorboard_log)
     if overrides != saved.get("overrides", []):
         with RunLock(run_dir):  # record the longer budget only if nobody else is training here
             atomic_write_text(
@@ -175,18 +175,30 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     spec.load_library(args.skills)  # refuse a bad env or library before any folder exists
     seeds = resolve_seeds(args, [args.seed])
     skills = str(Path(args.skills).resolve())
+    method = Path(args.hyperparams).stem if args.hyperparams is not None else "selector"
     runner = runner_from_args(args, "selector seeds") if len(seeds) > 1 else None  # joins Ray before any folder
     jobs = []
     for seed in seeds:
         run_dir = next_run_dir(args.log_folder, "selector", spec.file_name())
-        jobs.append(selector_job(run_dir, skills, hp, seed, env_id=env_id))
+        jobs.append(
+            selector_job(
+                run_dir,
+                skills,
+                hp,
+                seed,
+                method=method,
+                env_id=env_id,
+                task=args.task,
+                tensorboard_log=args.tensorboard_log,
+            )
+        )
     if len(jobs) == 1:
         from zoo.selector_training import SelectorRun
 
         results = [
-            SelectorRun(Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0], env_id).train(
-                progress=not args.no_progress
-            )
+            SelectorRun(
+                Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0], env_id, args.tensorboard_log
+            ).train(progress=not args.no_progress)
         ]
     else:
         assert runner is not None
@@ -242,6 +254,15 @@ def resolve_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return {**get_task(args.task).env_kwargs, **kwargs}
 
 
+def add_tensorboard_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--tensorboard-log",
+        "-tb",
+        default=None,
+        help="also log to TensorBoard here (one subfolder per run; one point per batch of episodes)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description="Train skills or selectors.")
     sub = parser.add_subparsers(dest="what", required=True)
@@ -274,6 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a hyperparameter, e.g. selector.replay=prioritized",
     )
     selector.add_argument("--resume", default=None, help="continue the run in this folder from its checkpoint")
+    add_tensorboard_argument(selector)
     selector.add_argument("--no-progress", action="store_true")
     selector.set_defaults(run=train_selector_command)
     return parser

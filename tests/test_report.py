@@ -1,0 +1,157 @@
+"""zoo.report over tiny run folders: every table and figure, short runs marked, marl-eval's
+layout, TensorBoard beside the CSV, and the task suite's layouts and bounds."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.helpers import TINY_SETS
+from zoo import report, train
+
+
+def tiny(episodes: int) -> list[str]:
+    return [
+        "--n-episodes",
+        str(episodes),
+        "--set",
+        "eval_every=50",
+        "--set",
+        "test_every=50",
+        *TINY_SETS,
+        "--no-progress",
+    ]
+
+
+@pytest.fixture(scope="module")
+def runs(library, tmp_path_factory) -> Path:
+    """Two methods x two seeds at 100 episodes, one more seed stopped at 50, TensorBoard on."""
+    logs = tmp_path_factory.mktemp("logs")
+    coordinated = Path(__file__).parents[1] / "zoo" / "hyperparams" / "selector_coordinated.yml"
+    common = ["selector", "--skills", str(library), "-f", str(logs), "--tensorboard-log", str(logs / "tb")]
+    train.main([*common, "--seeds", "0-1", "--workers", "1", *tiny(100)])
+    train.main([*common, "--seeds", "0-1", "--workers", "1", "--hyperparams", str(coordinated), *tiny(100)])
+    train.main([*common, "--seed", "2", *tiny(50)])
+    return logs
+
+
+def test_the_report_writes_every_table_and_figure(runs, tmp_path):
+    out = report.main([str(runs / "selector"), "--out", str(tmp_path), "--budgets", "50,100"])
+    for name in (
+        "report.md",
+        "default.md",
+        "report.csv",
+        "runs.csv",
+        "marl_eval.json",
+        "default_sample_efficiency.png",
+        "default_performance_profile.png",
+        "default_probability_of_improvement.png",
+        "default_training_curves.png",
+    ):
+        assert (out / name).is_file() and (out / name).stat().st_size > 100, name
+    text = (out / "default.md").read_text()
+    thesis = next(line for line in text.splitlines() if line.startswith("| Q-network selection"))
+    coordinated = next(line for line in text.splitlines() if line.startswith("| coordinated selection"))
+    assert "| 3 |" in thesis and "(1 short)" in thesis  # seed 2 stopped at 50: left out at 100, marked
+    assert "| 2 |" in coordinated and "short" not in coordinated
+    table = report.task_table("default", report.collect([runs / "selector"]), [50, 100], "selector")
+    rows = {r["method"]: r for r in table.rows}
+    assert rows["selector"]["n_100"] == 2 and rows["selector"]["n_50"] == 3
+    assert 0.0 <= rows["selector_coordinated"]["poi"] <= 1.0
+
+
+def test_a_shorter_run_is_never_scored_with_an_earlier_test(runs):
+    [short] = [r for r in report.collect([runs / "selector"]) if r.seed == 2]
+    assert short.last_episodes == 50 and short.score_at(100) is None
+    assert short.score_at(50) == pytest.approx(float(short.tests[50].mean()))
+
+
+def test_the_scores_are_the_runs_own_test_files(runs):
+    for run in report.collect([runs / "selector"]):
+        with np.load(run.folder / "test.npz") as test:
+            assert int(test["starts_seed"]) == 987_654_321
+            assert test["timesteps"].tolist() == sorted(run.tests)
+            np.testing.assert_array_equal(test["results"][-1], run.tests[run.last_episodes])
+
+
+def validate_marl_eval(data: dict) -> int:
+    """marl-eval's raw-data layout: env -> task -> algorithm -> run -> step_k {step_count, metric
+    lists} and absolute_metrics {metric lists}; returns the number of runs."""
+    n_runs = 0
+    for env, tasks in data.items():
+        assert isinstance(env, str) and isinstance(tasks, dict)
+        for algorithms in tasks.values():
+            for runs in algorithms.values():
+                for run_name, run in runs.items():
+                    assert run_name.startswith("run_") and "absolute_metrics" in run
+                    steps = [k for k in run if k != "absolute_metrics"]
+                    assert steps == [f"step_{i}" for i in range(len(steps))]
+                    counts = [run[k]["step_count"] for k in steps]
+                    assert counts == sorted(counts) and all(isinstance(c, int) for c in counts)
+                    for entry in [*(run[k] for k in steps), run["absolute_metrics"]]:
+                        metrics = {k: v for k, v in entry.items() if k != "step_count"}
+                        assert metrics and all(
+                            isinstance(v, list) and v and all(isinstance(x, float) for x in v) for v in metrics.values()
+                        )
+                    n_runs += 1
+    return n_runs
+
+
+def test_marl_eval_json_follows_the_documented_layout(runs, tmp_path):
+    out = report.main([str(runs / "selector"), "--out", str(tmp_path)])
+    data = json.loads((out / "marl_eval.json").read_text())
+    assert validate_marl_eval(data) == 5
+    run = data["MultiRover"]["default"]["selector"]["run_0"]
+    assert [run[f"step_{i}"]["step_count"] for i in range(3)] == [0, 50, 100]
+    assert len(run["absolute_metrics"]["return"]) == 40
+
+
+def test_tensorboard_gets_one_point_per_batch_beside_the_csv(runs):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    folders = sorted(p for p in (runs / "tb").iterdir())
+    assert len(folders) == 5
+    events = EventAccumulator(str(folders[0]))
+    events.Reload()
+    points = events.Scalars("train/reward_mean")
+    assert [p.step for p in points] == [25, 50, 75, 100]
+    csv_rows = (runs / "selector" / folders[0].name / "progress.csv").read_text().splitlines()
+    header = csv_rows[0].split(",")
+    col = header.index("train/reward_mean")
+    assert [p.value for p in points] == pytest.approx([float(r.split(",")[col]) for r in csv_rows[1:]])
+
+
+def test_report_errors_name_the_folder(tmp_path):
+    from zoo.cli import run_cli
+
+    with pytest.raises(FileNotFoundError, match="no run folders"):
+        report.main([str(tmp_path)])
+    with pytest.raises(SystemExit) as stop:
+        run_cli("python -m zoo.report", report.main, [str(tmp_path / "absent")])
+    assert stop.value.code == 2
+    with pytest.raises(ValueError, match="--budgets"):
+        report.parse_budgets("15000,5000")
+
+
+def test_every_task_of_the_suite_needs_a_split_team():
+    from envs.multi_rover import scripted
+    from zoo.task_suite import load_tasks, scripted_bounds
+
+    tasks = load_tasks()
+    assert {"default", "reordered", "short_time", "twelve_rovers", "five_types"} <= set(tasks)
+    for name, task in tasks.items():
+        bounds = scripted_bounds(task.config, n_episodes=100)
+        assert bounds["split_true_state"] >= 0.99, name
+        assert bounds["together_true_state"] <= bounds["split_true_state"] - 0.3, name
+    groups = scripted.split_groups(tasks["twelve_rovers"].config)
+    assert np.bincount(groups).tolist() == [4, 4, 4]
+
+
+def test_a_bad_task_is_refused_by_name():
+    from zoo.task_suite import Task, get_task
+
+    with pytest.raises(ValueError, match="unknown"):
+        get_task("no_such_task")
+    with pytest.raises(ValueError, match="coupling"):
+        Task("bad", "", "own", {"coupling": 99})
