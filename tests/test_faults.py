@@ -304,3 +304,26 @@ def test_a_bad_input_on_the_command_line_prints_one_line(library, tmp_path):
         "python -m zoo.train: error: SelectorConfig.learning_rate='abc': must be a number in (0.0, 1.0], not str"
     ]
     assert not (tmp_path / "selector").exists() or not any((tmp_path / "selector").iterdir())  # no orphan folder
+
+
+def test_a_real_sigint_during_the_first_evaluation_is_not_lost(library, tmp_path, monkeypatch):
+    """The handlers are in place before the run's first evaluation and test, so a stop sent while
+    they run (a sweep forwarding Ctrl-C at start-up) still ends in a checkpoint and exit 130."""
+    import signal
+
+    from zoo.cli import RunInterrupted
+    from zoo.selector_training import SelectorRun
+
+    evaluate_now = SelectorRun.evaluate_now
+
+    def evaluate_with_a_real_signal(self):
+        if self.model.episodes_done == 0:
+            os.kill(os.getpid(), signal.SIGINT)
+        return evaluate_now(self)
+
+    monkeypatch.setattr(SelectorRun, "evaluate_now", evaluate_with_a_real_signal)
+    with pytest.raises(RunInterrupted) as stopped:
+        train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY])
+    assert stopped.value.exit_code == 130
+    run = tmp_path / "selector" / "MultiRover-v0_1"
+    assert (run / "checkpoint.json").exists() and not (run / "model.zip").exists()

@@ -107,7 +107,7 @@ def test_ctrl_c_then_resume_finishes_a_sweep_with_nothing_lost(library, tmp_path
     straight = _sweep([*args, "-f", str(tmp_path / "a")])
     assert straight.wait(timeout=300) == 0, straight.communicate()
     proc = _sweep([*args, "-f", str(tmp_path / "b")])
-    _wait_for("ablation/*/*/seed_0/checkpoint.json", tmp_path / "b", proc)
+    _wait_for("ablation/*/*/seed_0/evaluations.npz", tmp_path / "b", proc)  # training has begun
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130 and "--resume" in err, err

@@ -204,9 +204,15 @@ class SelectorRun:
         """Train to hp.n_episodes (or until SIGINT / SIGTERM, after a checkpoint; or to `stop_at`
         episodes, after a checkpoint); the result has "interrupted" set to the signal's number
         when a signal stopped it, and "finished" False when it stopped before hp.n_episodes."""
-        with RunLock(self.run_dir):
-            remove_stale_temp_files(self.run_dir)
-            return self._train_locked(progress, resume, stop_at)
+        # Handlers first: a stop that arrives during the first evaluation or test is not lost.
+        handlers = self._install_signal_handlers()
+        try:
+            with RunLock(self.run_dir):
+                remove_stale_temp_files(self.run_dir)
+                return self._train_locked(progress, resume, stop_at)
+        finally:
+            for signum, previous in handlers.items():
+                signal.signal(signum, previous)
 
     def _train_locked(self, progress: bool, resume: bool, stop_at: int | None = None) -> dict[str, Any]:
         torch.set_num_threads(1)
@@ -249,7 +255,6 @@ class SelectorRun:
                 )
             return not (self.stop_requested or staged)
 
-        handlers = self._install_signal_handlers()
         try:
             self.model.learn(hp.n_episodes, callback=callback, logger=logger)
         except NonFiniteTrainingError as err:
@@ -260,12 +265,11 @@ class SelectorRun:
                 + f"the newest checkpoint in {self.run_dir} is from before; lower selector.learning_rate"
             ) from err
         finally:
-            for signum, previous in handlers.items():
-                signal.signal(signum, previous)
             bar.close()
             logger.close()
         seconds = time.perf_counter() - start
-        finished = self.model.episodes_done >= hp.n_episodes and not self.stop_requested
+        # A run that played all its episodes finishes (a few seconds) even if a stop came meanwhile.
+        finished = self.model.episodes_done >= hp.n_episodes
         if finished:
             if self.validation.last_episodes != self.model.episodes_done:
                 self.evaluate_now()
