@@ -193,7 +193,6 @@ class OptionSelectors:
                 epsilon = self.epsilon_schedule(progress_remaining)
                 rewards = self.collect(epsilon)
                 self.batches_done += 1
-                first_episode = self.episodes_done
                 self.episodes_done += per_batch
                 self.episode_rewards.extend(rewards.tolist())
                 if self.episodes_done >= cfg.learning_starts:
