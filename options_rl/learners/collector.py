@@ -3,6 +3,7 @@ controller's exploring choices, and turns the decision points into typed transit
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,13 +24,49 @@ class CollectedBatch:
     episode_returns: np.ndarray
 
 
-class SemiMDPCollector:
-    """Collects per-agent option transitions with "mc" (return to the episode's end) or "smdp"
-    (the option's own discounted reward, bootstrapped from where it ended) returns."""
+# agent indices [M], next observations [M, D] -> bootstrap values [M] (max over allowed options)
+ValueFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
-    def __init__(self, runner: BatchedOptionRunner, gamma: float, target: str, team: bool, team_state: bool) -> None:
+
+def lambda_return(
+    option_return: float | np.ndarray,
+    discount: float | np.ndarray,
+    terminal: bool | np.ndarray,
+    next_value: float | np.ndarray,
+    next_lambda_return: float | np.ndarray | None,
+    lam: float,
+) -> np.ndarray:
+    """One step of the lambda-return over option decisions, computed backwards:
+    G = r + gamma^k * (0 if terminal else (1 - lam) * V(s') + lam * G'), with G' the agent's next
+    decision's lambda-return (None, or NaN entries, where it made no further decision: then V(s')
+    alone, a truncated episode's bootstrap). lam = 1 gives the Monte Carlo return, lam = 0 the
+    one-step SMDP target."""
+    r, d, v = np.asarray(option_return, float), np.asarray(discount, float), np.asarray(next_value, float)
+    if next_lambda_return is None:
+        cont = v
+    else:
+        g_next = np.asarray(next_lambda_return, float)
+        cont = np.where(np.isnan(g_next), v, (1 - lam) * v + lam * np.nan_to_num(g_next))
+    return r + d * np.where(np.asarray(terminal, bool), 0.0, cont)
+
+
+class SemiMDPCollector:
+    """Collects per-agent option transitions with "mc" (return to the episode's end), "smdp"
+    (the option's own discounted reward, bootstrapped from where it ended) or "lambda"
+    (lambda-returns over the agent's decisions, bootstrapped with `value_fn` at collection
+    time) returns."""
+
+    def __init__(
+        self,
+        runner: BatchedOptionRunner,
+        gamma: float,
+        target: str,
+        team: bool,
+        team_state: bool,
+        td_lambda: float = 1.0,
+    ) -> None:
         self.runner, self.gamma, self.target = runner, float(gamma), target
-        self.team, self.team_state = team, team_state
+        self.team, self.team_state, self.td_lambda = team, team_state, float(td_lambda)
 
     def collect(
         self,
@@ -38,7 +75,11 @@ class SemiMDPCollector:
         rng: np.random.Generator,
         seed: int,
         plan: ExplorationPlan | None,
+        value_fn: ValueFunction | None = None,
     ) -> CollectedBatch:
+        """One batch; `value_fn` gives the bootstrap values that "lambda" targets need."""
+        if self.target == "lambda" and value_fn is None:
+            raise ValueError("lambda targets need a value function to bootstrap from")
         runner = self.runner
         point = runner.reset(seed=seed)
         shape = point.needs_decision.shape
@@ -76,10 +117,21 @@ class SemiMDPCollector:
             if point.done.all():
                 break
         team = self._team_transitions(team_points, segments, shape[0]) if self.team else None
-        return CollectedBatch(self._agent_transitions(decisions, shape), team, point.episode_return)
+        return CollectedBatch(self._agent_transitions(decisions, shape, value_fn), team, point.episode_return)
 
-    def _agent_transitions(self, decisions: list[tuple[np.ndarray, ...]], shape: tuple[int, int]) -> AgentTransitions:
-        if self.target == "mc":
+    def _agent_transitions(
+        self, decisions: list[tuple[np.ndarray, ...]], shape: tuple[int, int], value_fn: ValueFunction | None = None
+    ) -> AgentTransitions:
+        if self.target == "lambda":
+            assert value_fn is not None
+            future = np.full(shape, np.nan)  # each agent's next decision's lambda-return (NaN: none yet)
+            lambda_rows: list[tuple[np.ndarray, ...]] = []
+            for b, i, obs, act, ret, dur, nxt, terminal in reversed(decisions):
+                g = lambda_return(ret, self.gamma**dur, terminal, value_fn(i, nxt), future[b, i], self.td_lambda)
+                future[b, i] = g
+                lambda_rows.append((b, i, obs, act, g, dur, obs, np.ones_like(terminal)))
+            decisions = lambda_rows
+        elif self.target == "mc":
             # Returns to the episode's end, accumulated backwards over each agent's decisions
             # (the rows stay in this reversed order, as the buffers have always received them).
             future = np.zeros(shape)

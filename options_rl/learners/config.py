@@ -9,7 +9,8 @@ from typing import Any
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.validation import bytes_text, check_bool, check_choice, check_int, check_int_list, check_real
 
-TARGETS = ("mc", "smdp")
+TARGETS = ("mc", "smdp", "lambda")
+SHARING = ("none", "full", "trunk")
 REPLAYS = ("uniform", "prioritized")
 LOSSES = ("mse", "huber")
 MIXERS = ("none", "vdn", "qmix")
@@ -58,6 +59,11 @@ class SelectorConfig:
     team_exploration: float = 0.0  # per-episode probability a random group of rovers holds one option together
     mixer: str = "none"  # none (independent), vdn or qmix (team value from the global state)
     mixer_embed: int = 32
+    # sample efficiency (issue: the coordinated team at >= 0.90 after 5,000 episodes)
+    parameter_sharing: str = "none"  # none (per-agent nets, the thesis), full (one net + agent index), trunk
+    committed_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
+    team_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
+    td_lambda: float = 0.8  # target "lambda": lambda-returns over option decisions (1 = MC)
 
     def __post_init__(self) -> None:
         def label(name: str) -> str:
@@ -76,6 +82,7 @@ class SelectorConfig:
             ("loss", LOSSES),
             ("mixer", MIXERS),
             ("activation", ("relu", "tanh")),
+            ("parameter_sharing", SHARING),
         ):
             check_choice(label(name), getattr(self, name), choices)
         for name in ("double_q", "lenient"):
@@ -111,8 +118,12 @@ class SelectorConfig:
             "per_beta_initial",
             "committed_exploration",
             "team_exploration",
+            "td_lambda",
         ):
             setv(name, check_real(label(name), getattr(self, name), 0.0, 1.0))
+        for name in ("committed_exploration_final", "team_exploration_final"):
+            if getattr(self, name) is not None:
+                setv(name, check_real(label(name), getattr(self, name), 0.0, 1.0))
         setv(
             "updates_per_episode",
             check_real(

@@ -103,7 +103,7 @@ class IndependentLearner(GradientLearner):
     def td_targets(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """[N, M] targets: MC returns, or r + (1 - terminal) * gamma^k * Q_target(s', best allowed o')."""
         with torch.no_grad():
-            if self.config.target == "mc":
+            if self.config.target in ("mc", "lambda"):  # lambda-returns were computed at collection
                 return batch["rewards"]
             nxt = batch["next_observations"]
             next_q = self.q_target(nxt)
@@ -143,9 +143,21 @@ class IndependentLearner(GradientLearner):
         for a, buffer in enumerate(self.buffers):
             if isinstance(buffer, PrioritizedOptionReplayBuffer):
                 buffer.update_priorities(batch["indices"][a].numpy(), td[a].numpy())
-        if self.config.target == "smdp" and self.updates_done % self.config.target_update_interval == 0:
+        if self.config.target != "mc" and self.updates_done % self.config.target_update_interval == 0:
             self.q_target.load_state_dict(self.q_net.state_dict())
         return value / self.n_agents
+
+    @torch.no_grad()
+    def bootstrap_values(self, agent: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+        """max over allowed options of agent[m]'s target network at next_obs[m] [M, D] -> [M]."""
+        if len(agent) == 0:
+            return np.zeros(0)
+        x = torch.as_tensor(np.ascontiguousarray(next_obs), dtype=torch.float32)
+        q = self.q_target(x[None].expand(self.n_agents, -1, -1)).numpy()  # [N, M, K]
+        q = q[agent, np.arange(len(agent))]  # [M, K]: each row from its own agent's network
+        if self.mask_fn is not None:
+            q = np.where(self.mask_fn(next_obs), q, -np.inf)
+        return q.max(axis=-1)
 
     # ------------------------------------------------------------------ checkpoints
     def buffer_arrays(self) -> dict[str, np.ndarray]:

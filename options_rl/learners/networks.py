@@ -104,3 +104,101 @@ class StackedQNetwork(nn.Module):
                 f"unexpected {result.unexpected_keys})"
             )
         return net
+
+
+SHARING = ("none", "full", "trunk")
+
+
+class SharedQNetwork(StackedQNetwork):
+    """obs [N, M, obs_dim] -> Q-values [N, M, n_options] with parameters shared across agents,
+    as PyMARL/EPyMARL learners default to: every update learns from every agent's decisions.
+
+    `sharing="full"`: one MLP for all agents whose input is the observation and the agent's
+    one-hot index (the index's weights are `agent_input` [N, 1, H1], added after the first
+    layer: the same as concatenating the one-hot), so agents with the same observation can
+    still hold different Q-values. `sharing="trunk"`: the hidden layers are shared and each
+    agent has its own output layer (head). Agent i's function is still an ordinary MLP of its
+    observation: `agent_state_dict(i)` folds the index into the first layer's bias, so the SB3
+    `QNetwork` export, decision boundaries and rerun logs work per agent unchanged.
+    """
+
+    def __init__(
+        self,
+        n_agents: int,
+        obs_dim: int,
+        n_options: int,
+        hidden_sizes: Sequence[int] = (15,),
+        activation: str = "relu",
+        generator: torch.Generator | None = None,
+        sharing: str = "full",
+    ) -> None:
+        if sharing not in ("full", "trunk"):
+            raise ValueError(f"sharing={sharing!r}: must be 'full' or 'trunk' (StackedQNetwork shares nothing)")
+        nn.Module.__init__(self)
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
+        if sharing == "trunk" and not hidden_sizes:
+            raise ValueError("sharing='trunk' needs at least one hidden layer to share")
+        self.n_agents, self.obs_dim, self.n_options = n_agents, obs_dim, n_options
+        self.hidden_sizes = list(hidden_sizes)
+        self.activation, self.sharing = activation, sharing
+        self._act = ACTIVATIONS[activation]()
+        sizes = [obs_dim, *hidden_sizes, n_options]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        last = len(sizes) - 2
+        for layer, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+            copies = n_agents if (sharing == "trunk" and layer == last) else 1
+            inputs = fan_in + (n_agents if sharing == "full" and layer == 0 else 0)
+            bound = 1.0 / inputs**0.5  # torch.nn.Linear's default init over the layer's real inputs
+            w = (torch.rand(copies, fan_in, fan_out, generator=generator) * 2 - 1) * bound
+            b = (torch.rand(copies, 1, fan_out, generator=generator) * 2 - 1) * bound
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(b))
+            if layer == 0:
+                index_weights = (torch.rand(n_agents, 1, fan_out, generator=generator) * 2 - 1) * bound
+                self.agent_input = nn.Parameter(index_weights if sharing == "full" else torch.zeros(0))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs
+        last = len(self.weights) - 1
+        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
+            x = torch.baddbmm(b, x, w) if w.shape[0] == self.n_agents else torch.matmul(x, w) + b
+            if layer == 0 and self.sharing == "full":
+                x = x + self.agent_input
+            if layer != last:
+                x = self._act(x)
+        return x
+
+    def agent_state_dict(self, agent: int) -> dict[str, torch.Tensor]:
+        """Agent `agent`'s function as SB3 QNetwork parameters (its index folded into the first bias)."""
+        out = {}
+        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
+            k = agent if w.shape[0] == self.n_agents else 0
+            bias = b[k, 0].detach().clone()
+            if layer == 0 and self.sharing == "full":
+                bias = bias + self.agent_input[agent, 0].detach()
+            out[f"q_net.{2 * layer}.weight"] = w[k].detach().T.clone()
+            out[f"q_net.{2 * layer}.bias"] = bias
+        return out
+
+    def load_agent_state_dict(self, agent: int, state: dict[str, torch.Tensor]) -> None:
+        raise ValueError(
+            "a shared Q-network cannot be rebuilt from per-agent exports (they share parameters): "
+            "load its own state dict (the model's 'shared_q_net' entry)"
+        )
+
+
+def make_q_network(
+    n_agents: int,
+    obs_dim: int,
+    n_options: int,
+    hidden_sizes: Sequence[int],
+    activation: str,
+    generator: torch.Generator | None,
+    sharing: str = "none",
+) -> StackedQNetwork:
+    """Per-agent networks (the thesis' design, `sharing="none"`) or a shared one ('full', 'trunk')."""
+    if sharing == "none":
+        return StackedQNetwork(n_agents, obs_dim, n_options, hidden_sizes, activation, generator=generator)
+    return SharedQNetwork(n_agents, obs_dim, n_options, hidden_sizes, activation, generator=generator, sharing=sharing)

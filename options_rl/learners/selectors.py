@@ -33,7 +33,7 @@ from options_rl.learners.controller import MultiAgentController
 from options_rl.learners.exploration import ExplorationPlan, committed_plan
 from options_rl.learners.independent import IndependentLearner
 from options_rl.learners.mixing import MixingLearner
-from options_rl.learners.networks import StackedQNetwork
+from options_rl.learners.networks import make_q_network
 from options_rl.learners.persistence import (
     MODEL_FORMAT,
     MODEL_VERSION,
@@ -76,8 +76,14 @@ class OptionSelectors:
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         generator = torch.Generator().manual_seed(seed)
-        self.q_net = StackedQNetwork(
-            self.n_agents, self.obs_dim, self.n_options, cfg.hidden_sizes, cfg.activation, generator=generator
+        self.q_net = make_q_network(
+            self.n_agents,
+            self.obs_dim,
+            self.n_options,
+            cfg.hidden_sizes,
+            cfg.activation,
+            generator,
+            cfg.parameter_sharing,
         )
         self.q_target = copy.deepcopy(self.q_net)
         self.controller = MultiAgentController(self.q_net)
@@ -90,10 +96,23 @@ class OptionSelectors:
             state_dim = runner.state_dim if cfg.mixer == "qmix" else 1
             self.learner = MixingLearner(cfg, self.q_net, state_dim, self.rng, generator)
         self.collector = SemiMDPCollector(
-            runner, cfg.gamma, cfg.target, team=cfg.mixer != "none", team_state=cfg.mixer == "qmix"
+            runner,
+            cfg.gamma,
+            cfg.target,
+            team=cfg.mixer != "none",
+            team_state=cfg.mixer == "qmix",
+            td_lambda=cfg.td_lambda,
         )
         self.epsilon_schedule = LinearSchedule(
             cfg.exploration_initial_eps, cfg.exploration_final_eps, cfg.exploration_fraction
+        )
+        final = cfg.committed_exploration_final
+        self.committed_schedule = LinearSchedule(
+            cfg.committed_exploration, cfg.committed_exploration if final is None else final, cfg.exploration_fraction
+        )
+        final = cfg.team_exploration_final
+        self.team_schedule = LinearSchedule(
+            cfg.team_exploration, cfg.team_exploration if final is None else final, cfg.exploration_fraction
         )
         self.episodes_done = 0
         self.batches_done = 0
@@ -139,9 +158,14 @@ class OptionSelectors:
         """Greedy option choices [B, N] at obs [B, N, D], among those the mask [B, N, K] allows."""
         return self.controller.greedy(obs, mask)
 
-    def exploration_plan(self, shape: tuple[int, int]) -> ExplorationPlan | None:
+    def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float]:
+        """(committed, team) exploration probabilities at this point of training (1: the start),
+        constant or linear to their final values over exploration_fraction, as epsilon."""
+        return float(self.committed_schedule(progress_remaining)), float(self.team_schedule(progress_remaining))
+
+    def exploration_plan(self, shape: tuple[int, int], progress_remaining: float = 1.0) -> ExplorationPlan | None:
         """This batch's committed / team exploration plan for [B, N] agents (None: none)."""
-        p, p_team = self.config.committed_exploration, self.config.team_exploration
+        p, p_team = self.exploration_probabilities(progress_remaining)
         if p <= 0 and p_team <= 0:
             return None
         horizon = self.runner.horizon
@@ -156,12 +180,17 @@ class OptionSelectors:
     def _batch_seed(self, batch: int) -> int:
         return int(np.random.SeedSequence([self.seed, batch]).generate_state(1)[0])
 
-    def collect(self, epsilon: float) -> np.ndarray:
+    def collect(self, epsilon: float, progress_remaining: float = 1.0) -> np.ndarray:
         """Run one batch of episodes with exploring choices and store the transitions;
         returns each episode's undiscounted team return [B]."""
         shape = (self.runner.n_envs, self.n_agents)
-        plan = self.exploration_plan(shape) if epsilon > 0 else None
-        batch = self.collector.collect(self.controller, epsilon, self.rng, self._batch_seed(self.batches_done), plan)
+        plan = self.exploration_plan(shape, progress_remaining) if epsilon > 0 else None
+        value_fn = None
+        if self.config.target == "lambda" and isinstance(self.learner, IndependentLearner):
+            value_fn = self.learner.bootstrap_values
+        batch = self.collector.collect(
+            self.controller, epsilon, self.rng, self._batch_seed(self.batches_done), plan, value_fn
+        )
         self.learner.store(batch.agents, batch.team)
         return batch.episode_returns
 
@@ -191,7 +220,7 @@ class OptionSelectors:
             while self.episodes_done < total_episodes:
                 progress_remaining = 1.0 - self.episodes_done / total_episodes
                 epsilon = self.epsilon_schedule(progress_remaining)
-                rewards = self.collect(epsilon)
+                rewards = self.collect(epsilon, progress_remaining)
                 self.batches_done += 1
                 self.episodes_done += per_batch
                 self.episode_rewards.extend(rewards.tolist())
@@ -240,8 +269,11 @@ class OptionSelectors:
         }
 
     def save(self, path: str | Path) -> Path:
-        """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent."""
+        """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent
+        (and, for a shared network, its own state dict, which loading uses)."""
         params = {f"agent_{a}": self.q_net.agent_state_dict(a) for a in range(self.n_agents)}
+        if self.config.parameter_sharing != "none":
+            params["shared_q_net"] = self.q_net.state_dict()
         params.update({name: module.state_dict() for name, module in self.learner.modules().items()})
         return write_zip(path, self._model_data(), params)
 
@@ -263,10 +295,15 @@ class OptionSelectors:
         if data["option_names"] != names:
             raise ValueError(f"{path}: trained with options {data['option_names']}, the runner has {names}")
         model = cls(runner, SelectorConfig.from_dict(data["config"]), seed=data["seed"], **kwargs)
+        if model.config.parameter_sharing != "none":
+            if "shared_q_net" not in params:
+                raise ValueError(f"{path}: the shared Q-network's parameters are missing")
+            model.q_net.load_state_dict(params["shared_q_net"])
         for a in range(model.n_agents):
             if f"agent_{a}" not in params:
                 raise ValueError(f"{path}: parameters of agent {a} are missing")
-            model.q_net.load_agent_state_dict(a, params[f"agent_{a}"])
+            if model.config.parameter_sharing == "none":
+                model.q_net.load_agent_state_dict(a, params[f"agent_{a}"])
         model.q_target.load_state_dict(model.q_net.state_dict())
         for name, module in model.learner.modules().items():
             if name not in params:

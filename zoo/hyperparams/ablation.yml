@@ -31,3 +31,26 @@ MultiRover-v0:
   qmix_term_team:
     decision_mode: termination
     selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2}
+  # sample-efficiency levers on top of qmix_term_team (the coordinated selector), each alone
+  coord_shared:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, parameter_sharing: full}
+  coord_trunk:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, parameter_sharing: trunk}
+  coord_fading:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, committed_exploration_final: 0.0, team_exploration_final: 0.0}
+  coord_batch256:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, batch_size: 256}
+  coord_updates4:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 4}
+  coord_parallel25:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, n_parallel_episodes: 25}
+  # lambda-returns over option decisions, on the best independent learner
+  hysteretic_committed_term_lambda:
+    decision_mode: termination
+    selector: {hysteretic_weight: 0.2, committed_exploration: 0.6, updates_per_episode: 2, target: lambda, td_lambda: 0.8}
