@@ -26,7 +26,7 @@ from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.selector_training import SelectorRunHyperparams, selector_job
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.train import add_tensorboard_argument
+from zoo.train import add_run_arguments, check_device
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> Path | None:
     parser.add_argument("--variants", default=None, help="comma-separated names from ablation.yml (default: all)")
     parser.add_argument("--episodes", type=positive_int, default=None)
     add_runner_arguments(parser)
-    add_tensorboard_argument(parser)
+    add_run_arguments(parser)
     parser.add_argument("-f", "--log-folder", default="logs")
     parser.add_argument(
         "--resume",
@@ -110,7 +110,14 @@ def build_ablation(args: argparse.Namespace) -> tuple[Path, list, dict]:
             run_dir.mkdir(parents=True)
             jobs.append(
                 selector_job(
-                    run_dir, skills, hp, seed, method=variant, env_id=ENV_ID, tensorboard_log=args.tensorboard_log
+                    run_dir,
+                    skills,
+                    hp,
+                    seed,
+                    method=variant,
+                    env_id=ENV_ID,
+                    tensorboard_log=args.tensorboard_log,
+                    device=check_device(args.device),
                 )
             )
     meta = {"variants": variants, "episodes": max(hp.n_episodes for hp in hps.values())}

@@ -30,7 +30,7 @@ from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.train import add_tensorboard_argument
+from zoo.train import add_run_arguments, check_device
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> Path:
     )
     parser.add_argument("--task", default="default", help="a rover task of zoo/hyperparams/tasks.yml")
     add_runner_arguments(parser)
-    add_tensorboard_argument(parser)
+    add_run_arguments(parser)
     parser.add_argument(
         "--ccea-init-sigma",
         type=float,
@@ -120,6 +120,7 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
     if unknown:
         raise ValueError(f"--methods: unknown {unknown} (known: {list(METHODS)} and the variants {list(variants)})")
     task = get_task(args.task)
+    device = check_device(args.device)
     selector_hp = {}
     for method in methods:
         if METHODS.get(method, "variant") is not None:
@@ -169,7 +170,15 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
             if method in selector_hp:
                 jobs.append(
                     selector_job(
-                        seed_dir, skills, selector_hp[method], seed, method=method, env_id=ENV_ID, task=task.name
+                        seed_dir,
+                        skills,
+                        selector_hp[method],
+                        seed,
+                        method=method,
+                        env_id=ENV_ID,
+                        task=task.name,
+                        tensorboard_log=args.tensorboard_log,
+                        device=device,
                     )
                 )
             else:

@@ -135,9 +135,11 @@ class SelectorRun:
         seed: int,
         env_id: str = DEFAULT_ENV_ID,
         tensorboard_log: str | Path | None = None,
+        device: str = "cpu",
     ) -> None:
         """`tensorboard_log`: a folder for TensorBoard event files beside progress.csv (the run
-        logs into a subfolder named after its run folder, as rl-baselines3-zoo does)."""
+        logs into a subfolder named after its run folder, as rl-baselines3-zoo does); `device`:
+        where the learner's networks and batches live (cpu, cuda, auto)."""
         self.run_dir, self.hp, self.seed = Path(run_dir), hp, check_int("seed", seed, 0, MAX_SEED - 1)
         self.tensorboard_log = None if tensorboard_log is None else Path(tensorboard_log)
         self.spec = EnvSpec(env_id, hp.env_kwargs)
@@ -149,7 +151,7 @@ class SelectorRun:
         self.eval_runner = make_runner(
             self.spec, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma
         )
-        self.model = OptionSelectors(runner, hp.selector, seed=self.seed)
+        self.model = OptionSelectors(runner, hp.selector, seed=self.seed, device=device)
         self.validation = EvaluationLog(self.run_dir / "evaluations.npz")
         self.test = EvaluationLog(self.run_dir / "test.npz", extra={"starts_seed": np.array(TEST_STARTS_SEED)})
         self.stop_signal: int | None = None
@@ -344,6 +346,7 @@ def selector_job(
     env_id: str = DEFAULT_ENV_ID,
     task: str | None = None,
     tensorboard_log: str | None = None,
+    device: str = "cpu",
 ) -> Job:
     """Write the run folder's config.yml (with the method's and the task's names, for the report)
     and command.txt, and return the (resumable) job that trains it."""
@@ -359,6 +362,7 @@ def selector_job(
             "method": method,
             "env_id": env_id,
             "tensorboard_log": None if tensorboard_log is None else str(tensorboard_log),
+            "device": device,
         },
         label=f"{method} seed {seed}",
         resumable=True,
@@ -375,13 +379,20 @@ def train_selector_job(
     env_id: str = DEFAULT_ENV_ID,
     stop_at: int | None = None,
     tensorboard_log: str | None = None,
+    device: str = "cpu",
 ) -> dict[str, Any]:
     """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes).
     With `resume`, it continues from the folder's checkpoint where there is one (a retried or
     resumed job), else starts afresh; with `stop_at`, it checkpoints and stops there (a stage
     of a pruned search) and continues to hp.n_episodes on a later resume."""
     run = SelectorRun(
-        Path(run_dir), Path(library), SelectorRunHyperparams.from_dict(hyperparams), seed, env_id, tensorboard_log
+        Path(run_dir),
+        Path(library),
+        SelectorRunHyperparams.from_dict(hyperparams),
+        seed,
+        env_id,
+        tensorboard_log,
+        device,
     )
     result = run.train(progress=False, resume=resume and has_checkpoint(run_dir), stop_at=stop_at)
     return {**result, "method": method}

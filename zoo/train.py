@@ -138,7 +138,9 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
         overrides.append({"n_episodes": args.n_episodes, "command": command_line(sys.argv)})
         hp_dict["n_episodes"] = args.n_episodes
     hp = SelectorRunHyperparams.from_dict(hp_dict)
-    run = SelectorRun(run_dir, Path(saved["skills"]), hp, saved["seed"], env_id, args.tensorboard_log)
+    run = SelectorRun(
+        run_dir, Path(saved["skills"]), hp, saved["seed"], env_id, args.tensorboard_log, check_device(args.device)
+    )
     if overrides != saved.get("overrides", []):
         with RunLock(run_dir):  # record the longer budget only if nobody else is training here
             atomic_write_text(
@@ -176,6 +178,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     seeds = resolve_seeds(args, [args.seed])
     skills = str(Path(args.skills).resolve())
     method = Path(args.hyperparams).stem if args.hyperparams is not None else "selector"
+    device = check_device(args.device)
     runner = runner_from_args(args, "selector seeds") if len(seeds) > 1 else None  # joins Ray before any folder
     jobs = []
     for seed in seeds:
@@ -190,6 +193,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
                 env_id=env_id,
                 task=args.task,
                 tensorboard_log=args.tensorboard_log,
+                device=device,
             )
         )
     if len(jobs) == 1:
@@ -197,7 +201,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
 
         results = [
             SelectorRun(
-                Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0], env_id, args.tensorboard_log
+                Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0], env_id, args.tensorboard_log, device
             ).train(progress=not args.no_progress)
         ]
     else:
@@ -254,13 +258,27 @@ def resolve_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return {**get_task(args.task).env_kwargs, **kwargs}
 
 
-def add_tensorboard_argument(parser: argparse.ArgumentParser) -> None:
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """What a selector run takes beside its hyperparameters: TensorBoard logging and the device."""
     parser.add_argument(
         "--tensorboard-log",
         "-tb",
         default=None,
         help="also log to TensorBoard here (one subfolder per run; one point per batch of episodes)",
     )
+    parser.add_argument(
+        "--device",
+        default="cpu",
+        help="where the learners' networks and batches live: cpu (default), cuda, cuda:N or auto",
+    )
+
+
+def check_device(device: str) -> str:
+    """Refuse a device this machine lacks before any run folder exists."""
+    from options_rl.learners.selectors import resolve_device
+
+    resolve_device(device)
+    return device
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -295,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a hyperparameter, e.g. selector.replay=prioritized",
     )
     selector.add_argument("--resume", default=None, help="continue the run in this folder from its checkpoint")
-    add_tensorboard_argument(selector)
+    add_run_arguments(selector)
     selector.add_argument("--no-progress", action="store_true")
     selector.set_defaults(run=train_selector_command)
     return parser

@@ -16,8 +16,8 @@ class MultiAgentController:
     its own slice of the stacked Q-network.
     """
 
-    def __init__(self, q_net: StackedQNetwork) -> None:
-        self.q_net = q_net
+    def __init__(self, q_net: StackedQNetwork, device: torch.device | str = "cpu") -> None:
+        self.q_net, self.device = q_net, torch.device(device)
 
     @property
     def n_agents(self) -> int:
@@ -30,8 +30,8 @@ class MultiAgentController:
     @torch.no_grad()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q-values [B, N, K] of every agent's network at obs [B, N, D]."""
-        x = torch.as_tensor(np.ascontiguousarray(np.swapaxes(obs, 0, 1)), dtype=torch.float32)
-        return self.q_net(x).numpy().swapaxes(0, 1)
+        x = torch.as_tensor(np.ascontiguousarray(np.swapaxes(obs, 0, 1)), dtype=torch.float32, device=self.device)
+        return self.q_net(x).cpu().numpy().swapaxes(0, 1)
 
     def greedy(self, obs: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """Greedy choices [B, N] among the options that the mask [B, N, K] allows (None: all)."""

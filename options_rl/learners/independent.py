@@ -34,8 +34,10 @@ class IndependentLearner(GradientLearner):
         rng: np.random.Generator,
         seed: int,
         mask_fn=None,
+        device: torch.device | str = "cpu",
     ) -> None:
         super().__init__(config, q_net.parameters())
+        self.device = torch.device(device)
         self.q_net, self.q_target, self.rng = q_net, q_target, rng
         self.n_agents = q_net.n_agents
         self.mask_fn = mask_fn  # obs [..., D] -> allowed options [..., K], for the max of SMDP targets
@@ -94,9 +96,9 @@ class IndependentLearner(GradientLearner):
             parts.append(buffer.arrays(inds, bootstrap=cfg.target == "smdp"))
             indices.append(inds)
             weights.append(w)
-        batch = {k: torch.as_tensor(np.stack([p[k] for p in parts])) for k in parts[0]}
-        batch["weights"] = torch.as_tensor(np.stack(weights))
-        batch["indices"] = torch.as_tensor(np.stack(indices))
+        batch = {k: torch.as_tensor(np.stack([p[k] for p in parts]), device=self.device) for k in parts[0]}
+        batch["weights"] = torch.as_tensor(np.stack(weights), device=self.device)
+        batch["indices"] = torch.as_tensor(np.stack(indices))  # stays on the CPU: it indexes the numpy buffers
         return batch
 
     # ------------------------------------------------------------------ loss
@@ -107,10 +109,13 @@ class IndependentLearner(GradientLearner):
                 return batch["rewards"]
             nxt = batch["next_observations"]
             next_q = self.q_target(nxt)
-            mask = None if self.mask_fn is None else torch.as_tensor(self.mask_fn(nxt.numpy()))
+            mask = (
+                None if self.mask_fn is None else torch.as_tensor(self.mask_fn(nxt.cpu().numpy()), device=self.device)
+            )
             if self.config.double_q:
                 online = self.q_net(nxt)
-                best = torch.as_tensor(masked_argmax(online.numpy(), None if mask is None else mask.numpy()))[..., None]
+                mask_np = None if mask is None else mask.cpu().numpy()
+                best = torch.as_tensor(masked_argmax(online.cpu().numpy(), mask_np), device=self.device)[..., None]
                 next_value = next_q.gather(-1, best).squeeze(-1)
             elif mask is not None:
                 next_value = next_q.masked_fill(~mask, -torch.inf).max(dim=-1).values
@@ -127,9 +132,11 @@ class IndependentLearner(GradientLearner):
         weight = batch["weights"] * hysteretic_weights(td.detach(), self.hysteresis_schedule(progress_remaining))
         if self.leniency is not None:
             agents = np.repeat(np.arange(self.n_agents)[:, None], td.shape[1], axis=1)
-            lenient = self.leniency.leniency(agents, batch["observations"].numpy(), batch["actions"].numpy())
-            forgiven = (td.detach().numpy() < 0) & (self.rng.random(td.shape) < lenient)
-            weight = weight * torch.as_tensor(~forgiven, dtype=weight.dtype)
+            lenient = self.leniency.leniency(
+                agents, batch["observations"].cpu().numpy(), batch["actions"].cpu().numpy()
+            )
+            forgiven = (td.detach().cpu().numpy() < 0) & (self.rng.random(td.shape) < lenient)
+            weight = weight * torch.as_tensor(~forgiven, dtype=weight.dtype, device=self.device)
         return (weight * elementwise_loss(td, self.config.loss)).mean(dim=1).sum(), td.detach()
 
     def train_step(self, progress_remaining: float) -> float | None:
@@ -142,7 +149,7 @@ class IndependentLearner(GradientLearner):
         value = self.apply(loss)
         for a, buffer in enumerate(self.buffers):
             if isinstance(buffer, PrioritizedOptionReplayBuffer):
-                buffer.update_priorities(batch["indices"][a].numpy(), td[a].numpy())
+                buffer.update_priorities(batch["indices"][a].numpy(), td[a].cpu().numpy())
         if self.config.target != "mc" and self.updates_done % self.config.target_update_interval == 0:
             self.q_target.load_state_dict(self.q_net.state_dict())
         return value / self.n_agents
@@ -152,8 +159,8 @@ class IndependentLearner(GradientLearner):
         """max over allowed options of agent[m]'s target network at next_obs[m] [M, D] -> [M]."""
         if len(agent) == 0:
             return np.zeros(0)
-        x = torch.as_tensor(np.ascontiguousarray(next_obs), dtype=torch.float32)
-        q = self.q_target(x[None].expand(self.n_agents, -1, -1)).numpy()  # [N, M, K]
+        x = torch.as_tensor(np.ascontiguousarray(next_obs), dtype=torch.float32, device=self.device)
+        q = self.q_target(x[None].expand(self.n_agents, -1, -1)).cpu().numpy()  # [N, M, K]
         q = q[agent, np.arange(len(agent))]  # [M, K]: each row from its own agent's network
         if self.mask_fn is not None:
             q = np.where(self.mask_fn(next_obs), q, -np.inf)

@@ -25,12 +25,14 @@ class MixingLearner(GradientLearner):
         state_dim: int,
         rng: np.random.Generator,
         generator: torch.Generator,
+        device: torch.device | str = "cpu",
     ) -> None:
+        self.device = torch.device(device)
         self.mixer: torch.nn.Module = (
             VDNMixer()
             if config.mixer == "vdn"
             else QMixer(q_net.n_agents, state_dim, config.mixer_embed, generator=generator)
-        )
+        ).to(self.device)
         super().__init__(config, list(q_net.parameters()) + list(self.mixer.parameters()))
         self.q_net, self.rng = q_net, rng
         self.joint_buffer = JointReplayBuffer(config.buffer_size, q_net.n_agents, q_net.obs_dim, state_dim)
@@ -53,7 +55,7 @@ class MixingLearner(GradientLearner):
         if self.joint_buffer.size() < self.config.batch_size:
             return None
         inds = self.rng.integers(0, self.joint_buffer.size(), self.config.batch_size)
-        batch = {k: torch.as_tensor(v) for k, v in self.joint_buffer.arrays(inds).items()}
+        batch = {k: torch.as_tensor(v, device=self.device) for k, v in self.joint_buffer.arrays(inds).items()}
         return self.apply(self.loss(batch, progress_remaining))
 
     def buffer_arrays(self) -> dict[str, np.ndarray]:

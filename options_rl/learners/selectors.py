@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.utils import LinearSchedule, get_device
 
 from options_rl.learners.callbacks import SelectorCallback, as_callback
 from options_rl.learners.collector import SemiMDPCollector
@@ -47,6 +47,16 @@ from options_rl.wrappers.batched_options import BatchedOptionRunner
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
 
 
+def resolve_device(device: str | torch.device) -> torch.device:
+    """SB3's device choice ("auto": CUDA when available, else the CPU); an explicit "cuda" where
+    there is none is refused (SB3 would fall back to the CPU without a word)."""
+    if isinstance(device, str) and device not in ("cpu", "auto") and not device.startswith("cuda"):
+        raise ValueError(f"device={device!r}: expected 'cpu', 'cuda', 'cuda:N' or 'auto'")
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device={device!r}: no CUDA device is available here (use 'cpu' or 'auto')")
+    return get_device(device)
+
+
 class OptionSelectors:
     """Option selectors for N agents over a BatchedOptionRunner (B envs at a time).
 
@@ -63,8 +73,12 @@ class OptionSelectors:
         seed: int = 0,
         observation_space: spaces.Space | None = None,
         option_names: list[str] | None = None,
+        device: str | torch.device = "cpu",
     ) -> None:
+        """`device` ("cpu", "cuda", "auto" as in SB3): where the networks, the sampled batches and
+        the mixer live; acting, the env and the buffers stay in numpy on the CPU."""
         self.config = cfg = config if config is not None else SelectorConfig()
+        self.device = resolve_device(device)
         if not np.isclose(runner.gamma, cfg.gamma, rtol=0, atol=1e-12):
             raise ValueError(
                 f"SelectorConfig.gamma={cfg.gamma!r} differs from the runner's gamma={runner.gamma!r}: "
@@ -84,17 +98,19 @@ class OptionSelectors:
             cfg.activation,
             generator,
             cfg.parameter_sharing,
-        )
+        ).to(self.device)
         self.q_target = copy.deepcopy(self.q_net)
-        self.controller = MultiAgentController(self.q_net)
+        self.controller = MultiAgentController(self.q_net, self.device)
         mask_fn = runner.action_mask if runner.has_initiation_sets else None
         self.learner: IndependentLearner | MixingLearner
         if cfg.mixer == "none":
             obs_space = observation_space or spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)  # flat [D]
-            self.learner = IndependentLearner(cfg, self.q_net, self.q_target, obs_space, self.rng, seed, mask_fn)
+            self.learner = IndependentLearner(
+                cfg, self.q_net, self.q_target, obs_space, self.rng, seed, mask_fn, device=self.device
+            )
         else:
             state_dim = runner.state_dim if cfg.mixer == "qmix" else 1
-            self.learner = MixingLearner(cfg, self.q_net, state_dim, self.rng, generator)
+            self.learner = MixingLearner(cfg, self.q_net, state_dim, self.rng, generator, device=self.device)
         self.collector = SemiMDPCollector(
             runner,
             cfg.gamma,
