@@ -66,18 +66,20 @@ def main(argv: list[str] | None = None) -> Path | None:
         report_main([str(f) for f in args.report])
         return None
     out, _, meta = run_sweep(args, build_ablation, "ablation runs", "python -m zoo.ablation")
-    text = ablation_report(out, meta["episodes"])
+    text = ablation_report(out, meta["episodes"], meta["variants"])
     print(text)
     print(f"wrote {out / 'ablation.md'} (figures and CSV in {out / 'report'})")
     return out
 
 
-def ablation_report(out: Path, episodes: int) -> str:
-    """The ablation's tables on the held-out test starts (zoo.report), the thesis variant as reference."""
+def ablation_report(out: Path, episodes: int, variants: list[str]) -> str:
+    """The ablation's tables on the held-out test starts (zoo.report); P(variant > reference) with
+    the thesis variant as the reference where it ran, else the first variant."""
     from zoo.report import build_report, collect
 
     budgets = [5000, episodes] if episodes > 5000 else [episodes]
-    text, _ = build_report(collect([out]), out / "report", budgets, reference="thesis")
+    reference = "thesis" if "thesis" in variants else variants[0]
+    text, _ = build_report(collect([out]), out / "report", budgets, reference=reference)
     atomic_write_text(out / "ablation.md", text)
     return text
 
