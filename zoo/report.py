@@ -290,6 +290,16 @@ def _figure(width: float = 7, height: float = 4.5):
     return fig
 
 
+def _finish(fig, ax, path: Path, title: str, xlabel: str, ylabel: str, legend: str = "upper left") -> Path:
+    """The report's shared look: labels, a [0, 1] return axis, grid, legend; saved atomically."""
+    ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02))
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc=legend)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 def plot_sample_efficiency(task: str, runs: list[RunRecord], path: Path) -> Path | None:
     fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
@@ -307,12 +317,8 @@ def plot_sample_efficiency(task: str, runs: list[RunRecord], path: Path) -> Path
         drawn = True
     if not drawn:
         return None
-    ax.set(xlabel="training episodes", ylabel="IQM test return", ylim=(-0.02, 1.02))
-    ax.set_title(f"{task}: IQM of the greedy test return over seeds, 95% stratified-bootstrap CI", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    return save_figure(fig, path)
+    title = f"{task}: IQM of the greedy test return over seeds, 95% stratified-bootstrap CI"
+    return _finish(fig, ax, path, title, "training episodes", "IQM test return")
 
 
 def plot_profiles(task: str, runs: list[RunRecord], budget: int, path: Path) -> Path | None:
@@ -330,12 +336,10 @@ def plot_profiles(task: str, runs: list[RunRecord], budget: int, path: Path) -> 
     for method, profile in profiles.items():
         ax.plot(taus, profile, label=LABELS.get(method, method))
         ax.fill_between(taus, cis[method][0], cis[method][1], alpha=0.2, linewidth=0)
-    ax.set(xlabel=r"test return $\tau$", ylabel=r"fraction of seeds with return > $\tau$", ylim=(-0.02, 1.02))
-    ax.set_title(f"{task}: performance profile at {budget:,} episodes, 95% CIs", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
-    return save_figure(fig, path)
+    title = f"{task}: performance profile at {budget:,} episodes, 95% CIs"
+    return _finish(
+        fig, ax, path, title, r"test return $\tau$", r"fraction of seeds with return > $\tau$", legend="lower left"
+    )
 
 
 def plot_improvement(task: str, table: TaskTable, reference: str, path: Path) -> Path | None:
@@ -378,12 +382,8 @@ def plot_training(task: str, runs: list[RunRecord], path: Path, window: int = 20
         drawn = True
     if not drawn:
         return None
-    ax.set(xlabel="episode", ylabel="training reward (moving mean over episodes)", ylim=(-0.02, 1.02))
-    ax.set_title(f"{task}: training reward (exploration included), mean over seeds with 95% CI", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    return save_figure(fig, path)
+    title = f"{task}: training reward (exploration included), mean over seeds with 95% CI"
+    return _finish(fig, ax, path, title, "episode", "training reward (moving mean over episodes)")
 
 
 # ---------------------------------------------------------------------- marl-eval

@@ -29,21 +29,27 @@ class StackedQNetwork(nn.Module):
         generator: torch.Generator | None = None,
     ) -> None:
         super().__init__()
-        if activation not in ACTIVATIONS:
-            raise ValueError(f"activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
-        self.n_agents, self.obs_dim, self.n_options = n_agents, obs_dim, n_options
-        self.hidden_sizes = list(hidden_sizes)
-        self.activation = activation
-        self._act = ACTIVATIONS[activation]()
-        sizes = [obs_dim, *hidden_sizes, n_options]
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
+        sizes = self._set_shape(n_agents, obs_dim, n_options, hidden_sizes, activation)
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
             bound = 1.0 / fan_in**0.5  # torch.nn.Linear's default init, per agent
             w = (torch.rand(n_agents, fan_in, fan_out, generator=generator) * 2 - 1) * bound
             b = (torch.rand(n_agents, 1, fan_out, generator=generator) * 2 - 1) * bound
             self.weights.append(nn.Parameter(w))
             self.biases.append(nn.Parameter(b))
+
+    def _set_shape(
+        self, n_agents: int, obs_dim: int, n_options: int, hidden_sizes: Sequence[int], activation: str
+    ) -> list[int]:
+        """Sizes, activation and empty parameter lists; returns the layer sizes [obs_dim, *hidden, n_options]."""
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
+        self.n_agents, self.obs_dim, self.n_options = n_agents, obs_dim, n_options
+        self.hidden_sizes = list(hidden_sizes)
+        self.activation = activation
+        self._act = ACTIVATIONS[activation]()
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        return [obs_dim, *hidden_sizes, n_options]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = obs
@@ -134,18 +140,11 @@ class SharedQNetwork(StackedQNetwork):
     ) -> None:
         if sharing not in ("full", "trunk"):
             raise ValueError(f"sharing={sharing!r}: must be 'full' or 'trunk' (StackedQNetwork shares nothing)")
-        nn.Module.__init__(self)
-        if activation not in ACTIVATIONS:
-            raise ValueError(f"activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
         if sharing == "trunk" and not hidden_sizes:
             raise ValueError("sharing='trunk' needs at least one hidden layer to share")
-        self.n_agents, self.obs_dim, self.n_options = n_agents, obs_dim, n_options
-        self.hidden_sizes = list(hidden_sizes)
-        self.activation, self.sharing = activation, sharing
-        self._act = ACTIVATIONS[activation]()
-        sizes = [obs_dim, *hidden_sizes, n_options]
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
+        nn.Module.__init__(self)
+        sizes = self._set_shape(n_agents, obs_dim, n_options, hidden_sizes, activation)
+        self.sharing = sharing
         last = len(sizes) - 2
         for layer, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:])):
             copies = n_agents if (sharing == "trunk" and layer == last) else 1
@@ -158,6 +157,20 @@ class SharedQNetwork(StackedQNetwork):
             if layer == 0:
                 index_weights = (torch.rand(n_agents, 1, fan_out, generator=generator) * 2 - 1) * bound
                 self.agent_input = nn.Parameter(index_weights if sharing == "full" else torch.zeros(0))
+
+    def _set_shape(
+        self, n_agents: int, obs_dim: int, n_options: int, hidden_sizes: Sequence[int], activation: str
+    ) -> list[int]:
+        """Sizes, activation and empty parameter lists; returns the layer sizes [obs_dim, *hidden, n_options]."""
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
+        self.n_agents, self.obs_dim, self.n_options = n_agents, obs_dim, n_options
+        self.hidden_sizes = list(hidden_sizes)
+        self.activation = activation
+        self._act = ACTIVATIONS[activation]()
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        return [obs_dim, *hidden_sizes, n_options]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = obs
