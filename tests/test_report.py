@@ -33,6 +33,7 @@ def runs(library, tmp_path_factory) -> Path:
     train.main([*common, "--seeds", "0-1", "--workers", "1", *tiny(100)])
     train.main([*common, "--seeds", "0-1", "--workers", "1", "--hyperparams", str(coordinated), *tiny(100)])
     train.main([*common, "--seed", "2", *tiny(50)])
+    train.main([*common, "--seeds", "0-1", "--workers", "1", "--task", "reordered", *tiny(100)])
     return logs
 
 
@@ -55,14 +56,19 @@ def test_the_report_writes_every_table_and_figure(runs, tmp_path):
     coordinated = next(line for line in text.splitlines() if line.startswith("| coordinated selection"))
     assert "| 3 |" in thesis and "(1 short)" in thesis  # seed 2 stopped at 50: left out at 100, marked
     assert "| 2 |" in coordinated and "short" not in coordinated
-    table = report.task_table("default", report.collect([runs / "selector"]), [50, 100], "selector")
+    default_runs = [r for r in report.collect([runs / "selector"]) if r.task == "default"]
+    table = report.task_table("default", default_runs, [50, 100], "selector")
     rows = {r["method"]: r for r in table.rows}
     assert rows["selector"]["n_100"] == 2 and rows["selector"]["n_50"] == 3
     assert 0.0 <= rows["selector_coordinated"]["poi"] <= 1.0
+    # two tasks: a table per task and the aggregate over tasks for the method run on both
+    assert (out / "reordered.md").is_file() and (out / "aggregate.csv").is_file()
+    agg = (out / "report.md").read_text().split("## All tasks")[1]
+    assert "| Q-network selection (the thesis' settings) | 2 | 2 |" in agg and "coordinated" not in agg
 
 
 def test_a_shorter_run_is_never_scored_with_an_earlier_test(runs):
-    [short] = [r for r in report.collect([runs / "selector"]) if r.seed == 2]
+    [short] = [r for r in report.collect([runs / "selector"]) if r.seed == 2 and r.task == "default"]
     assert short.last_episodes == 50 and short.score_at(100) is None
     assert short.score_at(50) == pytest.approx(float(short.tests[50].mean()))
 
@@ -101,7 +107,7 @@ def validate_marl_eval(data: dict) -> int:
 def test_marl_eval_json_follows_the_documented_layout(runs, tmp_path):
     out = report.main([str(runs / "selector"), "--out", str(tmp_path)])
     data = json.loads((out / "marl_eval.json").read_text())
-    assert validate_marl_eval(data) == 5
+    assert validate_marl_eval(data) == 7 and set(data["MultiRover"]) == {"default", "reordered"}
     run = data["MultiRover"]["default"]["selector"]["run_0"]
     assert [run[f"step_{i}"]["step_count"] for i in range(3)] == [0, 50, 100]
     assert len(run["absolute_metrics"]["return"]) == 40
@@ -111,7 +117,7 @@ def test_tensorboard_gets_one_point_per_batch_beside_the_csv(runs):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     folders = sorted(p for p in (runs / "tb").iterdir())
-    assert len(folders) == 5
+    assert len(folders) == 7
     events = EventAccumulator(str(folders[0]))
     events.Reload()
     points = events.Scalars("train/reward_mean")
