@@ -48,3 +48,12 @@ def test_bad_scores_are_refused_by_name():
         st.aggregate(np.zeros((0, 2)))
     with pytest.raises(ValueError, match="tasks"):
         st.probability_of_improvement(np.zeros((3, 2)), np.zeros((3, 1)))
+
+
+def test_intervals_are_reproducible_and_leave_the_global_generator_alone():
+    x = np.random.default_rng(0).random(15)
+    np.random.seed(123)
+    before = np.random.get_state()[1].copy()
+    first, second = st.aggregate(x), st.aggregate(x)
+    assert first == second  # rliable resamples with numpy's global generator: seeded here
+    np.testing.assert_array_equal(np.random.get_state()[1], before)

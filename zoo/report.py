@@ -1,6 +1,6 @@
 """Tables and figures from finished runs: every number on the held-out test starts.
 
-    python -m zoo.report RUN_FOLDERS... [--out FOLDER] [--budgets 5000,15000] [--reference selector]
+    python -m zoo.report RUN_FOLDERS... [--out FOLDER] [--budgets 5000,15000] [--reference selector] [--markdown FILE]
 
 reads every run below the folders (selector and CCEA runs of experiments, ablations, sweeps
 or single `zoo.train selector` runs: a folder with config.yml and test.npz) and writes into
@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -453,7 +454,7 @@ def build_report(
                 "seed": r.seed,
                 "last_episodes": r.last_episodes,
                 "seconds": r.seconds if r.seconds is not None else "",
-                "folder": str(r.folder),
+                "folder": os.path.relpath(r.folder),
                 **{f"test_{b}": (s if (s := r.score_at(b)) is not None else "") for b in (budgets or finals.values())},
             }
             for r in runs
@@ -482,11 +483,16 @@ def main(argv: list[str] | None = None) -> Path:
         "--budgets", default=None, help="episode budgets of the tables (default: 5000 and the runs' own)"
     )
     parser.add_argument("--reference", default=REFERENCE, help="the method others are compared with")
+    parser.add_argument(
+        "--markdown", type=Path, default=None, help="also write report.md's text to this file (e.g. docs/results/X.md)"
+    )
     args = parser.parse_args(argv)
     budgets = parse_budgets(args.budgets) if args.budgets else None
     runs = collect(args.folders)
     out = args.out or args.folders[0] / "report"
     report, files = build_report(runs, out, budgets, args.reference)
+    if args.markdown is not None:
+        files.append(atomic_write_text(args.markdown, report))
     print(report)
     print(f"wrote {len(files)} files into {out}")
     return out

@@ -52,11 +52,18 @@ def _intervals(
     scores: dict[str, np.ndarray], func: Callable[[np.ndarray], np.ndarray], reps: int, seed: int
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     library, _ = _rliable()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)  # arch: RandomState is deprecated in favour of Generator
-        return library.get_interval_estimates(
-            scores, func, reps=reps, confidence_interval_size=CONFIDENCE, random_state=np.random.RandomState(seed)
-        )
+    # rliable's stratified resampling draws from numpy's global generator (np.random.choice),
+    # whatever random_state says: seed that too, and put it back, so a report is reproducible.
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)  # arch: RandomState is deprecated in favour of Generator
+            return library.get_interval_estimates(
+                scores, func, reps=reps, confidence_interval_size=CONFIDENCE, random_state=np.random.RandomState(seed)
+            )
+    finally:
+        np.random.set_state(state)
 
 
 def aggregate(scores: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[str, Estimate]:
