@@ -202,7 +202,7 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
     first = ablation.main([*args, "--seeds", "0"])
     second = ablation.main([*args, "--seeds", "1"])
     text = (first / "ablation.md").read_text()
-    assert "| thesis | 1 |" in text and "| VDN (termination, team exploration) | 1 |" in text
+    assert "| thesis (the thesis' settings) | 1 |" in text and "| VDN (termination, team exploration) | 1 |" in text
     from zoo.report import collect
 
     runs = collect([first, second])
@@ -213,7 +213,7 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
         ("vdn_term_team", 1, "default"),
     ]
     ablation.main(["--report", str(first), str(second)])
-    assert "| thesis | 2 |" in (first / "report" / "report.md").read_text()
+    assert "| thesis (the thesis' settings) | 2 |" in (first / "report" / "report.md").read_text()
 
 
 def test_benchmarks_print_their_tables(library, capsys):

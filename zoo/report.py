@@ -45,6 +45,8 @@ REFERENCE = "selector"  # the thesis' learner: P(method > it) is reported for ev
 LABELS = {
     "selector": "Q-network selection (the thesis' settings)",
     "selector_coordinated": "coordinated selection (QMIX, termination, team exploration)",
+    "thesis": "thesis (the thesis' settings)",
+    "qmix_term_team": "qmix_term_team (= selector_coordinated.yml)",
     "hysteretic_committed_term": "best independent (hysteretic, committed, termination)",
     "vdn_term_team": "VDN (termination, team exploration)",
     "ccea": "CCEA (G)",
