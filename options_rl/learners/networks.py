@@ -158,20 +158,6 @@ class SharedQNetwork(StackedQNetwork):
                 index_weights = (torch.rand(n_agents, 1, fan_out, generator=generator) * 2 - 1) * bound
                 self.agent_input = nn.Parameter(index_weights if sharing == "full" else torch.zeros(0))
 
-    def _set_shape(
-        self, n_agents: int, obs_dim: int, n_options: int, hidden_sizes: Sequence[int], activation: str
-    ) -> list[int]:
-        """Sizes, activation and empty parameter lists; returns the layer sizes [obs_dim, *hidden, n_options]."""
-        if activation not in ACTIVATIONS:
-            raise ValueError(f"activation={activation!r}: must be one of {sorted(ACTIVATIONS)}")
-        self.n_agents, self.obs_dim, self.n_options = n_agents, obs_dim, n_options
-        self.hidden_sizes = list(hidden_sizes)
-        self.activation = activation
-        self._act = ACTIVATIONS[activation]()
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
-        return [obs_dim, *hidden_sizes, n_options]
-
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = obs
         last = len(self.weights) - 1
