@@ -9,6 +9,8 @@ import pytest
 
 from tests.helpers import TINY_SETS
 from zoo import report, train
+from zoo.report_tables import task_table
+from zoo.run_records import collect
 
 
 def tiny(episodes: int) -> list[str]:
@@ -56,8 +58,8 @@ def test_the_report_writes_every_table_and_figure(runs, tmp_path):
     coordinated = next(line for line in text.splitlines() if line.startswith("| coordinated selection"))
     assert "| 3 |" in thesis and "(1 short)" in thesis  # seed 2 stopped at 50: left out at 100, marked
     assert "| 2 |" in coordinated and "short" not in coordinated
-    default_runs = [r for r in report.collect([runs / "selector"]) if r.task == "default"]
-    table = report.task_table("default", default_runs, [50, 100], "selector")
+    default_runs = [r for r in collect([runs / "selector"]) if r.task == "default"]
+    table = task_table("default", default_runs, [50, 100], "selector")
     rows = {r["method"]: r for r in table.rows}
     assert rows["selector"]["n_100"] == 2 and rows["selector"]["n_50"] == 3
     assert 0.0 <= rows["selector_coordinated"]["poi"] <= 1.0
@@ -68,13 +70,13 @@ def test_the_report_writes_every_table_and_figure(runs, tmp_path):
 
 
 def test_a_shorter_run_is_never_scored_with_an_earlier_test(runs):
-    [short] = [r for r in report.collect([runs / "selector"]) if r.seed == 2 and r.task == "default"]
+    [short] = [r for r in collect([runs / "selector"]) if r.seed == 2 and r.task == "default"]
     assert short.last_episodes == 50 and short.score_at(100) is None
     assert short.score_at(50) == pytest.approx(float(short.tests[50].mean()))
 
 
 def test_the_scores_are_the_runs_own_test_files(runs):
-    for run in report.collect([runs / "selector"]):
+    for run in collect([runs / "selector"]):
         with np.load(run.folder / "test.npz") as test:
             assert int(test["starts_seed"]) == 987_654_321
             assert test["timesteps"].tolist() == sorted(run.tests)

@@ -203,7 +203,7 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
     second = ablation.main([*args, "--seeds", "1"])
     text = (first / "ablation.md").read_text()
     assert "| thesis (the thesis' settings) | 1 |" in text and "| VDN (termination, team exploration) | 1 |" in text
-    from zoo.report import collect
+    from zoo.run_records import collect
 
     runs = collect([first, second])
     assert sorted((r.method, r.seed, r.task) for r in runs) == [

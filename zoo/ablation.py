@@ -75,7 +75,8 @@ def main(argv: list[str] | None = None) -> Path | None:
 def ablation_report(out: Path, episodes: int, variants: list[str]) -> str:
     """The ablation's tables on the held-out test starts (zoo.report); P(variant > reference) with
     the thesis variant as the reference where it ran, else the first variant."""
-    from zoo.report import build_report, collect
+    from zoo.report import build_report
+    from zoo.run_records import collect
 
     budgets = [5000, episodes] if episodes > 5000 else [episodes]
     reference = "thesis" if "thesis" in variants else variants[0]

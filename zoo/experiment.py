@@ -216,7 +216,8 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
 def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[str, Any], start: float) -> None:
     """results.csv, the report (tables and figures on the test starts), Figure 3 and the
     showcase of the best selector run (best on its validation starts)."""
-    from zoo.report import build_report, collect
+    from zoo.report import build_report
+    from zoo.run_records import collect
 
     episodes = meta["episodes"]
     write_results_csv(run_dir / "results.csv", results)

@@ -21,14 +21,9 @@ import numpy as np
 
 from options_rl.common_io import atomic_write_text, save_figure
 from zoo.cli import run_cli
+from zoo.run_records import label
 
 COLOURS = {"selector": "tab:blue", "selector_coordinated": "tab:green", "ccea": "tab:red", "ccea_d": "tab:orange"}
-LABELS = {
-    "selector": "Q-network selection (thesis)",
-    "selector_coordinated": "coordinated selection (QMIX, term.)",
-    "ccea": "CCEA (G)",
-    "ccea_d": "CCEA (D)",
-}
 
 
 def read_results(path: Path) -> dict[str, np.ndarray]:
@@ -76,7 +71,7 @@ def plot_reward_curves(results: dict[str, np.ndarray], path: Path, window: int =
         n = smooth.shape[0]
         half = 1.96 * smooth.std(axis=0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros_like(mean)
         colour = COLOURS.get(method)
-        ax.plot(episodes, mean, color=colour, label=f"{LABELS.get(method, method)} ({n} seeds)", linewidth=1.5)
+        ax.plot(episodes, mean, color=colour, label=f"{label(method)} ({n} seeds)", linewidth=1.5)
         ax.fill_between(episodes, mean - half, mean + half, color=colour, alpha=0.25, linewidth=0)
     ax.set(
         xlabel="episode",

@@ -1,0 +1,118 @@
+"""The report's figures per task: IQM sample-efficiency curves, performance profiles, the
+probability of improvement and Figure 3's training curves, each with its 95% intervals."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from options_rl.common_io import save_figure
+from zoo.run_records import RunRecord, label, ordered_methods
+from zoo.statistics import iqm_curve, performance_profile
+
+
+def _figure(width: float = 7, height: float = 4.5):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=110)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _finish(fig, ax, path: Path, title: str, xlabel: str, ylabel: str, legend: str = "upper left") -> Path:
+    """The report's shared look: labels, a [0, 1] return axis, grid, legend; saved atomically."""
+    ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02))
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc=legend)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_sample_efficiency(task: str, runs: list[RunRecord], path: Path) -> Path | None:
+    fig = _figure()
+    ax = fig.add_subplot(1, 1, 1)
+    drawn = False
+    for method in ordered_methods(sorted({r.method for r in runs})):
+        method_runs = [r for r in runs if r.method == method]
+        points = sorted(set.intersection(*(set(r.tests) for r in method_runs)))
+        if len(points) < 2:
+            continue
+        scores = np.array([[r.tests[p].mean() for p in points] for r in method_runs])  # [runs, points]
+        curve = iqm_curve(scores)
+        x = np.array(points)
+        ax.plot(x, [e.value for e in curve], marker=".", label=f"{label(method)} ({len(method_runs)})")
+        ax.fill_between(x, [e.low for e in curve], [e.high for e in curve], alpha=0.2, linewidth=0)
+        drawn = True
+    if not drawn:
+        return None
+    title = f"{task}: IQM of the greedy test return over seeds, 95% stratified-bootstrap CI"
+    return _finish(fig, ax, path, title, "training episodes", "IQM test return")
+
+
+def plot_profiles(task: str, runs: list[RunRecord], budget: int, path: Path) -> Path | None:
+    scores = {}
+    for method in ordered_methods(sorted({r.method for r in runs})):
+        s = [x for r in runs if r.method == method and (x := r.score_at(budget)) is not None]
+        if s:
+            scores[method] = np.array(s)[:, None]
+    if not scores:
+        return None
+    taus = np.linspace(0.0, 1.0, 41)
+    profiles, cis = performance_profile(scores, taus)
+    fig = _figure()
+    ax = fig.add_subplot(1, 1, 1)
+    for method, profile in profiles.items():
+        ax.plot(taus, profile, label=label(method))
+        ax.fill_between(taus, cis[method][0], cis[method][1], alpha=0.2, linewidth=0)
+    title = f"{task}: performance profile at {budget:,} episodes, 95% CIs"
+    return _finish(
+        fig, ax, path, title, r"test return $\tau$", r"fraction of seeds with return > $\tau$", legend="lower left"
+    )
+
+
+def plot_improvement(task: str, table_rows: list[dict], budget: int, reference: str, path: Path) -> Path | None:
+    """P(method > reference) [95% CI] per method, from a task table's rows."""
+    rows = [r for r in table_rows if "poi" in r]
+    if not rows:
+        return None
+    fig = _figure(7, 0.5 + 0.45 * len(rows))
+    ax = fig.add_subplot(1, 1, 1)
+    y = np.arange(len(rows))
+    values = np.array([r["poi"] for r in rows])
+    err = np.array([[r["poi"] - r["poi_low"] for r in rows], [r["poi_high"] - r["poi"] for r in rows]])
+    ax.barh(y, values, xerr=err, color="tab:blue", alpha=0.7, capsize=3)
+    ax.axvline(0.5, color="grey", linestyle="--", linewidth=1)
+    ax.set_yticks(y, [label(r["method"]) for r in rows], fontsize=7)
+    ax.set(xlim=(0, 1), xlabel=f"P(method > {reference}) at {budget:,} episodes, 95% CI")
+    ax.set_title(f"{task}: probability of improvement over {reference}", fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_training(task: str, runs: list[RunRecord], path: Path, window: int = 200) -> Path | None:
+    fig = _figure(8, 4.5)
+    ax = fig.add_subplot(1, 1, 1)
+    drawn = False
+    for method in ordered_methods(sorted({r.method for r in runs})):
+        curves = [r.training for r in runs if r.method == method and r.training is not None]
+        if not curves:
+            continue
+        shortest = int(min(c[0][-1] for c in curves))
+        window = min(window, max(1, shortest // 4))  # short runs get a shorter window
+        grid = np.arange(window, shortest + 1, max(1, window // 4))
+        # per run: the mean batch reward over the last `window` episodes at each grid point
+        smooth = np.array(
+            [[c[1][(c[0] > g - window) & (c[0] <= g)].mean() for g in grid] for c in curves]
+        )  # [runs, points]
+        mean = smooth.mean(axis=0)
+        half = 1.96 * smooth.std(axis=0, ddof=1) / np.sqrt(len(curves)) if len(curves) > 1 else 0 * mean
+        ax.plot(grid, mean, label=f"{label(method)} ({len(curves)} seeds)", linewidth=1.4)
+        ax.fill_between(grid, mean - half, mean + half, alpha=0.2, linewidth=0)
+        drawn = True
+    if not drawn:
+        return None
+    title = f"{task}: training reward (exploration included), mean over seeds with 95% CI"
+    return _finish(fig, ax, path, title, "episode", "training reward (moving mean over episodes)")

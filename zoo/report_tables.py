@@ -1,0 +1,140 @@
+"""The report's tables: per task, IQM [95% CI] at each budget, mean, median, seeds solved,
+P(method > reference) and wall seconds; and the aggregate over tasks (stratified bootstrap)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from zoo.run_records import RunRecord, label, ordered_methods
+from zoo.statistics import Estimate, aggregate, probability_of_improvement
+from zoo.tables import SOLVED
+
+
+@dataclass
+class TaskTable:
+    task: str
+    budgets: list[int]
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    markdown: str = ""
+
+
+def default_budgets(runs: list[RunRecord]) -> list[int]:
+    """5,000 episodes (when the runs go further) and the longest budget most runs reached."""
+    last = int(np.median([r.last_episodes for r in runs]))
+    return [5000, last] if last > 5000 else [last]
+
+
+def task_table(task: str, runs: list[RunRecord], budgets: list[int], reference: str) -> TaskTable:
+    table = TaskTable(task, budgets)
+    by_method: dict[str, list[RunRecord]] = defaultdict(list)
+    for r in runs:
+        by_method[r.method].append(r)
+    final = budgets[-1]
+    ref_scores = None
+    if reference in by_method:
+        ref_scores = np.array([s for r in by_method[reference] if (s := r.score_at(final)) is not None])
+    for method in ordered_methods(list(by_method)):
+        method_runs = sorted(by_method[method], key=lambda r: r.seed)
+        row: dict[str, Any] = {"task": task, "method": method, "seeds": len(method_runs)}
+        for budget in budgets:
+            scores = np.array([s for r in method_runs if (s := r.score_at(budget)) is not None])
+            short = len(method_runs) - len(scores)
+            row[f"short_at_{budget}"] = short
+            if len(scores) == 0:
+                continue
+            est = aggregate(scores)
+            row.update(
+                {
+                    f"iqm_{budget}": est["iqm"].value,
+                    f"iqm_{budget}_low": est["iqm"].low,
+                    f"iqm_{budget}_high": est["iqm"].high,
+                    f"mean_{budget}": est["mean"].value,
+                    f"median_{budget}": est["median"].value,
+                    f"std_{budget}": float(scores.std(ddof=1)) if len(scores) > 1 else 0.0,
+                    f"solved_{budget}": int((scores >= SOLVED).sum()),
+                    f"n_{budget}": len(scores),
+                }
+            )
+            if budget == final and ref_scores is not None and len(ref_scores) and method != reference:
+                poi = probability_of_improvement(scores, ref_scores)
+                row.update(poi=poi.value, poi_low=poi.low, poi_high=poi.high)
+        seconds = [r.seconds for r in method_runs if r.seconds is not None]
+        row["seconds_per_seed"] = float(np.mean(seconds)) if seconds else None
+        table.rows.append(row)
+    table.markdown = task_markdown(table, reference)
+    return table
+
+
+def _cell(row: dict[str, Any], budget: int) -> str:
+    if f"iqm_{budget}" not in row:
+        return "not reached"
+    est = Estimate(row[f"iqm_{budget}"], row[f"iqm_{budget}_low"], row[f"iqm_{budget}_high"])
+    short = row[f"short_at_{budget}"]
+    return est.text() + (f" ({short} short)" if short else "")
+
+
+def task_markdown(table: TaskTable, reference: str) -> str:
+    final = table.budgets[-1]
+    head = (
+        "| method | seeds | "
+        + " | ".join(f"IQM at {b:,} [95% CI]" for b in table.budgets)
+        + f" | mean at {final:,} | median | solved at {final:,} | P(> {reference}) [95% CI] | wall s / seed |"
+    )
+    lines = [head, "|---|---:|" + "---:|" * (len(table.budgets) + 5)]
+    for row in table.rows:
+        poi = Estimate(row["poi"], row["poi_low"], row["poi_high"]).text(2) if "poi" in row else "-"
+        mean = f"{row[f'mean_{final}']:.3f}" if f"mean_{final}" in row else "-"
+        median = f"{row[f'median_{final}']:.3f}" if f"median_{final}" in row else "-"
+        solved = f"{row[f'solved_{final}']}/{row[f'n_{final}']}" if f"solved_{final}" in row else "-"
+        secs = f"{row['seconds_per_seed']:.1f}" if row["seconds_per_seed"] is not None else "-"
+        lines.append(
+            f"| {label(row['method'])} | {row['seeds']} | "
+            + " | ".join(_cell(row, b) for b in table.budgets)
+            + f" | {mean} | {median} | {solved} | {poi} | {secs} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def aggregate_over_tasks(tables: dict[str, list[RunRecord]], budgets: dict[str, int]) -> tuple[str, list[dict]]:
+    """IQM over tasks (stratified bootstrap) for the methods run on every task, on the first n
+    seeds of each, n the fewest any task has; each task's score at its final budget."""
+    tasks = sorted(tables)
+    methods = [m for m in ordered_methods(sorted({r.method for rs in tables.values() for r in rs}))]
+    rows, lines = [], []
+    for method in methods:
+        columns = []
+        for task in tasks:
+            runs = sorted((r for r in tables[task] if r.method == method), key=lambda r: r.seed)
+            scores = [s for r in runs if (s := r.score_at(budgets[task])) is not None]
+            columns.append(scores)
+        if any(not c for c in columns):
+            continue
+        n = min(len(c) for c in columns)
+        matrix = np.array([c[:n] for c in columns]).T  # [runs, tasks]
+        est = aggregate(matrix)
+        rows.append({"method": method, "tasks": len(tasks), "seeds_per_task": n, **_flat(est)})
+        lines.append(
+            f"| {label(method)} | {len(tasks)} | {n} | {est['iqm'].text()} | {est['mean'].text()} | "
+            f"{est['median'].text()} |"
+        )
+    if not lines:
+        return "", rows
+    text = (
+        f"Aggregate over the tasks {', '.join(tasks)}: test return at each task's final budget, the first n seeds of "
+        "each task (n = the fewest any task has), 95% stratified-bootstrap CIs.\n\n"
+        "| method | tasks | seeds per task | IQM [95% CI] | mean [95% CI] | median [95% CI] |\n"
+        "|---|---:|---:|---:|---:|---:|\n" + "\n".join(lines) + "\n"
+    )
+    return text, rows
+
+
+def _flat(est: dict[str, Estimate]) -> dict[str, float]:
+    return {
+        f"{k}{suffix}": getattr(v, attr)
+        for k, v in est.items()
+        for suffix, attr in (("", "value"), ("_low", "low"), ("_high", "high"))
+    }

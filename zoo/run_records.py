@@ -1,0 +1,135 @@
+"""Finished runs as the report reads them: a run folder (config.yml, test.npz, summary.json,
+progress.csv) as a RunRecord, every run below some folders, and the methods' display names."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from zoo.evaluation_log import read_evaluations
+from zoo.tables import evaluation_at_budget
+
+LABELS = {
+    "selector": "Q-network selection (the thesis' settings)",
+    "selector_coordinated": "coordinated selection (QMIX, termination, team exploration)",
+    "thesis": "thesis (the thesis' settings)",
+    "qmix_term_team": "qmix_term_team (= selector_coordinated.yml)",
+    "hysteretic_committed_term": "best independent (hysteretic, committed, termination)",
+    "vdn_term_team": "VDN (termination, team exploration)",
+    "ccea": "CCEA (G)",
+    "ccea_d": "CCEA (D), difference rewards",
+}
+
+
+def label(method: str) -> str:
+    """A method's name in tables and legends (its own name where LABELS has none)."""
+    return LABELS.get(method, method)
+
+
+def ordered_methods(names: list[str]) -> list[str]:
+    """The methods with a label first, in LABELS' order, then the rest alphabetically."""
+    known = [m for m in LABELS if m in names]
+    return known + sorted(n for n in names if n not in LABELS)
+
+
+@dataclass
+class RunRecord:
+    """One finished (or stopped) training run, as read from its folder."""
+
+    folder: Path
+    method: str
+    task: str
+    seed: int
+    tests: dict[int, np.ndarray]  # episodes done -> greedy test returns [n_test]
+    batch: int = 1  # episodes per batch: a budget is met by the first test in [budget, budget + batch)
+    seconds: float | None = None
+    training: tuple[np.ndarray, np.ndarray] | None = None  # (episodes [K], batch mean training reward [K])
+    env_id: str = "MultiRover-v0"
+
+    def score_at(self, budget: int) -> float | None:
+        """The mean test return at `budget` episodes, None if the run stopped before it."""
+        at = evaluation_at_budget(self.tests, budget, self.batch)
+        return None if at is None else float(self.tests[at].mean())
+
+    @property
+    def last_episodes(self) -> int:
+        return max(self.tests)
+
+
+def task_name(env_kwargs: dict[str, Any], env_id: str) -> str:
+    """The suite's name of a rover layout (exact env kwargs match), else 'custom' or the env's name."""
+    if env_id != "MultiRover-v0":
+        return env_id.split(":")[0].split(".")[-1]
+    from zoo.task_suite import load_tasks
+
+    for name, task in load_tasks().items():
+        if task.env_kwargs == env_kwargs:
+            return name
+    return "custom"
+
+
+def read_training(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("train/reward_mean") not in (None, "")]
+    if not rows:
+        return None
+    episodes = np.array([float(r["episode"]) for r in rows])
+    return episodes, np.array([float(r["train/reward_mean"]) for r in rows])
+
+
+def read_run(folder: Path) -> RunRecord:
+    """A run folder's record; errors name the folder and the file."""
+    config_path = folder / "config.yml"
+    if not config_path.is_file():
+        raise FileNotFoundError(f"{folder}: a run folder needs config.yml beside test.npz")
+    meta = yaml.safe_load(config_path.read_text()) or {}
+    if not isinstance(meta, dict) or "seed" not in meta:
+        raise ValueError(f"{config_path}: expected a mapping with the run's seed")
+    hyper = meta.get("hyperparams") or {}
+    env_id = meta.get("env_id", "MultiRover-v0")
+    env_kwargs = meta.get("env_kwargs", hyper.get("env_kwargs", {})) or {}
+    method = meta.get("method") or (folder.parent.name if folder.name.startswith("seed_") else "selector")
+    with np.load(folder / "test.npz", allow_pickle=False) as test:
+        if "timesteps" in test:
+            timesteps, results = read_evaluations(folder / "test.npz")
+            tests = {int(e): r for e, r in zip(timesteps, results)}
+        else:  # a run made before tests were repeated during training: its final test only
+            tests = {int(test["episodes_done"]): np.asarray(test["returns"])}
+    summary_path = folder / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    return RunRecord(
+        folder=folder,
+        method=str(method),
+        task=str(meta.get("task") or task_name(env_kwargs, env_id)),
+        seed=int(meta["seed"]),
+        tests=tests,
+        batch=int(summary.get("episodes_per_batch", (hyper.get("selector") or {}).get("n_parallel_episodes", 1))),
+        seconds=summary.get("seconds"),
+        training=read_training(folder / "progress.csv"),
+        env_id=env_id,
+    )
+
+
+def collect(folders: list[Path]) -> list[RunRecord]:
+    """Every run below the folders (a folder holding test.npz and config.yml), each once."""
+    seen, runs = set(), []
+    for folder in folders:
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise FileNotFoundError(f"{folder} is not a folder")
+        found = sorted({p.parent.resolve() for p in folder.rglob("test.npz")})
+        if not found:
+            raise FileNotFoundError(f"{folder}: no run folders (with test.npz) below it")
+        for run_folder in found:
+            if run_folder not in seen:
+                seen.add(run_folder)
+                runs.append(read_run(run_folder))
+    return runs
