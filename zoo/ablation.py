@@ -96,6 +96,7 @@ def build_ablation(args: argparse.Namespace) -> tuple[Path, list, dict]:
     unknown = [v for v in variants if v not in all_variants]
     if unknown:
         raise ValueError(f"--variants: unknown {unknown} (known: {list(all_variants)})")
+    device = check_device(args.device)
     hps = {}
     for variant in variants:  # every variant validated before any folder exists
         hp_dict = merge(base, all_variants[variant] or {})
@@ -120,7 +121,7 @@ def build_ablation(args: argparse.Namespace) -> tuple[Path, list, dict]:
                     method=variant,
                     env_id=ENV_ID,
                     tensorboard_log=args.tensorboard_log,
-                    device=check_device(args.device),
+                    device=device,
                 )
             )
     meta = {"variants": variants, "episodes": max(hp.n_episodes for hp in hps.values())}

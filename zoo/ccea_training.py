@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -64,9 +62,11 @@ def run_ccea(
     from zoo.selector_training import EVALUATION_SEED_BASE, TEST_STARTS_SEED, write_summary
 
     ccea = make_ccea(config, credit, seed, evolution=evolution)
-    folder = Path(run_dir) if run_dir is not None else Path(tempfile.mkdtemp(prefix="ccea-"))
-    validation = EvaluationLog(folder / "evaluations.npz")
-    test = EvaluationLog(folder / "test.npz", extra={"starts_seed": np.array(TEST_STARTS_SEED)})
+    folder = None if run_dir is None else Path(run_dir)
+    validation = EvaluationLog(None if folder is None else folder / "evaluations.npz")
+    test = EvaluationLog(
+        None if folder is None else folder / "test.npz", extra={"starts_seed": np.array(TEST_STARTS_SEED)}
+    )
     start = time.perf_counter()
     rewards: list[np.ndarray] = []
     rows = ["episode,train/reward_mean"]
@@ -82,11 +82,9 @@ def run_ccea(
         if played % test_every < per or last:
             test.add(played, evaluate_team(config, ccea, n_test_episodes, TEST_STARTS_SEED))
     seconds = time.perf_counter() - start
-    if run_dir is not None:
+    if folder is not None:
         atomic_write_text(folder / "progress.csv", "\n".join(rows) + "\n")
         write_summary(folder, seconds, per, played)
-    else:
-        shutil.rmtree(folder, ignore_errors=True)
     return {
         "method": credit,
         "seed": seed,

@@ -12,10 +12,11 @@ from options_rl.common_io import atomic_write_bytes
 
 
 class EvaluationLog:
-    """The evaluations of one run in `path`; `extra` arrays (e.g. the starts' seed) are stored beside them."""
+    """The evaluations of one run in `path` (None: kept in memory only); `extra` arrays (e.g. the
+    starts' seed) are stored beside them."""
 
-    def __init__(self, path: Path, extra: dict[str, np.ndarray] | None = None) -> None:
-        self.path = Path(path)
+    def __init__(self, path: Path | None, extra: dict[str, np.ndarray] | None = None) -> None:
+        self.path = None if path is None else Path(path)
         self.extra = dict(extra or {})
         self.episodes: list[int] = []
         self.results: list[np.ndarray] = []
@@ -24,6 +25,8 @@ class EvaluationLog:
         """Record the returns [n] at `episodes` done, write the file; returns their mean."""
         self.episodes.append(int(episodes))
         self.results.append(np.asarray(returns, dtype=np.float64))
+        if self.path is None:
+            return self.last_mean
         buffer = io.BytesIO()
         np.savez(buffer, timesteps=np.asarray(self.episodes), results=np.stack(self.results), **self.extra)
         atomic_write_bytes(self.path, buffer.getvalue())
@@ -31,6 +34,8 @@ class EvaluationLog:
 
     def restore(self, episodes_done: int) -> None:
         """Continue the file of an interrupted run: keep its evaluations up to `episodes_done`."""
+        if self.path is None:
+            raise ValueError("an in-memory evaluation log has no file to continue")
         timesteps, results = read_evaluations(self.path)
         keep = timesteps <= episodes_done
         self.episodes = timesteps[keep].tolist()

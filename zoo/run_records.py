@@ -97,12 +97,7 @@ def read_run(folder: Path) -> RunRecord:
     env_id = meta.get("env_id", "MultiRover-v0")
     env_kwargs = meta.get("env_kwargs", hyper.get("env_kwargs", {})) or {}
     method = meta.get("method") or (folder.parent.name if folder.name.startswith("seed_") else "selector")
-    with np.load(folder / "test.npz", allow_pickle=False) as test:
-        if "timesteps" in test:
-            timesteps, results = read_evaluations(folder / "test.npz")
-            tests = {int(e): r for e, r in zip(timesteps, results)}
-        else:  # a run made before tests were repeated during training: its final test only
-            tests = {int(test["episodes_done"]): np.asarray(test["returns"])}
+    tests = read_tests(folder / "test.npz")
     summary_path = folder / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     return RunRecord(
@@ -116,6 +111,16 @@ def read_run(folder: Path) -> RunRecord:
         training=read_training(folder / "progress.csv"),
         env_id=env_id,
     )
+
+
+def read_tests(path: Path) -> dict[int, np.ndarray]:
+    """{episodes done: test returns [n]} of a test.npz; a file from before tests were repeated
+    during training (`returns`, `episodes_done`) holds its final test only."""
+    with np.load(path, allow_pickle=False) as test:
+        if "returns" in test and "timesteps" not in test:
+            return {int(test["episodes_done"]): np.asarray(test["returns"])}
+    timesteps, results = read_evaluations(path)
+    return {int(e): r for e, r in zip(timesteps, results)}
 
 
 def collect(folders: list[Path]) -> list[RunRecord]:

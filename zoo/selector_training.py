@@ -153,6 +153,7 @@ class SelectorRun:
         )
         self.model = OptionSelectors(runner, hp.selector, seed=self.seed, device=device)
         self.validation = EvaluationLog(self.run_dir / "evaluations.npz")
+        self.test_runners: list[BatchedOptionRunner] | None = None
         self.test = EvaluationLog(self.run_dir / "test.npz", extra={"starts_seed": np.array(TEST_STARTS_SEED)})
         self.stop_signal: int | None = None
         self.last_checkpoint_bytes = 0
@@ -177,7 +178,9 @@ class SelectorRun:
 
     def test_now(self) -> float:
         """Greedy returns [n_test_episodes] on the held-out test starts, recorded in test.npz."""
-        return self.test.add(self.model.episodes_done, test_returns(self.model, self.spec, self.library, self.hp))
+        if self.test_runners is None:  # built at the first test, then reused (each test resets them)
+            self.test_runners = make_test_runners(self.spec, self.library, self.hp)
+        return self.test.add(self.model.episodes_done, test_returns(self.model, self.test_runners))
 
     def checkpoint(self) -> None:
         seconds = self.seconds_before + time.perf_counter() - self.segment_start
@@ -324,17 +327,18 @@ def write_summary(run_dir: Path, seconds: float, episodes_per_batch: int, episod
     )
 
 
-def test_returns(
-    model: OptionSelectors, spec: EnvSpec, library: OptionLibrary, hp: SelectorRunHyperparams, chunk: int = 1000
-) -> np.ndarray:
-    """Greedy team returns [hp.n_test_episodes] on the test starts (in batches of `chunk` envs,
-    batch c from seed TEST_STARTS_SEED + c)."""
-    out = []
-    for c, lo in enumerate(range(0, hp.n_test_episodes, chunk)):
-        n = min(chunk, hp.n_test_episodes - lo)
-        runner = make_runner(spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma)
-        out.append(model.evaluate(runner, seed=TEST_STARTS_SEED + c))
-    return np.concatenate(out)
+def make_test_runners(
+    spec: EnvSpec, library: OptionLibrary, hp: SelectorRunHyperparams, chunk: int = 1000
+) -> list[BatchedOptionRunner]:
+    """Runners for the hp.n_test_episodes test episodes, in batches of `chunk` envs."""
+    sizes = [min(chunk, hp.n_test_episodes - lo) for lo in range(0, hp.n_test_episodes, chunk)]
+    return [make_runner(spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma) for n in sizes]
+
+
+def test_returns(model: OptionSelectors, runners: list[BatchedOptionRunner]) -> np.ndarray:
+    """Greedy team returns [sum of the runners' envs] on the test starts: batch c from seed
+    TEST_STARTS_SEED + c."""
+    return np.concatenate([model.evaluate(runner, seed=TEST_STARTS_SEED + c) for c, runner in enumerate(runners)])
 
 
 def selector_job(
