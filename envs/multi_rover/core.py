@@ -10,6 +10,7 @@ episode's end is part of the task (the reward is paid there), so it is reported 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -64,15 +65,21 @@ class BatchedRoverCore:
 
     # ------------------------------------------------------------------ protocol
     def reset(
-        self, seed: int | None = None, positions: np.ndarray | None = None, headings: np.ndarray | None = None
+        self,
+        seed: int | Sequence[int] | None = None,
+        positions: np.ndarray | None = None,
+        headings: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Start B new episodes; random starts unless `positions` [B, N, 2] / `headings` [B, N] given."""
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
+        """Start B new episodes; random starts unless `positions` [B, N, 2] / `headings` [B, N] given.
+        A sequence of K seeds starts K equal blocks of envs, block k as a B/K-env core would
+        start with seed k (several training seeds in one batch)."""
         shape = (self.n_envs, self.n_agents)
-        ext = self.config.start_half_extent
-        start_pos = self._rng.uniform(-ext, ext, size=shape + (2,))
-        start_head = self._rng.uniform(-np.pi, np.pi, size=shape)
+        if seed is not None and not isinstance(seed, (int, np.integer)):
+            start_pos, start_head = self._block_starts([int(s) for s in seed])
+        else:
+            if seed is not None:
+                self._rng = np.random.default_rng(seed)
+            start_pos, start_head = self._random_starts(self._rng, self.n_envs)
         if positions is not None:
             start_pos = self._checked_state("positions", positions, shape + (2,))
             if np.any(np.abs(start_pos[..., 0]) > self._half_w) or np.any(np.abs(start_pos[..., 1]) > self._half_h):
@@ -88,6 +95,20 @@ class BatchedRoverCore:
         self.t = 0
         self._needs_reset = False
         return self.observe()
+
+    def _random_starts(self, rng: np.random.Generator, n_envs: int) -> tuple[np.ndarray, np.ndarray]:
+        """Uniform start positions [n_envs, N, 2] in the start square and headings [n_envs, N]."""
+        ext = self.config.start_half_extent
+        shape = (n_envs, self.n_agents)
+        return rng.uniform(-ext, ext, size=shape + (2,)), rng.uniform(-np.pi, np.pi, size=shape)
+
+    def _block_starts(self, seeds: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        if not seeds or self.n_envs % len(seeds):
+            raise ValueError(f"reset: {len(seeds)} block seeds do not split {self.n_envs} envs into equal blocks")
+        size = self.n_envs // len(seeds)
+        blocks = [self._random_starts(np.random.default_rng(s), size) for s in seeds]
+        self._rng = np.random.default_rng(seeds)
+        return np.concatenate([b[0] for b in blocks]), np.concatenate([b[1] for b in blocks])
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Advance every episode one step. Actions [B, N, 2] in [-1, 1]: (speed, turn)."""

@@ -116,8 +116,23 @@ class SemiMDPCollector:
             )
             if point.done.all():
                 break
+        return self.batch(decisions, team_points, segments, shape, point.episode_return, value_fn)
+
+    def batch(
+        self,
+        decisions: list[tuple[np.ndarray, ...]],
+        team_points: list[tuple[np.ndarray, ...]],
+        segments: list[tuple[np.ndarray, int]],
+        shape: tuple[int, int],
+        episode_returns: np.ndarray,
+        value_fn: ValueFunction | None = None,
+    ) -> CollectedBatch:
+        """The typed transitions of one batch of [B, N] agents from its raw records: per decision
+        point that ended options (b, i, obs, option, return, duration, next obs, terminal), per
+        team decision point (envs, joint obs, joint options, states), and the segments between
+        points (team return [B], primitive steps)."""
         team = self._team_transitions(team_points, segments, shape[0]) if self.team else None
-        return CollectedBatch(self._agent_transitions(decisions, shape, value_fn), team, point.episode_return)
+        return CollectedBatch(self._agent_transitions(decisions, shape, value_fn), team, episode_returns)
 
     def _agent_transitions(
         self, decisions: list[tuple[np.ndarray, ...]], shape: tuple[int, int], value_fn: ValueFunction | None = None

@@ -18,6 +18,49 @@ from options_rl.learners.networks import StackedQNetwork
 from options_rl.learners.transitions import AgentTransitions, TeamTransitions
 
 
+def td_targets(
+    q_net: torch.nn.Module,
+    q_target: torch.nn.Module,
+    batch: dict[str, torch.Tensor],
+    config: SelectorConfig,
+    mask_fn=None,
+    device: torch.device | str = "cpu",
+) -> torch.Tensor:
+    """[G, M] targets of G stacked agents: MC (or lambda) returns, or the SMDP target
+    r + (1 - terminal) * gamma^k * Q_target(s', best allowed o')."""
+    with torch.no_grad():
+        if config.target in ("mc", "lambda"):  # lambda-returns were computed at collection
+            return batch["rewards"]
+        nxt = batch["next_observations"]
+        next_q = q_target(nxt)
+        mask = None if mask_fn is None else torch.as_tensor(mask_fn(nxt.cpu().numpy()), device=device)
+        if config.double_q:
+            online = q_net(nxt)
+            mask_np = None if mask is None else mask.cpu().numpy()
+            best = torch.as_tensor(masked_argmax(online.cpu().numpy(), mask_np), device=device)[..., None]
+            next_value = next_q.gather(-1, best).squeeze(-1)
+        elif mask is not None:
+            next_value = next_q.masked_fill(~mask, -torch.inf).max(dim=-1).values
+        else:
+            next_value = next_q.max(dim=-1).values
+        return batch["rewards"] + (1 - batch["dones"]) * batch["discounts"] * next_value
+
+
+def weighted_td(
+    q_net: torch.nn.Module,
+    q_target: torch.nn.Module,
+    batch: dict[str, torch.Tensor],
+    config: SelectorConfig,
+    hysteresis: float,
+    mask_fn=None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """TD errors td [G, M] of G stacked agents' Q(o, a) against their targets, and each error's
+    weight [G, M] (importance weights x hysteresis)."""
+    q = q_net(batch["observations"]).gather(-1, batch["actions"][..., None]).squeeze(-1)
+    td = td_targets(q_net, q_target, batch, config, mask_fn, q.device) - q
+    return td, batch["weights"] * hysteretic_weights(td.detach(), hysteresis)
+
+
 class IndependentLearner(GradientLearner):
     """Per agent: its decisions in its own buffer, the mean of its (weighted) errors as its loss.
 
@@ -104,32 +147,15 @@ class IndependentLearner(GradientLearner):
     # ------------------------------------------------------------------ loss
     def td_targets(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """[N, M] targets: MC returns, or r + (1 - terminal) * gamma^k * Q_target(s', best allowed o')."""
-        with torch.no_grad():
-            if self.config.target in ("mc", "lambda"):  # lambda-returns were computed at collection
-                return batch["rewards"]
-            nxt = batch["next_observations"]
-            next_q = self.q_target(nxt)
-            mask = (
-                None if self.mask_fn is None else torch.as_tensor(self.mask_fn(nxt.cpu().numpy()), device=self.device)
-            )
-            if self.config.double_q:
-                online = self.q_net(nxt)
-                mask_np = None if mask is None else mask.cpu().numpy()
-                best = torch.as_tensor(masked_argmax(online.cpu().numpy(), mask_np), device=self.device)[..., None]
-                next_value = next_q.gather(-1, best).squeeze(-1)
-            elif mask is not None:
-                next_value = next_q.masked_fill(~mask, -torch.inf).max(dim=-1).values
-            else:
-                next_value = next_q.max(dim=-1).values
-            return batch["rewards"] + (1 - batch["dones"]) * batch["discounts"] * next_value
+        return td_targets(self.q_net, self.q_target, batch, self.config, self.mask_fn, self.device)
 
     def loss(
         self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Sum over agents of each agent's weighted mean loss; also the TD errors [N, M]."""
-        q = self.q_net(batch["observations"]).gather(-1, batch["actions"][..., None]).squeeze(-1)
-        td = self.td_targets(batch) - q
-        weight = batch["weights"] * hysteretic_weights(td.detach(), self.hysteresis_schedule(progress_remaining))
+        td, weight = weighted_td(
+            self.q_net, self.q_target, batch, self.config, self.hysteresis_schedule(progress_remaining), self.mask_fn
+        )
         if self.leniency is not None:
             agents = np.repeat(np.arange(self.n_agents)[:, None], td.shape[1], axis=1)
             lenient = self.leniency.leniency(
@@ -145,14 +171,22 @@ class IndependentLearner(GradientLearner):
         batch = self.sample(progress_remaining)
         if batch is None:
             return None
+        return self.update(batch, progress_remaining)
+
+    def update(self, batch: dict[str, torch.Tensor], progress_remaining: float) -> float:
+        """One gradient step on a sampled batch; the mean per-agent loss."""
         loss, td = self.loss(batch, progress_remaining)
-        value = self.apply(loss)
+        return self.after_update(self.apply(loss), batch, td)
+
+    def after_update(self, loss_value: float, batch: dict[str, torch.Tensor], td: torch.Tensor) -> float:
+        """What follows a gradient step (counted in updates_done): PER priorities from the TD
+        errors td [N, M], the target network's copy when due; returns the mean per-agent loss."""
         for a, buffer in enumerate(self.buffers):
             if isinstance(buffer, PrioritizedOptionReplayBuffer):
                 buffer.update_priorities(batch["indices"][a].numpy(), td[a].cpu().numpy())
         if self.config.target != "mc" and self.updates_done % self.config.target_update_interval == 0:
             self.q_target.load_state_dict(self.q_net.state_dict())
-        return value / self.n_agents
+        return loss_value / self.n_agents
 
     @torch.no_grad()
     def bootstrap_values(self, agent: np.ndarray, next_obs: np.ndarray) -> np.ndarray:

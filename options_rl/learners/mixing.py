@@ -50,12 +50,23 @@ class MixingLearner(GradientLearner):
         weight = hysteretic_weights(td.detach(), self.hysteresis_schedule(progress_remaining))
         return (weight * elementwise_loss(td, self.config.loss)).mean()
 
-    def train_step(self, progress_remaining: float) -> float | None:
-        self.set_learning_rate(progress_remaining)
+    def sample(self, progress_remaining: float = 1.0) -> dict[str, torch.Tensor] | None:
+        """A batch of joint decisions (observations [M, N, D], actions [M, N], states [M, S],
+        returns [M]), or None while the buffer holds fewer than batch_size."""
         if self.joint_buffer.size() < self.config.batch_size:
             return None
         inds = self.rng.integers(0, self.joint_buffer.size(), self.config.batch_size)
-        batch = {k: torch.as_tensor(v, device=self.device) for k, v in self.joint_buffer.arrays(inds).items()}
+        return {k: torch.as_tensor(v, device=self.device) for k, v in self.joint_buffer.arrays(inds).items()}
+
+    def train_step(self, progress_remaining: float) -> float | None:
+        self.set_learning_rate(progress_remaining)
+        batch = self.sample(progress_remaining)
+        if batch is None:
+            return None
+        return self.update(batch, progress_remaining)
+
+    def update(self, batch: dict[str, torch.Tensor], progress_remaining: float) -> float:
+        """One gradient step on a sampled batch; the team loss."""
         return self.apply(self.loss(batch, progress_remaining))
 
     def buffer_arrays(self) -> dict[str, np.ndarray]:

@@ -16,6 +16,19 @@ from torch import nn
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh}
 
 
+def stacked_mlp(
+    x: torch.Tensor, weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], act: nn.Module
+) -> torch.Tensor:
+    """G stacked MLPs: x [G, M, D] -> [G, M, out], layer l computing act(x @ weights[l] + biases[l])
+    (weights [G, in, out], biases [G, 1, out]; no activation after the last layer)."""
+    last = len(weights) - 1
+    for layer, (w, b) in enumerate(zip(weights, biases)):
+        x = torch.baddbmm(b, x, w)
+        if layer != last:
+            x = act(x)
+    return x
+
+
 class StackedQNetwork(nn.Module):
     """obs [N, M, obs_dim] -> Q-values [N, M, n_options], one MLP per agent."""
 
@@ -52,13 +65,7 @@ class StackedQNetwork(nn.Module):
         return [obs_dim, *hidden_sizes, n_options]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = obs
-        last = len(self.weights) - 1
-        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = torch.baddbmm(b, x, w)
-            if layer != last:
-                x = self._act(x)
-        return x
+        return stacked_mlp(obs, list(self.weights), list(self.biases), self._act)
 
     # ------------------------------------------------------------------ SB3 QNetwork layout
     def agent_state_dict(self, agent: int) -> dict[str, torch.Tensor]:

@@ -223,44 +223,67 @@ class OptionSelectors:
         The callback's `on_batch_end` (or a plain `callback(model)`) runs after each batch;
         False stops training at that consistent point. `logger` (SB3's) gets one dump per batch:
         episodes done, the batch's mean and std training reward, epsilon and the last loss."""
-        if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 1:
-            raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 1")
-        self.total_episodes = int(total_episodes)
-        cfg = self.config
-        per_batch = self.runner.n_envs
+        self.set_total_episodes(total_episodes)
         hooks = as_callback(callback)
         if hooks is not None:
             hooks.init_callback(self)
             hooks.on_training_start()
         try:
-            while self.episodes_done < total_episodes:
-                progress_remaining = 1.0 - self.episodes_done / total_episodes
-                epsilon = self.epsilon_schedule(progress_remaining)
+            while self.episodes_done < self.total_episodes:
+                progress_remaining, epsilon = self.schedule_point()
                 rewards = self.collect(epsilon, progress_remaining)
-                self.batches_done += 1
-                self.episodes_done += per_batch
-                self.episode_rewards.extend(rewards.tolist())
-                if self.episodes_done >= cfg.learning_starts:
-                    n_updates = int(round(cfg.updates_per_episode * per_batch))
-                    losses = [
-                        loss for _ in range(n_updates) if (loss := self.train_step(progress_remaining)) is not None
-                    ]
-                    if losses:
-                        self.last_loss = float(np.mean(losses))
-                        self.learner.check_parameters()
-                if logger is not None:  # one dump per batch (SB3's rollout-level logging)
-                    logger.record("episode", self.episodes_done)
-                    logger.record("train/reward_mean", float(rewards.mean()))
-                    logger.record("train/reward_std", float(rewards.std()))
-                    logger.record("train/epsilon", epsilon)
-                    logger.record("train/loss", self.last_loss)
-                    logger.dump(step=self.episodes_done)
+                self.record_batch(rewards)
+                losses = [
+                    loss for _ in range(self.updates_due()) if (loss := self.train_step(progress_remaining)) is not None
+                ]
+                self.record_losses(losses)
+                self.log_batch(logger, rewards, epsilon)
                 if hooks is not None and hooks.on_batch_end() is False:
                     break
         finally:
             if hooks is not None:
                 hooks.on_training_end()
         return self
+
+    # The steps of one training batch, shared with SeedBatch (which runs them for several seeds).
+    def set_total_episodes(self, total_episodes: int) -> None:
+        if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 1:
+            raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 1")
+        self.total_episodes = int(total_episodes)
+
+    def schedule_point(self) -> tuple[float, float]:
+        """(progress remaining, epsilon) for the next batch."""
+        progress_remaining = 1.0 - self.episodes_done / self.total_episodes
+        return progress_remaining, float(self.epsilon_schedule(progress_remaining))
+
+    def record_batch(self, rewards: np.ndarray) -> None:
+        """Count a collected batch and keep its episodes' training rewards [B]."""
+        self.batches_done += 1
+        self.episodes_done += self.runner.n_envs
+        self.episode_rewards.extend(rewards.tolist())
+
+    def updates_due(self) -> int:
+        """Gradient steps after this batch: updates_per_episode per episode once learning_starts is reached."""
+        if self.episodes_done < self.config.learning_starts:
+            return 0
+        return int(round(self.config.updates_per_episode * self.runner.n_envs))
+
+    def record_losses(self, losses: list[float]) -> None:
+        """Keep the batch's mean loss and check that the parameters stayed finite."""
+        if losses:
+            self.last_loss = float(np.mean(losses))
+            self.learner.check_parameters()
+
+    def log_batch(self, logger: Logger | None, rewards: np.ndarray, epsilon: float) -> None:
+        """One dump per batch (SB3's rollout-level logging)."""
+        if logger is None:
+            return
+        logger.record("episode", self.episodes_done)
+        logger.record("train/reward_mean", float(rewards.mean()))
+        logger.record("train/reward_std", float(rewards.std()))
+        logger.record("train/epsilon", epsilon)
+        logger.record("train/loss", self.last_loss)
+        logger.dump(step=self.episodes_done)
 
     @torch.no_grad()
     def evaluate(self, runner: BatchedOptionRunner, seed: int = 10_000) -> np.ndarray:

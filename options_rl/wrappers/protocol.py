@@ -22,6 +22,10 @@ class BatchedMultiAgentEnv(Protocol):
     agent's, homogeneous agents), `horizon` or `max_cycles` (primitive steps per episode),
     `state()` [B, S] with `state_space`, `alive` [B, N] (agents still in their episode), and
     in info "terminations" / "truncations" [B, N] per agent.
+
+    Block seeds (what `SeedBatch` needs to train several seeds in one env): `reset(seed=[s_0,
+    ..., s_{K-1}])` splits the B envs into K equal blocks and resets block k exactly as a B/K-env
+    batch of the same env would be reset with seed s_k.
     """
 
     n_envs: int

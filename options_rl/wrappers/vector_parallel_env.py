@@ -23,6 +23,20 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 
+def block_env_seeds(seed: int | Sequence[int] | None, n_envs: int) -> list[int | None]:
+    """Each env's reset seed: seed + b for one seed; for K block seeds, seeds[k] + j for env j of
+    block k (each block as a B/K-env batch with its own seed); None: unseeded."""
+    if seed is None:
+        return [None] * n_envs
+    if isinstance(seed, (int, np.integer)):
+        return [int(seed) + b for b in range(n_envs)]
+    seeds = [int(s) for s in seed]
+    if not seeds or n_envs % len(seeds):
+        raise ValueError(f"seed: {len(seeds)} block seeds do not split {n_envs} envs into equal blocks")
+    size = n_envs // len(seeds)
+    return [seeds[b // size] + b % size for b in range(n_envs)]
+
+
 class VectorParallelEnv:
     """B PettingZoo ParallelEnvs stepped together; obs [B, N, D] (observations flattened to D)."""
 
@@ -62,11 +76,13 @@ class VectorParallelEnv:
         self._index = {a: i for i, a in enumerate(self.agents)}
 
     # ------------------------------------------------------------------ the batched protocol
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> np.ndarray:
-        """Reset every env (env b with seed + b, as SyncVectorEnv does); obs [B, N, D]."""
+    def reset(self, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None) -> np.ndarray:
+        """Reset every env (env b with seed + b, as SyncVectorEnv does); obs [B, N, D]. A sequence
+        of K seeds resets K equal blocks of envs, block k's env j with seeds[k] + j."""
         obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
+        env_seeds = block_env_seeds(seed, self.n_envs)
         for b in range(self.n_envs):
-            obs[b] = self._reset_one(b, None if seed is None else int(seed) + b, options)
+            obs[b] = self._reset_one(b, env_seeds[b], options)
         return obs
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
