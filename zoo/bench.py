@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig, parallel_env  # noqa: E402
 from envs.multi_rover.kernels import warm_up  # noqa: E402
+from options_rl.validation import check_int  # noqa: E402
 
 
 def _rate(run: Callable[[], int], min_seconds: float) -> float:
@@ -214,62 +215,84 @@ class _Timed:
             self.totals[self.name] += time.perf_counter() - start
 
 
-def bench_selector(library: str | None, n_episodes: int = 2000) -> dict[str, dict[str, float]]:
-    """Episodes per second of one training seed (the thesis' learner and the coordinated
-    selector, S = 1, one core), and where a batch's time goes: env stepping, option acting
-    (the skills' MLPs), buffer work, gradient updates, and the rest (exploration, Python)."""
+def bench_selector(
+    library: str | None, n_episodes: int = 2000, seed_counts: tuple[int, ...] = (1, 15)
+) -> dict[str, dict[str, float]]:
+    """Episodes per second per seed-equivalent (the thesis' learner and the coordinated
+    selector, one core) for S seeds trained alone (S = 1) or as one SeedBatch, the ratio to
+    S = 1, and where the time goes: env stepping, option acting (the skills' MLPs), buffer work,
+    gradient updates, and the rest (exploration, Q-values for acting, Python)."""
     import torch
-
-    from options_rl.learners import OptionSelectors
-    from zoo.env_registry import EnvSpec
-    from zoo.hyperparams_io import load_hyperparams
-    from zoo.selector_training import SelectorRunHyperparams, make_runner
 
     torch.set_num_threads(1)
     warm_up()
     options, source = _library_or_random(library)
     out: dict[str, dict[str, float]] = {}
-    print(f"selector training, one seed, one core, {n_episodes} episodes; skills: {source}")
+    print(f"selector training, one core, {n_episodes} episodes per seed; skills: {source}")
     print(
-        f"{'learner':<22s} {'episodes/s':>10s} {'s per 15k':>9s} {'env':>6s} {'acting':>7s} {'buffer':>7s} "
-        f"{'updates':>8s} {'other':>6s}"
+        f"{'learner':<13s} {'S':>3s} {'episodes/s':>10s} {'s/seed 15k':>10s} {'ratio':>6s} {'env':>5s} "
+        f"{'acting':>6s} {'buffer':>6s} {'updates':>7s} {'other':>5s}"
     )
     for name, yml in (("thesis", "selector"), ("coordinated", "selector_coordinated")):
-        hp = SelectorRunHyperparams.from_dict(load_hyperparams(yml, "MultiRover-v0"))
-        runner = make_runner(
-            EnvSpec("MultiRover-v0"),
-            options,
-            hp.decision_mode,
-            hp.selector.n_parallel_episodes,
-            hp.decision_period,
-            hp.selector.gamma,
-        )
-        model = OptionSelectors(runner, hp.selector, seed=0)
-        totals = dict.fromkeys(("env", "acting", "buffer", "updates"), 0.0)
-        runner.env.step = _Timed(runner.env.step, totals, "env")
-        runner.primitive_actions = _Timed(runner.primitive_actions, totals, "acting")
-        model.learner.store = _Timed(model.learner.store, totals, "buffer")
-        model.learner.train_step = _Timed(model.learner.train_step, totals, "updates")
-        start = time.perf_counter()
-        model.learn(n_episodes)
-        wall = time.perf_counter() - start
-        shares = {k: v / wall for k, v in totals.items()}
-        shares["other"] = 1.0 - sum(shares.values())
-        out[name] = {"episodes_per_s": n_episodes / wall, "seconds_per_15k": 15_000 * wall / n_episodes, **shares}
-        print(
-            f"{name:<22s} {n_episodes / wall:>10,.0f} {15_000 * wall / n_episodes:>9.1f} "
-            + " ".join(
-                f"{100 * shares[k]:>{w}.0f}%"
-                for k, w in (("env", 5), ("acting", 6), ("buffer", 6), ("updates", 7), ("other", 5))
+        for n_seeds in seed_counts:
+            row = _time_selector(yml, options, n_seeds, n_episodes)
+            base = out.get(f"{name} S=1", row)["episodes_per_s"]
+            row["ratio"] = row["episodes_per_s"] / base
+            out[f"{name} S={n_seeds}"] = row
+            print(
+                f"{name:<13s} {n_seeds:>3d} {row['episodes_per_s']:>10,.0f} {row['seconds_per_15k']:>10.2f} "
+                f"{row['ratio']:>5.1f}x "
+                + " ".join(
+                    f"{100 * row[k]:>{w}.0f}%"
+                    for k, w in (("env", 4), ("acting", 5), ("buffer", 5), ("updates", 6), ("other", 4))
+                )
             )
-        )
     return out
+
+
+def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str, float]:
+    """One timing row: S seeds (0 .. S-1) of the config `yml`, alone for S = 1, else a SeedBatch."""
+    from options_rl.learners import OptionSelectors
+    from options_rl.learners.seed_batch import SeedBatch
+    from zoo.env_registry import EnvSpec
+    from zoo.hyperparams_io import load_hyperparams
+    from zoo.selector_training import SelectorRunHyperparams, make_runner
+
+    hp = SelectorRunHyperparams.from_dict(load_hyperparams(yml, "MultiRover-v0"))
+    spec, per_seed = EnvSpec("MultiRover-v0"), hp.selector.n_parallel_episodes
+
+    def runner(n_envs: int):
+        return make_runner(spec, options, hp.decision_mode, n_envs, hp.decision_period, hp.selector.gamma)
+
+    models = [OptionSelectors(runner(per_seed), hp.selector, seed=s) for s in range(n_seeds)]
+    totals = dict.fromkeys(("env", "acting", "buffer", "updates"), 0.0)
+    for m in models:
+        m.learner.store = _Timed(m.learner.store, totals, "buffer")
+    if n_seeds == 1:
+        trainer, batched = models[0], models[0].runner
+        trainer.train_step = _Timed(trainer.train_step, totals, "updates")
+    else:
+        batched = runner(per_seed * n_seeds)
+        trainer = SeedBatch(models, batched)
+        trainer.train_step = _Timed(trainer.train_step, totals, "updates")
+    batched.env.step = _Timed(batched.env.step, totals, "env")
+    batched.primitive_actions = _Timed(batched.primitive_actions, totals, "acting")
+    start = time.perf_counter()
+    trainer.learn(n_episodes)
+    wall = time.perf_counter() - start
+    shares = {k: v / wall for k, v in totals.items()}
+    shares["other"] = 1.0 - sum(shares.values())
+    rate = n_seeds * n_episodes / wall
+    return {"episodes_per_s": rate, "seconds_per_15k": 15_000 / rate, **shares}
 
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m zoo.bench", description=__doc__)
     parser.add_argument("what", choices=["env", "options", "skills", "selector"], help="which benchmark to run")
-    parser.add_argument("--episodes", type=int, default=2000, help="selector: training episodes timed per learner")
+    parser.add_argument("--episodes", type=int, default=2000, help="selector: training episodes timed per seed")
+    parser.add_argument(
+        "--seed-counts", default="1,15", help="selector: the numbers of seeds S trained together, comma-separated"
+    )
     parser.add_argument("--seconds", type=float, default=1.0, help="minimum timing per row")
     parser.add_argument("--library", default=None, help="an OptionLibrary .npz (skills, options)")
     args = parser.parse_args(argv)
@@ -278,7 +301,8 @@ def main(argv: list[str] | None = None) -> dict:
     if args.what == "options":
         return bench_options(args.seconds, args.library)
     if args.what == "selector":
-        return bench_selector(args.library, args.episodes)
+        counts = tuple(check_int("--seed-counts", int(c), 1, 1000) for c in args.seed_counts.split(",") if c.strip())
+        return bench_selector(args.library, args.episodes, counts)
     bench_skills(args.library)
     return {}
 

@@ -18,6 +18,20 @@ from options_rl.learners.networks import StackedQNetwork
 from options_rl.learners.transitions import AgentTransitions, TeamTransitions
 
 
+def share_storage(buffers: list[OptionReplayBuffer]) -> dict[str, np.ndarray]:
+    """Back the agents' (empty) buffers by one array per field, [N, capacity, ...]: each buffer
+    keeps working on its own slice (a view), and a batch for every agent is one gather."""
+    if any(b.size() for b in buffers):
+        raise ValueError("share_storage: the buffers must be empty")
+    storage = {}
+    for key in OptionReplayBuffer.ARRAYS:
+        first = getattr(buffers[0], key)
+        storage[key] = np.zeros((len(buffers),) + first.shape, dtype=first.dtype)
+        for a, buffer in enumerate(buffers):
+            setattr(buffer, key, storage[key][a])
+    return storage
+
+
 def td_targets(
     q_net: torch.nn.Module,
     q_target: torch.nn.Module,
@@ -107,6 +121,7 @@ class IndependentLearner(GradientLearner):
             return OptionReplayBuffer(config.buffer_size, observation_space, act_space, gamma=config.gamma)
 
         self.buffers = [make_buffer() for _ in range(self.n_agents)]
+        self.storage = share_storage(self.buffers)
 
     # ------------------------------------------------------------------ data
     def store(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> None:
@@ -126,23 +141,51 @@ class IndependentLearner(GradientLearner):
     def sample(self, progress_remaining: float) -> dict[str, torch.Tensor] | None:
         """A batch per agent, stacked: observations [N, M, D], actions [N, M], rewards [N, M], ...
         (None until every agent's buffer holds a batch)."""
+        drawn = self.sample_indices(progress_remaining)
+        if drawn is None:
+            return None
+        return self.batch_at(*drawn)
+
+    def batch_at(self, indices: np.ndarray, weights: np.ndarray) -> dict[str, torch.Tensor]:
+        """The batch of tensors at the agents' slots indices [N, M], with importance weights [N, M]."""
+        batch = {k: torch.as_tensor(v, device=self.device) for k, v in self.gather(indices).items()}
+        batch["weights"] = torch.as_tensor(weights, device=self.device)
+        batch["indices"] = torch.as_tensor(indices)  # stays on the CPU: it indexes the numpy buffers
+        return batch
+
+    def sample_indices(self, progress_remaining: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Each agent's sampled slots [N, M] (uniform, or by priority) and importance weights
+        [N, M], drawn agent by agent; None until every agent's buffer holds a batch."""
         cfg = self.config
         if min(b.size() for b in self.buffers) < cfg.batch_size:
             return None
-        parts, indices, weights = [], [], []
+        indices, weights = [], []
         beta = self.beta_schedule(progress_remaining)
         for buffer in self.buffers:
             if isinstance(buffer, PrioritizedOptionReplayBuffer):
                 inds, w = buffer.sample_indices(cfg.batch_size, beta, self.rng)
             else:
                 inds, w = self.rng.integers(0, buffer.size(), cfg.batch_size), np.ones(cfg.batch_size, np.float32)
-            parts.append(buffer.arrays(inds, bootstrap=cfg.target == "smdp"))
             indices.append(inds)
             weights.append(w)
-        batch = {k: torch.as_tensor(np.stack([p[k] for p in parts]), device=self.device) for k in parts[0]}
-        batch["weights"] = torch.as_tensor(np.stack(weights), device=self.device)
-        batch["indices"] = torch.as_tensor(np.stack(indices))  # stays on the CPU: it indexes the numpy buffers
-        return batch
+        return np.stack(indices), np.stack(weights)
+
+    def gather(self, indices: np.ndarray) -> dict[str, np.ndarray]:
+        """Every agent's transitions at its slots indices [N, M], in one gather per array:
+        observations [N, M, D], actions [N, M], rewards [N, M] (and for SMDP targets
+        next_observations, dones, discounts)."""
+        agents = np.arange(self.n_agents)[:, None]
+        st = self.storage
+        out = {
+            "observations": st["observations"][agents, indices, 0],
+            "actions": st["actions"][agents, indices, 0, 0].astype(np.int64),
+            "rewards": st["rewards"][agents, indices, 0],
+        }
+        if self.config.target == "smdp":
+            out["next_observations"] = st["next_observations"][agents, indices, 0]
+            out["dones"] = st["dones"][agents, indices, 0]
+            out["discounts"] = (self.config.gamma ** st["durations"][agents, indices, 0]).astype(np.float32)
+        return out
 
     # ------------------------------------------------------------------ loss
     def td_targets(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -178,13 +221,16 @@ class IndependentLearner(GradientLearner):
         loss, td = self.loss(batch, progress_remaining)
         return self.after_update(self.apply(loss), batch, td)
 
-    def after_update(self, loss_value: float, batch: dict[str, torch.Tensor], td: torch.Tensor) -> float:
+    def after_update(
+        self, loss_value: float, batch: dict[str, torch.Tensor], td: torch.Tensor, copy_target: bool = True
+    ) -> float:
         """What follows a gradient step (counted in updates_done): PER priorities from the TD
-        errors td [N, M], the target network's copy when due; returns the mean per-agent loss."""
+        errors td [N, M], the target network's copy when due (unless the caller copies it);
+        returns the mean per-agent loss."""
         for a, buffer in enumerate(self.buffers):
             if isinstance(buffer, PrioritizedOptionReplayBuffer):
                 buffer.update_priorities(batch["indices"][a].numpy(), td[a].cpu().numpy())
-        if self.config.target != "mc" and self.updates_done % self.config.target_update_interval == 0:
+        if copy_target and self.config.target != "mc" and self.updates_done % self.config.target_update_interval == 0:
             self.q_target.load_state_dict(self.q_net.state_dict())
         return loss_value / self.n_agents
 

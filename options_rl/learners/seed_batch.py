@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 import torch
 from stable_baselines3.common.logger import Logger
-from torch import nn
 
 from options_rl.learners.callbacks import SelectorCallback, as_callback
 from options_rl.learners.exploration import epsilon_greedy
@@ -33,56 +32,12 @@ from options_rl.learners.learner_base import NonFiniteTrainingError
 from options_rl.learners.losses import elementwise_loss, hysteretic_weights
 from options_rl.learners.mixers import QMixer
 from options_rl.learners.mixing import MixingLearner
-from options_rl.learners.networks import StackedQNetwork, stacked_mlp
+from options_rl.learners.networks import StackedQNetwork
+from options_rl.learners.seed_stacking import ParameterStack, StackedQMixer, stack_q_networks
 from options_rl.learners.selectors import OptionSelectors
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 __all__ = ["SeedBatch"]
-
-
-class SeedStackedQNetwork(nn.Module):
-    """S seeds' StackedQNetworks (N agents each) as one: obs [S * N, M, D] -> Q [S * N, M, K].
-    The parameters stay the seeds' own (concatenated at each call, so gradients reach them)."""
-
-    def __init__(self, nets: Sequence[StackedQNetwork]) -> None:
-        super().__init__()
-        self.nets = list(nets)  # a plain list: the parameters belong to the seeds' modules
-        self.n_agents = sum(n.n_agents for n in self.nets)
-        self.n_options, self.obs_dim = self.nets[0].n_options, self.nets[0].obs_dim
-        self._act = self.nets[0]._act
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        layers = range(len(self.nets[0].weights))
-        weights = [torch.cat([n.weights[layer] for n in self.nets]) for layer in layers]
-        biases = [torch.cat([n.biases[layer] for n in self.nets]) for layer in layers]
-        return stacked_mlp(obs, weights, biases, self._act)
-
-
-def _stacked_linear(layers: Sequence[nn.Module], x: torch.Tensor) -> torch.Tensor:
-    """S seeds' Linear layers on x [S, M, in] -> [S, M, out] (one batched product)."""
-    linear = [layer for layer in layers if isinstance(layer, nn.Linear)]
-    if len(linear) != len(layers):
-        raise TypeError("SeedBatch: a QMixer hypernetwork layer is not an nn.Linear")
-    weight = torch.stack([layer.weight for layer in linear]).transpose(1, 2)
-    bias = torch.stack([layer.bias for layer in linear])[:, None]
-    return torch.baddbmm(bias, x, weight)
-
-
-def seed_stacked_qmix(mixers: Sequence[QMixer], agent_qs: torch.Tensor, states: torch.Tensor) -> torch.Tensor:
-    """S seeds' QMixers: agent_qs [S, M, N], states [S, M, S_dim] -> Q_tot [S, M], as each
-    QMixer.forward computes it. The hypernetworks' one-output layer runs per seed: a batched
-    matrix-vector product rounds differently from the unbatched one."""
-    n_seeds, m, n = agent_qs.shape
-    embed = mixers[0].embed_dim
-    hidden_w1 = torch.relu(_stacked_linear([mx.hyper_w1[0] for mx in mixers], states))
-    w1 = torch.abs(_stacked_linear([mx.hyper_w1[2] for mx in mixers], hidden_w1)).view(n_seeds * m, n, embed)
-    hidden_w2 = torch.relu(_stacked_linear([mx.hyper_w2[0] for mx in mixers], states))
-    w2 = torch.abs(_stacked_linear([mx.hyper_w2[2] for mx in mixers], hidden_w2))
-    b1 = _stacked_linear([mx.hyper_b1 for mx in mixers], states)
-    hidden_b2 = torch.relu(_stacked_linear([mx.hyper_b2[0] for mx in mixers], states))
-    b2 = torch.stack([mx.hyper_b2[2](hidden_b2[s]) for s, mx in enumerate(mixers)])
-    mixed = torch.bmm(agent_qs.reshape(n_seeds * m, 1, n), w1).squeeze(1).view(n_seeds, m, embed)
-    return (nn.functional.elu(mixed + b1) * w2).sum(dim=-1) + b2.squeeze(-1)
 
 
 class SeedBatch:
@@ -128,19 +83,53 @@ class SeedBatch:
             raise ValueError("SeedBatch: the runner's options differ from the models'")
         self.runner, self.config, self.device = runner, cfg, first.device
         self.independent = isinstance(first.learner, IndependentLearner)
-        self.q_net = SeedStackedQNetwork([m.q_net for m in self.models])
-        self.q_target = SeedStackedQNetwork([m.q_target for m in self.models])
-        self.parameters = [p for m in self.models for p in m.learner.parameters]
-        self.optimizer = torch.optim.Adam(self.parameters, lr=cfg.learning_rate, fused=True)
-        self.link_optimizer_states()
+        # The stacked leaves that acting and the updates use; the seeds' modules get copies
+        # after every batch (before the callbacks read them).
+        self.q_net = stack_q_networks([m.q_net for m in self.models])
+        self.q_target = stack_q_networks([m.q_target for m in self.models])
+        pairs = self._network_pairs(self.q_net, [m.q_net for m in self.models])
+        self.mixer: StackedQMixer | None = None
+        mixers = [m.learner.mixer for m in self.models if isinstance(m.learner, MixingLearner)]
+        if mixers and isinstance(mixers[0], QMixer):
+            self.mixer = StackedQMixer(mixers).to(self.device)  # type: ignore[arg-type]
+            own = [StackedQMixer.linear_layers(mx) for mx in mixers]  # type: ignore[arg-type]
+            for k in range(len(self.mixer.weights)):
+                pairs.append((self.mixer.weights[k], [layers[k].weight for layers in own], "stack"))
+                pairs.append((self.mixer.biases[k], [layers[k].bias for layers in own], "stack"))
+        self.parameters = ParameterStack(pairs)
+        self.targets = ParameterStack(self._network_pairs(self.q_target, [m.q_target for m in self.models]))
+        leaves = list(self.q_net.parameters()) + (list(self.mixer.parameters()) if self.mixer is not None else [])
+        self.optimizer = torch.optim.Adam(leaves, lr=cfg.learning_rate, fused=True)
+        self.adam_stacked = False  # whether the Adam moments live in self.optimizer (else in the seeds')
+        self.seed_by_seed = False  # the seeds' Adam steps differ: they are updated one by one
 
-    def link_optimizer_states(self) -> None:
-        """Let the fused optimiser hold each seed's own Adam state (the same dicts), so that each
-        seed's optimizer.state_dict() and checkpoint see the fused steps. Called again after a
-        seed's optimiser state was loaded (which replaces its state dicts)."""
-        for m in self.models:
-            for p in m.learner.parameters:
-                self.optimizer.state[p] = m.learner.optimizer.state[p]
+    @staticmethod
+    def _network_pairs(
+        stacked: StackedQNetwork, nets: list[StackedQNetwork]
+    ) -> list[tuple[torch.Tensor, list[torch.Tensor], str]]:
+        pairs: list[tuple[torch.Tensor, list[torch.Tensor], str]] = []
+        for layer in range(len(stacked.weights)):
+            pairs.append((stacked.weights[layer], [n.weights[layer] for n in nets], "cat"))
+            pairs.append((stacked.biases[layer], [n.biases[layer] for n in nets], "cat"))
+        return pairs
+
+    @property
+    def _optimizers(self) -> list[torch.optim.Optimizer]:
+        return [m.learner.optimizer for m in self.models]
+
+    def load_from_seeds(self) -> None:
+        """The seeds' parameters (and, where already stacked, Adam moments) -> the stacked ones."""
+        self.parameters.load_parameters()
+        self.targets.load_parameters()
+        if self.adam_stacked:
+            self.parameters.load_adam_state(self.optimizer, self._optimizers)
+
+    def store_into_seeds(self) -> None:
+        """The stacked parameters, targets and Adam moments -> each seed's modules and optimiser."""
+        self.parameters.store_parameters()
+        self.targets.store_parameters()
+        if self.adam_stacked:
+            self.parameters.store_adam_state(self.optimizer, self._optimizers)
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
@@ -247,16 +236,63 @@ class SeedBatch:
     # ------------------------------------------------------------------ updates
     def train_step(self, progress_remaining: float) -> list[float | None]:
         """One update of every seed (each on its own sampled batch); each seed's loss, None for
-        a seed whose buffer is still too small."""
+        a seed whose buffer is still too small. The seeds update together once every buffer
+        holds a batch (with equal Adam step counts, as in lockstep training); before that, or
+        if their steps differ, each seed updates on its own modules."""
         for m in self.models:
             m.learner.set_learning_rate(progress_remaining)
-        batches = [m.learner.sample(progress_remaining) for m in self.models]
-        if any(b is None for b in batches):  # the first batches: the ready seeds one by one
-            return [
-                None if b is None else m.learner.update(b, progress_remaining) for m, b in zip(self.models, batches)
-            ]
-        ready: list[dict[str, torch.Tensor]] = batches  # type: ignore[assignment]
-        losses, td = self._losses(ready, progress_remaining)
+        drawn = [self._draw(m, progress_remaining) for m in self.models]
+        together = all(d is not None for d in drawn) and not self.seed_by_seed
+        if together and not self.adam_stacked:
+            if len(self.parameters.adam_steps(self._optimizers)) == 1:
+                self.parameters.load_adam_state(self.optimizer, self._optimizers)
+                self.adam_stacked = True
+            else:
+                self.seed_by_seed = together = False
+        if not together:
+            return self._seed_by_seed(drawn, progress_remaining)
+        if self.independent:
+            return self._independent_step(drawn, progress_remaining)
+        return self._fused_step(drawn, self._mixing_losses(drawn, progress_remaining))
+
+    def _draw(self, model: OptionSelectors, progress_remaining: float) -> Any:
+        """The seed's sampled slots and weights (independent) or batch (mixing); None: not ready."""
+        learner = model.learner
+        if isinstance(learner, IndependentLearner):
+            return learner.sample_indices(progress_remaining)
+        return learner.sample(progress_remaining)
+
+    def _seed_by_seed(self, drawn: list[Any], progress_remaining: float) -> list[float | None]:
+        """Each ready seed's update on its own modules and optimiser (exactly its own train_step)."""
+        self.store_into_seeds()
+        out: list[float | None] = []
+        for m, d in zip(self.models, drawn):
+            learner = m.learner
+            if d is None:
+                out.append(None)
+            elif isinstance(learner, IndependentLearner):
+                out.append(learner.update(learner.batch_at(*d), progress_remaining))
+            else:
+                out.append(learner.update(d, progress_remaining))
+        self.load_from_seeds()
+        return out
+
+    def _independent_step(
+        self, drawn: list[tuple[np.ndarray, np.ndarray]], progress_remaining: float
+    ) -> list[float | None]:
+        learners = [m.learner for m in self.models if isinstance(m.learner, IndependentLearner)]
+        indices = [d[0] for d in drawn]
+        parts = [learner.gather(inds) for learner, inds in zip(learners, indices)]
+        batch = {k: torch.as_tensor(np.concatenate([p[k] for p in parts]), device=self.device) for k in parts[0]}
+        batch["weights"] = torch.as_tensor(np.concatenate([d[1] for d in drawn]), device=self.device)
+        per_seed = [{"indices": torch.as_tensor(inds)} for inds in indices]
+        return self._fused_step(per_seed, self._independent_losses(batch, progress_remaining))
+
+    def _fused_step(
+        self, batches: list[dict[str, torch.Tensor]], losses_td: tuple[torch.Tensor, torch.Tensor]
+    ) -> list[float | None]:
+        """One Adam step on the sum of the seeds' losses [S]; then each seed's bookkeeping."""
+        losses, td = losses_td
         values = losses.detach().cpu().tolist()
         for m, value in zip(self.models, values):
             if not np.isfinite(value):
@@ -271,27 +307,37 @@ class SeedBatch:
         self.optimizer.step()
         out: list[float | None] = []
         n = self.models[0].n_agents
-        for s, (m, b, value) in enumerate(zip(self.models, ready, values)):
-            m.learner.updates_done += 1
-            if isinstance(m.learner, IndependentLearner):
-                out.append(m.learner.after_update(value, b, td[s * n : (s + 1) * n]))
+        for s, (m, b, value) in enumerate(zip(self.models, batches, values)):
+            learner = m.learner
+            learner.updates_done += 1
+            if isinstance(learner, IndependentLearner):
+                out.append(learner.after_update(value, b, td[s * n : (s + 1) * n], copy_target=False))
             else:
                 out.append(value)
+        cfg = self.config
+        if cfg.target != "mc" and self.models[0].learner.updates_done % cfg.target_update_interval == 0:
+            self.q_target.load_state_dict(self.q_net.state_dict())
         return out
 
-    def _losses(
+    def _independent_losses(
+        self, batch: dict[str, torch.Tensor], progress_remaining: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each seed's loss [S] (the sum of its agents' mean losses, as IndependentLearner.loss)
+        and the TD errors [S * N, M], from the seeds' batches stacked over seeds x agents."""
+        cfg = self.config
+        first = self.models[0].learner
+        assert isinstance(first, IndependentLearner)
+        hysteresis = first.hysteresis_schedule(progress_remaining)
+        td, weight = weighted_td(self.q_net, self.q_target, batch, cfg, hysteresis, first.mask_fn)
+        per_agent = (weight * elementwise_loss(td, cfg.loss)).mean(dim=1)
+        return per_agent.view(self.n_seeds, -1).sum(dim=1), td.detach()
+
+    def _mixing_losses(
         self, batches: list[dict[str, torch.Tensor]], progress_remaining: float
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Each seed's loss [S] (as its learner's `loss` computes it) and the TD errors."""
+        """Each seed's team loss [S] (as MixingLearner.loss) and the team TD errors [S, M]."""
         cfg = self.config
         hysteresis = self.models[0].learner.hysteresis_schedule(progress_remaining)
-        if self.independent:
-            batch = {k: torch.cat([b[k] for b in batches]) for k in batches[0] if k != "indices"}
-            first = self.models[0].learner
-            assert isinstance(first, IndependentLearner)
-            td, weight = weighted_td(self.q_net, self.q_target, batch, cfg, hysteresis, first.mask_fn)
-            per_agent = (weight * elementwise_loss(td, cfg.loss)).mean(dim=1)
-            return per_agent.view(self.n_seeds, -1).sum(dim=1), td.detach()
         n_seeds, n = self.n_seeds, self.models[0].n_agents
         obs = torch.stack([b["observations"] for b in batches])  # [S, M, N, D]
         m = obs.shape[1]
@@ -300,9 +346,8 @@ class SeedBatch:
         q = self.q_net(per_agent_obs).gather(-1, actions[..., None]).squeeze(-1)  # [S * N, M]
         agent_qs = q.view(n_seeds, n, m).transpose(1, 2)  # [S, M, N]
         returns = torch.stack([b["returns"] for b in batches])
-        mixers = [mdl.learner.mixer for mdl in self.models if isinstance(mdl.learner, MixingLearner)]
-        if isinstance(mixers[0], QMixer):
-            q_tot = seed_stacked_qmix(mixers, agent_qs, torch.stack([b["states"] for b in batches]))  # type: ignore[arg-type]
+        if self.mixer is not None:
+            q_tot = self.mixer(agent_qs, torch.stack([b["states"] for b in batches]))
         else:
             q_tot = agent_qs.sum(dim=-1)  # VDN
         td = returns - q_tot
@@ -329,7 +374,7 @@ class SeedBatch:
         done = {m.episodes_done for m in self.models}
         if len(done) != 1:
             raise ValueError(f"SeedBatch.learn: the seeds are at different episodes {sorted(done)}")
-        self.link_optimizer_states()
+        self.load_from_seeds()
         for m, h in zip(self.models, hooks):
             if h is not None:
                 h.init_callback(m)
@@ -346,6 +391,7 @@ class SeedBatch:
                     for s, loss in enumerate(self.train_step(progress_remaining)):
                         if loss is not None:
                             losses[s].append(loss)
+                self.store_into_seeds()
                 go_on = True
                 for m, r, lo, log, h in zip(self.models, rewards, losses, logs, hooks):
                     m.record_losses(lo)
