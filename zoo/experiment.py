@@ -24,13 +24,13 @@ from envs.multi_rover import ENV_ID, RoverConfig
 from options_rl.common_io import atomic_write_text
 from zoo.cli import run_cli
 from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import Job
+from zoo.jobs import Job, expand_results
 from zoo.plot import plot_reward_curves, read_results
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.train import add_run_arguments, check_device
+from zoo.train import add_run_arguments, add_vectorize_argument, check_device
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--task", default="default", help="a rover task of zoo/hyperparams/tasks.yml")
     add_runner_arguments(parser)
     add_run_arguments(parser)
+    add_vectorize_argument(parser)
     parser.add_argument(
         "--ccea-init-sigma",
         type=float,
@@ -101,13 +102,14 @@ def main(argv: list[str] | None = None) -> Path:
     start = time.perf_counter()
     resume_command = f"python -m zoo.experiment {args.name}"
     run_dir, report, meta = run_sweep(args, build_experiment, "experiment runs", resume_command)
-    finish_experiment(run_dir, report.results, meta, start)
+    finish_experiment(run_dir, expand_results(report.results), meta, start)
     return run_dir
 
 
 def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[str, Any]]:
     """Validate everything, claim the folder, train the skills if none are given, and list the jobs."""
     from zoo.env_registry import EnvSpec
+    from zoo.seed_batch_training import seed_batch_job, seed_groups
     from zoo.selector_training import SelectorRunHyperparams, selector_job
     from zoo.task_suite import get_task
 
@@ -164,6 +166,25 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
     skills = str(Path(library).resolve())
     jobs: list[Job] = []
     for method in methods:
+        if method in selector_hp and args.vectorize:  # each worker trains a group of seeds as one computation
+            for group in seed_groups(seeds, args.workers):
+                dirs = [run_dir / method / f"seed_{seed}" for seed in group]
+                for d in dirs:
+                    d.mkdir(parents=True)
+                jobs.append(
+                    seed_batch_job(
+                        dirs,
+                        skills,
+                        selector_hp[method],
+                        group,
+                        method=method,
+                        env_id=ENV_ID,
+                        task=task.name,
+                        tensorboard_log=args.tensorboard_log,
+                        device=device,
+                    )
+                )
+            continue
         for seed in seeds:
             seed_dir = run_dir / method / f"seed_{seed}"
             seed_dir.mkdir(parents=True)

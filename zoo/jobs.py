@@ -83,6 +83,12 @@ class SweepReport:
         return any(r.get("interrupted") for r in self.results)
 
 
+def expand_results(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One result per seed: a vectorised job's "seed_results" in place of its own result (an
+    unstarted job's placeholder stays as it is)."""
+    return [r for result in results for r in result.get("seed_results", [result])]
+
+
 class JobRunner:
     """Runs jobs on a backend, `workers` at a time (local) or as the cluster allows (Ray)."""
 

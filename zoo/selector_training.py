@@ -13,6 +13,7 @@ import json
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -158,6 +159,7 @@ class SelectorRun:
         self.stop_signal: int | None = None
         self.last_checkpoint_bytes = 0
         self.seconds_before = 0.0  # wall seconds of the earlier segments of a resumed run
+        self.time_share = 1.0  # the run's share of the wall time (1 / S for S seeds trained together)
         self.segment_start = time.perf_counter()
 
     @property
@@ -183,7 +185,7 @@ class SelectorRun:
         return self.test.add(self.model.episodes_done, test_returns(self.model, self.test_runners))
 
     def checkpoint(self) -> None:
-        seconds = self.seconds_before + time.perf_counter() - self.segment_start
+        seconds = self.seconds_before + self.time_share * (time.perf_counter() - self.segment_start)
         pointer = self.model.save_checkpoint(
             self.run_dir, metadata={"run": self.hp.to_dict(), "seed": self.seed, "seconds": seconds}
         )
@@ -221,6 +223,19 @@ class SelectorRun:
 
     def _train_locked(self, progress: bool, resume: bool, stop_at: int | None = None) -> dict[str, Any]:
         torch.set_num_threads(1)
+        session = self.begin(progress, resume, stop_at)
+        try:
+            self.model.learn(self.hp.n_episodes, callback=session.callback, logger=session.logger)
+        except NonFiniteTrainingError as err:
+            raise self.diverged(err) from err
+        finally:
+            session.close()
+        return self.finish(session)
+
+    def begin(self, progress: bool, resume: bool, stop_at: int | None = None) -> RunSession:
+        """Resume (or evaluate and test the untrained model), open the run's logs and progress
+        bar, and return the session whose callback runs after each batch: evaluations, tests,
+        checkpoints, and the stop after a signal or at `stop_at`."""
         hp = self.hp
         if resume:
             self.resume()
@@ -260,19 +275,23 @@ class SelectorRun:
                 )
             return not (self.stop_requested or staged)
 
-        try:
-            self.model.learn(hp.n_episodes, callback=callback, logger=logger)
-        except NonFiniteTrainingError as err:
-            last = self.model.save(self.run_dir / "model_last_finite.zip") if self._finite() else None
-            raise NonFiniteTrainingError(
-                f"seed {self.seed}: training diverged at {self.model.episodes_done} episodes: {err}. "
-                + (f"The last finite networks are in {last}; " if last else "")
-                + f"the newest checkpoint in {self.run_dir} is from before; lower selector.learning_rate"
-            ) from err
-        finally:
-            bar.close()
-            logger.close()
-        seconds = time.perf_counter() - start
+        return RunSession(callback, logger, bar, start)
+
+    def diverged(self, err: NonFiniteTrainingError) -> NonFiniteTrainingError:
+        """The error to raise when training diverged, after saving the last finite networks."""
+        last = self.model.save(self.run_dir / "model_last_finite.zip") if self._finite() else None
+        return NonFiniteTrainingError(
+            f"seed {self.seed}: training diverged at {self.model.episodes_done} episodes: {err}. "
+            + (f"The last finite networks are in {last}; " if last else "")
+            + f"the newest checkpoint in {self.run_dir} is from before; lower selector.learning_rate"
+        )
+
+    def finish(self, session: RunSession) -> dict[str, Any]:
+        """After training: a finished run's last evaluation and test, model, checkpoint and
+        summary; returns the run's result."""
+        hp = self.hp
+        seconds = self.time_share * (time.perf_counter() - session.start)
+        per_batch = self.model.runner.n_envs
         # A run that played all its episodes finishes (a few seconds) even if a stop came meanwhile.
         finished = self.model.episodes_done >= hp.n_episodes
         if finished:
@@ -316,6 +335,20 @@ class SelectorRun:
 
     def _request_stop(self, signum: int, frame: Any) -> None:
         self.stop_signal = signum
+
+
+@dataclass
+class RunSession:
+    """A run's open training segment: the per-batch callback, its logger and progress bar."""
+
+    callback: Callable[[OptionSelectors], bool]
+    logger: Logger
+    bar: Any
+    start: float
+
+    def close(self) -> None:
+        self.bar.close()
+        self.logger.close()
 
 
 def write_summary(run_dir: Path, seconds: float, episodes_per_batch: int, episodes: int) -> None:

@@ -44,8 +44,9 @@ def save_result(path: Path, result: dict[str, Any]) -> None:
 
 def load_result(path: Path) -> dict[str, Any]:
     result = _from_json(json.loads(Path(path).read_text()))
-    if "evaluations" in result:  # JSON keys are strings; evaluation budgets are episode counts
-        result["evaluations"] = {int(k): v for k, v in result["evaluations"].items()}
+    for r in [result, *result.get("seed_results", [])]:
+        if "evaluations" in r:  # JSON keys are strings; evaluation budgets are episode counts
+            r["evaluations"] = {int(k): v for k, v in r["evaluations"].items()}
     return result
 
 

@@ -30,7 +30,7 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted, run_cli
 from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec, parse_env_kwargs
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import resolve
+from zoo.jobs import expand_results, resolve
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.sweeps import add_runner_arguments, runner_from_args
@@ -180,6 +180,8 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     method = Path(args.hyperparams).stem if args.hyperparams is not None else "selector"
     device = check_device(args.device)
     runner = runner_from_args(args, "selector seeds") if len(seeds) > 1 else None  # joins Ray before any folder
+    if args.vectorize:
+        return train_vectorized(args, seeds, skills, hp, spec, method, device, runner)
     jobs = []
     for seed in seeds:
         run_dir = next_run_dir(args.log_folder, "selector", spec.file_name())
@@ -211,6 +213,58 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
         if report.retried:
             print(f"retried after a worker died: {report.retried}")
         results = report.results
+    report_results(results)
+    return [Path(job.kwargs["run_dir"]) for job in jobs]
+
+
+def train_vectorized(
+    args: argparse.Namespace,
+    seeds: list[int],
+    skills: str,
+    hp: Any,
+    spec: EnvSpec,
+    method: str,
+    device: str,
+    runner: Any,
+) -> list[Path]:
+    """--vectorize: the seeds in one group per worker, each group trained as one computation
+    (in this process when there is one group)."""
+    from zoo.seed_batch_training import seed_batch_job, seed_groups, train_seed_batch
+    from zoo.selector_training import SelectorRun
+
+    groups = seed_groups(seeds, args.workers)
+    dirs = {seed: next_run_dir(args.log_folder, "selector", spec.file_name()) for seed in seeds}
+    env_id = spec.env_id
+    jobs = [
+        seed_batch_job(
+            [dirs[s] for s in group],
+            skills,
+            hp,
+            group,
+            method=method,
+            env_id=env_id,
+            task=args.task,
+            tensorboard_log=args.tensorboard_log,
+            device=device,
+        )
+        for group in groups
+    ]
+    if len(jobs) == 1:
+        runs = [SelectorRun(dirs[s], Path(skills), hp, s, env_id, args.tensorboard_log, device) for s in seeds]
+        results = train_seed_batch(runs, progress=not args.no_progress)
+    else:
+        assert runner is not None
+        runner.progress = not args.no_progress
+        report = runner.run(jobs)
+        if report.retried:
+            print(f"retried after a worker died: {report.retried}")
+        results = expand_results(report.results)
+    report_results(results)
+    return [dirs[s] for s in seeds]
+
+
+def report_results(results: list[dict[str, Any]]) -> None:
+    """One line per finished seed; an interruption ends the command with the resume hint."""
     for r in results:
         if r.get("started", True) and not r["interrupted"]:
             print(
@@ -225,7 +279,6 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
         if started:
             raise interrupted_message(started[-1])
         raise RunInterrupted("interrupted before the runs started", EXIT_SIGINT)
-    return [Path(job.kwargs["run_dir"]) for job in jobs]
 
 
 def add_env_arguments(parser: argparse.ArgumentParser) -> None:
@@ -273,6 +326,15 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_vectorize_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--vectorize",
+        action="store_true",
+        help="train the seeds of a selector config as one computation, one group of seeds per worker "
+        "(same run folders and results as separate runs, less time per seed)",
+    )
+
+
 def check_device(device: str) -> str:
     """Refuse a device this machine lacks before any run folder exists."""
     from options_rl.learners.selectors import resolve_device
@@ -314,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     selector.add_argument("--resume", default=None, help="continue the run in this folder from its checkpoint")
     add_run_arguments(selector)
+    add_vectorize_argument(selector)
     selector.add_argument("--no-progress", action="store_true")
     selector.set_defaults(run=train_selector_command)
     return parser

@@ -1,0 +1,204 @@
+"""Seeds as a batch dimension: a seed trained in a SeedBatch equals the same seed trained alone
+(model, Adam state, buffers, training rewards), in the library and through the zoo's run folders,
+and a vectorised run checkpoints and resumes bit-identically."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.learners import OptionSelectors, SelectorConfig
+from options_rl.learners.seed_batch import SeedBatch
+from options_rl.options import OptionLibrary
+from options_rl.wrappers import VectorParallelEnv
+from tests.helpers import TINY, same_models
+from zoo.env_registry import EnvSpec
+from zoo.seed_batch_training import seed_groups
+from zoo.selector_training import make_runner
+
+BASE = dict(n_parallel_episodes=10, learning_starts=10, batch_size=16, buffer_size=3000)
+VARIANTS = {
+    "thesis": ("fixed", {}),
+    "coordinated": (
+        "termination",
+        {
+            "mixer": "qmix",
+            "hysteretic_weight": 0.2,
+            "updates_per_episode": 2,
+            "committed_exploration": 0.6,
+            "team_exploration": 0.3,
+        },
+    ),
+    "vdn": ("termination", {"mixer": "vdn", "team_exploration": 0.3}),
+    "smdp_per_double": (
+        "fixed",
+        {"target": "smdp", "replay": "prioritized", "double_q": True, "target_update_interval": 7},
+    ),
+    "lambda_hysteretic": ("termination", {"target": "lambda", "td_lambda": 0.8, "hysteretic_weight": 0.3}),
+}
+SEEDS = [3, 8, 11]
+
+
+def runner(library, mode: str, n_envs: int):
+    return make_runner(EnvSpec("MultiRover-v0"), OptionLibrary.load(library), mode, n_envs)
+
+
+def models_for(library, variant: str) -> tuple[list[OptionSelectors], str]:
+    mode, overrides = VARIANTS[variant]
+    config = SelectorConfig(**{**BASE, **overrides})
+    return [OptionSelectors(runner(library, mode, 10), config, seed=s) for s in SEEDS], mode
+
+
+def assert_same_training(a: OptionSelectors, b: OptionSelectors) -> None:
+    assert a.episode_rewards == b.episode_rewards
+    assert (a.episodes_done, a.batches_done, a.updates_done) == (b.episodes_done, b.batches_done, b.updates_done)
+    for pa, pb in zip(a.learner.parameters, b.learner.parameters):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
+    for pa, pb in zip(a.q_target.parameters(), b.q_target.parameters()):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
+    sa, sb = a.optimizer.state_dict()["state"], b.optimizer.state_dict()["state"]
+    assert sa.keys() == sb.keys() and sa
+    for k in sa:
+        for name in ("step", "exp_avg", "exp_avg_sq"):
+            torch.testing.assert_close(sa[k][name], sb[k][name], rtol=0, atol=0)
+    arrays_a, arrays_b = a.learner.buffer_arrays(), b.learner.buffer_arrays()
+    assert arrays_a.keys() == arrays_b.keys()
+    for k in arrays_a:
+        np.testing.assert_array_equal(arrays_a[k], arrays_b[k])
+    assert a.rng.bit_generator.state == b.rng.bit_generator.state
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_a_seed_in_a_batch_trains_exactly_as_alone(library, variant):
+    alone, mode = models_for(library, variant)
+    for m in alone:
+        m.learn(60)
+    batched, _ = models_for(library, variant)
+    SeedBatch(batched, runner(library, mode, 10 * len(SEEDS))).learn(60)
+    for a, b in zip(alone, batched):
+        assert_same_training(a, b)
+    # the seeds stay different runs
+    assert not torch.equal(alone[0].learner.parameters[0], alone[1].learner.parameters[0])
+
+
+def test_a_batch_continues_from_its_seeds_checkpoints_bit_identically(library, tmp_path):
+    straight, mode = models_for(library, "coordinated")
+    SeedBatch(straight, runner(library, mode, 30)).learn(60)
+    first, _ = models_for(library, "coordinated")
+    stop_at_30 = [lambda m: m.episodes_done < 30] * len(first)
+    SeedBatch(first, runner(library, mode, 30)).learn(60, callbacks=stop_at_30)
+    assert [m.episodes_done for m in first] == [30] * len(first)
+    for m in first:
+        m.save_checkpoint(tmp_path / f"seed_{m.seed}")
+    resumed, _ = models_for(library, "coordinated")
+    for m in resumed:
+        m.load_checkpoint(tmp_path / f"seed_{m.seed}")
+    SeedBatch(resumed, runner(library, mode, 30)).learn(60)
+    for a, b in zip(straight, resumed):
+        assert_same_training(a, b)
+
+
+def test_a_callback_that_stops_stops_every_seed_at_that_batch(library):
+    models, mode = models_for(library, "thesis")
+    stops = [None, lambda m: m.episodes_done < 20, None]
+    SeedBatch(models, runner(library, mode, 30)).learn(60, callbacks=stops)
+    assert [m.episodes_done for m in models] == [20, 20, 20]
+
+
+def test_seed_batch_refuses_what_it_cannot_batch(library):
+    models, mode = models_for(library, "thesis")
+    with pytest.raises(ValueError, match="holds 20 envs"):
+        SeedBatch(models, runner(library, mode, 20))
+    other = OptionSelectors(runner(library, mode, 10), SelectorConfig(**{**BASE, "learning_rate": 0.01}), seed=99)
+    with pytest.raises(ValueError, match="seed 99's selector config differs"):
+        SeedBatch([models[0], other], runner(library, mode, 20))
+    with pytest.raises(ValueError, match="repeat"):
+        SeedBatch([models[0], models[0]], runner(library, mode, 20))
+    for overrides, match in (({"parameter_sharing": "full"}, "parameter_sharing"), ({"lenient": True}, "lenient")):
+        config = SelectorConfig(**{**BASE, **overrides})
+        pair = [OptionSelectors(runner(library, mode, 10), config, seed=s) for s in (0, 1)]
+        with pytest.raises(ValueError, match=match):
+            SeedBatch(pair, runner(library, mode, 20))
+
+
+def test_block_seeds_reset_each_block_as_its_own_batch():
+    big = BatchedRoverCore(RoverConfig(), n_envs=6).reset(seed=[5, 9])
+    small = [BatchedRoverCore(RoverConfig(), n_envs=3).reset(seed=s) for s in (5, 9)]
+    np.testing.assert_array_equal(big, np.concatenate(small))
+    with pytest.raises(ValueError, match="equal blocks"):
+        BatchedRoverCore(RoverConfig(), n_envs=5).reset(seed=[1, 2])
+    from mpe2 import simple_spread_v3
+
+    def make():
+        return simple_spread_v3.parallel_env(N=2, max_cycles=5)
+
+    big_pz = VectorParallelEnv([make] * 4).reset(seed=[7, 100])
+    small_pz = [VectorParallelEnv([make] * 2).reset(seed=s) for s in (7, 100)]
+    np.testing.assert_array_equal(big_pz, np.concatenate(small_pz))
+
+
+def test_seed_groups_split_the_seeds_in_order_and_evenly():
+    assert seed_groups(list(range(15)), 2) == [list(range(8)), list(range(8, 15))]
+    assert seed_groups([4, 5], 8) == [[4], [5]]
+    assert seed_groups([1, 2, 3], 1) == [[1, 2, 3]]
+
+
+def read(run_dir, name):
+    with np.load(run_dir / name) as data:
+        return {k: data[k] for k in data.files}
+
+
+def test_vectorized_runs_write_the_same_folders_as_separate_runs(library, tmp_path):
+    from zoo.train import main
+
+    common = ["selector", "--skills", str(library), "--seeds", "1-2", "--workers", "1", *TINY]
+    alone = main([*common, "-f", str(tmp_path / "alone")])
+    batched = main([*common, "-f", str(tmp_path / "batched"), "--vectorize"])
+    assert len(alone) == len(batched) == 2
+    for a, b in zip(alone, batched):
+        same_models(a, b)
+        for name in ("evaluations.npz", "test.npz"):
+            for key, value in read(a, name).items():
+                np.testing.assert_array_equal(value, read(b, name)[key])
+        rows_a = (a / "progress.csv").read_text().splitlines()
+        rows_b = (b / "progress.csv").read_text().splitlines()
+        assert rows_a == rows_b
+        assert json.loads((b / "summary.json").read_text())["episodes"] == 100
+
+
+def test_a_stopped_vectorized_job_resumes_to_the_same_models(library, tmp_path):
+    from zoo.seed_batch_training import seed_batch_job
+    from zoo.selector_training import SelectorRunHyperparams
+
+    hp = SelectorRunHyperparams.from_dict(
+        {
+            "n_episodes": 100,
+            "eval_every": 50,
+            "checkpoint_every": 50,
+            "n_eval_episodes": 20,
+            "n_test_episodes": 40,
+            "selector": {"n_parallel_episodes": 25, "learning_starts": 25},
+        }
+    )
+    results = {}
+    for name, stop_at in (("straight", None), ("staged", 50)):
+        dirs = [tmp_path / name / f"seed_{s}" for s in (4, 6)]
+        for d in dirs:
+            d.mkdir(parents=True)
+        job = seed_batch_job(dirs, str(library), hp, [4, 6])
+        from zoo.jobs import resolve
+
+        target = resolve(job.target)
+        if stop_at is None:
+            results[name] = target(**job.kwargs)
+        else:
+            first = target(**job.kwargs, stop_at=stop_at)
+            assert not first["finished"] and [r["episodes"] for r in first["seed_results"]] == [50, 50]
+            results[name] = target(**job.kwargs, resume=True)
+        assert results[name]["finished"]
+    for s in (4, 6):
+        same_models(tmp_path / "straight" / f"seed_{s}", tmp_path / "staged" / f"seed_{s}")
