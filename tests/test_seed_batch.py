@@ -202,3 +202,16 @@ def test_a_stopped_vectorized_job_resumes_to_the_same_models(library, tmp_path):
         assert results[name]["finished"]
     for s in (4, 6):
         same_models(tmp_path / "straight" / f"seed_{s}", tmp_path / "staged" / f"seed_{s}")
+
+
+def test_vectorize_makes_one_job_per_worker_where_it_can_and_one_per_seed_elsewhere(library, tmp_path):
+    from zoo.seed_batch_training import selector_jobs
+    from zoo.selector_training import SelectorRunHyperparams
+
+    plain = SelectorRunHyperparams.from_dict({})
+    shared = SelectorRunHyperparams.from_dict({"selector": {"parameter_sharing": "full"}})
+    batched = selector_jobs(tmp_path / "plain", str(library), plain, [0, 1, 2, 3], "plain", True, 2)
+    assert [j.kwargs["seeds"] for j in batched] == [[0, 1], [2, 3]]
+    assert all((tmp_path / "plain" / f"seed_{s}" / "config.yml").is_file() for s in range(4))
+    per_seed = selector_jobs(tmp_path / "shared", str(library), shared, [0, 1, 2, 3], "shared", True, 2)
+    assert [j.kwargs["seed"] for j in per_seed] == [0, 1, 2, 3]

@@ -22,11 +22,12 @@ from zoo.cli import run_cli
 from zoo.env_registry import EnvSpec
 from zoo.hyperparams_io import load_hyperparams
 from zoo.run_dirs import next_run_dir, write_run_metadata
+from zoo.seed_batch_training import selector_jobs
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.selector_training import SelectorRunHyperparams, selector_job
+from zoo.selector_training import SelectorRunHyperparams
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.train import add_run_arguments, check_device
+from zoo.train import add_run_arguments, add_vectorize_argument, check_device
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -51,6 +52,7 @@ def main(argv: list[str] | None = None) -> Path | None:
     parser.add_argument("--episodes", type=positive_int, default=None)
     add_runner_arguments(parser)
     add_run_arguments(parser)
+    add_vectorize_argument(parser)
     parser.add_argument("-f", "--log-folder", default="logs")
     parser.add_argument(
         "--resume",
@@ -109,21 +111,18 @@ def build_ablation(args: argparse.Namespace) -> tuple[Path, list, dict]:
     write_run_metadata(out, {"skills": skills, "seeds": seeds, "variants": variants})
     jobs = []
     for variant, hp in hps.items():
-        for seed in seeds:
-            run_dir = out / variant / f"seed_{seed}"
-            run_dir.mkdir(parents=True)
-            jobs.append(
-                selector_job(
-                    run_dir,
-                    skills,
-                    hp,
-                    seed,
-                    method=variant,
-                    env_id=ENV_ID,
-                    tensorboard_log=args.tensorboard_log,
-                    device=device,
-                )
-            )
+        jobs += selector_jobs(
+            out / variant,
+            skills,
+            hp,
+            seeds,
+            variant,
+            args.vectorize,
+            args.workers,
+            env_id=ENV_ID,
+            tensorboard_log=args.tensorboard_log,
+            device=device,
+        )
     meta = {"variants": variants, "episodes": max(hp.n_episodes for hp in hps.values())}
     write_sweep(out, jobs, meta)
     return out, jobs, meta

@@ -109,8 +109,8 @@ def main(argv: list[str] | None = None) -> Path:
 def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[str, Any]]:
     """Validate everything, claim the folder, train the skills if none are given, and list the jobs."""
     from zoo.env_registry import EnvSpec
-    from zoo.seed_batch_training import seed_batch_job, seed_groups
-    from zoo.selector_training import SelectorRunHyperparams, selector_job
+    from zoo.seed_batch_training import selector_jobs
+    from zoo.selector_training import SelectorRunHyperparams
     from zoo.task_suite import get_task
 
     preset = PRESETS[args.name]
@@ -166,69 +166,50 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
     skills = str(Path(library).resolve())
     jobs: list[Job] = []
     for method in methods:
-        if method in selector_hp and args.vectorize:  # each worker trains a group of seeds as one computation
-            for group in seed_groups(seeds, args.workers):
-                dirs = [run_dir / method / f"seed_{seed}" for seed in group]
-                for d in dirs:
-                    d.mkdir(parents=True)
-                jobs.append(
-                    seed_batch_job(
-                        dirs,
-                        skills,
-                        selector_hp[method],
-                        group,
-                        method=method,
-                        env_id=ENV_ID,
-                        task=task.name,
-                        tensorboard_log=args.tensorboard_log,
-                        device=device,
-                    )
-                )
+        if method in selector_hp:
+            jobs += selector_jobs(
+                run_dir / method,
+                skills,
+                selector_hp[method],
+                seeds,
+                method,
+                args.vectorize,
+                args.workers,
+                env_id=ENV_ID,
+                task=task.name,
+                tensorboard_log=args.tensorboard_log,
+                device=device,
+            )
             continue
         for seed in seeds:
             seed_dir = run_dir / method / f"seed_{seed}"
             seed_dir.mkdir(parents=True)
-            if method in selector_hp:
-                jobs.append(
-                    selector_job(
-                        seed_dir,
-                        skills,
-                        selector_hp[method],
-                        seed,
-                        method=method,
-                        env_id=ENV_ID,
-                        task=task.name,
-                        tensorboard_log=args.tensorboard_log,
-                        device=device,
-                    )
-                )
-            else:
-                write_run_metadata(
-                    seed_dir,
+            write_run_metadata(
+                seed_dir,
+                {
+                    "env_id": ENV_ID,
+                    "seed": seed,
+                    "method": method,
+                    "task": task.name,
+                    "env_kwargs": task.env_kwargs,
+                    "n_episodes": episodes,
+                    "init_sigma": args.ccea_init_sigma,
+                },
+            )
+            jobs.append(
+                Job(
+                    "zoo.ccea_training:ccea_job",
                     {
-                        "env_id": ENV_ID,
+                        "credit": method,
                         "seed": seed,
-                        "method": method,
-                        "task": task.name,
-                        "env_kwargs": task.env_kwargs,
                         "n_episodes": episodes,
                         "init_sigma": args.ccea_init_sigma,
+                        "env_kwargs": task.env_kwargs,
+                        "run_dir": str(seed_dir),
                     },
+                    label=f"{method} seed {seed}",
                 )
-                jobs.append(
-                    Job(
-                        "zoo.ccea_training:ccea_job",
-                        {
-                            "credit": method,
-                            "seed": seed,
-                            "n_episodes": episodes,
-                            "init_sigma": args.ccea_init_sigma,
-                            "env_kwargs": task.env_kwargs,
-                            "run_dir": str(seed_dir),
-                        },
-                        label=f"{method} seed {seed}",
-                    )
-                )
+            )
     meta = {"preset": args.name, "methods": methods, "episodes": episodes, "task": task.name}
     write_sweep(run_dir, jobs, meta)
     return run_dir, jobs, meta

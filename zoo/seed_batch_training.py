@@ -168,6 +168,37 @@ def train_seed_batch_job(
     }
 
 
+def batchable(hp: SelectorRunHyperparams) -> bool:
+    """Whether SeedBatch trains this config's seeds together (not with shared parameters or leniency)."""
+    return hp.selector.parameter_sharing == "none" and not hp.selector.lenient
+
+
+def selector_jobs(
+    method_dir: Path,
+    skills: str,
+    hp: SelectorRunHyperparams,
+    seeds: list[int],
+    method: str,
+    vectorize: bool = False,
+    workers: int = 1,
+    **job_kwargs: Any,
+) -> list[Job]:
+    """The jobs of one method's seeds, each in method_dir/seed_<s>: with `vectorize` (and a
+    config SeedBatch can batch), one job per group of seeds (one group per worker), else one
+    job per seed. job_kwargs: env_id, task, tensorboard_log, device."""
+    from zoo.selector_training import selector_job
+
+    dirs = {seed: Path(method_dir) / f"seed_{seed}" for seed in seeds}
+    for d in dirs.values():
+        d.mkdir(parents=True)
+    if vectorize and batchable(hp):
+        return [
+            seed_batch_job([dirs[s] for s in group], skills, hp, group, method=method, **job_kwargs)
+            for group in seed_groups(seeds, workers)
+        ]
+    return [selector_job(dirs[s], skills, hp, s, method=method, **job_kwargs) for s in seeds]
+
+
 def seed_groups(seeds: list[int], n_groups: int) -> list[list[int]]:
     """The seeds split into at most n_groups consecutive groups of near-equal size (one per worker)."""
     n = max(1, min(n_groups, len(seeds)))
