@@ -207,14 +207,19 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
             ).train(progress=not args.no_progress)
         ]
     else:
-        assert runner is not None
-        runner.progress = not args.no_progress
-        report = runner.run(jobs)
-        if report.retried:
-            print(f"retried after a worker died: {report.retried}")
-        results = report.results
+        results = run_jobs(runner, jobs, not args.no_progress)
     report_results(results)
     return [Path(job.kwargs["run_dir"]) for job in jobs]
+
+
+def run_jobs(runner: Any, jobs: list, progress: bool) -> list[dict[str, Any]]:
+    """The jobs on the command's runner; one result per seed (vectorised jobs expanded)."""
+    assert runner is not None
+    runner.progress = progress
+    report = runner.run(jobs)
+    if report.retried:
+        print(f"retried after a worker died: {report.retried}")
+    return expand_results(report.results)
 
 
 def train_vectorized(
@@ -253,12 +258,7 @@ def train_vectorized(
         runs = [SelectorRun(dirs[s], Path(skills), hp, s, env_id, args.tensorboard_log, device) for s in seeds]
         results = train_seed_batch(runs, progress=not args.no_progress)
     else:
-        assert runner is not None
-        runner.progress = not args.no_progress
-        report = runner.run(jobs)
-        if report.retried:
-            print(f"retried after a worker died: {report.retried}")
-        results = expand_results(report.results)
+        results = run_jobs(runner, jobs, not args.no_progress)
     report_results(results)
     return [dirs[s] for s in seeds]
 
