@@ -12,13 +12,14 @@ starts, and the jobs not run come back marked `started: False`.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import multiprocessing as mp
 import os
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
@@ -61,7 +62,22 @@ def resolve(target: str) -> Callable[..., Any]:
 
 
 def run_job(job: Job) -> dict[str, Any]:
-    return resolve(job.target)(**job.kwargs)
+    with one_core():
+        return resolve(job.target)(**job.kwargs)
+
+
+@contextlib.contextmanager
+def one_core() -> Iterator[None]:
+    """Run on one core: one torch thread and one BLAS thread. A run is one job of the runner,
+    which runs `workers` jobs at a time; a multi-threaded BLAS under the skills' numpy MLPs
+    would put 2 threads per job on each core (measured: tests on the held-out starts took
+    1.8x as long with 2 jobs on 2 cores)."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    torch.set_num_threads(1)
+    with threadpool_limits(limits=1):
+        yield
 
 
 def _worker(job: Job) -> dict[str, Any]:

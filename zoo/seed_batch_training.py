@@ -18,14 +18,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from options_rl.common_io import remove_stale_temp_files
 from options_rl.learners import NonFiniteTrainingError
 from options_rl.learners.persistence import has_checkpoint
 from options_rl.learners.seed_batch import SeedBatch
 from zoo.env_registry import DEFAULT_ENV_ID
-from zoo.jobs import Job
+from zoo.jobs import Job, one_core
 from zoo.run_dirs import RunLock, write_run_metadata
 from zoo.selector_training import SelectorRun, SelectorRunHyperparams, make_runner
 
@@ -43,14 +41,14 @@ def train_seed_batch(
             for run in runs:
                 locks.enter_context(RunLock(run.run_dir))
                 remove_stale_temp_files(run.run_dir)
-            return _train_locked(runs, progress, resume, stop_at)
+            with one_core():
+                return _train_locked(runs, progress, resume, stop_at)
     finally:
         for signum, previous in handlers.items():
             signal.signal(signum, previous)
 
 
 def _train_locked(runs: list[SelectorRun], progress: bool, resume: bool, stop_at: int | None) -> list[dict[str, Any]]:
-    torch.set_num_threads(1)
     start = time.perf_counter()
     sessions = []
     try:

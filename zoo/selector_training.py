@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 from stable_baselines3.common.logger import KVWriter, Logger, TensorBoardOutputFormat
 
 from options_rl.common_io import atomic_write_text, remove_stale_temp_files
@@ -33,7 +32,7 @@ from options_rl.wrappers.decision_points import DECISION_MODES
 from zoo.csv_log import AppendingCSVOutputFormat
 from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
 from zoo.evaluation_log import EvaluationLog
-from zoo.jobs import Job
+from zoo.jobs import Job, one_core
 from zoo.progress import progress_bar
 from zoo.run_dirs import RunLock, write_run_metadata
 
@@ -222,15 +221,15 @@ class SelectorRun:
                 signal.signal(signum, previous)
 
     def _train_locked(self, progress: bool, resume: bool, stop_at: int | None = None) -> dict[str, Any]:
-        torch.set_num_threads(1)
-        session = self.begin(progress, resume, stop_at)
-        try:
-            self.model.learn(self.hp.n_episodes, callback=session.callback, logger=session.logger)
-        except NonFiniteTrainingError as err:
-            raise self.diverged(err) from err
-        finally:
-            session.close()
-        return self.finish(session)
+        with one_core():
+            session = self.begin(progress, resume, stop_at)
+            try:
+                self.model.learn(self.hp.n_episodes, callback=session.callback, logger=session.logger)
+            except NonFiniteTrainingError as err:
+                raise self.diverged(err) from err
+            finally:
+                session.close()
+            return self.finish(session)
 
     def begin(self, progress: bool, resume: bool, stop_at: int | None = None) -> RunSession:
         """Resume (or evaluate and test the untrained model), open the run's logs and progress
