@@ -40,7 +40,9 @@ VARIANTS = {
     ),
     "lambda_hysteretic": ("termination", {"target": "lambda", "td_lambda": 0.8, "hysteretic_weight": 0.3}),
 }
-SEEDS = [3, 8, 11]
+# 17 seeds: a stacked one-element tensor (QMIX's output bias) then spans full vector lanes
+# and a tail on AVX2 (8 lanes) and AVX-512 (16), where a seed's own tensor is all tail.
+SEEDS = [3, 8, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25]
 
 
 def runner(library, mode: str, n_envs: int):
@@ -76,9 +78,9 @@ def assert_same_training(a: OptionSelectors, b: OptionSelectors) -> None:
 def test_a_seed_in_a_batch_trains_exactly_as_alone(library, variant):
     alone, mode = models_for(library, variant)
     for m in alone:
-        m.learn(60)
+        m.learn(40)
     batched, _ = models_for(library, variant)
-    SeedBatch(batched, runner(library, mode, 10 * len(SEEDS))).learn(60)
+    SeedBatch(batched, runner(library, mode, 10 * len(SEEDS))).learn(40)
     for a, b in zip(alone, batched):
         assert_same_training(a, b)
     # the seeds stay different runs
@@ -87,26 +89,28 @@ def test_a_seed_in_a_batch_trains_exactly_as_alone(library, variant):
 
 def test_a_batch_continues_from_its_seeds_checkpoints_bit_identically(library, tmp_path):
     straight, mode = models_for(library, "coordinated")
-    SeedBatch(straight, runner(library, mode, 30)).learn(60)
+    n = 10 * len(SEEDS)
+    SeedBatch(straight, runner(library, mode, n)).learn(60)
     first, _ = models_for(library, "coordinated")
     stop_at_30 = [lambda m: m.episodes_done < 30] * len(first)
-    SeedBatch(first, runner(library, mode, 30)).learn(60, callbacks=stop_at_30)
+    SeedBatch(first, runner(library, mode, n)).learn(60, callbacks=stop_at_30)
     assert [m.episodes_done for m in first] == [30] * len(first)
     for m in first:
         m.save_checkpoint(tmp_path / f"seed_{m.seed}")
     resumed, _ = models_for(library, "coordinated")
     for m in resumed:
         m.load_checkpoint(tmp_path / f"seed_{m.seed}")
-    SeedBatch(resumed, runner(library, mode, 30)).learn(60)
+    SeedBatch(resumed, runner(library, mode, n)).learn(60)
     for a, b in zip(straight, resumed):
         assert_same_training(a, b)
 
 
 def test_a_callback_that_stops_stops_every_seed_at_that_batch(library):
     models, mode = models_for(library, "thesis")
-    stops = [None, lambda m: m.episodes_done < 20, None]
-    SeedBatch(models, runner(library, mode, 30)).learn(60, callbacks=stops)
-    assert [m.episodes_done for m in models] == [20, 20, 20]
+    stops = [None] * len(models)
+    stops[1] = lambda m: m.episodes_done < 20
+    SeedBatch(models, runner(library, mode, 10 * len(models))).learn(60, callbacks=stops)
+    assert [m.episodes_done for m in models] == [20] * len(models)
 
 
 def test_seed_batch_refuses_what_it_cannot_batch(library):

@@ -5,8 +5,8 @@ optimiser state, replay buffers, random generator and schedules, and saves, load
 checkpoints as before. What is shared is the arithmetic: one batched env holds every seed's
 episodes (block s of B envs is seed s's batch, reset from its own start seed), the agents'
 Q-networks are stacked over seeds x agents for acting and for the updates, the QMIX mixers over
-seeds, and one fused Adam step updates every seed's parameters (Adam is elementwise, each
-tensor keeps its own moments and step count). Each seed's loss is its own, and the total's
+seeds, and one call of torch's fused Adam kernel steps every seed's slice of them as a tensor
+of its own (its own moments and step count; see SeedSlicedAdam for why slices). Each seed's loss is its own, and the total's
 gradient with respect to seed s's parameters is seed s's gradient exactly.
 
 A seed trained here makes the same random draws in the same order as when trained alone, and
@@ -33,7 +33,7 @@ from options_rl.learners.losses import elementwise_loss, hysteretic_weights
 from options_rl.learners.mixers import QMixer
 from options_rl.learners.mixing import MixingLearner
 from options_rl.learners.networks import StackedQNetwork
-from options_rl.learners.seed_stacking import ParameterStack, StackedQMixer, stack_q_networks
+from options_rl.learners.seed_stacking import ParameterStack, SeedSlicedAdam, StackedQMixer, stack_q_networks
 from options_rl.learners.selectors import OptionSelectors
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
@@ -98,10 +98,7 @@ class SeedBatch:
                 pairs.append((self.mixer.biases[k], [layers[k].bias for layers in own], "stack"))
         self.parameters = ParameterStack(pairs)
         self.targets = ParameterStack(self._network_pairs(self.q_target, [m.q_target for m in self.models]))
-        leaves = list(self.q_net.parameters()) + (list(self.mixer.parameters()) if self.mixer is not None else [])
-        self.optimizer = torch.optim.Adam(leaves, lr=cfg.learning_rate, fused=True)
-        self.adam_stacked = False  # whether the Adam moments live in self.optimizer (else in the seeds')
-        self.seed_by_seed = False  # the seeds' Adam steps differ: they are updated one by one
+        self.optimizer = SeedSlicedAdam(self.parameters, self.n_seeds, first.learner.optimizer.param_groups[0])
 
     @staticmethod
     def _network_pairs(
@@ -121,15 +118,13 @@ class SeedBatch:
         """The seeds' parameters (and, where already stacked, Adam moments) -> the stacked ones."""
         self.parameters.load_parameters()
         self.targets.load_parameters()
-        if self.adam_stacked:
-            self.parameters.load_adam_state(self.optimizer, self._optimizers)
+        self.optimizer.load_state(self._optimizers)
 
     def store_into_seeds(self) -> None:
         """The stacked parameters, targets and Adam moments -> each seed's modules and optimiser."""
         self.parameters.store_parameters()
         self.targets.store_parameters()
-        if self.adam_stacked:
-            self.parameters.store_adam_state(self.optimizer, self._optimizers)
+        self.optimizer.store_state(self._optimizers)
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
@@ -237,19 +232,11 @@ class SeedBatch:
     def train_step(self, progress_remaining: float) -> list[float | None]:
         """One update of every seed (each on its own sampled batch); each seed's loss, None for
         a seed whose buffer is still too small. The seeds update together once every buffer
-        holds a batch (with equal Adam step counts, as in lockstep training); before that, or
-        if their steps differ, each seed updates on its own modules."""
+        holds a batch; before that, each ready seed updates on its own modules."""
         for m in self.models:
             m.learner.set_learning_rate(progress_remaining)
         drawn = [self._draw(m, progress_remaining) for m in self.models]
-        together = all(d is not None for d in drawn) and not self.seed_by_seed
-        if together and not self.adam_stacked:
-            if len(self.parameters.adam_steps(self._optimizers)) == 1:
-                self.parameters.load_adam_state(self.optimizer, self._optimizers)
-                self.adam_stacked = True
-            else:
-                self.seed_by_seed = together = False
-        if not together:
+        if any(d is None for d in drawn):  # the first batches: the ready seeds one by one
             return self._seed_by_seed(drawn, progress_remaining)
         if self.independent:
             return self._independent_step(drawn, progress_remaining)
@@ -300,11 +287,9 @@ class SeedBatch:
                     f"seed {m.seed}: the loss is {value} at update {m.learner.updates_done + 1}; the "
                     "parameters are left at their last finite values"
                 )
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.models[0].learner.optimizer.param_groups[0]["lr"]
         self.optimizer.zero_grad()
         losses.sum().backward()
-        self.optimizer.step()
+        self.optimizer.step(self.models[0].learner.optimizer.param_groups[0]["lr"])
         out: list[float | None] = []
         n = self.models[0].n_agents
         for s, (m, b, value) in enumerate(zip(self.models, batches, values)):

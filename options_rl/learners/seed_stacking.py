@@ -4,8 +4,9 @@ Each stacked tensor is a leaf of its own: the Q-networks' weights of S seeds x N
 concatenated over agents ([S * N, in, out], a StackedQNetwork of S * N agents), each QMIX
 hypernetwork layer's weights stacked over seeds ([S, out, in], nn.Linear's layout, so the
 batched product reads them with the same strides as the seed's own Linear). `ParameterStack`
-copies parameters and Adam moments between the seeds' modules and the stacked leaves, so each
-seed's model, optimiser state and checkpoint are exactly its own whenever they are read.
+copies parameters between the seeds' modules and the stacked leaves, `SeedSlicedAdam` the Adam
+moments and steps, so each seed's model, optimiser state and checkpoint are exactly its own
+whenever they are read.
 """
 
 from __future__ import annotations
@@ -14,11 +15,10 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
+from torch.optim.adam import adam
 
 from options_rl.learners.mixers import QMixer
 from options_rl.learners.networks import StackedQNetwork
-
-ADAM_MOMENTS = ("exp_avg", "exp_avg_sq")
 
 
 def stack_q_networks(nets: Sequence[StackedQNetwork]) -> StackedQNetwork:
@@ -112,35 +112,88 @@ class ParameterStack:
             for p, part in zip(own, self._parts(stacked, len(own), how)):
                 p.copy_(part)
 
-    def adam_steps(self, optimizers: Sequence[torch.optim.Optimizer]) -> set[float]:
-        """The distinct Adam step counts of the seeds' parameters (0 where a parameter has no state)."""
-        steps = set()
-        for _, own, _ in self.pairs:
-            for opt, p in zip(optimizers, own):
-                state = opt.state.get(p, {})
-                steps.add(float(state["step"]) if "step" in state else 0.0)
-        return steps
+
+class SeedSlicedAdam:
+    """Adam (torch's fused kernel) over stacked leaves, stepping each seed's slice as a tensor of
+    its own, with its own step count. The fused kernel splits a tensor into vector lanes and a
+    scalar tail by the tensor's size, and the two round differently: a stacked tensor stepped
+    whole would put a seed's tail elements (e.g. QMIX's one-element output bias) in vector
+    lanes and round them unlike the seed's own optimiser does."""
+
+    def __init__(self, stack: ParameterStack, n_seeds: int, group: dict) -> None:
+        self.stack, self.n_seeds = stack, n_seeds
+        self.betas, self.eps = group["betas"], group["eps"]
+        self.weight_decay, self.amsgrad, self.maximize = group["weight_decay"], group["amsgrad"], group["maximize"]
+        if self.amsgrad or self.weight_decay or self.maximize:
+            raise ValueError("SeedSlicedAdam: only plain Adam (no amsgrad, weight decay or maximize) is sliced")
+        self.exp_avg = [torch.zeros_like(stacked) for stacked, _, _ in stack.pairs]
+        self.exp_avg_sq = [torch.zeros_like(stacked) for stacked, _, _ in stack.pairs]
+        self.steps = [[torch.zeros((), dtype=torch.float32) for _ in range(n_seeds)] for _ in stack.pairs]
+
+    def _slices(self, tensor: torch.Tensor, how: str) -> list[torch.Tensor]:
+        return ParameterStack._parts(tensor, self.n_seeds, how)
+
+    def zero_grad(self) -> None:
+        for stacked, _, _ in self.stack.pairs:
+            stacked.grad = None
 
     @torch.no_grad()
-    def load_adam_state(self, stacked_opt: torch.optim.Optimizer, optimizers: Sequence[torch.optim.Optimizer]) -> None:
-        """The seeds' Adam moments and step (equal across seeds) -> the stacked optimiser's state."""
-        for stacked, own, how in self.pairs:
-            states = [opt.state.get(p, {}) for opt, p in zip(optimizers, own)]
-            if not all("step" in s for s in states):
-                stacked_opt.state.pop(stacked, None)
+    def step(self, lr: float) -> None:
+        params, grads, exp_avgs, exp_avg_sqs, steps = [], [], [], [], []
+        for k, (stacked, _, how) in enumerate(self.stack.pairs):
+            if stacked.grad is None:
                 continue
-            stacked_opt.state[stacked] = {
-                "step": states[0]["step"].clone(),
-                **{k: self._join([s[k] for s in states], how).clone() for k in ADAM_MOMENTS},
-            }
+            params += self._slices(stacked.data, how)
+            grads += self._slices(stacked.grad, how)
+            exp_avgs += self._slices(self.exp_avg[k], how)
+            exp_avg_sqs += self._slices(self.exp_avg_sq[k], how)
+            steps += self.steps[k]
+        beta1, beta2 = self.betas
+        adam(
+            params,
+            grads,
+            exp_avgs,
+            exp_avg_sqs,
+            [],
+            steps,
+            fused=True,
+            amsgrad=False,
+            beta1=beta1,
+            beta2=beta2,
+            lr=lr,
+            weight_decay=0.0,
+            eps=self.eps,
+            maximize=False,
+        )
 
     @torch.no_grad()
-    def store_adam_state(self, stacked_opt: torch.optim.Optimizer, optimizers: Sequence[torch.optim.Optimizer]) -> None:
-        """The stacked optimiser's moments and step -> each seed's optimiser state."""
-        for stacked, own, how in self.pairs:
-            state = stacked_opt.state.get(stacked, {})
-            if "step" not in state:
-                continue
-            parts = {k: self._parts(state[k], len(own), how) for k in ADAM_MOMENTS}
+    def load_state(self, optimizers: Sequence[torch.optim.Optimizer]) -> None:
+        """The seeds' Adam moments and steps (zeros where a seed has none yet) -> the slices."""
+        for k, (_, own, how) in enumerate(self.stack.pairs):
             for s, (opt, p) in enumerate(zip(optimizers, own)):
-                opt.state[p] = {"step": state["step"].clone(), **{k: parts[k][s].clone() for k in ADAM_MOMENTS}}
+                state = opt.state.get(p, {})
+                fresh = "step" not in state
+                for mine, name in ((self.exp_avg[k], "exp_avg"), (self.exp_avg_sq[k], "exp_avg_sq")):
+                    part = self._slices(mine, how)[s]
+                    if fresh:
+                        part.zero_()
+                    else:
+                        part.copy_(state[name])
+                if fresh:
+                    self.steps[k][s].zero_()
+                else:
+                    self.steps[k][s].copy_(state["step"])
+
+    @torch.no_grad()
+    def store_state(self, optimizers: Sequence[torch.optim.Optimizer]) -> None:
+        """The slices' moments and steps -> each seed's optimiser state (left empty at step 0)."""
+        for k, (_, own, how) in enumerate(self.stack.pairs):
+            avg, avg_sq = self._slices(self.exp_avg[k], how), self._slices(self.exp_avg_sq[k], how)
+            for s, (opt, p) in enumerate(zip(optimizers, own)):
+                if float(self.steps[k][s]) == 0.0:
+                    continue
+                opt.state[p] = {
+                    "step": self.steps[k][s].clone(),
+                    "exp_avg": avg[s].clone(),
+                    "exp_avg_sq": avg_sq[s].clone(),
+                }
