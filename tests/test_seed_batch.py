@@ -219,3 +219,17 @@ def test_vectorize_makes_one_job_per_worker_where_it_can_and_one_per_seed_elsewh
     assert all((tmp_path / "plain" / f"seed_{s}" / "config.yml").is_file() for s in range(4))
     per_seed = selector_jobs(tmp_path / "shared", str(library), shared, [0, 1, 2, 3], "shared", True, 2)
     assert [j.kwargs["seed"] for j in per_seed] == [0, 1, 2, 3]
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
+@pytest.mark.parametrize("variant", ["thesis", "coordinated"])
+def test_a_seed_batch_on_cuda_matches_the_cpu_within_float_tolerance(library, variant):
+    mode, overrides = VARIANTS[variant]
+    config = SelectorConfig(**{**BASE, **overrides})
+    q = {}
+    for device in ("cpu", "cuda"):
+        models = [OptionSelectors(runner(library, mode, 10), config, seed=s, device=device) for s in SEEDS[:3]]
+        SeedBatch(models, runner(library, mode, 30)).learn(20)
+        obs = BatchedRoverCore(RoverConfig(), n_envs=4).reset(seed=1)
+        q[device] = np.stack([m.q_values(obs) for m in models])
+    np.testing.assert_allclose(q["cuda"], q["cpu"], rtol=1e-4, atol=1e-5)

@@ -128,7 +128,10 @@ class SeedSlicedAdam:
             raise ValueError("SeedSlicedAdam: only plain Adam (no amsgrad, weight decay or maximize) is sliced")
         self.exp_avg = [torch.zeros_like(stacked) for stacked, _, _ in stack.pairs]
         self.exp_avg_sq = [torch.zeros_like(stacked) for stacked, _, _ in stack.pairs]
-        self.steps = [[torch.zeros((), dtype=torch.float32) for _ in range(n_seeds)] for _ in stack.pairs]
+        self.steps = [
+            [torch.zeros((), dtype=torch.float32, device=stacked.device) for _ in range(n_seeds)]
+            for stacked, _, _ in stack.pairs
+        ]
 
     def _slices(self, tensor: torch.Tensor, how: str) -> list[torch.Tensor]:
         return ParameterStack._parts(tensor, self.n_seeds, how)
