@@ -233,3 +233,28 @@ def test_a_seed_batch_on_cuda_matches_the_cpu_within_float_tolerance(library, va
         obs = BatchedRoverCore(RoverConfig(), n_envs=4).reset(seed=1)
         q[device] = np.stack([m.q_values(obs) for m in models])
     np.testing.assert_allclose(q["cuda"], q["cpu"], rtol=1e-4, atol=1e-5)
+
+
+def test_ctrl_c_stops_every_vectorized_seed_at_a_checkpoint_and_each_resumes_to_the_same_model(
+    library, tmp_path, monkeypatch
+):
+    import signal
+
+    from options_rl.learners.persistence import checkpoint_model_path
+    from tests.helpers import signal_at
+    from zoo.cli import RunInterrupted
+    from zoo.train import main
+
+    common = ["selector", "--skills", str(library), "--seeds", "1-2", "--workers", "1", "--vectorize", *TINY]
+    straight = main([*common, "-f", str(tmp_path / "a")])
+    signal_at(monkeypatch, 50, signal.SIGINT)
+    with pytest.raises(RunInterrupted, match="--resume") as stopped:
+        main([*common, "-f", str(tmp_path / "b")])
+    assert stopped.value.exit_code == 130
+    cut = sorted((tmp_path / "b" / "selector").iterdir())
+    assert [OptionSelectors.read_model(checkpoint_model_path(d))[0]["episodes_done"] for d in cut] == [50, 50]
+    monkeypatch.undo()
+    for d in cut:  # each seed continues on its own, to the model it would have reached in the batch
+        main(["selector", "--resume", str(d), "--no-progress"])
+    for a, b in zip(straight, cut):
+        same_models(a, b)
