@@ -258,3 +258,14 @@ def test_ctrl_c_stops_every_vectorized_seed_at_a_checkpoint_and_each_resumes_to_
         main(["selector", "--resume", str(d), "--no-progress"])
     for a, b in zip(straight, cut):
         same_models(a, b)
+
+
+def test_vectorize_refuses_a_shared_learner_before_any_folder_exists(library, tmp_path):
+    from zoo.train import main
+
+    with pytest.raises(ValueError, match="parameter_sharing='full'"):
+        main(
+            ["selector", "--skills", str(library), "--seeds", "1-2", "--vectorize", "-f", str(tmp_path)]
+            + ["--set", "selector.parameter_sharing=full", "--no-progress"]
+        )
+    assert not (tmp_path / "selector").exists()

@@ -189,6 +189,10 @@ def selector_jobs(
     dirs = {seed: Path(method_dir) / f"seed_{seed}" for seed in seeds}
     for d in dirs.values():
         d.mkdir(parents=True)
+    if vectorize and not batchable(hp):
+        print(
+            f"--vectorize: {method} shares parameters or is lenient, which is not batched over seeds: one job per seed"
+        )
     if vectorize and batchable(hp):
         return [
             seed_batch_job([dirs[s] for s in group], skills, hp, group, method=method, **job_kwargs)

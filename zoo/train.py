@@ -234,9 +234,15 @@ def train_vectorized(
 ) -> list[Path]:
     """--vectorize: the seeds in one group per worker, each group trained as one computation
     (in this process when there is one group)."""
-    from zoo.seed_batch_training import seed_batch_job, seed_groups, train_seed_batch
+    from zoo.seed_batch_training import batchable, seed_batch_job, seed_groups, train_seed_batch
     from zoo.selector_training import SelectorRun
 
+    if not batchable(hp):  # refused before any folder exists
+        raise ValueError(
+            f"--vectorize: selector.parameter_sharing={hp.selector.parameter_sharing!r} and "
+            f"selector.lenient={hp.selector.lenient!r}: shared or lenient learners are not batched over "
+            "seeds (drop --vectorize)"
+        )
     groups = seed_groups(seeds, args.workers)
     dirs = {seed: next_run_dir(args.log_folder, "selector", spec.file_name()) for seed in seeds}
     env_id = spec.env_id
