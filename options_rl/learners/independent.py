@@ -208,14 +208,6 @@ class IndependentLearner(GradientLearner):
             weight = weight * torch.as_tensor(~forgiven, dtype=weight.dtype, device=self.device)
         return (weight * elementwise_loss(td, self.config.loss)).mean(dim=1).sum(), td.detach()
 
-    def train_step(self, progress_remaining: float) -> float | None:
-        """One update; the mean per-agent loss, or None while the buffers are too small."""
-        self.set_learning_rate(progress_remaining)
-        batch = self.sample(progress_remaining)
-        if batch is None:
-            return None
-        return self.update(batch, progress_remaining)
-
     def update(self, batch: dict[str, torch.Tensor], progress_remaining: float) -> float:
         """One gradient step on a sampled batch; the mean per-agent loss."""
         loss, td = self.loss(batch, progress_remaining)

@@ -58,13 +58,6 @@ class MixingLearner(GradientLearner):
         inds = self.rng.integers(0, self.joint_buffer.size(), self.config.batch_size)
         return {k: torch.as_tensor(v, device=self.device) for k, v in self.joint_buffer.arrays(inds).items()}
 
-    def train_step(self, progress_remaining: float) -> float | None:
-        self.set_learning_rate(progress_remaining)
-        batch = self.sample(progress_remaining)
-        if batch is None:
-            return None
-        return self.update(batch, progress_remaining)
-
     def update(self, batch: dict[str, torch.Tensor], progress_remaining: float) -> float:
         """One gradient step on a sampled batch; the team loss."""
         return self.apply(self.loss(batch, progress_remaining))

@@ -28,7 +28,7 @@ from stable_baselines3.common.logger import Logger
 from options_rl.learners.callbacks import SelectorCallback, as_callback
 from options_rl.learners.exploration import epsilon_greedy
 from options_rl.learners.independent import IndependentLearner, weighted_td
-from options_rl.learners.learner_base import NonFiniteTrainingError
+from options_rl.learners.learner_base import check_finite_loss
 from options_rl.learners.losses import elementwise_loss, hysteretic_weights
 from options_rl.learners.mixers import QMixer
 from options_rl.learners.mixing import MixingLearner
@@ -213,20 +213,17 @@ class SeedBatch:
                 break
         returns = []
         for s, m in enumerate(models):
-            learner = m.learner
-            value_fn = (
-                learner.bootstrap_values if isinstance(learner, IndependentLearner) and self._lambda_targets else None
-            )
             batch = m.collector.batch(
-                decisions[s], team_points[s], segments[s], shape, point.episode_return[self._block(s)], value_fn
+                decisions[s],
+                team_points[s],
+                segments[s],
+                shape,
+                point.episode_return[self._block(s)],
+                m.bootstrap_value_fn(),
             )
             m.learner.store(batch.agents, batch.team)
             returns.append(batch.episode_returns)
         return returns
-
-    @property
-    def _lambda_targets(self) -> bool:
-        return self.config.target == "lambda" and self.independent
 
     # ------------------------------------------------------------------ updates
     def train_step(self, progress_remaining: float) -> list[float | None]:
@@ -282,11 +279,7 @@ class SeedBatch:
         losses, td = losses_td
         values = losses.detach().cpu().tolist()
         for m, value in zip(self.models, values):
-            if not np.isfinite(value):
-                raise NonFiniteTrainingError(
-                    f"seed {m.seed}: the loss is {value} at update {m.learner.updates_done + 1}; the "
-                    "parameters are left at their last finite values"
-                )
+            check_finite_loss(value, m.learner.updates_done + 1, f"seed {m.seed}: ")
         self.optimizer.zero_grad()
         losses.sum().backward()
         self.optimizer.step(self.models[0].learner.optimizer.param_groups[0]["lr"])

@@ -27,7 +27,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import LinearSchedule, get_device
 
 from options_rl.learners.callbacks import SelectorCallback, as_callback
-from options_rl.learners.collector import SemiMDPCollector
+from options_rl.learners.collector import SemiMDPCollector, ValueFunction
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.controller import MultiAgentController
 from options_rl.learners.exploration import ExplorationPlan, committed_plan
@@ -201,14 +201,18 @@ class OptionSelectors:
         returns each episode's undiscounted team return [B]."""
         shape = (self.runner.n_envs, self.n_agents)
         plan = self.exploration_plan(shape, progress_remaining) if epsilon > 0 else None
-        value_fn = None
-        if self.config.target == "lambda" and isinstance(self.learner, IndependentLearner):
-            value_fn = self.learner.bootstrap_values
         batch = self.collector.collect(
-            self.controller, epsilon, self.rng, self._batch_seed(self.batches_done), plan, value_fn
+            self.controller, epsilon, self.rng, self._batch_seed(self.batches_done), plan, self.bootstrap_value_fn()
         )
         self.learner.store(batch.agents, batch.team)
         return batch.episode_returns
+
+    def bootstrap_value_fn(self) -> ValueFunction | None:
+        """What lambda-returns bootstrap from at collection (the learner's target values); None
+        for targets that need none."""
+        if self.config.target == "lambda" and isinstance(self.learner, IndependentLearner):
+            return self.learner.bootstrap_values
+        return None
 
     def train_step(self, progress_remaining: float) -> float | None:
         return self.learner.train_step(progress_remaining)
