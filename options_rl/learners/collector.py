@@ -12,6 +12,7 @@ from options_rl.learners.controller import MultiAgentController
 from options_rl.learners.exploration import ExplorationPlan
 from options_rl.learners.transitions import AgentTransitions, TeamTransitions
 from options_rl.wrappers.batched_options import BatchedOptionRunner
+from options_rl.wrappers.decision_points import DecisionPoint
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,63 @@ def lambda_return(
     return r + d * np.where(np.asarray(terminal, bool), 0.0, cont)
 
 
+class BatchRecord:
+    """The raw records of one batch of [B, N] agents (the runner's envs, or one block of them):
+    the options the agents run (chosen where and when), per decision point that ended options
+    (b, i, obs, option, return, duration, next obs, terminal), per team decision point (envs,
+    joint obs, joint options, states), and the team return [B] and primitive steps of the
+    segment between two decision points."""
+
+    def __init__(self, shape: tuple[int, int], obs_dim: int, gamma: float, team: bool) -> None:
+        self.shape, self.gamma, self.team = shape, gamma, team
+        self.pending_obs = np.zeros((*shape, obs_dim), dtype=np.float32)
+        self.pending_act = np.zeros(shape, dtype=np.int64)
+        self.decisions: list[tuple[np.ndarray, ...]] = []
+        self.team_points: list[tuple[np.ndarray, ...]] = []
+        self.segments: list[tuple[np.ndarray, int]] = []
+        self._open: tuple[np.ndarray, int] | None = None  # the segment since the last decision point
+
+    def choose(
+        self, obs: np.ndarray, needs_decision: np.ndarray, choices: np.ndarray, states: np.ndarray | None
+    ) -> None:
+        """At a decision point: the agents that need one start choices [B, N] at obs [B, N, D]
+        (a team point, with the envs' states [B, S] or None, where a mixer wants it)."""
+        nd = needs_decision
+        self.pending_obs[nd] = obs[nd]
+        self.pending_act[nd] = choices[nd]
+        if self.team:
+            envs = np.flatnonzero(nd.any(axis=1))
+            state = states[envs] if states is not None else np.zeros((len(envs), 1))
+            self.team_points.append((envs, self.pending_obs[envs].copy(), self.pending_act[envs].copy(), state))
+
+    def advance(self, point: DecisionPoint, block: slice = slice(None)) -> bool:
+        """Record the runner's step to `point` for this batch's envs (`block` of the runner's);
+        returns whether options of these envs ended there, which makes it their decision point
+        (else the step is part of a longer segment: another block's agents decided)."""
+        ret = point.team_return[block]
+        seg = self._open
+        self._open = (ret, point.steps) if seg is None else (seg[0] + self.gamma ** seg[1] * ret, seg[1] + point.steps)
+        ended = point.ended[block]
+        if not ended.any():
+            return False
+        self.segments.append(self._open)
+        self._open = None
+        b, i = np.nonzero(ended)
+        self.decisions.append(
+            (
+                b,
+                i,
+                self.pending_obs[b, i],
+                self.pending_act[b, i],
+                point.option_return[block][b, i],
+                point.option_duration[block][b, i],
+                point.next_obs[block][b, i],
+                point.agent_terminal[block][b, i],
+            )
+        )
+        return True
+
+
 class SemiMDPCollector:
     """Collects per-agent option transitions with "mc" (return to the episode's end), "smdp"
     (the option's own discounted reward, bootstrapped from where it ended) or "lambda"
@@ -82,57 +140,29 @@ class SemiMDPCollector:
             raise ValueError("lambda targets need a value function to bootstrap from")
         runner = self.runner
         point = runner.reset(seed=seed)
-        shape = point.needs_decision.shape
-        pending_obs = np.zeros(point.obs.shape, dtype=np.float32)
-        pending_act = np.zeros(shape, dtype=np.int64)
+        record = BatchRecord(point.needs_decision.shape, point.obs.shape[-1], self.gamma, self.team)
         t = 0
-        decisions: list[tuple[np.ndarray, ...]] = []
-        team_points: list[tuple[np.ndarray, ...]] = []
-        segments: list[tuple[np.ndarray, int]] = []
         while True:
-            nd = point.needs_decision
             choices = controller.explore(point.obs, epsilon, rng, plan, t, runner.initiation_mask(point.obs))
-            pending_obs[nd] = point.obs[nd]
-            pending_act[nd] = choices[nd]
-            if self.team:
-                envs = np.flatnonzero(nd.any(axis=1))
-                state = runner.state()[envs] if self.team_state else np.zeros((len(envs), 1))
-                team_points.append((envs, pending_obs[envs].copy(), pending_act[envs].copy(), state))
+            record.choose(point.obs, point.needs_decision, choices, self.states(runner))
             point = runner.step(choices)
             t += point.steps
-            segments.append((point.team_return, point.steps))
-            b, i = np.nonzero(point.ended)
-            decisions.append(
-                (
-                    b,
-                    i,
-                    pending_obs[b, i],
-                    pending_act[b, i],
-                    point.option_return[b, i],
-                    point.option_duration[b, i],
-                    point.next_obs[b, i],
-                    point.agent_terminal[b, i],
-                )
-            )
+            record.advance(point)
             if point.done.all():
                 break
-        return self.batch(decisions, team_points, segments, shape, point.episode_return, value_fn)
+        return self.transitions(record, point.episode_return, value_fn)
 
-    def batch(
-        self,
-        decisions: list[tuple[np.ndarray, ...]],
-        team_points: list[tuple[np.ndarray, ...]],
-        segments: list[tuple[np.ndarray, int]],
-        shape: tuple[int, int],
-        episode_returns: np.ndarray,
-        value_fn: ValueFunction | None = None,
+    def states(self, runner: BatchedOptionRunner) -> np.ndarray | None:
+        """`runner`'s global states [B, S] where the team transitions keep them, else None."""
+        return runner.state() if self.team and self.team_state else None
+
+    def transitions(
+        self, record: BatchRecord, episode_returns: np.ndarray, value_fn: ValueFunction | None = None
     ) -> CollectedBatch:
-        """The typed transitions of one batch of [B, N] agents from its raw records: per decision
-        point that ended options (b, i, obs, option, return, duration, next obs, terminal), per
-        team decision point (envs, joint obs, joint options, states), and the segments between
-        points (team return [B], primitive steps)."""
-        team = self._team_transitions(team_points, segments, shape[0]) if self.team else None
-        return CollectedBatch(self._agent_transitions(decisions, shape, value_fn), team, episode_returns)
+        """The typed transitions of one batch from its raw records."""
+        team = self._team_transitions(record.team_points, record.segments, record.shape[0]) if self.team else None
+        agents = self._agent_transitions(record.decisions, record.shape, value_fn)
+        return CollectedBatch(agents, team, episode_returns)
 
     def _agent_transitions(
         self, decisions: list[tuple[np.ndarray, ...]], shape: tuple[int, int], value_fn: ValueFunction | None = None

@@ -26,6 +26,7 @@ import torch
 from stable_baselines3.common.logger import Logger
 
 from options_rl.learners.callbacks import SelectorCallback, as_callback
+from options_rl.learners.collector import BatchRecord
 from options_rl.learners.exploration import epsilon_greedy
 from options_rl.learners.independent import IndependentLearner, weighted_td
 from options_rl.learners.learner_base import check_finite_loss
@@ -147,80 +148,38 @@ class SeedBatch:
         Seed s makes its draws at the decision points of its own envs: those where one of its
         agents' options ended, as when it runs alone; the team return between two of its points
         is the sum of the shorter segments that other seeds' points cut it into."""
-        runner, models, n_seeds = self.runner, self.models, self.n_seeds
-        n_agents = models[0].n_agents
-        shape = (self.block, n_agents)
+        runner, models = self.runner, self.models
+        shape = (self.block, models[0].n_agents)
         plans = [m.exploration_plan(shape, progress_remaining) if epsilon > 0 else None for m in models]
         point = runner.reset(seed=[m._batch_seed(m.batches_done) for m in models])
-        pending_obs = np.zeros((n_seeds, *shape, point.obs.shape[-1]), dtype=np.float32)
-        pending_act = np.zeros((n_seeds, *shape), dtype=np.int64)
-        decisions: list[list[tuple[np.ndarray, ...]]] = [[] for _ in models]
-        team_points: list[list[tuple[np.ndarray, ...]]] = [[] for _ in models]
-        segments: list[list[tuple[np.ndarray, int]]] = [[] for _ in models]
-        open_segment: list[tuple[np.ndarray, int] | None] = [None] * n_seeds
-        deciding = [True] * n_seeds  # at a decision point of the seed's own run
-        team = models[0].collector.team
-        gamma = models[0].collector.gamma
+        collectors = [m.collector for m in models]
+        records = [BatchRecord(shape, point.obs.shape[-1], c.gamma, c.team) for c in collectors]
+        deciding = [True] * self.n_seeds  # at a decision point of the seed's own run
         t = 0
         while True:
             q = self.q_values(point.obs)
             mask = runner.initiation_mask(point.obs)
-            states = runner.state() if team and models[0].collector.team_state else None
+            states = collectors[0].states(runner)
             choices = np.zeros(point.needs_decision.shape, dtype=np.int64)
-            for s, m in enumerate(models):
+            for s, (m, record) in enumerate(zip(models, records)):
                 if not deciding[s]:
                     continue
                 block = self._block(s)
-                nd = point.needs_decision[block]
                 c = epsilon_greedy(q[s], epsilon, m.rng, plans[s], t, None if mask is None else mask[block])
-                pending_obs[s][nd] = point.obs[block][nd]
-                pending_act[s][nd] = c[nd]
-                if team:
-                    envs = np.flatnonzero(nd.any(axis=1))
-                    state = states[block][envs] if states is not None else np.zeros((len(envs), 1))
-                    team_points[s].append((envs, pending_obs[s][envs].copy(), pending_act[s][envs].copy(), state))
+                record.choose(
+                    point.obs[block], point.needs_decision[block], c, None if states is None else states[block]
+                )
                 choices[block] = c
             point = runner.step(choices)
             t += point.steps
-            for s in range(n_seeds):
+            for s, record in enumerate(records):
                 block = self._block(s)
-                seg = open_segment[s]
-                ret = point.team_return[block]
-                open_segment[s] = (
-                    (ret, point.steps) if seg is None else (seg[0] + gamma ** seg[1] * ret, seg[1] + point.steps)
-                )
-                ended = point.ended[block]
-                deciding[s] = False
-                if not ended.any():
-                    continue
-                segments[s].append(open_segment[s])  # type: ignore[arg-type]
-                open_segment[s] = None
-                b, i = np.nonzero(ended)
-                decisions[s].append(
-                    (
-                        b,
-                        i,
-                        pending_obs[s][b, i],
-                        pending_act[s][b, i],
-                        point.option_return[block][b, i],
-                        point.option_duration[block][b, i],
-                        point.next_obs[block][b, i],
-                        point.agent_terminal[block][b, i],
-                    )
-                )
-                deciding[s] = not point.done[block].all()
+                deciding[s] = record.advance(point, block) and not point.done[block].all()
             if point.done.all():
                 break
         returns = []
-        for s, m in enumerate(models):
-            batch = m.collector.batch(
-                decisions[s],
-                team_points[s],
-                segments[s],
-                shape,
-                point.episode_return[self._block(s)],
-                m.bootstrap_value_fn(),
-            )
+        for s, (m, record) in enumerate(zip(models, records)):
+            batch = m.collector.transitions(record, point.episode_return[self._block(s)], m.bootstrap_value_fn())
             m.learner.store(batch.agents, batch.team)
             returns.append(batch.episode_returns)
         return returns
