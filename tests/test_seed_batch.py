@@ -17,8 +17,8 @@ from options_rl.options import OptionLibrary
 from options_rl.wrappers import VectorParallelEnv
 from tests.helpers import TINY, same_models
 from zoo.env_registry import EnvSpec
-from zoo.seed_batch_training import seed_groups
-from zoo.selector_training import make_runner
+from zoo.selector_jobs import seed_groups
+from zoo.selector_settings import make_runner
 
 BASE = dict(n_parallel_episodes=10, learning_starts=10, batch_size=16, buffer_size=3000)
 VARIANTS = {
@@ -175,8 +175,8 @@ def test_vectorized_runs_write_the_same_folders_as_separate_runs(library, tmp_pa
 
 
 def test_a_stopped_vectorized_job_resumes_to_the_same_models(library, tmp_path):
-    from zoo.seed_batch_training import seed_batch_job
-    from zoo.selector_training import SelectorRunHyperparams
+    from zoo.selector_jobs import seed_batch_job
+    from zoo.selector_settings import SelectorRunHyperparams
 
     hp = SelectorRunHyperparams.from_dict(
         {
@@ -209,8 +209,8 @@ def test_a_stopped_vectorized_job_resumes_to_the_same_models(library, tmp_path):
 
 
 def test_vectorize_makes_one_job_per_worker_where_it_can_and_one_per_seed_elsewhere(library, tmp_path):
-    from zoo.seed_batch_training import selector_jobs
-    from zoo.selector_training import SelectorRunHyperparams
+    from zoo.selector_jobs import selector_jobs
+    from zoo.selector_settings import SelectorRunHyperparams
 
     plain = SelectorRunHyperparams.from_dict({})
     shared = SelectorRunHyperparams.from_dict({"selector": {"parameter_sharing": "full"}})

@@ -14,7 +14,8 @@ import pytest
 
 from tests.helpers import TINY, same_models
 from zoo.jobs import JobRunner
-from zoo.selector_training import SelectorRunHyperparams, selector_job
+from zoo.selector_jobs import selector_job
+from zoo.selector_settings import SelectorRunHyperparams
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}

@@ -25,7 +25,7 @@ def run_dir(library, tmp_path_factory) -> Path:
 
 def test_the_final_test_uses_held_out_starts_that_validation_never_sees(run_dir):
     from envs.multi_rover import BatchedRoverCore
-    from zoo.selector_training import EVALUATION_SEED_BASE, MAX_SEED, TEST_STARTS_SEED
+    from zoo.selector_settings import EVALUATION_SEED_BASE, MAX_SEED, TEST_STARTS_SEED
 
     with np.load(run_dir / "test.npz") as test:  # tested before training and at the end (test_every 1000)
         assert test["timesteps"].tolist() == [0, 100] and test["results"].shape == (2, 40)

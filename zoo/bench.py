@@ -256,7 +256,7 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
     from options_rl.learners.seed_batch import SeedBatch
     from zoo.env_registry import EnvSpec
     from zoo.hyperparams_io import load_hyperparams
-    from zoo.selector_training import SelectorRunHyperparams, make_runner
+    from zoo.selector_settings import SelectorRunHyperparams, make_runner
 
     hp = SelectorRunHyperparams.from_dict(load_hyperparams(yml, "MultiRover-v0"))
     spec, per_seed = EnvSpec("MultiRover-v0"), hp.selector.n_parallel_episodes

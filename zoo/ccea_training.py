@@ -59,7 +59,8 @@ def run_ccea(
     The team of champions is evaluated on the run's validation starts (as a selector run's) and
     tested on the held-out test starts; with `run_dir`, evaluations.npz, test.npz and
     progress.csv (one row per generation) are written there as for a selector run."""
-    from zoo.selector_training import EVALUATION_SEED_BASE, TEST_STARTS_SEED, write_summary
+    from zoo.selector_settings import EVALUATION_SEED_BASE, TEST_STARTS_SEED
+    from zoo.selector_training import write_summary
 
     ccea = make_ccea(config, credit, seed, evolution=evolution)
     folder = None if run_dir is None else Path(run_dir)

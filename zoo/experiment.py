@@ -109,8 +109,8 @@ def main(argv: list[str] | None = None) -> Path:
 def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[str, Any]]:
     """Validate everything, claim the folder, train the skills if none are given, and list the jobs."""
     from zoo.env_registry import EnvSpec
-    from zoo.seed_batch_training import selector_jobs
-    from zoo.selector_training import SelectorRunHyperparams
+    from zoo.selector_jobs import selector_jobs
+    from zoo.selector_settings import SelectorRunHyperparams
     from zoo.task_suite import get_task
 
     preset = PRESETS[args.name]

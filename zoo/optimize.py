@@ -147,7 +147,8 @@ class SelectorTrials:
         self.folder, self.n_seeds, self.runner = folder, n_seeds, runner
 
     def __call__(self, trial: Any, budget: int) -> float:
-        from zoo.selector_training import SelectorRunHyperparams, selector_job
+        from zoo.selector_jobs import selector_job
+        from zoo.selector_settings import SelectorRunHyperparams
 
         params = sample(trial, self.space)  # the same values at every stage: Optuna repeats a trial's suggestions
         hp = SelectorRunHyperparams.from_dict(with_params(self.base, params))
@@ -218,7 +219,7 @@ def main(argv: list[str] | None = None) -> Any:
         )
     if args.skills is None:
         raise ValueError("--skills LIBRARY is required (or --trial-id N to export a trial)")
-    from zoo.selector_training import SelectorRunHyperparams
+    from zoo.selector_settings import SelectorRunHyperparams
 
     hp = SelectorRunHyperparams.from_dict(base)
     EnvSpec(args.env, hp.env_kwargs).load_library(args.skills)  # refuse a bad library before any trial

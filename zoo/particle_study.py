@@ -29,13 +29,8 @@ from zoo.hyperparams_io import load_hyperparams
 from zoo.jobs import Job
 from zoo.run_dirs import command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.selector_training import (
-    EVALUATION_SEED_BASE,
-    TEST_STARTS_SEED,
-    SelectorRunHyperparams,
-    make_runner,
-    selector_job,
-)
+from zoo.selector_jobs import selector_job
+from zoo.selector_settings import EVALUATION_SEED_BASE, TEST_STARTS_SEED, SelectorRunHyperparams, make_runner
 from zoo.sweeps import add_runner_arguments, runner_from_args
 
 ENV_ID = "mpe2.simple_spread_v3:parallel_env"

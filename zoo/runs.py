@@ -13,7 +13,7 @@ from options_rl.learners.persistence import checkpoint_model_path, has_checkpoin
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner
 from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
-from zoo.selector_training import SelectorRunHyperparams, make_runner
+from zoo.selector_settings import SelectorRunHyperparams, make_runner
 
 
 @dataclass

@@ -15,17 +15,16 @@ import contextlib
 import signal
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
 from options_rl.common_io import remove_stale_temp_files
 from options_rl.learners import NonFiniteTrainingError
 from options_rl.learners.persistence import has_checkpoint
 from options_rl.learners.seed_batch import SeedBatch
-from zoo.env_registry import DEFAULT_ENV_ID
-from zoo.jobs import Job, one_core
-from zoo.run_dirs import RunLock, write_run_metadata
-from zoo.selector_training import SelectorRun, SelectorRunHyperparams, make_runner
+from zoo.jobs import one_core
+from zoo.run_dirs import RunLock
+from zoo.selector_settings import make_runner
+from zoo.selector_training import SelectorRun
 
 
 def train_seed_batch(
@@ -99,115 +98,3 @@ def _install_signal_handlers(runs: list[SelectorRun]) -> dict[int, Any]:
             run.stop_signal = signum
 
     return {signum: signal.signal(signum, request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}
-
-
-def seed_batch_job(
-    run_dirs: list[Path],
-    skills: str,
-    hp: SelectorRunHyperparams,
-    seeds: list[int],
-    method: str = "selector",
-    env_id: str = DEFAULT_ENV_ID,
-    task: str | None = None,
-    tensorboard_log: str | None = None,
-    device: str = "cpu",
-) -> Job:
-    """Write each seed's config.yml and command.txt (as selector_job does) and return the one
-    (resumable) job that trains the seeds together."""
-    if len(run_dirs) != len(seeds):
-        raise ValueError(f"seed_batch_job: {len(run_dirs)} run folders for {len(seeds)} seeds")
-    for run_dir, seed in zip(run_dirs, seeds):
-        meta = {"env_id": env_id, "seed": seed, "skills": skills, "method": method, "hyperparams": hp.to_dict()}
-        meta["vectorized_with"] = list(seeds)
-        write_run_metadata(run_dir, meta if task is None else {**meta, "task": task})
-    return Job(
-        "zoo.seed_batch_training:train_seed_batch_job",
-        {
-            "run_dirs": [str(d) for d in run_dirs],
-            "library": skills,
-            "hyperparams": hp.to_dict(),
-            "seeds": list(seeds),
-            "method": method,
-            "env_id": env_id,
-            "tensorboard_log": None if tensorboard_log is None else str(tensorboard_log),
-            "device": device,
-        },
-        label=f"{method} seeds {seeds[0]}..{seeds[-1]}" if len(seeds) > 1 else f"{method} seed {seeds[0]}",
-        resumable=True,
-    )
-
-
-def train_seed_batch_job(
-    run_dirs: list[str],
-    library: str,
-    hyperparams: dict[str, Any],
-    seeds: list[int],
-    method: str = "selector",
-    resume: bool = False,
-    env_id: str = DEFAULT_ENV_ID,
-    stop_at: int | None = None,
-    tensorboard_log: str | None = None,
-    device: str = "cpu",
-) -> dict[str, Any]:
-    """A job for zoo.jobs: the seeds' runs trained together; the result holds each seed's
-    result under "seed_results" (zoo.jobs.expand_results flattens them)."""
-    hp = SelectorRunHyperparams.from_dict(hyperparams)
-    runs = [
-        SelectorRun(Path(d), Path(library), hp, seed, env_id, tensorboard_log, device)
-        for d, seed in zip(run_dirs, seeds)
-    ]
-    results = [{**r, "method": method} for r in train_seed_batch(runs, progress=False, resume=resume, stop_at=stop_at)]
-    return {
-        "seed_results": results,
-        "seeds": list(seeds),
-        "method": method,
-        "interrupted": next((r["interrupted"] for r in results if r["interrupted"]), None),
-        "finished": all(r["finished"] for r in results),
-    }
-
-
-def batchable(hp: SelectorRunHyperparams) -> bool:
-    """Whether SeedBatch trains this config's seeds together (not with shared parameters or leniency)."""
-    return hp.selector.parameter_sharing == "none" and not hp.selector.lenient
-
-
-def selector_jobs(
-    method_dir: Path,
-    skills: str,
-    hp: SelectorRunHyperparams,
-    seeds: list[int],
-    method: str,
-    vectorize: bool = False,
-    workers: int = 1,
-    **job_kwargs: Any,
-) -> list[Job]:
-    """The jobs of one method's seeds, each in method_dir/seed_<s>: with `vectorize` (and a
-    config SeedBatch can batch), one job per group of seeds (one group per worker), else one
-    job per seed. job_kwargs: env_id, task, tensorboard_log, device."""
-    from zoo.selector_training import selector_job
-
-    dirs = {seed: Path(method_dir) / f"seed_{seed}" for seed in seeds}
-    for d in dirs.values():
-        d.mkdir(parents=True)
-    if vectorize and not batchable(hp):
-        print(
-            f"--vectorize: {method} shares parameters or is lenient, which is not batched over seeds: one job per seed"
-        )
-    if vectorize and batchable(hp):
-        return [
-            seed_batch_job([dirs[s] for s in group], skills, hp, group, method=method, **job_kwargs)
-            for group in seed_groups(seeds, workers)
-        ]
-    return [selector_job(dirs[s], skills, hp, s, method=method, **job_kwargs) for s in seeds]
-
-
-def seed_groups(seeds: list[int], n_groups: int) -> list[list[int]]:
-    """The seeds split into at most n_groups consecutive groups of near-equal size (one per worker)."""
-    n = max(1, min(n_groups, len(seeds)))
-    size, extra = divmod(len(seeds), n)
-    out, start = [], 0
-    for g in range(n):
-        end = start + size + (1 if g < extra else 0)
-        out.append(seeds[start:end])
-        start = end
-    return out

@@ -1,4 +1,5 @@
-"""Wiring of option selectors to an env (the rovers by default): runners, one seed's run on disk.
+"""One seed's selector run on disk (the settings and runners are zoo.selector_settings', the
+jobs that run it zoo.selector_jobs').
 
 A run folder holds config.yml, command.txt, progress.csv, evaluations.npz, model.zip and the
 checkpoint (checkpoint.json naming its files). The folder is locked while a process trains in
@@ -8,13 +9,12 @@ complete checkpoint and refuses one made with other settings.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,106 +22,26 @@ import numpy as np
 from stable_baselines3.common.logger import KVWriter, Logger, TensorBoardOutputFormat
 
 from options_rl.common_io import atomic_write_text, remove_stale_temp_files
-from options_rl.config_utils import dataclass_from_dict
-from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig
+from options_rl.learners import NonFiniteTrainingError, OptionSelectors
 from options_rl.learners.persistence import has_checkpoint
-from options_rl.options import OptionLibrary
-from options_rl.validation import bytes_text, check_choice, check_int
+from options_rl.validation import bytes_text, check_int
 from options_rl.wrappers import BatchedOptionRunner
-from options_rl.wrappers.decision_points import DECISION_MODES
 from zoo.csv_log import AppendingCSVOutputFormat
 from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
 from zoo.evaluation_log import EvaluationLog
-from zoo.jobs import Job, one_core
+from zoo.jobs import one_core
 from zoo.progress import progress_bar
-from zoo.run_dirs import RunLock, write_run_metadata
-
-EVALUATION_SEED_BASE = 10_000  # validation starts of seed s: the seed stream 10_000 + s
-# Test starts: one fixed seed, the same for every method and training seed, so that runs are
-# compared on the same held-out start states; validation (10_000 + s, s < MAX_SEED) and the
-# training batches (SeedSequence([s, batch]) hashes) never use it.
-TEST_STARTS_SEED = 987_654_321
-MAX_SEED = 1_000_000
-MAX_EPISODES = 100_000_000
-
-
-@dataclass(frozen=True)
-class SelectorRunHyperparams:
-    env_kwargs: dict[str, Any] = field(default_factory=dict)
-    n_episodes: int = 15000
-    decision_mode: str = "fixed"
-    decision_period: int | None = None  # fixed mode: steps between decisions (None: the options' max_steps)
-    eval_every: int = 500
-    n_eval_episodes: int = 200
-    n_test_episodes: int = 1000  # test episodes on the held-out TEST_STARTS_SEED starts
-    test_every: int = 1000  # episodes between tests (for sample-efficiency curves); the last one is the final test
-    checkpoint_every: int = 2500
-    selector: SelectorConfig = SelectorConfig()
-
-    def __post_init__(self) -> None:
-        def label(name: str) -> str:
-            return f"selector hyperparameter {name}"
-
-        if self.decision_period is not None:
-            object.__setattr__(self, "decision_period", check_int(label("decision_period"), self.decision_period, 1))
-        check_choice(label("decision_mode"), self.decision_mode, DECISION_MODES)
-        for name in (
-            "n_episodes",
-            "eval_every",
-            "n_eval_episodes",
-            "checkpoint_every",
-            "n_test_episodes",
-            "test_every",
-        ):
-            object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
-        if not isinstance(self.env_kwargs, dict):
-            raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of the env's kwargs")
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> SelectorRunHyperparams:
-        if not isinstance(data, dict):
-            raise ValueError(f"selector hyperparameters: expected a mapping, got {type(data).__name__}")
-        data = dict(data)
-        data["selector"] = SelectorConfig.from_dict(data.get("selector", {}))
-        return dataclass_from_dict(cls, data, "selector hyperparameters")
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            **{f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "selector"},
-            "selector": self.selector.to_dict(),
-        }
-
-
-def make_runner(
-    spec: EnvSpec,
-    library: OptionLibrary,
-    decision_mode: str,
-    n_envs: int,
-    period: int | None = None,
-    gamma: float = 1.0,
-) -> BatchedOptionRunner:
-    """The env's batched form running the library's options; in termination mode the domain's
-    sync event (for the rovers: the sequence advanced) makes every agent of an env choose again."""
-    return BatchedOptionRunner(
-        spec.make_batched(n_envs),
-        list(library),
-        decision_mode=decision_mode,
-        period=period,
-        gamma=gamma,
-        sync_event=spec.sync_event(),
-    )
-
-
-def changed_settings(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> list[str]:
-    """'key: saved -> wanted' for every leaf where two nested mappings differ."""
-    out = []
-    for key in sorted(set(saved) | set(wanted)):
-        a, b = saved.get(key), wanted.get(key)
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += changed_settings(a, b, f"{prefix}{key}.")
-        elif a != b:
-            out.append(f"{prefix}{key}: {a!r} -> {b!r}")
-    return out
+from zoo.run_dirs import RunLock
+from zoo.selector_settings import (
+    EVALUATION_SEED_BASE,
+    MAX_SEED,
+    TEST_STARTS_SEED,
+    SelectorRunHyperparams,
+    changed_settings,
+    make_runner,
+    make_test_runners,
+    test_returns,
+)
 
 
 class SelectorRun:
@@ -357,78 +277,3 @@ def write_summary(run_dir: Path, seconds: float, episodes_per_batch: int, episod
         Path(run_dir) / "summary.json",
         json.dumps({"seconds": seconds, "episodes": episodes, "episodes_per_batch": episodes_per_batch}),
     )
-
-
-def make_test_runners(
-    spec: EnvSpec, library: OptionLibrary, hp: SelectorRunHyperparams, chunk: int = 1000
-) -> list[BatchedOptionRunner]:
-    """Runners for the hp.n_test_episodes test episodes, in batches of `chunk` envs."""
-    sizes = [min(chunk, hp.n_test_episodes - lo) for lo in range(0, hp.n_test_episodes, chunk)]
-    return [make_runner(spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma) for n in sizes]
-
-
-def test_returns(model: OptionSelectors, runners: list[BatchedOptionRunner]) -> np.ndarray:
-    """Greedy team returns [sum of the runners' envs] on the test starts: batch c from seed
-    TEST_STARTS_SEED + c."""
-    return np.concatenate([model.evaluate(runner, seed=TEST_STARTS_SEED + c) for c, runner in enumerate(runners)])
-
-
-def selector_job(
-    run_dir: Path,
-    skills: str,
-    hp: SelectorRunHyperparams,
-    seed: int,
-    method: str = "selector",
-    env_id: str = DEFAULT_ENV_ID,
-    task: str | None = None,
-    tensorboard_log: str | None = None,
-    device: str = "cpu",
-) -> Job:
-    """Write the run folder's config.yml (with the method's and the task's names, for the report)
-    and command.txt, and return the (resumable) job that trains it."""
-    meta = {"env_id": env_id, "seed": seed, "skills": skills, "method": method, "hyperparams": hp.to_dict()}
-    write_run_metadata(run_dir, meta if task is None else {**meta, "task": task})
-    return Job(
-        "zoo.selector_training:train_selector_job",
-        {
-            "run_dir": str(run_dir),
-            "library": skills,
-            "hyperparams": hp.to_dict(),
-            "seed": seed,
-            "method": method,
-            "env_id": env_id,
-            "tensorboard_log": None if tensorboard_log is None else str(tensorboard_log),
-            "device": device,
-        },
-        label=f"{method} seed {seed}",
-        resumable=True,
-    )
-
-
-def train_selector_job(
-    run_dir: str,
-    library: str,
-    hyperparams: dict[str, Any],
-    seed: int,
-    method: str = "selector",
-    resume: bool = False,
-    env_id: str = DEFAULT_ENV_ID,
-    stop_at: int | None = None,
-    tensorboard_log: str | None = None,
-    device: str = "cpu",
-) -> dict[str, Any]:
-    """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes).
-    With `resume`, it continues from the folder's checkpoint where there is one (a retried or
-    resumed job), else starts afresh; with `stop_at`, it checkpoints and stops there (a stage
-    of a pruned search) and continues to hp.n_episodes on a later resume."""
-    run = SelectorRun(
-        Path(run_dir),
-        Path(library),
-        SelectorRunHyperparams.from_dict(hyperparams),
-        seed,
-        env_id,
-        tensorboard_log,
-        device,
-    )
-    result = run.train(progress=False, resume=resume and has_checkpoint(run_dir), stop_at=stop_at)
-    return {**result, "method": method}

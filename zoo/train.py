@@ -104,7 +104,8 @@ def interrupted_message(result: dict[str, Any]) -> RunInterrupted:
 
 def resume_selector_command(args: argparse.Namespace) -> list[Path]:
     from zoo.runs import read_run_config
-    from zoo.selector_training import SelectorRun, SelectorRunHyperparams, changed_settings
+    from zoo.selector_settings import SelectorRunHyperparams, changed_settings
+    from zoo.selector_training import SelectorRun
 
     run_dir = Path(args.resume)
     config_path = run_dir / "config.yml"
@@ -165,7 +166,8 @@ def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any
 
 
 def train_selector_command(args: argparse.Namespace) -> list[Path]:
-    from zoo.selector_training import SelectorRunHyperparams, selector_job
+    from zoo.selector_jobs import selector_job
+    from zoo.selector_settings import SelectorRunHyperparams
 
     if args.resume is not None:
         return resume_selector_command(args)
@@ -234,7 +236,8 @@ def train_vectorized(
 ) -> list[Path]:
     """--vectorize: the seeds in one group per worker, each group trained as one computation
     (in this process when there is one group)."""
-    from zoo.seed_batch_training import batchable, seed_batch_job, seed_groups, train_seed_batch
+    from zoo.seed_batch_training import train_seed_batch
+    from zoo.selector_jobs import batchable, seed_batch_job, seed_groups
     from zoo.selector_training import SelectorRun
 
     if not batchable(hp):  # refused before any folder exists

@@ -1,0 +1,119 @@
+"""A selector run's settings (the zoo's keys around SelectorConfig), the seed streams of its
+starts, and the runners it trains and is tested on."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from options_rl.config_utils import dataclass_from_dict
+from options_rl.learners import OptionSelectors, SelectorConfig
+from options_rl.options import OptionLibrary
+from options_rl.validation import check_choice, check_int
+from options_rl.wrappers import BatchedOptionRunner
+from options_rl.wrappers.decision_points import DECISION_MODES
+from zoo.env_registry import EnvSpec
+
+EVALUATION_SEED_BASE = 10_000  # validation starts of seed s: the seed stream 10_000 + s
+# Test starts: one fixed seed, the same for every method and training seed, so that runs are
+# compared on the same held-out start states; validation (10_000 + s, s < MAX_SEED) and the
+# training batches (SeedSequence([s, batch]) hashes) never use it.
+TEST_STARTS_SEED = 987_654_321
+MAX_SEED = 1_000_000
+MAX_EPISODES = 100_000_000
+
+
+@dataclass(frozen=True)
+class SelectorRunHyperparams:
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    n_episodes: int = 15000
+    decision_mode: str = "fixed"
+    decision_period: int | None = None  # fixed mode: steps between decisions (None: the options' max_steps)
+    eval_every: int = 500
+    n_eval_episodes: int = 200
+    n_test_episodes: int = 1000  # test episodes on the held-out TEST_STARTS_SEED starts
+    test_every: int = 1000  # episodes between tests (for sample-efficiency curves); the last one is the final test
+    checkpoint_every: int = 2500
+    selector: SelectorConfig = SelectorConfig()
+
+    def __post_init__(self) -> None:
+        def label(name: str) -> str:
+            return f"selector hyperparameter {name}"
+
+        if self.decision_period is not None:
+            object.__setattr__(self, "decision_period", check_int(label("decision_period"), self.decision_period, 1))
+        check_choice(label("decision_mode"), self.decision_mode, DECISION_MODES)
+        for name in (
+            "n_episodes",
+            "eval_every",
+            "n_eval_episodes",
+            "checkpoint_every",
+            "n_test_episodes",
+            "test_every",
+        ):
+            object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
+        if not isinstance(self.env_kwargs, dict):
+            raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of the env's kwargs")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SelectorRunHyperparams:
+        if not isinstance(data, dict):
+            raise ValueError(f"selector hyperparameters: expected a mapping, got {type(data).__name__}")
+        data = dict(data)
+        data["selector"] = SelectorConfig.from_dict(data.get("selector", {}))
+        return dataclass_from_dict(cls, data, "selector hyperparameters")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            **{f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "selector"},
+            "selector": self.selector.to_dict(),
+        }
+
+
+def make_runner(
+    spec: EnvSpec,
+    library: OptionLibrary,
+    decision_mode: str,
+    n_envs: int,
+    period: int | None = None,
+    gamma: float = 1.0,
+) -> BatchedOptionRunner:
+    """The env's batched form running the library's options; in termination mode the domain's
+    sync event (for the rovers: the sequence advanced) makes every agent of an env choose again."""
+    return BatchedOptionRunner(
+        spec.make_batched(n_envs),
+        list(library),
+        decision_mode=decision_mode,
+        period=period,
+        gamma=gamma,
+        sync_event=spec.sync_event(),
+    )
+
+
+def changed_settings(saved: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> list[str]:
+    """'key: saved -> wanted' for every leaf where two nested mappings differ."""
+    out = []
+    for key in sorted(set(saved) | set(wanted)):
+        a, b = saved.get(key), wanted.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += changed_settings(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append(f"{prefix}{key}: {a!r} -> {b!r}")
+    return out
+
+
+def make_test_runners(
+    spec: EnvSpec, library: OptionLibrary, hp: SelectorRunHyperparams, chunk: int = 1000
+) -> list[BatchedOptionRunner]:
+    """Runners for the hp.n_test_episodes test episodes, in batches of `chunk` envs."""
+    sizes = [min(chunk, hp.n_test_episodes - lo) for lo in range(0, hp.n_test_episodes, chunk)]
+    return [make_runner(spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma) for n in sizes]
+
+
+def test_returns(model: OptionSelectors, runners: list[BatchedOptionRunner]) -> np.ndarray:
+    """Greedy team returns [sum of the runners' envs] on the test starts: batch c from seed
+    TEST_STARTS_SEED + c."""
+    return np.concatenate([model.evaluate(runner, seed=TEST_STARTS_SEED + c) for c, runner in enumerate(runners)])
