@@ -32,6 +32,20 @@ def write_selector_metadata(
     write_run_metadata(run_dir, meta if task is None else {**meta, "task": task})
 
 
+def _shared_kwargs(
+    skills: str, hp: SelectorRunHyperparams, method: str, env_id: str, tensorboard_log: str | None, device: str
+) -> dict[str, Any]:
+    """The job arguments a per-seed and a vectorised selector job share (plain values)."""
+    return {
+        "library": skills,
+        "hyperparams": hp.to_dict(),
+        "method": method,
+        "env_id": env_id,
+        "tensorboard_log": None if tensorboard_log is None else str(tensorboard_log),
+        "device": device,
+    }
+
+
 def selector_job(
     run_dir: Path,
     skills: str,
@@ -48,16 +62,7 @@ def selector_job(
     write_selector_metadata(run_dir, skills, hp, seed, method, env_id, task)
     return Job(
         "zoo.selector_jobs:train_selector_job",
-        {
-            "run_dir": str(run_dir),
-            "library": skills,
-            "hyperparams": hp.to_dict(),
-            "seed": seed,
-            "method": method,
-            "env_id": env_id,
-            "tensorboard_log": None if tensorboard_log is None else str(tensorboard_log),
-            "device": device,
-        },
+        {"run_dir": str(run_dir), "seed": seed, **_shared_kwargs(skills, hp, method, env_id, tensorboard_log, device)},
         label=f"{method} seed {seed}",
         resumable=True,
     )
@@ -113,13 +118,8 @@ def seed_batch_job(
         "zoo.selector_jobs:train_seed_batch_job",
         {
             "run_dirs": [str(d) for d in run_dirs],
-            "library": skills,
-            "hyperparams": hp.to_dict(),
             "seeds": list(seeds),
-            "method": method,
-            "env_id": env_id,
-            "tensorboard_log": None if tensorboard_log is None else str(tensorboard_log),
-            "device": device,
+            **_shared_kwargs(skills, hp, method, env_id, tensorboard_log, device),
         },
         label=f"{method} seeds {seeds[0]}..{seeds[-1]}" if len(seeds) > 1 else f"{method} seed {seeds[0]}",
         resumable=True,
