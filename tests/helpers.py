@@ -1,10 +1,12 @@
-"""What several test modules share: tiny zoo budgets, model comparison, a stop at an episode."""
+"""What several test modules share: tiny zoo budgets, model and training-state comparison, a
+stop at an episode."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from options_rl.learners import OptionSelectors
 
@@ -45,3 +47,24 @@ def signal_at(monkeypatch, episodes: int, signum: int) -> None:
         return result
 
     monkeypatch.setattr(SelectorRun, "evaluate_now", evaluate_then_signal)
+
+
+def assert_same_training(a: OptionSelectors, b: OptionSelectors) -> None:
+    """Assert that two models are in the same training state: counters, training rewards,
+    parameters, targets, Adam state, every buffer field and the generator."""
+    assert a.episode_rewards == b.episode_rewards
+    assert (a.episodes_done, a.batches_done, a.updates_done) == (b.episodes_done, b.batches_done, b.updates_done)
+    for pa, pb in zip(a.learner.parameters, b.learner.parameters):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
+    for pa, pb in zip(a.q_target.parameters(), b.q_target.parameters()):
+        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
+    sa, sb = a.optimizer.state_dict()["state"], b.optimizer.state_dict()["state"]
+    assert sa.keys() == sb.keys() and sa
+    for k in sa:
+        for name in ("step", "exp_avg", "exp_avg_sq"):
+            torch.testing.assert_close(sa[k][name], sb[k][name], rtol=0, atol=0)
+    arrays_a, arrays_b = a.learner.buffer_arrays(), b.learner.buffer_arrays()
+    assert arrays_a.keys() == arrays_b.keys()
+    for k in arrays_a:
+        np.testing.assert_array_equal(arrays_a[k], arrays_b[k])
+    assert a.rng.bit_generator.state == b.rng.bit_generator.state

@@ -15,7 +15,7 @@ from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.learners.seed_batch import SeedBatch
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import VectorParallelEnv
-from tests.helpers import TINY, same_models
+from tests.helpers import TINY, assert_same_training, same_models
 from zoo.env_registry import EnvSpec
 from zoo.selector_jobs import seed_groups
 from zoo.selector_settings import make_runner
@@ -53,25 +53,6 @@ def models_for(library, variant: str) -> tuple[list[OptionSelectors], str]:
     mode, overrides = VARIANTS[variant]
     config = SelectorConfig(**{**BASE, **overrides})
     return [OptionSelectors(runner(library, mode, 10), config, seed=s) for s in SEEDS], mode
-
-
-def assert_same_training(a: OptionSelectors, b: OptionSelectors) -> None:
-    assert a.episode_rewards == b.episode_rewards
-    assert (a.episodes_done, a.batches_done, a.updates_done) == (b.episodes_done, b.batches_done, b.updates_done)
-    for pa, pb in zip(a.learner.parameters, b.learner.parameters):
-        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
-    for pa, pb in zip(a.q_target.parameters(), b.q_target.parameters()):
-        torch.testing.assert_close(pa, pb, rtol=0, atol=0)
-    sa, sb = a.optimizer.state_dict()["state"], b.optimizer.state_dict()["state"]
-    assert sa.keys() == sb.keys() and sa
-    for k in sa:
-        for name in ("step", "exp_avg", "exp_avg_sq"):
-            torch.testing.assert_close(sa[k][name], sb[k][name], rtol=0, atol=0)
-    arrays_a, arrays_b = a.learner.buffer_arrays(), b.learner.buffer_arrays()
-    assert arrays_a.keys() == arrays_b.keys()
-    for k in arrays_a:
-        np.testing.assert_array_equal(arrays_a[k], arrays_b[k])
-    assert a.rng.bit_generator.state == b.rng.bit_generator.state
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))

@@ -33,6 +33,8 @@ def global_state(config: RoverConfig, positions: np.ndarray, headings: np.ndarra
 class BatchedRoverCore:
     """The one source of the multi-rover dynamics, vectorised over envs and rovers."""
 
+    replayable = True  # no randomness inside step: an episode follows from its reset seed and the actions
+
     def __init__(self, config: RoverConfig | None = None, n_envs: int = 1) -> None:
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"n_envs={n_envs!r}: must be an integer >= 1")

@@ -85,6 +85,7 @@ class OptionReplayBuffer(ReplayBuffer):
         return slots
 
     BOOTSTRAP_FIELDS = ("next_observations", "dones", "discounts")
+    REBUILT = ("observations", "next_observations")  # what a replay log rebuilds (replay_log.py)
 
     def arrays(self, inds: np.ndarray, bootstrap: bool = True) -> dict[str, np.ndarray]:
         """The transitions at slots `inds` as numpy arrays (for stacking across agents);
@@ -111,14 +112,17 @@ class OptionReplayBuffer(ReplayBuffer):
             discounts=self.to_torch(a["discounts"][:, None]),
         )
 
-    def state(self, bootstrap: bool = True) -> dict[str, np.ndarray]:
+    def state(self, bootstrap: bool = True, rebuilt: bool = False) -> dict[str, np.ndarray]:
         """Everything needed to restore the buffer (for checkpoints): the filled rows only;
-        without `bootstrap` (Monte Carlo targets) no next observations, which nothing reads."""
-        keys = self.ARRAYS if bootstrap else tuple(k for k in self.ARRAYS if k != "next_observations")
-        return ring_state(self, keys, self.size())
+        without `bootstrap` (Monte Carlo targets) no next observations, which nothing reads;
+        with `rebuilt`, none of the REBUILT fields (a replay log rebuilds them)."""
+        skip = set(self.REBUILT if rebuilt else ()) | (set() if bootstrap else {"next_observations"})
+        return ring_state(self, tuple(k for k in self.ARRAYS if k not in skip), self.size())
 
-    def restore(self, state: dict[str, np.ndarray]) -> None:
-        keys = tuple(k for k in self.ARRAYS if k in state or k != "next_observations")
+    def restore(self, state: dict[str, np.ndarray], rebuilt: bool = False) -> None:
+        """Inverse of `state` (the REBUILT fields, with `rebuilt`, are left as they are)."""
+        optional = {"next_observations"} | set(self.REBUILT if rebuilt else ())
+        keys = tuple(k for k in self.ARRAYS if k in state or k not in optional)
         ring_restore(self, keys, state, self.buffer_size, "replay buffer")
 
 
@@ -210,15 +214,15 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         self.max_priority = max(self.max_priority, float(priorities.max()))
         self.tree.update(inds, priorities**self.alpha)
 
-    def state(self, bootstrap: bool = True) -> dict[str, np.ndarray]:
+    def state(self, bootstrap: bool = True, rebuilt: bool = False) -> dict[str, np.ndarray]:
         return {
-            **super().state(bootstrap),
+            **super().state(bootstrap, rebuilt),
             "tree": self.tree.tree.copy(),
             "max_priority": np.array([self.max_priority]),
         }
 
-    def restore(self, state: dict[str, np.ndarray]) -> None:
-        super().restore(state)
+    def restore(self, state: dict[str, np.ndarray], rebuilt: bool = False) -> None:
+        super().restore(state, rebuilt)
         self.tree.tree[...] = state["tree"]
         self.max_priority = float(state["max_priority"][0])
 
@@ -238,7 +242,13 @@ class JointReplayBuffer:
     def size(self) -> int:
         return self.capacity if self.full else self.pos
 
+    @property
+    def buffer_size(self) -> int:
+        """The capacity, under the name SB3's buffers give it."""
+        return self.capacity
+
     ARRAYS = ("observations", "actions", "states", "returns")
+    REBUILT = ("observations", "states")  # what a replay log rebuilds (replay_log.py)
 
     def extend(self, obs: np.ndarray, actions: np.ndarray, states: np.ndarray, returns: np.ndarray) -> None:
         """Append M samples (obs [M, N, D], actions [M, N], states [M, S], returns [M]); more than
@@ -263,11 +273,15 @@ class JointReplayBuffer:
             "returns": self.returns[inds],
         }
 
-    def state(self) -> dict[str, np.ndarray]:
-        return ring_state(self, self.ARRAYS, self.size())
+    def state(self, rebuilt: bool = False) -> dict[str, np.ndarray]:
+        """The filled rows (with `rebuilt`, none of the REBUILT fields) and the ring position."""
+        skip = self.REBUILT if rebuilt else ()
+        return ring_state(self, tuple(k for k in self.ARRAYS if k not in skip), self.size())
 
-    def restore(self, state: dict[str, np.ndarray]) -> None:
-        ring_restore(self, self.ARRAYS, state, self.capacity, "joint buffer")
+    def restore(self, state: dict[str, np.ndarray], rebuilt: bool = False) -> None:
+        """Inverse of `state` (the REBUILT fields, with `rebuilt`, are left as they are)."""
+        skip = self.REBUILT if rebuilt else ()
+        ring_restore(self, tuple(k for k in self.ARRAYS if k not in skip), state, self.capacity, "joint buffer")
 
 
 def ring_state(buffer: Any, keys: tuple[str, ...], n: int) -> dict[str, np.ndarray]:

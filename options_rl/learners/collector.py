@@ -18,11 +18,14 @@ from options_rl.wrappers.decision_points import DecisionPoint
 @dataclass(frozen=True)
 class CollectedBatch:
     """One batch of B episodes: per-agent transitions, team transitions (when a mixer wants
-    them) and each episode's undiscounted team return [B]."""
+    them), each episode's undiscounted team return [B], and the choices the agents made, in
+    the order they made them ([C] ints: at each decision point, choices[needs_decision] in
+    C order), which with the batch's reset seed replay it (`SemiMDPCollector.replay`)."""
 
     agents: AgentTransitions
     team: TeamTransitions | None
     episode_returns: np.ndarray
+    choices: np.ndarray
 
 
 # agent indices [M], next observations [M, D] -> bootstrap values [M] (max over allowed options)
@@ -65,6 +68,7 @@ class BatchRecord:
         self.decisions: list[tuple[np.ndarray, ...]] = []
         self.team_points: list[tuple[np.ndarray, ...]] = []
         self.segments: list[tuple[np.ndarray, int]] = []
+        self.chosen: list[np.ndarray] = []
         self._open: tuple[np.ndarray, int] | None = None  # the segment since the last decision point
 
     def choose(
@@ -75,6 +79,7 @@ class BatchRecord:
         nd = needs_decision
         self.pending_obs[nd] = obs[nd]
         self.pending_act[nd] = choices[nd]
+        self.chosen.append(choices[nd])
         if self.team:
             envs = np.flatnonzero(nd.any(axis=1))
             state = states[envs] if states is not None else np.zeros((len(envs), 1))
@@ -136,6 +141,40 @@ class SemiMDPCollector:
         value_fn: ValueFunction | None = None,
     ) -> CollectedBatch:
         """One batch; `value_fn` gives the bootstrap values that "lambda" targets need."""
+        runner = self.runner
+
+        def explore(point: DecisionPoint, t: int) -> np.ndarray:
+            return controller.explore(point.obs, epsilon, rng, plan, t, runner.initiation_mask(point.obs))
+
+        return self._run(explore, seed, value_fn)
+
+    def replay(self, seed: int, choices: np.ndarray, value_fn: ValueFunction | None = None) -> CollectedBatch:
+        """The batch that `collect` made from reset seed `seed` where its agents chose `choices`
+        (its CollectedBatch.choices [C]), drawing nothing: the same transitions where the env's
+        episodes depend on the reset seed and the actions alone (and `value_fn` is the same)."""
+        choices = np.asarray(choices)
+        used = 0
+
+        def recorded(point: DecisionPoint, t: int) -> np.ndarray:
+            nonlocal used
+            nd = point.needs_decision
+            k = int(nd.sum())
+            if used + k > len(choices):
+                raise ValueError(f"replay: the episodes ask for more than the {len(choices)} recorded choices")
+            out = np.zeros(nd.shape, dtype=np.int64)
+            out[nd] = choices[used : used + k]
+            used += k
+            return out
+
+        batch = self._run(recorded, seed, value_fn)
+        if used != len(choices):
+            raise ValueError(f"replay: the episodes ended after {used} of the {len(choices)} recorded choices")
+        return batch
+
+    def _run(
+        self, choose: Callable[[DecisionPoint, int], np.ndarray], seed: int, value_fn: ValueFunction | None
+    ) -> CollectedBatch:
+        """Run one batch from reset seed `seed`, `choose(point, t)` giving the choices [B, N]."""
         if self.target == "lambda" and value_fn is None:
             raise ValueError("lambda targets need a value function to bootstrap from")
         runner = self.runner
@@ -143,7 +182,7 @@ class SemiMDPCollector:
         record = BatchRecord(point.needs_decision.shape, point.obs.shape[-1], self.gamma, self.team)
         t = 0
         while True:
-            choices = controller.explore(point.obs, epsilon, rng, plan, t, runner.initiation_mask(point.obs))
+            choices = choose(point, t)
             record.choose(point.obs, point.needs_decision, choices, self.states(runner))
             point = runner.step(choices)
             t += point.steps
@@ -162,7 +201,8 @@ class SemiMDPCollector:
         """The typed transitions of one batch from its raw records."""
         team = self._team_transitions(record.team_points, record.segments, record.shape[0]) if self.team else None
         agents = self._agent_transitions(record.decisions, record.shape, value_fn)
-        return CollectedBatch(agents, team, episode_returns)
+        choices = np.concatenate(record.chosen) if record.chosen else np.zeros(0, dtype=np.int64)
+        return CollectedBatch(agents, team, episode_returns, choices)
 
     def _agent_transitions(
         self, decisions: list[tuple[np.ndarray, ...]], shape: tuple[int, int], value_fn: ValueFunction | None = None

@@ -239,17 +239,27 @@ class IndependentLearner(GradientLearner):
         return q.max(axis=-1)
 
     # ------------------------------------------------------------------ checkpoints
-    def buffer_arrays(self) -> dict[str, np.ndarray]:
+    def rows_stored(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> np.ndarray:
+        """How many rows `store` adds to each of `ring_buffers()` [N]."""
+        return np.bincount(agents.agent, minlength=len(self.buffers))
+
+    def ring_buffers(self) -> list[OptionReplayBuffer]:
+        return list(self.buffers)
+
+    def buffer_arrays(self, rebuilt: bool = False) -> dict[str, np.ndarray]:
+        """The buffers' checkpoint arrays (with `rebuilt`, not what a replay log rebuilds)."""
         bootstrap = self.config.target == "smdp"
-        arrays = {f"agent{a}/{k}": v for a, b in enumerate(self.buffers) for k, v in b.state(bootstrap).items()}
+        arrays = {
+            f"agent{a}/{k}": v for a, b in enumerate(self.buffers) for k, v in b.state(bootstrap, rebuilt).items()
+        }
         if self.leniency is not None:
             arrays["leniency/temperature"] = self.leniency.temperature
         return arrays
 
-    def restore_buffers(self, arrays: dict[str, np.ndarray]) -> None:
+    def restore_buffers(self, arrays: dict[str, np.ndarray], rebuilt: bool = False) -> None:
         for a, buffer in enumerate(self.buffers):
             prefix = f"agent{a}/"
-            buffer.restore({k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)})
+            buffer.restore({k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)}, rebuilt)
         if self.leniency is not None:
             self.leniency.temperature[...] = arrays["leniency/temperature"]
 

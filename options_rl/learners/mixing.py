@@ -62,11 +62,19 @@ class MixingLearner(GradientLearner):
         """One gradient step on a sampled batch; the team loss."""
         return self.apply(self.loss(batch, progress_remaining))
 
-    def buffer_arrays(self) -> dict[str, np.ndarray]:
-        return {f"joint/{k}": v for k, v in self.joint_buffer.state().items()}
+    def rows_stored(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> np.ndarray:
+        """How many rows `store` adds to each of `ring_buffers()` [1]."""
+        return np.array([0 if team is None else len(team)])
 
-    def restore_buffers(self, arrays: dict[str, np.ndarray]) -> None:
-        self.joint_buffer.restore({k[6:]: v for k, v in arrays.items() if k.startswith("joint/")})
+    def ring_buffers(self) -> list[JointReplayBuffer]:
+        return [self.joint_buffer]
+
+    def buffer_arrays(self, rebuilt: bool = False) -> dict[str, np.ndarray]:
+        """The joint buffer's checkpoint arrays (with `rebuilt`, not what a replay log rebuilds)."""
+        return {f"joint/{k}": v for k, v in self.joint_buffer.state(rebuilt).items()}
+
+    def restore_buffers(self, arrays: dict[str, np.ndarray], rebuilt: bool = False) -> None:
+        self.joint_buffer.restore({k[6:]: v for k, v in arrays.items() if k.startswith("joint/")}, rebuilt)
 
     def modules(self) -> dict[str, torch.nn.Module]:
         return {"mixer": self.mixer}

@@ -180,7 +180,7 @@ class SeedBatch:
         returns = []
         for s, (m, record) in enumerate(zip(models, records)):
             batch = m.collector.transitions(record, point.episode_return[self._block(s)], m.bootstrap_value_fn())
-            m.learner.store(batch.agents, batch.team)
+            m.store(batch)
             returns.append(batch.episode_returns)
         return returns
 

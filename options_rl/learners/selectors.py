@@ -27,7 +27,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import LinearSchedule, get_device
 
 from options_rl.learners.callbacks import SelectorCallback, as_callback
-from options_rl.learners.collector import SemiMDPCollector, ValueFunction
+from options_rl.learners.collector import CollectedBatch, SemiMDPCollector, ValueFunction
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.controller import MultiAgentController
 from options_rl.learners.exploration import ExplorationPlan, committed_plan
@@ -42,6 +42,7 @@ from options_rl.learners.persistence import (
     save_checkpoint_unit,
     write_zip,
 )
+from options_rl.learners.replay_log import ReplayLog, observation_digest, replay_into
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
@@ -130,6 +131,8 @@ class OptionSelectors:
         self.team_schedule = LinearSchedule(
             cfg.team_exploration, cfg.team_exploration if final is None else final, cfg.exploration_fraction
         )
+        # Where the env's episodes can be replayed, checkpoints store the choices, not the observations.
+        self.replay_log = self._new_replay_log()
         self.episodes_done = 0
         self.batches_done = 0
         self.total_episodes = 0
@@ -204,8 +207,21 @@ class OptionSelectors:
         batch = self.collector.collect(
             self.controller, epsilon, self.rng, self._batch_seed(self.batches_done), plan, self.bootstrap_value_fn()
         )
-        self.learner.store(batch.agents, batch.team)
+        self.store(batch)
         return batch.episode_returns
+
+    def store(self, batch: CollectedBatch) -> None:
+        """Put the next batch (number `batches_done`) into the learner's buffers, and log it for
+        compact checkpoints."""
+        self.learner.store(batch.agents, batch.team)
+        if self.replay_log is not None:
+            rows = self.learner.rows_stored(batch.agents, batch.team)
+            self.replay_log.append(self.batches_done, batch.choices, rows, observation_digest(batch))
+
+    def _new_replay_log(self) -> ReplayLog | None:
+        if not self.runner.replayable:
+            return None
+        return ReplayLog([b.buffer_size for b in self.learner.ring_buffers()])
 
     def bootstrap_value_fn(self) -> ValueFunction | None:
         """What lambda-returns bootstrap from at collection (the learner's target values); None
@@ -358,7 +374,13 @@ class OptionSelectors:
     def save_checkpoint(self, folder: str | Path, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
         """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one
         consistent unit, with the caller's JSON `metadata`; returns the checkpoint pointer (file
-        names, sha256 and sizes in bytes)."""
+        names, sha256 and sizes in bytes). Where the replay log covers the buffers, it stands in
+        for their observations (replay_log.py)."""
+        log = self.replay_log
+        compact = log is not None and log.covers(self.learner.ring_buffers())
+        arrays = self.learner.buffer_arrays(rebuilt=compact)
+        if compact:
+            arrays.update(log.arrays())
         data = {
             **self._model_data(),
             "metadata": metadata or {},
@@ -368,6 +390,7 @@ class OptionSelectors:
             "last_loss": self.last_loss,
             "rng_state": self.rng.bit_generator.state,
             "episode_rewards": self.episode_rewards,
+            "replay_log": compact,
         }
         params = {
             "q_net": self.q_net.state_dict(),
@@ -375,7 +398,7 @@ class OptionSelectors:
             "optimizer": self.optimizer.state_dict(),
         }
         params.update({name: module.state_dict() for name, module in self.learner.modules().items()})
-        return save_checkpoint_unit(folder, self.episodes_done, data, params, self.learner.buffer_arrays())
+        return save_checkpoint_unit(folder, self.episodes_done, data, params, arrays)
 
     def load_checkpoint(self, folder: str | Path) -> dict[str, Any]:
         """Restore the folder's newest complete checkpoint; refuses one of another config or seed.
@@ -391,9 +414,25 @@ class OptionSelectors:
         self.optimizer.load_state_dict(params["optimizer"])
         for name, module in self.learner.modules().items():
             module.load_state_dict(params[name])
-        self.learner.restore_buffers(arrays)
+        self._restore_buffers(arrays, compact=bool(data.get("replay_log", False)))
         self.episodes_done, self.batches_done = data["episodes_done"], data["batches_done"]
         self.learner.updates_done, self.total_episodes = data["updates_done"], data["total_episodes"]
         self.last_loss, self.episode_rewards = data["last_loss"], list(data["episode_rewards"])
         self.rng.bit_generator.state = data["rng_state"]
         return dict(data.get("metadata", {}))
+
+    def _restore_buffers(self, arrays: dict[str, np.ndarray], compact: bool) -> None:
+        """The checkpoint's buffers; a compact one's observations replayed from its log (the
+        stored fields are put back over the replayed ones)."""
+        self.learner.restore_buffers(arrays, rebuilt=compact)
+        self.replay_log = self._new_replay_log()  # a log that starts here covers the buffers once they refill
+        if not compact:
+            return
+        if self.replay_log is None:
+            raise ValueError(
+                "this checkpoint rebuilds its replay by replaying episodes, and this runner's env is not replayable"
+            )
+        capacities = [b.buffer_size for b in self.learner.ring_buffers()]
+        self.replay_log = ReplayLog.from_arrays(capacities, arrays)
+        replay_into(self.learner, self.collector, self.replay_log, self._batch_seed)
+        self.learner.restore_buffers(arrays, rebuilt=True)

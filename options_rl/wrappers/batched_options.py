@@ -131,6 +131,12 @@ class BatchedOptionRunner:
         return None
 
     @property
+    def replayable(self) -> bool:
+        """Whether an episode depends on its reset seed and the actions alone (the env says so
+        with `replayable = True`): then a batch is replayed from its seed and its choices."""
+        return bool(getattr(self.env, "replayable", False))
+
+    @property
     def has_state(self) -> bool:
         return callable(getattr(self.env, "state", None))
 

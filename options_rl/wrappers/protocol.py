@@ -21,7 +21,9 @@ class BatchedMultiAgentEnv(Protocol):
     Optional parts a runner uses where present: `observation_space` / `action_space` (one
     agent's, homogeneous agents), `horizon` or `max_cycles` (primitive steps per episode),
     `state()` [B, S] with `state_space`, `alive` [B, N] (agents still in their episode), and
-    in info "terminations" / "truncations" [B, N] per agent.
+    in info "terminations" / "truncations" [B, N] per agent, and `replayable = True` where an
+    episode depends on its reset seed and the actions alone (no randomness inside `step`):
+    checkpoints then rebuild their replay by replaying episodes (learners/replay_log.py).
 
     Block seeds (what `SeedBatch` needs to train several seeds in one env): `reset(seed=[s_0,
     ..., s_{K-1}])` splits the B envs into K equal blocks and resets block k exactly as a B/K-env

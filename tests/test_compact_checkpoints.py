@@ -1,0 +1,147 @@
+"""Compact checkpoints: a replayable env's checkpoint stores the batches' choices instead of the
+replay observations, and loading rebuilds the buffers by replaying the episodes, exactly."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from options_rl.learners import OptionSelectors, SelectorConfig
+from options_rl.learners.persistence import read_pointer
+from options_rl.learners.replay_log import ReplayLog
+from options_rl.learners.seed_batch import SeedBatch
+from options_rl.options import OptionLibrary
+from tests.helpers import assert_same_training
+from zoo.env_registry import EnvSpec
+from zoo.selector_settings import make_runner
+
+# A buffer of 400 rows wraps several times in 120 episodes of 10 envs (about 7 decisions per
+# agent and episode), so the log must drop old batches and the replay start mid-ring.
+BASE = dict(n_parallel_episodes=10, learning_starts=10, batch_size=16, buffer_size=400)
+VARIANTS = {
+    "thesis": ("fixed", {}),
+    "coordinated": (
+        "termination",
+        {"mixer": "qmix", "hysteretic_weight": 0.2, "committed_exploration": 0.6, "team_exploration": 0.3},
+    ),
+    "smdp_per_double": ("fixed", {"target": "smdp", "replay": "prioritized", "double_q": True}),
+    "lambda_lenient": ("termination", {"target": "lambda", "td_lambda": 0.8, "lenient": True}),
+}
+
+
+def model_for(library: Path, variant: str, seed: int = 5, spec: EnvSpec | None = None) -> OptionSelectors:
+    mode, overrides = VARIANTS[variant]
+    runner = make_runner(spec or EnvSpec("MultiRover-v0"), OptionLibrary.load(library), mode, 10)
+    return OptionSelectors(runner, SelectorConfig(**{**BASE, **overrides}), seed=seed)
+
+
+def stored_arrays(folder: Path) -> list[str]:
+    with zipfile.ZipFile(folder / read_pointer(folder)["buffers"]) as archive:
+        return [name.removesuffix(".npy") for name in archive.namelist()]
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_a_compact_checkpoint_resumes_bit_identically(library, tmp_path, variant):
+    trained = model_for(library, variant).learn(120)
+    assert all(b.full for b in trained.learner.ring_buffers())  # the rings have wrapped
+    pointer = trained.save_checkpoint(tmp_path)
+    names = stored_arrays(tmp_path)
+    assert not [n for n in names if n.endswith(("/observations", "/next_observations", "/states"))]
+    assert "replay_log/choices" in names
+
+    resumed = model_for(library, variant)
+    resumed.load_checkpoint(tmp_path)
+    assert_same_training(trained, resumed)  # every buffer field, observations included
+    trained.learn(160)
+    resumed.learn(160)
+    assert_same_training(trained, resumed)
+    assert pointer["episodes_done"] == 120
+
+
+def test_the_log_keeps_only_the_batches_the_buffers_still_hold(library):
+    model = model_for(library, "thesis").learn(200)
+    log = model.replay_log
+    assert (log.total_rows >= 400).all()
+    assert ((log.total_rows - log.batches[0].rows) < 400).any()  # the oldest batch still has rows
+    assert len(log.batches) < model.batches_done
+    assert [b.index for b in log.batches] == list(range(model.batches_done - len(log.batches), model.batches_done))
+
+
+def test_a_buffer_that_has_not_wrapped_is_replayed_from_the_first_batch(library, tmp_path):
+    model = model_for(library, "coordinated").learn(20)  # 400 rows are not full after 20 episodes
+    assert not model.joint_buffer.full and [b.index for b in model.replay_log.batches] == [0, 1]
+    model.save_checkpoint(tmp_path)
+    resumed = model_for(library, "coordinated")
+    resumed.load_checkpoint(tmp_path)
+    assert_same_training(model, resumed)
+
+
+def test_after_a_full_checkpoint_the_next_ones_store_arrays_until_the_log_covers_the_buffers(library, tmp_path):
+    model = model_for(library, "thesis").learn(120)
+    model.replay_log = None  # as a model whose env was not replayable wrote it
+    model.save_checkpoint(tmp_path / "full")
+    assert "agent0/observations" in stored_arrays(tmp_path / "full")
+
+    resumed = model_for(library, "thesis")
+    resumed.load_checkpoint(tmp_path / "full")
+    resumed.learn(130)  # one batch: the log does not cover the buffers yet
+    resumed.save_checkpoint(tmp_path / "early")
+    assert "agent0/observations" in stored_arrays(tmp_path / "early")
+    resumed.learn(400)
+    resumed.save_checkpoint(tmp_path / "later")
+    assert "agent0/observations" not in stored_arrays(tmp_path / "later")
+    again = model_for(library, "thesis")
+    again.load_checkpoint(tmp_path / "later")
+    assert_same_training(resumed, again)
+
+
+def test_an_env_that_does_not_replay_its_episodes_is_refused_by_name(library, tmp_path):
+    model_for(library, "thesis").learn(40).save_checkpoint(tmp_path)
+    other_starts = EnvSpec("MultiRover-v0", {"start_half_extent": 3.0})
+    resumed = model_for(library, "thesis", spec=other_starts)
+    with pytest.raises(ValueError, match="batch 0 replays to other observations"):
+        resumed.load_checkpoint(tmp_path)
+
+
+def test_a_non_replayable_env_checkpoints_its_observations(library, tmp_path, monkeypatch):
+    model = model_for(library, "thesis")
+    monkeypatch.setattr(type(model.runner.env), "replayable", False)
+    model = model_for(library, "thesis").learn(40)
+    assert model.replay_log is None
+    model.save_checkpoint(tmp_path)
+    assert "agent0/observations" in stored_arrays(tmp_path)
+    resumed = model_for(library, "thesis")
+    resumed.load_checkpoint(tmp_path)
+    assert_same_training(model, resumed)
+
+
+def test_a_seed_trained_in_a_batch_logs_the_same_replay_as_alone(library, tmp_path):
+    seeds = [3, 4]
+    alone = [model_for(library, "coordinated", seed=s).learn(60) for s in seeds]
+    batched = [model_for(library, "coordinated", seed=s) for s in seeds]
+    mode, _ = VARIANTS["coordinated"]
+    fused = make_runner(EnvSpec("MultiRover-v0"), OptionLibrary.load(library), mode, 10 * len(seeds))
+    SeedBatch(batched, fused).learn(60)
+    for a, b in zip(alone, batched):
+        assert ReplayLog.arrays(a.replay_log).keys() == ReplayLog.arrays(b.replay_log).keys()
+        for key, value in a.replay_log.arrays().items():
+            np.testing.assert_array_equal(value, b.replay_log.arrays()[key])
+    batched[1].save_checkpoint(tmp_path)
+    resumed = model_for(library, "coordinated", seed=4)
+    resumed.load_checkpoint(tmp_path)
+    assert_same_training(alone[1], resumed)
+
+
+def test_a_replay_log_with_inconsistent_arrays_is_refused():
+    log = ReplayLog([100])
+    log.append(0, np.array([1, 2, 3]), np.array([3]), np.zeros(8, np.uint8))
+    arrays = log.arrays()
+    arrays["replay_log/choice_counts"] = np.array([4])
+    with pytest.raises(ValueError, match="add up to 4, there are 3 choices"):
+        ReplayLog.from_arrays([100], arrays)
+    del arrays["replay_log/digests"]
+    with pytest.raises(ValueError, match="digests"):
+        ReplayLog.from_arrays([100], arrays)
