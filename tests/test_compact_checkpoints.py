@@ -102,7 +102,7 @@ def test_an_env_that_does_not_replay_its_episodes_is_refused_by_name(library, tm
     model_for(library, "thesis").learn(40).save_checkpoint(tmp_path)
     other_starts = EnvSpec("MultiRover-v0", {"start_half_extent": 3.0})
     resumed = model_for(library, "thesis", spec=other_starts)
-    with pytest.raises(ValueError, match="batch 0 replays to other observations"):
+    with pytest.raises(ValueError, match="batch 0 replays to other episodes than it was trained on"):
         resumed.load_checkpoint(tmp_path)
 
 

@@ -85,7 +85,10 @@ def test_a_damaged_checkpoint_file_is_refused_by_its_checksum(tmp_path):
         rover_model().load_checkpoint(tmp_path)
 
 
-def test_checkpoints_of_mc_runs_hold_no_next_observations_and_load_back(tmp_path):
+def test_checkpoints_of_mc_runs_hold_no_next_observations_and_load_back(tmp_path, monkeypatch):
+    # The array form of the replay (an env that cannot replay its episodes; compact
+    # checkpoints of replayable ones are tested in test_compact_checkpoints.py).
+    monkeypatch.setattr(BatchedRoverCore, "replayable", False)
     model = rover_model().learn(24)
     pointer = model.save_checkpoint(tmp_path)
     _, _, arrays = persistence.load_checkpoint_unit(tmp_path)

@@ -181,38 +181,56 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
                 device=device,
             )
             continue
-        for seed in seeds:
-            seed_dir = run_dir / method / f"seed_{seed}"
-            seed_dir.mkdir(parents=True)
-            write_run_metadata(
-                seed_dir,
-                {
-                    "env_id": ENV_ID,
-                    "seed": seed,
-                    "method": method,
-                    "task": task.name,
-                    "env_kwargs": task.env_kwargs,
-                    "n_episodes": episodes,
-                    "init_sigma": args.ccea_init_sigma,
-                },
-            )
-            jobs.append(
-                Job(
-                    "zoo.ccea_training:ccea_job",
-                    {
-                        "credit": method,
-                        "seed": seed,
-                        "n_episodes": episodes,
-                        "init_sigma": args.ccea_init_sigma,
-                        "env_kwargs": task.env_kwargs,
-                        "run_dir": str(seed_dir),
-                    },
-                    label=f"{method} seed {seed}",
-                )
-            )
+        jobs += ccea_jobs(run_dir / method, method, seeds, episodes, args, task)
     meta = {"preset": args.name, "methods": methods, "episodes": episodes, "task": task.name}
     write_sweep(run_dir, jobs, meta)
     return run_dir, jobs, meta
+
+
+def ccea_jobs(
+    method_dir: Path, method: str, seeds: list[int], episodes: int, args: argparse.Namespace, task: Any
+) -> list[Job]:
+    """The CCEA jobs of one method's seeds, each in method_dir/seed_<s>: one job per seed, or
+    with --vectorize one per group of seeds (one group per worker, trained together)."""
+    from zoo.selector_jobs import seed_groups
+
+    dirs = {}
+    for seed in seeds:
+        dirs[seed] = method_dir / f"seed_{seed}"
+        dirs[seed].mkdir(parents=True)
+        write_run_metadata(
+            dirs[seed],
+            {
+                "env_id": ENV_ID,
+                "seed": seed,
+                "method": method,
+                "task": task.name,
+                "env_kwargs": task.env_kwargs,
+                "n_episodes": episodes,
+                "init_sigma": args.ccea_init_sigma,
+            },
+        )
+    shared = {
+        "credit": method,
+        "n_episodes": episodes,
+        "init_sigma": args.ccea_init_sigma,
+        "env_kwargs": task.env_kwargs,
+    }
+    if not args.vectorize:
+        return [
+            Job(
+                "zoo.ccea_training:ccea_job", {**shared, "seed": s, "run_dir": str(dirs[s])}, label=f"{method} seed {s}"
+            )
+            for s in seeds
+        ]
+    return [
+        Job(
+            "zoo.ccea_training:ccea_batch_job",
+            {**shared, "seeds": group, "run_dirs": [str(dirs[s]) for s in group]},
+            label=f"{method} seeds {group[0]}-{group[-1]}",
+        )
+        for group in seed_groups(seeds, args.workers)
+    ]
 
 
 def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[str, Any], start: float) -> None:

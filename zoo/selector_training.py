@@ -23,7 +23,7 @@ from stable_baselines3.common.logger import KVWriter, Logger, TensorBoardOutputF
 
 from options_rl.common_io import atomic_write_text, remove_stale_temp_files
 from options_rl.learners import NonFiniteTrainingError, OptionSelectors
-from options_rl.learners.persistence import has_checkpoint
+from options_rl.learners.persistence import has_checkpoint, read_checkpoint_metadata
 from options_rl.validation import bytes_text, check_int
 from options_rl.wrappers import BatchedOptionRunner
 from zoo.csv_log import AppendingCSVOutputFormat
@@ -113,15 +113,16 @@ class SelectorRun:
     def resume(self) -> None:
         if not has_checkpoint(self.run_dir):
             raise FileNotFoundError(f"{self.run_dir} holds no checkpoint to resume from")
-        metadata = self.model.load_checkpoint(self.run_dir)
-        self.seconds_before = float(metadata.get("seconds", 0.0))
-        saved_run = metadata.get("run", {})
+        # The settings first: a compact checkpoint replays its episodes, which other settings cannot.
+        saved_run = read_checkpoint_metadata(self.run_dir).get("run", {})
         changed = changed_settings(
             {k: v for k, v in saved_run.items() if k != "n_episodes"},
             {k: v for k, v in self.hp.to_dict().items() if k != "n_episodes"},
         )
         if changed:
             raise ValueError(f"{self.run_dir}: the checkpoint was made with other settings ({'; '.join(changed)})")
+        metadata = self.model.load_checkpoint(self.run_dir)
+        self.seconds_before = float(metadata.get("seconds", 0.0))
         self.validation.restore(self.model.episodes_done)
         if self.test.path.is_file():
             self.test.restore(self.model.episodes_done)

@@ -159,6 +159,12 @@ def load_checkpoint_unit(folder: str | Path) -> tuple[dict[str, Any], dict[str, 
     return data, params, arrays
 
 
+def read_checkpoint_metadata(folder: str | Path) -> dict[str, Any]:
+    """The caller's metadata saved with the folder's current checkpoint, without loading it."""
+    data = read_json_data(checkpoint_model_path(folder))
+    return dict(data.get("metadata", {}))
+
+
 def checkpoint_model_path(folder: str | Path) -> Path:
     """The networks' zip of the folder's current checkpoint."""
     return Path(folder) / read_pointer(folder)["model"]

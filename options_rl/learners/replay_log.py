@@ -128,12 +128,19 @@ def replay_into(learner: Any, collector: SemiMDPCollector, log: ReplayLog, batch
         return np.zeros(len(agents))  # lambda returns are stored; only the observations are replayed
 
     for logged in log.batches:
-        batch = collector.replay(batch_seed(logged.index), logged.choices, no_bootstrap)
+        try:
+            batch = collector.replay(batch_seed(logged.index), logged.choices, no_bootstrap)
+        except ValueError as err:
+            raise not_replayed(logged.index, str(err)) from None
         rows = learner.rows_stored(batch.agents, batch.team)
         if not np.array_equal(rows, logged.rows) or not np.array_equal(observation_digest(batch), logged.digest):
-            raise ValueError(
-                f"replay log: batch {logged.index} replays to other observations than it was trained on "
-                "(the env's episodes do not depend on the reset seed and the actions alone); this "
-                "checkpoint cannot be restored"
-            )
+            raise not_replayed(logged.index, "other observations")
         learner.store(batch.agents, batch.team)
+
+
+def not_replayed(index: int, what: str) -> ValueError:
+    return ValueError(
+        f"replay log: batch {index} replays to other episodes than it was trained on ({what}): the env, "
+        "its settings or the decision timing differ from the run's, or its episodes do not depend on the "
+        "reset seed and the actions alone; this checkpoint cannot be restored here"
+    )
