@@ -6,7 +6,7 @@ import pytest
 from envs.multi_rover import BatchedRoverCore, RoverConfig
 from envs.multi_rover.skills import difference_rewards, sequence_progress
 from options_rl.evolution import EvolutionConfig
-from options_rl.evolution.ccea import CCEA, CCEABatch, form_teams
+from options_rl.evolution.ccea import CCEA, form_teams
 
 
 def test_team_formation_covers_every_individual_once():
@@ -77,76 +77,20 @@ def test_ccea_runs_on_the_rover_core_and_counts_episodes():
         )
 
 
-# Rovers that observe a POI alone from far away: random teams score, so fitness is not all ties.
+# Rovers that observe a POI alone from farther away: random teams score, so rewards vary.
 EASY = {"coupling": 1, "obs_radius": 5.0}
 
 
-def test_ccea_runs_evolved_as_one_batch_equal_the_runs_alone():
+def test_a_team_on_several_envs_acts_as_the_same_team_copied_to_each():
     from zoo.ccea_training import make_ccea
 
     cfg = RoverConfig(**EASY)
-    evo = EvolutionConfig(population_size=10)
-    for credit in ("ccea", "ccea_d"):
-        seeds = [4, 9, 13]
-        alone = [make_ccea(cfg, credit, s, evolution=evo) for s in seeds]
-        rewards_alone = [[run.generation() for _ in range(3)] for run in alone]
-        together = [make_ccea(cfg, credit, s, evolution=evo) for s in seeds]
-        batch = CCEABatch(together, BatchedRoverCore(cfg, n_envs=10 * len(seeds)))
-        rewards_batch = [batch.generation() for _ in range(3)]
-        for s, (a, b) in enumerate(zip(alone, together)):
-            np.testing.assert_array_equal(a.populations, b.populations)
-            assert a.rng.bit_generator.state == b.rng.bit_generator.state
-            for g in range(3):
-                np.testing.assert_array_equal(rewards_alone[s][g], rewards_batch[g][s])
-        assert not np.array_equal(alone[0].populations, alone[1].populations)
-        assert all(r.std() > 0 for run in rewards_alone for r in run)
-
-
-def test_a_ccea_batch_refuses_runs_of_other_settings_by_name():
-    from zoo.ccea_training import make_ccea
-
-    cfg = RoverConfig()
-    runs = [make_ccea(cfg, "ccea", 0), make_ccea(cfg, "ccea_d", 1)]
-    with pytest.raises(ValueError, match="same network, evolution config, envs and credit"):
-        CCEABatch(runs, BatchedRoverCore(cfg, n_envs=100))
-    with pytest.raises(ValueError, match="env has 60 envs; 2 runs of 50 envs need 100"):
-        CCEABatch(runs[:1] * 2, BatchedRoverCore(cfg, n_envs=60))
-
-
-def test_the_batched_ccea_job_writes_each_seed_as_a_separate_run(tmp_path):
-    from zoo.ccea_training import ccea_batch_job, ccea_job
-
-    for s in (2, 3):
-        (tmp_path / f"alone_{s}").mkdir()
-        (tmp_path / f"batch_{s}").mkdir()
-        ccea_job("ccea_d", s, 200, env_kwargs=EASY, run_dir=str(tmp_path / f"alone_{s}"))
-    dirs = [str(tmp_path / f"batch_{s}") for s in (2, 3)]
-    result = ccea_batch_job("ccea_d", [2, 3], 200, env_kwargs=EASY, run_dirs=dirs)
-    assert [r["seed"] for r in result["seed_results"]] == [2, 3]
-    for s in (2, 3):
-        for name in ("evaluations.npz", "test.npz"):
-            a, b = np.load(tmp_path / f"alone_{s}" / name), np.load(tmp_path / f"batch_{s}" / name)
-            assert a.files == b.files
-            for key in a.files:
-                np.testing.assert_array_equal(a[key], b[key])
-            assert a["results"].std() > 0  # the teams score: the comparison can fail
-        assert (tmp_path / f"alone_{s}" / "progress.csv").read_text() == (
-            tmp_path / f"batch_{s}" / "progress.csv"
-        ).read_text()
-
-
-def test_vectorized_experiments_train_the_ccea_seeds_in_one_job_per_worker(tmp_path):
-    from argparse import Namespace
-
-    from zoo.experiment import ccea_jobs
-    from zoo.task_suite import get_task
-
-    args = Namespace(vectorize=True, workers=2, ccea_init_sigma=None)
-    jobs = ccea_jobs(tmp_path / "ccea", "ccea", [0, 1, 2], 100, args, get_task("default"))
-    assert [j.target for j in jobs] == ["zoo.ccea_training:ccea_batch_job"] * 2
-    assert [j.kwargs["seeds"] for j in jobs] == [[0, 1], [2]]
-    assert jobs[1].kwargs["run_dirs"] == [str(tmp_path / "ccea" / "seed_2")]
-    assert all((tmp_path / "ccea" / f"seed_{s}" / "config.yml").is_file() for s in range(3))
-    args.vectorize = False
-    per_seed = ccea_jobs(tmp_path / "ccea_d", "ccea_d", [0, 1, 2], 100, args, get_task("default"))
-    assert [(j.target, j.kwargs["seed"]) for j in per_seed] == [("zoo.ccea_training:ccea_job", s) for s in range(3)]
+    run = make_ccea(cfg, "ccea", 3, evolution=EvolutionConfig(population_size=10))
+    teams = run.populations.transpose(1, 0, 2)[:5]  # [5 teams, N, n_params]
+    env = BatchedRoverCore(cfg, n_envs=20)
+    shared, _ = run.rollout(teams, seed=7, env=env)
+    copied, _ = run.rollout(np.repeat(teams, 4, axis=0), seed=7, env=env)
+    np.testing.assert_array_equal(shared, copied)
+    assert shared.std() > 0  # the teams score differently: the comparison can fail
+    with pytest.raises(ValueError, match="3 teams cannot share 20 envs equally"):
+        run.rollout(teams[:3], seed=7, env=env)

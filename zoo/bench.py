@@ -286,10 +286,27 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
     return {"episodes_per_s": rate, "seconds_per_15k": 15_000 / rate, **shares}
 
 
+def bench_ccea(n_episodes: int = 2000) -> dict[str, float]:
+    """Episodes per second of one CCEA run (G and D credit, one core), with its validation
+    evaluations and held-out tests at their protocol cadence, and the seconds per 15k seed."""
+    from zoo.ccea_training import METHODS, run_ccea
+
+    warm_up()
+    out: dict[str, float] = {}
+    print(f"CCEA training with evaluations and tests, one core, {n_episodes} episodes")
+    print(f"{'method':<8s} {'episodes/s':>10s} {'s/seed 15k':>10s}")
+    for credit in METHODS:
+        start = time.perf_counter()
+        run_ccea(RoverConfig(), credit, 0, n_episodes)
+        out[credit] = rate = n_episodes / (time.perf_counter() - start)
+        print(f"{credit:<8s} {rate:>10,.0f} {15_000 / rate:>10.2f}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m zoo.bench", description=__doc__)
-    parser.add_argument("what", choices=["env", "options", "skills", "selector"], help="which benchmark to run")
-    parser.add_argument("--episodes", type=int, default=2000, help="selector: training episodes timed per seed")
+    parser.add_argument("what", choices=["env", "options", "skills", "selector", "ccea"], help="which benchmark to run")
+    parser.add_argument("--episodes", type=int, default=2000, help="selector, ccea: training episodes timed per seed")
     parser.add_argument(
         "--seed-counts", default="1,15", help="selector: the numbers of seeds S trained together, comma-separated"
     )
@@ -300,9 +317,11 @@ def main(argv: list[str] | None = None) -> dict:
         return bench_env(args.seconds)
     if args.what == "options":
         return bench_options(args.seconds, args.library)
+    counts = tuple(check_int("--seed-counts", int(c), 1, 1000) for c in args.seed_counts.split(",") if c.strip())
     if args.what == "selector":
-        counts = tuple(check_int("--seed-counts", int(c), 1, 1000) for c in args.seed_counts.split(",") if c.strip())
         return bench_selector(args.library, args.episodes, counts)
+    if args.what == "ccea":
+        return bench_ccea(args.episodes)
     bench_skills(args.library)
     return {}
 

@@ -190,16 +190,14 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
 def ccea_jobs(
     method_dir: Path, method: str, seeds: list[int], episodes: int, args: argparse.Namespace, task: Any
 ) -> list[Job]:
-    """The CCEA jobs of one method's seeds, each in method_dir/seed_<s>: one job per seed, or
-    with --vectorize one per group of seeds (one group per worker, trained together)."""
-    from zoo.selector_jobs import seed_groups
-
-    dirs = {}
+    """One CCEA job per seed, each in method_dir/seed_<s> with its config.yml. (CCEA is not
+    batched over seeds: measured with `zoo.bench ccea`, a batch of seeds is no faster per seed.)"""
+    jobs = []
     for seed in seeds:
-        dirs[seed] = method_dir / f"seed_{seed}"
-        dirs[seed].mkdir(parents=True)
+        seed_dir = method_dir / f"seed_{seed}"
+        seed_dir.mkdir(parents=True)
         write_run_metadata(
-            dirs[seed],
+            seed_dir,
             {
                 "env_id": ENV_ID,
                 "seed": seed,
@@ -210,27 +208,10 @@ def ccea_jobs(
                 "init_sigma": args.ccea_init_sigma,
             },
         )
-    shared = {
-        "credit": method,
-        "n_episodes": episodes,
-        "init_sigma": args.ccea_init_sigma,
-        "env_kwargs": task.env_kwargs,
-    }
-    if not args.vectorize:
-        return [
-            Job(
-                "zoo.ccea_training:ccea_job", {**shared, "seed": s, "run_dir": str(dirs[s])}, label=f"{method} seed {s}"
-            )
-            for s in seeds
-        ]
-    return [
-        Job(
-            "zoo.ccea_training:ccea_batch_job",
-            {**shared, "seeds": group, "run_dirs": [str(dirs[s]) for s in group]},
-            label=f"{method} seeds {group[0]}-{group[-1]}",
-        )
-        for group in seed_groups(seeds, args.workers)
-    ]
+        kwargs = {"credit": method, "seed": seed, "n_episodes": episodes, "init_sigma": args.ccea_init_sigma}
+        kwargs.update(env_kwargs=task.env_kwargs, run_dir=str(seed_dir))
+        jobs.append(Job("zoo.ccea_training:ccea_job", kwargs, label=f"{method} seed {seed}"))
+    return jobs
 
 
 def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[str, Any], start: float) -> None:

@@ -339,8 +339,7 @@ def add_vectorize_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--vectorize",
         action="store_true",
-        help="train the seeds of a selector config (or of CCEA, in the experiments) as one computation, one group "
-        "of seeds per worker "
+        help="train the seeds of a selector config as one computation, one group of seeds per worker "
         "(same run folders and results as separate runs, less time per seed)",
     )
 

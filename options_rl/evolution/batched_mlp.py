@@ -27,6 +27,42 @@ def population_forward(
     return x
 
 
+class PerAgentMLPs:
+    """A different MLP per (team, agent), each team playing `envs_per_team` consecutive envs:
+    params [T, N, n_params] converted to float32 and split into layers once, for the many
+    forward passes of a rollout (converting every parameter at every step was most of a CCEA
+    rollout's time). A team's weights are broadcast over its envs, not copied: each (env,
+    agent) product is the same one as with the weights repeated per env, in less memory."""
+
+    def __init__(
+        self,
+        params: np.ndarray,
+        layer_sizes: Sequence[int],
+        activation: str = "tanh",
+        output_activation: str = "tanh",
+        envs_per_team: int = 1,
+    ) -> None:
+        weights, biases = unflatten(params.astype(np.float32, copy=False), layer_sizes)
+        self.weights = [w[:, None] for w in weights]  # [T, 1, N, in, out]
+        self.biases = [b[:, None, :, None, :] for b in biases]  # [T, 1, N, 1, out]
+        self.hidden_fn, self.out_fn = ACTIVATIONS[activation], ACTIVATIONS[output_activation]
+        self.n_teams, self.envs_per_team = len(params), int(envs_per_team)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """obs [T * envs_per_team, N, in] -> out [T * envs_per_team, N, out]."""
+        b, n, d = obs.shape
+        if b != self.n_teams * self.envs_per_team:
+            raise ValueError(
+                f"obs for {b} envs; {self.n_teams} teams x {self.envs_per_team} envs need {self.n_teams * self.envs_per_team}"
+            )
+        x = obs.astype(np.float32, copy=False).reshape(self.n_teams, self.envs_per_team, n, 1, d)
+        last = len(self.weights) - 1
+        for layer, (w, bias) in enumerate(zip(self.weights, self.biases)):
+            x = x @ w + bias
+            x = self.out_fn(x) if layer == last else self.hidden_fn(x)
+        return x.reshape(b, n, -1)
+
+
 def per_agent_forward(
     params: np.ndarray,
     obs: np.ndarray,
@@ -35,11 +71,4 @@ def per_agent_forward(
     output_activation: str = "tanh",
 ) -> np.ndarray:
     """params [B, N, n_params], obs [B, N, in] -> out [B, N, out]: a different net per (env, agent)."""
-    weights, biases = unflatten(params.astype(np.float32, copy=False), layer_sizes)
-    hidden_fn, out_fn = ACTIVATIONS[activation], ACTIVATIONS[output_activation]
-    x = obs.astype(np.float32, copy=False)[..., None, :]  # [B, N, 1, in]
-    last = len(weights) - 1
-    for layer, (w, b) in enumerate(zip(weights, biases)):
-        x = x @ w + b[..., None, :]
-        x = out_fn(x) if layer == last else hidden_fn(x)
-    return x[..., 0, :]
+    return PerAgentMLPs(params, layer_sizes, activation, output_activation)(obs)
