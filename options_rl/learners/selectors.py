@@ -379,7 +379,7 @@ class OptionSelectors:
         log = self.replay_log
         compact = log is not None and log.covers(self.learner.ring_buffers())
         arrays = self.learner.buffer_arrays(rebuilt=compact)
-        if compact:
+        if log is not None and compact:
             arrays.update(log.arrays())
         data = {
             **self._model_data(),

@@ -50,6 +50,18 @@ MultiRover-v0:
   coord_parallel25:
     decision_mode: termination
     selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, n_parallel_episodes: 25}
+  coord_eps_fast:  # epsilon reaches its final 0.05 at 15% of training (2,250 of 15k episodes), not 50%
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15}
+  coord_buffer20k:  # a replay of the last 20,000 team decisions (about 1,100 episodes), not 100,000 (5,500)
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, buffer_size: 20000}
+  coord_lr3e-3:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, learning_rate: 0.003}
+  coord_hysteretic01:  # more optimistic: errors where Q over-estimates weigh 0.1, not 0.2
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.1, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2}
   # lambda-returns over option decisions, on the best independent learner
   hysteretic_committed_term_lambda:
     decision_mode: termination
