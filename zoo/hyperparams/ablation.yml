@@ -62,6 +62,38 @@ MultiRover-v0:
   coord_hysteretic01:  # more optimistic: errors where Q over-estimates weigh 0.1, not 0.2
     decision_mode: termination
     selector: {mixer: qmix, hysteretic_weight: 0.1, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2}
+  # the two that moved the jump from the 0.75 plateau earlier (coord_eps_fast, coord_buffer20k), together and pushed further
+  coord_fast_small:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000}
+  coord_faster_smaller:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.1, buffer_size: 10000}
+  coord_fast_small_hysteretic01:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.1, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000}
+  coord_fast_small_team05:  # more team-coordinated exploration (p 0.5): the split is what the plateau lacks
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.5, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000}
+  coord_fast_small_halving:  # committed and team exploration halve (0.6 -> 0.3, 0.3 -> 0.15) with epsilon
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
+  # around coord_fast_small_halving, the best of the two above (5k IQM 0.950 on seeds 0-4)
+  coord_halving_hysteretic01:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.1, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
+  coord_quartering:  # committed and team exploration fall to a quarter (0.15, 0.075)
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.15, team_exploration_final: 0.075}
+  coord_halving_buffer10k:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 10000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
+  coord_halving_eps10:  # epsilon and the exploration halving over 10% of training (1,500 episodes)
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.1, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
+  coord_halving_eps25:  # over 25% (3,750 episodes)
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.25, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
   # lambda-returns over option decisions, on the best independent learner
   hysteretic_committed_term_lambda:
     decision_mode: termination
