@@ -17,7 +17,7 @@ from zoo.tables import evaluation_at_budget
 
 LABELS = {
     "selector": "Q-network selection (the thesis' settings)",
-    "selector_coordinated": "coordinated selection (QMIX, termination, team exploration)",
+    "selector_coordinated": "coordinated selection (QMIX, termination, team exploration that halves, 20k replay)",
     "thesis": "thesis (the thesis' settings)",
     "qmix_term_team": "qmix_term_team (the first selector_coordinated.yml)",
     "coord_fast_small_halving": "coord_fast_small_halving (= selector_coordinated.yml)",
