@@ -58,8 +58,8 @@ class BatchRecord:
     """The raw records of one batch of [B, N] agents (the runner's envs, or one block of them):
     the options the agents run (chosen where and when), per decision point that ended options
     (b, i, obs, option, return, duration, next obs, terminal), per team decision point (envs,
-    joint obs, joint options, states), and the team return [B] and primitive steps of the
-    segment between two decision points."""
+    joint obs, joint options, states), the team return [B] and primitive steps of the
+    segment between two decision points, and the choices made at each point (`chosen`)."""
 
     def __init__(self, shape: tuple[int, int], obs_dim: int, gamma: float, team: bool) -> None:
         self.shape, self.gamma, self.team = shape, gamma, team

@@ -6,8 +6,9 @@ checkpoints as before. What is shared is the arithmetic: one batched env holds e
 episodes (block s of B envs is seed s's batch, reset from its own start seed), the agents'
 Q-networks are stacked over seeds x agents for acting and for the updates, the QMIX mixers over
 seeds, and one call of torch's fused Adam kernel steps every seed's slice of them as a tensor
-of its own (its own moments and step count; see SeedSlicedAdam for why slices). Each seed's loss is its own, and the total's
-gradient with respect to seed s's parameters is seed s's gradient exactly.
+of its own (its own moments and step count; see SeedSlicedAdam for why slices). Each seed's
+loss is its own, and the total's gradient with respect to seed s's parameters is seed s's
+gradient exactly.
 
 A seed trained here makes the same random draws in the same order as when trained alone, and
 its arithmetic is the same per seed (stacked matrix products compute each seed's block as the
@@ -151,7 +152,7 @@ class SeedBatch:
         runner, models = self.runner, self.models
         shape = (self.block, models[0].n_agents)
         plans = [m.exploration_plan(shape, progress_remaining) if epsilon > 0 else None for m in models]
-        point = runner.reset(seed=[m._batch_seed(m.batches_done) for m in models])
+        point = runner.reset(seed=[m.batch_seed(m.batches_done) for m in models])
         collectors = [m.collector for m in models]
         records = [BatchRecord(shape, point.obs.shape[-1], c.gamma, c.team) for c in collectors]
         deciding = [True] * self.n_seeds  # at a decision point of the seed's own run

@@ -8,7 +8,7 @@ The parts, each in its own module:
   turned into typed transitions (MC returns to the end, or SMDP option rewards);
 - learners: `IndependentLearner` (a buffer, loss and Adam state per agent; hysteretic,
   lenient, PER, SMDP + double-DQN) or `MixingLearner` (VDN / QMIX team value);
-- persistence: model zips and checkpoints.
+- selector_files: what the model zip and the checkpoint hold (persistence: their formats).
 Training runs `n_parallel_episodes` episodes at a time, stores every decision, then takes
 `updates_per_episode` gradient steps per finished episode.
 """
@@ -26,6 +26,7 @@ from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import LinearSchedule, get_device
 
+from options_rl.learners import selector_files
 from options_rl.learners.callbacks import SelectorCallback, as_callback
 from options_rl.learners.collector import CollectedBatch, SemiMDPCollector, ValueFunction
 from options_rl.learners.config import SelectorConfig
@@ -34,15 +35,8 @@ from options_rl.learners.exploration import ExplorationPlan, committed_plan
 from options_rl.learners.independent import IndependentLearner
 from options_rl.learners.mixing import MixingLearner
 from options_rl.learners.networks import make_q_network
-from options_rl.learners.persistence import (
-    MODEL_FORMAT,
-    MODEL_VERSION,
-    load_checkpoint_unit,
-    read_model,
-    save_checkpoint_unit,
-    write_zip,
-)
-from options_rl.learners.replay_log import ReplayLog, observation_digest, replay_into
+from options_rl.learners.persistence import MODEL_FORMAT, MODEL_VERSION, read_model
+from options_rl.learners.replay_log import ReplayLog, observation_digest
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
@@ -132,7 +126,7 @@ class OptionSelectors:
             cfg.team_exploration, cfg.team_exploration if final is None else final, cfg.exploration_fraction
         )
         # Where the env's episodes can be replayed, checkpoints store the choices, not the observations.
-        self.replay_log = self._new_replay_log()
+        self.replay_log = self.new_replay_log()
         self.episodes_done = 0
         self.batches_done = 0
         self.total_episodes = 0
@@ -196,7 +190,8 @@ class OptionSelectors:
         return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team)
 
     # ------------------------------------------------------------------ training
-    def _batch_seed(self, batch: int) -> int:
+    def batch_seed(self, batch: int) -> int:
+        """The reset seed of training batch number `batch` (from the model's seed)."""
         return int(np.random.SeedSequence([self.seed, batch]).generate_state(1)[0])
 
     def collect(self, epsilon: float, progress_remaining: float = 1.0) -> np.ndarray:
@@ -205,7 +200,7 @@ class OptionSelectors:
         shape = (self.runner.n_envs, self.n_agents)
         plan = self.exploration_plan(shape, progress_remaining) if epsilon > 0 else None
         batch = self.collector.collect(
-            self.controller, epsilon, self.rng, self._batch_seed(self.batches_done), plan, self.bootstrap_value_fn()
+            self.controller, epsilon, self.rng, self.batch_seed(self.batches_done), plan, self.bootstrap_value_fn()
         )
         self.store(batch)
         return batch.episode_returns
@@ -218,7 +213,8 @@ class OptionSelectors:
             rows = self.learner.rows_stored(batch.agents, batch.team)
             self.replay_log.append(self.batches_done, batch.choices, rows, observation_digest(batch))
 
-    def _new_replay_log(self) -> ReplayLog | None:
+    def new_replay_log(self) -> ReplayLog | None:
+        """An empty replay log for this learner's buffers, or None where the env cannot replay its episodes."""
         if not self.runner.replayable:
             return None
         return ReplayLog([b.buffer_size for b in self.learner.ring_buffers()])
@@ -313,28 +309,11 @@ class OptionSelectors:
             point = runner.step(self.predict(point.obs, runner.initiation_mask(point.obs)))
         return point.episode_return
 
-    # ------------------------------------------------------------------ files
-    def _model_data(self) -> dict[str, Any]:
-        return {
-            "format": MODEL_FORMAT,
-            "version": MODEL_VERSION,
-            "config": self.config.to_dict(),
-            "n_agents": self.n_agents,
-            "n_options": self.n_options,
-            "obs_dim": self.obs_dim,
-            "option_names": self.option_names,
-            "seed": self.seed,
-            "episodes_done": self.episodes_done,
-        }
-
+    # ------------------------------------------------------------------ files (selector_files.py)
     def save(self, path: str | Path) -> Path:
         """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent
         (and, for a shared network, its own state dict, which loading uses)."""
-        params = {f"agent_{a}": self.q_net.agent_state_dict(a) for a in range(self.n_agents)}
-        if self.config.parameter_sharing != "none":
-            params["shared_q_net"] = self.q_net.state_dict()
-        params.update({name: module.state_dict() for name, module in self.learner.modules().items()})
-        return write_zip(path, self._model_data(), params)
+        return selector_files.save_model(self, path)
 
     @staticmethod
     def read_model(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -344,95 +323,16 @@ class OptionSelectors:
     @classmethod
     def load(cls, path: str | Path, runner: BatchedOptionRunner, **kwargs: Any) -> OptionSelectors:
         """A model saved by `save`, for acting (and further training) over `runner`."""
-        data, params = read_model(path)
-        if data["n_agents"] != runner.n_agents or data["n_options"] != runner.n_options:
-            raise ValueError(
-                f"{path}: made for {data['n_agents']!r} agents x {data['n_options']!r} options, the "
-                f"runner has {runner.n_agents} agents x {runner.n_options} options"
-            )
-        names = [o.name for o in runner.options]
-        if data["option_names"] != names:
-            raise ValueError(f"{path}: trained with options {data['option_names']}, the runner has {names}")
-        model = cls(runner, SelectorConfig.from_dict(data["config"]), seed=data["seed"], **kwargs)
-        if model.config.parameter_sharing != "none":
-            if "shared_q_net" not in params:
-                raise ValueError(f"{path}: the shared Q-network's parameters are missing")
-            model.q_net.load_state_dict(params["shared_q_net"])
-        for a in range(model.n_agents):
-            if f"agent_{a}" not in params:
-                raise ValueError(f"{path}: parameters of agent {a} are missing")
-            if model.config.parameter_sharing == "none":
-                model.q_net.load_agent_state_dict(a, params[f"agent_{a}"])
-        model.q_target.load_state_dict(model.q_net.state_dict())
-        for name, module in model.learner.modules().items():
-            if name not in params:
-                raise ValueError(f"{path}: parameters of the {name} are missing")
-            module.load_state_dict(params[name])
-        model.episodes_done = data["episodes_done"]
-        return model
+        return selector_files.load_model(cls, path, runner, **kwargs)
 
     def save_checkpoint(self, folder: str | Path, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
         """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one
         consistent unit, with the caller's JSON `metadata`; returns the checkpoint pointer (file
         names, sha256 and sizes in bytes). Where the replay log covers the buffers, it stands in
         for their observations (replay_log.py)."""
-        log = self.replay_log
-        compact = log is not None and log.covers(self.learner.ring_buffers())
-        arrays = self.learner.buffer_arrays(rebuilt=compact)
-        if log is not None and compact:
-            arrays.update(log.arrays())
-        data = {
-            **self._model_data(),
-            "metadata": metadata or {},
-            "batches_done": self.batches_done,
-            "updates_done": self.updates_done,
-            "total_episodes": self.total_episodes,
-            "last_loss": self.last_loss,
-            "rng_state": self.rng.bit_generator.state,
-            "episode_rewards": self.episode_rewards,
-            "replay_log": compact,
-        }
-        params = {
-            "q_net": self.q_net.state_dict(),
-            "q_target": self.q_target.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-        }
-        params.update({name: module.state_dict() for name, module in self.learner.modules().items()})
-        return save_checkpoint_unit(folder, self.episodes_done, data, params, arrays)
+        return selector_files.save_checkpoint(self, folder, metadata)
 
     def load_checkpoint(self, folder: str | Path) -> dict[str, Any]:
         """Restore the folder's newest complete checkpoint; refuses one of another config or seed.
         Returns the metadata saved with it."""
-        data, params, arrays = load_checkpoint_unit(folder)
-        if data["config"] != self.config.to_dict():
-            changed = sorted(k for k in self.config.to_dict() if data["config"].get(k) != self.config.to_dict()[k])
-            raise ValueError(f"{folder}: the checkpoint was made with another selector config (differs in {changed})")
-        if data["seed"] != self.seed:
-            raise ValueError(f"{folder}: the checkpoint is of seed {data['seed']}, this run has seed {self.seed}")
-        self.q_net.load_state_dict(params["q_net"])
-        self.q_target.load_state_dict(params["q_target"])
-        self.optimizer.load_state_dict(params["optimizer"])
-        for name, module in self.learner.modules().items():
-            module.load_state_dict(params[name])
-        self._restore_buffers(arrays, compact=bool(data.get("replay_log", False)))
-        self.episodes_done, self.batches_done = data["episodes_done"], data["batches_done"]
-        self.learner.updates_done, self.total_episodes = data["updates_done"], data["total_episodes"]
-        self.last_loss, self.episode_rewards = data["last_loss"], list(data["episode_rewards"])
-        self.rng.bit_generator.state = data["rng_state"]
-        return dict(data.get("metadata", {}))
-
-    def _restore_buffers(self, arrays: dict[str, np.ndarray], compact: bool) -> None:
-        """The checkpoint's buffers; a compact one's observations replayed from its log (the
-        stored fields are put back over the replayed ones)."""
-        self.learner.restore_buffers(arrays, rebuilt=compact)
-        self.replay_log = self._new_replay_log()  # a log that starts here covers the buffers once they refill
-        if not compact:
-            return
-        if self.replay_log is None:
-            raise ValueError(
-                "this checkpoint rebuilds its replay by replaying episodes, and this runner's env is not replayable"
-            )
-        capacities = [b.buffer_size for b in self.learner.ring_buffers()]
-        self.replay_log = ReplayLog.from_arrays(capacities, arrays)
-        replay_into(self.learner, self.collector, self.replay_log, self._batch_seed)
-        self.learner.restore_buffers(arrays, rebuilt=True)
+        return selector_files.load_checkpoint(self, folder)

@@ -1,0 +1,153 @@
+"""What an OptionSelectors' files hold: the model zip (data + per-agent Q-networks and the
+learner's modules) and the checkpoint (networks, optimiser, counters, RNG state and the
+buffers, or the replay log that rebuilds them). The file formats are persistence.py's."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from options_rl.learners.config import SelectorConfig
+from options_rl.learners.persistence import (
+    MODEL_FORMAT,
+    MODEL_VERSION,
+    load_checkpoint_unit,
+    read_model,
+    save_checkpoint_unit,
+    write_zip,
+)
+from options_rl.learners.replay_log import ReplayLog, replay_into
+from options_rl.wrappers.batched_options import BatchedOptionRunner
+
+if TYPE_CHECKING:
+    from options_rl.learners.selectors import OptionSelectors
+
+
+def model_data(model: OptionSelectors) -> dict[str, Any]:
+    """The JSON data every selector file starts with: format, config, sizes, names, seed, episodes."""
+    return {
+        "format": MODEL_FORMAT,
+        "version": MODEL_VERSION,
+        "config": model.config.to_dict(),
+        "n_agents": model.n_agents,
+        "n_options": model.n_options,
+        "obs_dim": model.obs_dim,
+        "option_names": model.option_names,
+        "seed": model.seed,
+        "episodes_done": model.episodes_done,
+    }
+
+
+def save_model(model: OptionSelectors, path: str | Path) -> Path:
+    """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent
+    (and, for a shared network, its own state dict, which loading uses)."""
+    params = {f"agent_{a}": model.q_net.agent_state_dict(a) for a in range(model.n_agents)}
+    if model.config.parameter_sharing != "none":
+        params["shared_q_net"] = model.q_net.state_dict()
+    params.update({name: module.state_dict() for name, module in model.learner.modules().items()})
+    return write_zip(path, model_data(model), params)
+
+
+def load_model(
+    cls: type[OptionSelectors], path: str | Path, runner: BatchedOptionRunner, **kwargs: Any
+) -> OptionSelectors:
+    """A model saved by `save`, for acting (and further training) over `runner`."""
+    data, params = read_model(path)
+    if data["n_agents"] != runner.n_agents or data["n_options"] != runner.n_options:
+        raise ValueError(
+            f"{path}: made for {data['n_agents']!r} agents x {data['n_options']!r} options, the "
+            f"runner has {runner.n_agents} agents x {runner.n_options} options"
+        )
+    names = [o.name for o in runner.options]
+    if data["option_names"] != names:
+        raise ValueError(f"{path}: trained with options {data['option_names']}, the runner has {names}")
+    model = cls(runner, SelectorConfig.from_dict(data["config"]), seed=data["seed"], **kwargs)
+    if model.config.parameter_sharing != "none":
+        if "shared_q_net" not in params:
+            raise ValueError(f"{path}: the shared Q-network's parameters are missing")
+        model.q_net.load_state_dict(params["shared_q_net"])
+    for a in range(model.n_agents):
+        if f"agent_{a}" not in params:
+            raise ValueError(f"{path}: parameters of agent {a} are missing")
+        if model.config.parameter_sharing == "none":
+            model.q_net.load_agent_state_dict(a, params[f"agent_{a}"])
+    model.q_target.load_state_dict(model.q_net.state_dict())
+    for name, module in model.learner.modules().items():
+        if name not in params:
+            raise ValueError(f"{path}: parameters of the {name} are missing")
+        module.load_state_dict(params[name])
+    model.episodes_done = data["episodes_done"]
+    return model
+
+
+def save_checkpoint(
+    model: OptionSelectors, folder: str | Path, metadata: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one
+    consistent unit, with the caller's JSON `metadata`; returns the checkpoint pointer (file
+    names, sha256 and sizes in bytes). Where the replay log covers the buffers, it stands in
+    for their observations (replay_log.py)."""
+    log = model.replay_log
+    compact = log is not None and log.covers(model.learner.ring_buffers())
+    arrays = model.learner.buffer_arrays(rebuilt=compact)
+    if log is not None and compact:
+        arrays.update(log.arrays())
+    data = {
+        **model_data(model),
+        "metadata": metadata or {},
+        "batches_done": model.batches_done,
+        "updates_done": model.updates_done,
+        "total_episodes": model.total_episodes,
+        "last_loss": model.last_loss,
+        "rng_state": model.rng.bit_generator.state,
+        "episode_rewards": model.episode_rewards,
+        "replay_log": compact,
+    }
+    params = {
+        "q_net": model.q_net.state_dict(),
+        "q_target": model.q_target.state_dict(),
+        "optimizer": model.optimizer.state_dict(),
+    }
+    params.update({name: module.state_dict() for name, module in model.learner.modules().items()})
+    return save_checkpoint_unit(folder, model.episodes_done, data, params, arrays)
+
+
+def load_checkpoint(model: OptionSelectors, folder: str | Path) -> dict[str, Any]:
+    """Restore the folder's newest complete checkpoint; refuses one of another config or seed.
+    Returns the metadata saved with it."""
+    data, params, arrays = load_checkpoint_unit(folder)
+    if data["config"] != model.config.to_dict():
+        changed = sorted(k for k in model.config.to_dict() if data["config"].get(k) != model.config.to_dict()[k])
+        raise ValueError(f"{folder}: the checkpoint was made with another selector config (differs in {changed})")
+    if data["seed"] != model.seed:
+        raise ValueError(f"{folder}: the checkpoint is of seed {data['seed']}, this run has seed {model.seed}")
+    model.q_net.load_state_dict(params["q_net"])
+    model.q_target.load_state_dict(params["q_target"])
+    model.optimizer.load_state_dict(params["optimizer"])
+    for name, module in model.learner.modules().items():
+        module.load_state_dict(params[name])
+    restore_buffers(model, arrays, compact=bool(data.get("replay_log", False)))
+    model.episodes_done, model.batches_done = data["episodes_done"], data["batches_done"]
+    model.learner.updates_done, model.total_episodes = data["updates_done"], data["total_episodes"]
+    model.last_loss, model.episode_rewards = data["last_loss"], list(data["episode_rewards"])
+    model.rng.bit_generator.state = data["rng_state"]
+    return dict(data.get("metadata", {}))
+
+
+def restore_buffers(model: OptionSelectors, arrays: dict[str, np.ndarray], compact: bool) -> None:
+    """The checkpoint's buffers; a compact one's observations replayed from its log (the
+    stored fields are put back over the replayed ones)."""
+    model.learner.restore_buffers(arrays, rebuilt=compact)
+    model.replay_log = model.new_replay_log()  # a log that starts here covers the buffers once they refill
+    if not compact:
+        return
+    if model.replay_log is None:
+        raise ValueError(
+            "this checkpoint rebuilds its replay by replaying episodes, and this runner's env is not replayable"
+        )
+    capacities = [b.buffer_size for b in model.learner.ring_buffers()]
+    model.replay_log = ReplayLog.from_arrays(capacities, arrays)
+    replay_into(model.learner, model.collector, model.replay_log, model.batch_seed)
+    model.learner.restore_buffers(arrays, rebuilt=True)
