@@ -21,13 +21,13 @@ from options_rl.common_io import atomic_write_text
 from zoo.cli import run_cli
 from zoo.env_registry import EnvSpec
 from zoo.hyperparams_io import load_hyperparams
+from zoo.run_arguments import add_run_arguments, add_vectorize_argument, check_device
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.selector_jobs import selector_jobs
 from zoo.selector_settings import SelectorRunHyperparams
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.train import add_run_arguments, add_vectorize_argument, check_device
 
 
 def merge(base: dict, overrides: dict) -> dict:

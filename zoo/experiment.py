@@ -26,11 +26,11 @@ from zoo.cli import run_cli
 from zoo.hyperparams_io import load_hyperparams
 from zoo.jobs import Job, expand_results
 from zoo.plot import plot_reward_curves, read_results
+from zoo.run_arguments import add_run_arguments, add_vectorize_argument, check_device
 from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.train import add_run_arguments, add_vectorize_argument, check_device
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.

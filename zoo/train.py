@@ -28,9 +28,16 @@ import yaml
 from envs.multi_rover import RoverConfig
 from options_rl.common_io import atomic_write_text
 from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted, run_cli
-from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec, parse_env_kwargs
+from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
 from zoo.jobs import expand_results, resolve
+from zoo.run_arguments import (
+    add_env_arguments,
+    add_run_arguments,
+    add_vectorize_argument,
+    check_device,
+    resolve_env_kwargs,
+)
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.sweeps import add_runner_arguments, runner_from_args
@@ -182,24 +189,19 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     method = Path(args.hyperparams).stem if args.hyperparams is not None else "selector"
     device = check_device(args.device)
     runner = runner_from_args(args, "selector seeds") if len(seeds) > 1 else None  # joins Ray before any folder
+    job_options = {  # what every job of this command gets beside its folders and seeds
+        "method": method,
+        "env_id": env_id,
+        "task": args.task,
+        "tensorboard_log": args.tensorboard_log,
+        "device": device,
+    }
     if args.vectorize:
-        return train_vectorized(args, seeds, skills, hp, spec, method, device, runner)
+        return train_vectorized(args, seeds, skills, hp, spec, job_options, runner)
     jobs = []
     for seed in seeds:
         run_dir = next_run_dir(args.log_folder, "selector", spec.file_name())
-        jobs.append(
-            selector_job(
-                run_dir,
-                skills,
-                hp,
-                seed,
-                method=method,
-                env_id=env_id,
-                task=args.task,
-                tensorboard_log=args.tensorboard_log,
-                device=device,
-            )
-        )
+        jobs.append(selector_job(run_dir, skills, hp, seed, **job_options))
     if len(jobs) == 1:
         from zoo.selector_training import SelectorRun
 
@@ -230,12 +232,12 @@ def train_vectorized(
     skills: str,
     hp: Any,
     spec: EnvSpec,
-    method: str,
-    device: str,
+    job_options: dict[str, Any],
     runner: Any,
 ) -> list[Path]:
     """--vectorize: the seeds in one group per worker, each group trained as one computation
-    (in this process when there is one group)."""
+    (in this process when there is one group); job_options: method, env_id, task,
+    tensorboard_log, device."""
     from zoo.seed_batch_training import train_seed_batch
     from zoo.selector_jobs import batchable, seed_batch_job, seed_groups
     from zoo.selector_training import SelectorRun
@@ -248,23 +250,10 @@ def train_vectorized(
         )
     groups = seed_groups(seeds, args.workers)
     dirs = {seed: next_run_dir(args.log_folder, "selector", spec.file_name()) for seed in seeds}
-    env_id = spec.env_id
-    jobs = [
-        seed_batch_job(
-            [dirs[s] for s in group],
-            skills,
-            hp,
-            group,
-            method=method,
-            env_id=env_id,
-            task=args.task,
-            tensorboard_log=args.tensorboard_log,
-            device=device,
-        )
-        for group in groups
-    ]
+    jobs = [seed_batch_job([dirs[s] for s in group], skills, hp, group, **job_options) for group in groups]
     if len(jobs) == 1:
-        runs = [SelectorRun(dirs[s], Path(skills), hp, s, env_id, args.tensorboard_log, device) for s in seeds]
+        env_id, tb_log, device = job_options["env_id"], job_options["tensorboard_log"], job_options["device"]
+        runs = [SelectorRun(dirs[s], Path(skills), hp, s, env_id, tb_log, device) for s in seeds]
         results = train_seed_batch(runs, progress=not args.no_progress)
     else:
         results = run_jobs(runner, jobs, not args.no_progress)
@@ -288,68 +277,6 @@ def report_results(results: list[dict[str, Any]]) -> None:
         if started:
             raise interrupted_message(started[-1])
         raise RunInterrupted("interrupted before the runs started", EXIT_SIGINT)
-
-
-def add_env_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--env", default=None, help=f"a PettingZoo registry id or a 'module:factory' path (default {DEFAULT_ENV_ID})"
-    )
-    parser.add_argument(
-        "--env-kwargs",
-        nargs="*",
-        default=[],
-        metavar="KEY:VALUE",
-        help="keyword arguments of the env, e.g. N:3 max_cycles:25 (values read as yaml)",
-    )
-    parser.add_argument(
-        "--task",
-        default=None,
-        help="a rover task of zoo/hyperparams/tasks.yml (its env kwargs, under any --env-kwargs)",
-    )
-
-
-def resolve_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
-    """--env-kwargs over the --task's env kwargs (tasks are rover layouts)."""
-    kwargs = parse_env_kwargs(args.env_kwargs)
-    if args.task is None:
-        return kwargs
-    if (args.env or DEFAULT_ENV_ID) != DEFAULT_ENV_ID:
-        raise ValueError(f"--task {args.task!r}: tasks are layouts of {DEFAULT_ENV_ID}, not of --env {args.env!r}")
-    from zoo.task_suite import get_task
-
-    return {**get_task(args.task).env_kwargs, **kwargs}
-
-
-def add_run_arguments(parser: argparse.ArgumentParser) -> None:
-    """What a selector run takes beside its hyperparameters: TensorBoard logging and the device."""
-    parser.add_argument(
-        "--tensorboard-log",
-        "-tb",
-        default=None,
-        help="also log to TensorBoard here (one subfolder per run; one point per batch of episodes)",
-    )
-    parser.add_argument(
-        "--device",
-        default="cpu",
-        help="where the learners' networks and batches live: cpu (default), cuda, cuda:N or auto",
-    )
-
-
-def add_vectorize_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--vectorize",
-        action="store_true",
-        help="train the seeds of a selector config as one computation, one group of seeds per worker "
-        "(same run folders and results as separate runs, less time per seed)",
-    )
-
-
-def check_device(device: str) -> str:
-    """Refuse a device this machine lacks before any run folder exists."""
-    from options_rl.learners.selectors import resolve_device
-
-    resolve_device(device)
-    return device
 
 
 def build_parser() -> argparse.ArgumentParser:
