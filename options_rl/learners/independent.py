@@ -157,15 +157,17 @@ class IndependentLearner(GradientLearner):
         """Each agent's sampled slots [N, M] (uniform, or by priority) and importance weights
         [N, M], drawn agent by agent; None until every agent's buffer holds a batch."""
         cfg = self.config
-        if min(b.size() for b in self.buffers) < cfg.batch_size:
+        sizes = [b.size() for b in self.buffers]
+        if min(sizes) < cfg.batch_size:
             return None
+        if cfg.replay != "prioritized":  # one draw per agent, in agent order; weights all 1
+            indices = np.stack([self.rng.integers(0, size, cfg.batch_size) for size in sizes])
+            return indices, np.ones(indices.shape, np.float32)
         indices, weights = [], []
         beta = self.beta_schedule(progress_remaining)
         for buffer in self.buffers:
-            if isinstance(buffer, PrioritizedOptionReplayBuffer):
-                inds, w = buffer.sample_indices(cfg.batch_size, beta, self.rng)
-            else:
-                inds, w = self.rng.integers(0, buffer.size(), cfg.batch_size), np.ones(cfg.batch_size, np.float32)
+            assert isinstance(buffer, PrioritizedOptionReplayBuffer)
+            inds, w = buffer.sample_indices(cfg.batch_size, beta, self.rng)
             indices.append(inds)
             weights.append(w)
         return np.stack(indices), np.stack(weights)
@@ -174,17 +176,24 @@ class IndependentLearner(GradientLearner):
         """Every agent's transitions at its slots indices [N, M], in one gather per array:
         observations [N, M, D], actions [N, M], rewards [N, M] (and for SMDP targets
         next_observations, dones, discounts)."""
-        agents = np.arange(self.n_agents)[:, None]
-        st = self.storage
+        n, m = indices.shape
+        capacity = self.storage["observations"].shape[1]
+        # Rows of the [N * capacity, ...] views of the shared storage: one flat take per array.
+        rows = (indices + capacity * np.arange(n)[:, None]).ravel()
+
+        def take(key: str) -> np.ndarray:
+            flat = self.storage[key].reshape(n * capacity, -1)
+            return flat.take(rows, axis=0).reshape(n, m, -1)
+
         out = {
-            "observations": st["observations"][agents, indices, 0],
-            "actions": st["actions"][agents, indices, 0, 0].astype(np.int64),
-            "rewards": st["rewards"][agents, indices, 0],
+            "observations": take("observations"),
+            "actions": take("actions")[..., 0].astype(np.int64),
+            "rewards": take("rewards")[..., 0],
         }
         if self.config.target == "smdp":
-            out["next_observations"] = st["next_observations"][agents, indices, 0]
-            out["dones"] = st["dones"][agents, indices, 0]
-            out["discounts"] = (self.config.gamma ** st["durations"][agents, indices, 0]).astype(np.float32)
+            out["next_observations"] = take("next_observations")
+            out["dones"] = take("dones")[..., 0]
+            out["discounts"] = (self.config.gamma ** take("durations")[..., 0]).astype(np.float32)
         return out
 
     # ------------------------------------------------------------------ loss

@@ -53,10 +53,16 @@ class MixingLearner(GradientLearner):
     def sample(self, progress_remaining: float = 1.0) -> dict[str, torch.Tensor] | None:
         """A batch of joint decisions (observations [M, N, D], actions [M, N], states [M, S],
         returns [M]), or None while the buffer holds fewer than batch_size."""
+        inds = self.sample_indices()
+        if inds is None:
+            return None
+        return {k: torch.as_tensor(v, device=self.device) for k, v in self.joint_buffer.arrays(inds).items()}
+
+    def sample_indices(self) -> np.ndarray | None:
+        """The slots [M] of the next batch (uniform), or None while the buffer holds fewer than batch_size."""
         if self.joint_buffer.size() < self.config.batch_size:
             return None
-        inds = self.rng.integers(0, self.joint_buffer.size(), self.config.batch_size)
-        return {k: torch.as_tensor(v, device=self.device) for k, v in self.joint_buffer.arrays(inds).items()}
+        return self.rng.integers(0, self.joint_buffer.size(), self.config.batch_size)
 
     def update(self, batch: dict[str, torch.Tensor], progress_remaining: float) -> float:
         """One gradient step on a sampled batch; the team loss."""

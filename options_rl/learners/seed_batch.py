@@ -197,14 +197,15 @@ class SeedBatch:
             return self._seed_by_seed(drawn, progress_remaining)
         if self.independent:
             return self._independent_step(drawn, progress_remaining)
-        return self._fused_step(drawn, self._mixing_losses(drawn, progress_remaining))
+        return self._fused_step([{}] * self.n_seeds, self._mixing_losses(self._team_batch(drawn), progress_remaining))
 
     def _draw(self, model: OptionSelectors, progress_remaining: float) -> Any:
-        """The seed's sampled slots and weights (independent) or batch (mixing); None: not ready."""
+        """The seed's sampled slots and weights (independent) or slots (mixing); None: not ready."""
         learner = model.learner
         if isinstance(learner, IndependentLearner):
             return learner.sample_indices(progress_remaining)
-        return learner.sample(progress_remaining)
+        assert isinstance(learner, MixingLearner)
+        return learner.sample_indices()
 
     def _seed_by_seed(self, drawn: list[Any], progress_remaining: float) -> list[float | None]:
         """Each ready seed's update on its own modules and optimiser (exactly its own train_step)."""
@@ -217,7 +218,8 @@ class SeedBatch:
             elif isinstance(learner, IndependentLearner):
                 out.append(learner.update(learner.batch_at(*d), progress_remaining))
             else:
-                out.append(learner.update(d, progress_remaining))
+                batch = {k: torch.as_tensor(v, device=self.device) for k, v in learner.joint_buffer.arrays(d).items()}
+                out.append(learner.update(batch, progress_remaining))
         self.load_from_seeds()
         return out
 
@@ -270,22 +272,29 @@ class SeedBatch:
         per_agent = (weight * elementwise_loss(td, cfg.loss)).mean(dim=1)
         return per_agent.view(self.n_seeds, -1).sum(dim=1), td.detach()
 
+    def _team_batch(self, indices: list[np.ndarray]) -> dict[str, torch.Tensor]:
+        """Every seed's joint decisions at its slots indices[s] [M], stacked over seeds:
+        observations [S, M, N, D], actions [S, M, N], states [S, M, S_dim], returns [S, M]."""
+        parts = [m.learner.joint_buffer.arrays(inds) for m, inds in zip(self.models, indices)]  # type: ignore[union-attr]
+        return {k: torch.as_tensor(np.stack([p[k] for p in parts]), device=self.device) for k in parts[0]}
+
     def _mixing_losses(
-        self, batches: list[dict[str, torch.Tensor]], progress_remaining: float
+        self, batch: dict[str, torch.Tensor], progress_remaining: float
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Each seed's team loss [S] (as MixingLearner.loss) and the team TD errors [S, M]."""
+        """Each seed's team loss [S] (as MixingLearner.loss) and the team TD errors [S, M], from
+        the seeds' batches stacked over seeds (see _team_batch)."""
         cfg = self.config
         hysteresis = self.models[0].learner.hysteresis_schedule(progress_remaining)
         n_seeds, n = self.n_seeds, self.models[0].n_agents
-        obs = torch.stack([b["observations"] for b in batches])  # [S, M, N, D]
+        obs = batch["observations"]  # [S, M, N, D]
         m = obs.shape[1]
         per_agent_obs = obs.transpose(1, 2).reshape(n_seeds * n, m, -1)  # [S * N, M, D]
-        actions = torch.stack([b["actions"] for b in batches]).transpose(1, 2).reshape(n_seeds * n, m)
+        actions = batch["actions"].transpose(1, 2).reshape(n_seeds * n, m)
         q = self.q_net(per_agent_obs).gather(-1, actions[..., None]).squeeze(-1)  # [S * N, M]
         agent_qs = q.view(n_seeds, n, m).transpose(1, 2)  # [S, M, N]
-        returns = torch.stack([b["returns"] for b in batches])
+        returns = batch["returns"]
         if self.mixer is not None:
-            q_tot = self.mixer(agent_qs, torch.stack([b["states"] for b in batches]))
+            q_tot = self.mixer(agent_qs, batch["states"])
         else:
             q_tot = agent_qs.sum(dim=-1)  # VDN
         td = returns - q_tot

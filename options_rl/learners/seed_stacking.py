@@ -15,7 +15,6 @@ from collections.abc import Sequence
 
 import torch
 from torch import nn
-from torch.optim.adam import adam
 
 from options_rl.learners.mixers import QMixer
 from options_rl.learners.networks import StackedQNetwork
@@ -75,9 +74,9 @@ class StackedQMixer(nn.Module):
         w2 = torch.abs(self._linear(3, torch.relu(self._linear(2, states))))
         b1 = self._linear(4, states)
         hidden_b2 = torch.relu(self._linear(5, states))
-        b2 = torch.stack(
-            [nn.functional.linear(hidden_b2[s], self.weights[6][s], self.biases[6][s]) for s in range(n_seeds)]
-        )
+        # unbind, not indexing per seed: its backward is one stack, not S scatters into zeros.
+        per_seed = zip(hidden_b2.unbind(0), self.weights[6].unbind(0), self.biases[6].unbind(0))
+        b2 = torch.stack([nn.functional.linear(h, w, b) for h, w, b in per_seed])
         mixed = torch.bmm(agent_qs.reshape(n_seeds * m, 1, n), w1).squeeze(1).view(n_seeds, m, self.embed_dim)
         return (nn.functional.elu(mixed + b1) * w2).sum(dim=-1) + b2.squeeze(-1)
 
@@ -118,7 +117,13 @@ class SeedSlicedAdam:
     its own, with its own step count. The fused kernel splits a tensor into vector lanes and a
     scalar tail by the tensor's size, and the two round differently: a stacked tensor stepped
     whole would put a seed's tail elements (e.g. QMIX's one-element output bias) in vector
-    lanes and round them unlike the seed's own optimiser does."""
+    lanes and round them unlike the seed's own optimiser does.
+
+    Every seed's parameters share one step count (they are all stepped at every update). The
+    slices are views made once; the gradients stay allocated between updates (zeroed in place,
+    so backward accumulates into the same storage) and their slices are made again only when a
+    leaf's gradient tensor changes. Re-slicing and regrouping some 300 tensors at every step
+    cost about as much as the kernel itself."""
 
     def __init__(self, stack: ParameterStack, n_seeds: int, group: dict) -> None:
         self.stack, self.n_seeds = stack, n_seeds
@@ -126,44 +131,55 @@ class SeedSlicedAdam:
         self.weight_decay, self.amsgrad, self.maximize = group["weight_decay"], group["amsgrad"], group["maximize"]
         if self.amsgrad or self.weight_decay or self.maximize:
             raise ValueError("SeedSlicedAdam: only plain Adam (no amsgrad, weight decay or maximize) is sliced")
-        self.exp_avg = [torch.zeros_like(stacked) for stacked, _, _ in stack.pairs]
-        self.exp_avg_sq = [torch.zeros_like(stacked) for stacked, _, _ in stack.pairs]
-        self.steps = [
-            [torch.zeros((), dtype=torch.float32, device=stacked.device) for _ in range(n_seeds)]
-            for stacked, _, _ in stack.pairs
-        ]
+        leaves = [stacked for stacked, _, _ in stack.pairs]
+        self.exp_avg = [torch.zeros_like(stacked) for stacked in leaves]
+        self.exp_avg_sq = [torch.zeros_like(stacked) for stacked in leaves]
+        self.seed_steps = [torch.zeros((), dtype=torch.float32, device=leaves[0].device) for _ in range(n_seeds)]
+        # Flat lists in (leaf, seed) order: what the fused kernel takes.
+        hows = [how for _, _, how in stack.pairs]
+        self._param_slices = self._flat([stacked.detach() for stacked in leaves], hows)
+        self._avg_slices = self._flat(self.exp_avg, hows)
+        self._avg_sq_slices = self._flat(self.exp_avg_sq, hows)
+        self._step_list = self.seed_steps * len(leaves)
+        self._grads: list[torch.Tensor | None] = [None] * len(leaves)
+        self._grad_slices: list[torch.Tensor] = []
+
+    def _flat(self, tensors: list[torch.Tensor], hows: list[str]) -> list[torch.Tensor]:
+        return [part for tensor, how in zip(tensors, hows) for part in ParameterStack._parts(tensor, self.n_seeds, how)]
 
     def _slices(self, tensor: torch.Tensor, how: str) -> list[torch.Tensor]:
         return ParameterStack._parts(tensor, self.n_seeds, how)
 
     def zero_grad(self) -> None:
-        for stacked, _, _ in self.stack.pairs:
-            stacked.grad = None
+        """Zero the leaves' gradients in place (backward then accumulates into them)."""
+        grads = [stacked.grad for stacked, _, _ in self.stack.pairs if stacked.grad is not None]
+        if grads:
+            torch._foreach_zero_(grads)
 
     @torch.no_grad()
     def step(self, lr: float) -> None:
-        params, grads, exp_avgs, exp_avg_sqs, steps = [], [], [], [], []
-        for k, (stacked, _, how) in enumerate(self.stack.pairs):
-            if stacked.grad is None:
-                continue
-            params += self._slices(stacked.data, how)
-            grads += self._slices(stacked.grad, how)
-            exp_avgs += self._slices(self.exp_avg[k], how)
-            exp_avg_sqs += self._slices(self.exp_avg_sq[k], how)
-            steps += self.steps[k]
+        grads = [stacked.grad for stacked, _, _ in self.stack.pairs]
+        if any(g is None for g in grads):
+            # A seed's own Adam would leave such a parameter (and its step count) alone.
+            raise RuntimeError("SeedSlicedAdam.step: a stacked parameter has no gradient (it is not in the loss)")
+        if any(g is not mine for g, mine in zip(grads, self._grads)):
+            self._grads = grads
+            self._grad_slices = self._flat(grads, [how for _, _, how in self.stack.pairs])  # type: ignore[arg-type]
         beta1, beta2 = self.betas
-        adam(
-            params,
-            grads,
-            exp_avgs,
-            exp_avg_sqs,
+        # What torch.optim.adam's fused path runs after regrouping the lists by device and dtype
+        # (they are all on one device, in float32): count the step, then the fused kernel.
+        torch._foreach_add_(self.seed_steps, 1)
+        torch._fused_adam_(
+            self._param_slices,
+            self._grad_slices,
+            self._avg_slices,
+            self._avg_sq_slices,
             [],
-            steps,
-            fused=True,
+            self._step_list,
             amsgrad=False,
+            lr=lr,
             beta1=beta1,
             beta2=beta2,
-            lr=lr,
             weight_decay=0.0,
             eps=self.eps,
             maximize=False,
@@ -172,6 +188,7 @@ class SeedSlicedAdam:
     @torch.no_grad()
     def load_state(self, optimizers: Sequence[torch.optim.Optimizer]) -> None:
         """The seeds' Adam moments and steps (zeros where a seed has none yet) -> the slices."""
+        steps: list[set[float]] = [set() for _ in range(self.n_seeds)]
         for k, (_, own, how) in enumerate(self.stack.pairs):
             for s, (opt, p) in enumerate(zip(optimizers, own)):
                 state = opt.state.get(p, {})
@@ -182,10 +199,11 @@ class SeedSlicedAdam:
                         part.zero_()
                     else:
                         part.copy_(state[name])
-                if fresh:
-                    self.steps[k][s].zero_()
-                else:
-                    self.steps[k][s].copy_(state["step"])
+                steps[s].add(0.0 if fresh else float(state["step"]))
+        for s, seen in enumerate(steps):
+            if len(seen) != 1:
+                raise ValueError(f"SeedSlicedAdam: seed {s}'s parameters were stepped {sorted(seen)} times")
+            self.seed_steps[s].fill_(seen.pop())
 
     @torch.no_grad()
     def store_state(self, optimizers: Sequence[torch.optim.Optimizer]) -> None:
@@ -193,10 +211,10 @@ class SeedSlicedAdam:
         for k, (_, own, how) in enumerate(self.stack.pairs):
             avg, avg_sq = self._slices(self.exp_avg[k], how), self._slices(self.exp_avg_sq[k], how)
             for s, (opt, p) in enumerate(zip(optimizers, own)):
-                if float(self.steps[k][s]) == 0.0:
+                if float(self.seed_steps[s]) == 0.0:
                     continue
                 opt.state[p] = {
-                    "step": self.steps[k][s].clone(),
+                    "step": self.seed_steps[s].clone(),
                     "exp_avg": avg[s].clone(),
                     "exp_avg_sq": avg_sq[s].clone(),
                 }
