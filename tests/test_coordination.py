@@ -106,6 +106,42 @@ def test_team_exploration_holds_one_option_across_a_group():
         assert len(set(plan.option[b][group])) == 1 and len(set(plan.start[b][group])) == 1
 
 
+def test_team_exploration_at_joint_decisions_draws_a_group_where_all_agents_decide():
+    from options_rl.learners.exploration import committed_plan, epsilon_greedy
+
+    rng = np.random.default_rng(0)
+    plan = committed_plan(rng, (300, 8), 4, 60, 0.0, 1.0, "joint_decisions")
+    assert not plan.explorer.any()  # nothing is drawn before the episode runs
+    q = np.zeros((300, 8, 4))
+    q[..., 0] = 1.0  # greedy: option 0
+    all_decide = np.ones((300, 8), dtype=bool)
+    first = epsilon_greedy(q, 0.0, rng, plan, 0, None, all_decide)
+    group, option = plan.team_group.copy(), plan.team_option.copy()
+    assert (group.sum(axis=1) >= 2).all()  # p_team = 1: a group of 2..8 in every env
+    assert (first == np.where(group, option[:, None], 0)).all()
+    # Where only some agents decide, the group keeps holding its option.
+    some = np.zeros((300, 8), dtype=bool)
+    some[:, :3] = True
+    again = epsilon_greedy(q, 0.0, rng, plan, 5, None, some)
+    assert (plan.team_group == group).all() and (again == first).all()
+    # The next point where all decide draws new groups.
+    epsilon_greedy(q, 0.0, rng, plan, 9, None, all_decide)
+    assert (plan.team_group != group).any()
+    with pytest.raises(ValueError, match="deciding agents"):
+        plan.holds(10)
+    with pytest.raises(ValueError, match="team_exploration_timing='sometimes'"):
+        SelectorConfig(team_exploration_timing="sometimes")
+
+
+def test_team_exploration_at_joint_decisions_draws_nothing_at_p_zero():
+    from options_rl.learners.exploration import committed_plan
+
+    rng = np.random.default_rng(1)
+    plan = committed_plan(rng, (50, 8), 4, 60, 0.5, 0.0, "joint_decisions")
+    forced, option = plan.holds(3, np.ones((50, 8), dtype=bool), rng)
+    assert (forced == plan.forced(3)).all() and (option == plan.option).all()
+
+
 def test_mixers_train_and_save_on_the_rover_domain(tmp_path):
     for mixer in ("vdn", "qmix"):
         runner = BatchedOptionRunner(

@@ -33,7 +33,7 @@ VARIANTS = {
             "team_exploration": 0.3,
         },
     ),
-    "vdn": ("termination", {"mixer": "vdn", "team_exploration": 0.3}),
+    "vdn": ("termination", {"mixer": "vdn", "team_exploration": 0.3, "team_exploration_timing": "joint_decisions"}),
     "smdp_per_double": (
         "fixed",
         {"target": "smdp", "replay": "prioritized", "double_q": True, "target_update_interval": 7},

@@ -144,7 +144,8 @@ class SemiMDPCollector:
         runner = self.runner
 
         def explore(point: DecisionPoint, t: int) -> np.ndarray:
-            return controller.explore(point.obs, epsilon, rng, plan, t, runner.initiation_mask(point.obs))
+            mask = runner.initiation_mask(point.obs)
+            return controller.explore(point.obs, epsilon, rng, plan, t, mask, point.needs_decision)
 
         return self._run(explore, seed, value_fn)
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from options_rl.config_utils import dataclass_from_dict
+from options_rl.learners.exploration import TEAM_TIMINGS
 from options_rl.validation import bytes_text, check_bool, check_choice, check_int, check_int_list, check_real
 
 TARGETS = ("mc", "smdp", "lambda")
@@ -63,6 +64,7 @@ class SelectorConfig:
     parameter_sharing: str = "none"  # none (per-agent nets, the thesis), full (one net + agent index), trunk
     committed_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
     team_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
+    team_exploration_timing: str = "window"  # window (a random window) or joint_decisions (see ExplorationPlan)
     td_lambda: float = 0.8  # target "lambda": lambda-returns over option decisions (1 = MC)
 
     def __post_init__(self) -> None:
@@ -83,6 +85,7 @@ class SelectorConfig:
             ("mixer", MIXERS),
             ("activation", ("relu", "tanh")),
             ("parameter_sharing", SHARING),
+            ("team_exploration_timing", TEAM_TIMINGS),
         ):
             check_choice(label(name), getattr(self, name), choices)
         for name in ("double_q", "lenient"):

@@ -45,6 +45,8 @@ class MultiAgentController:
         plan: ExplorationPlan | None = None,
         t: int = 0,
         mask: np.ndarray | None = None,
+        deciding: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Exploring choices [B, N]: epsilon-greedy, overridden by the plan where it holds one."""
-        return epsilon_greedy(self.q_values(obs), epsilon, rng, plan, t, mask)
+        """Exploring choices [B, N]: epsilon-greedy, overridden by the plan where it holds one
+        (`deciding` [B, N]: the agents choosing now)."""
+        return epsilon_greedy(self.q_values(obs), epsilon, rng, plan, t, mask, deciding)

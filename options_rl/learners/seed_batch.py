@@ -166,7 +166,15 @@ class SeedBatch:
                 if not deciding[s]:
                     continue
                 block = self._block(s)
-                c = epsilon_greedy(q[s], epsilon, m.rng, plans[s], t, None if mask is None else mask[block])
+                c = epsilon_greedy(
+                    q[s],
+                    epsilon,
+                    m.rng,
+                    plans[s],
+                    t,
+                    None if mask is None else mask[block],
+                    point.needs_decision[block],
+                )
                 record.choose(
                     point.obs[block], point.needs_decision[block], c, None if states is None else states[block]
                 )

@@ -187,7 +187,7 @@ class OptionSelectors:
                 "committed and team exploration need the env's horizon: give the env `horizon` or "
                 "`max_cycles` (primitive steps per episode)"
             )
-        return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team)
+        return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team, self.config.team_exploration_timing)
 
     # ------------------------------------------------------------------ training
     def batch_seed(self, batch: int) -> int:
