@@ -100,6 +100,21 @@ def test_type_reward_counts_rovers_in_the_radius_on_hand_placed_states():
     assert type_reward(cfg, positions, 1).tolist() == [0.0, 2 / 8]
 
 
+def test_type_reward_kernel_equals_the_numpy_radius_test():
+    from envs.multi_rover.skills import within_radius_of_type
+
+    cfg = RoverConfig()
+    rng = np.random.default_rng(5)
+    poi = np.asarray(cfg.poi_positions)
+    # Rovers scattered around the POIs, many of them inside a radius, some on its edge.
+    positions = poi[rng.integers(0, len(poi), (400, 8))] + rng.uniform(-1.5, 1.5, (400, 8, 2)) * cfg.obs_radius
+    positions[:5, 0] = poi[0] + [cfg.obs_radius, 0.0]
+    for kind in range(cfg.n_poi_types):
+        expected = within_radius_of_type(cfg, positions, kind).mean(axis=-1)
+        assert 0 < expected.mean() < 1
+        assert (type_reward(cfg, positions, kind) == expected).all()
+
+
 def test_arrival_sensor_fires_exactly_inside_the_radius():
     cfg = RoverConfig()
     core = BatchedRoverCore(cfg, n_envs=1)

@@ -136,6 +136,23 @@ def build_observations(
                 obs[b, i, onehot_base + n_types] = time_value
 
 
+@njit(cache=True)
+def fraction_within_radius(pos, poi_pos, radius_sq, out):
+    """out[b] = the fraction of env b's rovers (pos [B, N, 2]) within the radius (squared:
+    radius_sq) of some POI in poi_pos [P, 2] (thesis eq. 8 for the POIs of one type)."""
+    n_envs, n_rovers = pos.shape[0], pos.shape[1]
+    for b in range(n_envs):
+        inside = 0
+        for i in range(n_rovers):
+            for p in range(poi_pos.shape[0]):
+                dx = pos[b, i, 0] - poi_pos[p, 0]
+                dy = pos[b, i, 1] - poi_pos[p, 1]
+                if dx * dx + dy * dy <= radius_sq:
+                    inside += 1
+                    break
+        out[b] = inside / n_rovers
+
+
 def warm_up() -> None:
     """Compile (or load from cache) every kernel on tiny inputs."""
     pos = np.zeros((1, 2, 2))
@@ -148,6 +165,7 @@ def warm_up() -> None:
     move_rovers(pos, heading, np.ones((1, 2)), heading.copy(), np.zeros((1, 2, 2)), 0.5, 0.5, 1.0, 1.0)
     observe_pois(pos, poi, 1.0, 1, observed)
     advance_sequence(observed, types, seq, progress, np.zeros(1, dtype=np.bool_))
+    fraction_within_radius(pos, poi, 1.0, np.zeros(1))
     build_observations(
         pos,
         np.ones((1, 2)),

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.multi_rover import kernels
 from envs.multi_rover.config import N_QUADRANTS, RoverConfig
 
 
@@ -16,8 +17,15 @@ def within_radius_of_type(config: RoverConfig, positions: np.ndarray, kind: int)
 
 
 def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
-    """Thesis eq. 8, normalised: the fraction [B] of rovers within the radius of a POI of `kind`."""
-    return within_radius_of_type(config, positions, kind).mean(axis=-1)
+    """Thesis eq. 8, normalised: the fraction [B] of rovers (positions [B, N, 2]) within the
+    radius of a POI of `kind` (the numba kernel; the same values as the mean of
+    within_radius_of_type, which the tests check)."""
+    poi = np.ascontiguousarray(np.asarray(config.poi_positions, dtype=np.float64)[np.asarray(config.poi_types) == kind])
+    out = np.empty(positions.shape[0])
+    kernels.fraction_within_radius(
+        np.ascontiguousarray(positions, dtype=np.float64), poi, float(config.obs_radius) ** 2, out
+    )
+    return out
 
 
 def training_starts(
