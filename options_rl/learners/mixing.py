@@ -54,8 +54,10 @@ class MixingLearner(GradientLearner):
         """A batch of joint decisions (observations [M, N, D], actions [M, N], states [M, S],
         returns [M]), or None while the buffer holds fewer than batch_size."""
         inds = self.sample_indices()
-        if inds is None:
-            return None
+        return None if inds is None else self.batch_at(inds)
+
+    def batch_at(self, inds: np.ndarray) -> dict[str, torch.Tensor]:
+        """The batch of tensors at the joint buffer's slots inds [M] (see `sample`)."""
         return {k: torch.as_tensor(v, device=self.device) for k, v in self.joint_buffer.arrays(inds).items()}
 
     def sample_indices(self) -> np.ndarray | None:

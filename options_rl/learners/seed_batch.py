@@ -205,7 +205,7 @@ class SeedBatch:
             return self._seed_by_seed(drawn, progress_remaining)
         if self.independent:
             return self._independent_step(drawn, progress_remaining)
-        return self._fused_step([{}] * self.n_seeds, self._mixing_losses(self._team_batch(drawn), progress_remaining))
+        return self._fused_step(self._mixing_losses(self._team_batch(drawn), progress_remaining))
 
     def _draw(self, model: OptionSelectors, progress_remaining: float) -> Any:
         """The seed's sampled slots and weights (independent) or slots (mixing); None: not ready."""
@@ -226,8 +226,8 @@ class SeedBatch:
             elif isinstance(learner, IndependentLearner):
                 out.append(learner.update(learner.batch_at(*d), progress_remaining))
             else:
-                batch = {k: torch.as_tensor(v, device=self.device) for k, v in learner.joint_buffer.arrays(d).items()}
-                out.append(learner.update(batch, progress_remaining))
+                assert isinstance(learner, MixingLearner)
+                out.append(learner.update(learner.batch_at(d), progress_remaining))
         self.load_from_seeds()
         return out
 
@@ -240,12 +240,13 @@ class SeedBatch:
         batch = {k: torch.as_tensor(np.concatenate([p[k] for p in parts]), device=self.device) for k in parts[0]}
         batch["weights"] = torch.as_tensor(np.concatenate([d[1] for d in drawn]), device=self.device)
         per_seed = [{"indices": torch.as_tensor(inds)} for inds in indices]
-        return self._fused_step(per_seed, self._independent_losses(batch, progress_remaining))
+        return self._fused_step(self._independent_losses(batch, progress_remaining), per_seed)
 
     def _fused_step(
-        self, batches: list[dict[str, torch.Tensor]], losses_td: tuple[torch.Tensor, torch.Tensor]
+        self, losses_td: tuple[torch.Tensor, torch.Tensor], slots: list[dict[str, torch.Tensor]] | None = None
     ) -> list[float | None]:
-        """One Adam step on the sum of the seeds' losses [S]; then each seed's bookkeeping."""
+        """One Adam step on the sum of the seeds' losses [S]; then each seed's bookkeeping
+        (independent learners: PER priorities at each seed's sampled `slots`)."""
         losses, td = losses_td
         values = losses.detach().cpu().tolist()
         for m, value in zip(self.models, values):
@@ -255,11 +256,11 @@ class SeedBatch:
         self.optimizer.step(self.models[0].learner.optimizer.param_groups[0]["lr"])
         out: list[float | None] = []
         n = self.models[0].n_agents
-        for s, (m, b, value) in enumerate(zip(self.models, batches, values)):
+        for s, (m, value) in enumerate(zip(self.models, values)):
             learner = m.learner
             learner.updates_done += 1
-            if isinstance(learner, IndependentLearner):
-                out.append(learner.after_update(value, b, td[s * n : (s + 1) * n], copy_target=False))
+            if isinstance(learner, IndependentLearner) and slots is not None:
+                out.append(learner.after_update(value, slots[s], td[s * n : (s + 1) * n], copy_target=False))
             else:
                 out.append(value)
         cfg = self.config
