@@ -94,6 +94,44 @@ MultiRover-v0:
   coord_halving_eps25:  # over 25% (3,750 episodes)
     decision_mode: termination
     selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.25, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
+  # around coord_fast_small_halving: the replay ratio and batch (updates cost most of a seed's seconds), stronger early exploration
+  coord_halving_u1_b128:  # one update per episode on batches of 128: the same decisions sampled, half the updates
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 1, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, batch_size: 128}
+  coord_halving_u1:  # one update per episode, batches of 64
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 1, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
+  coord_halving_team05:  # team exploration 0.5 -> 0.15
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.5, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
+  coord_halving_eps03:  # epsilon 0.3 -> 0.05
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.3}
+  coord_halving_hidden64:  # Q-networks with 64 hidden units (PyMARL's size), not the thesis' 15
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, hidden_sizes: [64]}
+  coord_halving_u1_hidden64:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 1, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, hidden_sizes: [64]}
+  coord_halving_u1_eps10:  # one update per episode, schedules over 10% of training
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 1, exploration_fraction: 0.1, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15}
+  coord_halving_embed16:  # QMIX mixing embedding 16, not 32 (its hypernetworks cost most of an update)
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, mixer_embed: 16}
+  # team exploration timed by the decisions: a group draws its option where all rovers decide (the start, each advance of the sequence), and holds it to the next such point
+  coord_halving_joint:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, team_exploration_timing: joint_decisions}
+  coord_halving_u1_joint:
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 1, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, team_exploration_timing: joint_decisions}
+  coord_halving_eps01:  # epsilon 0.1 -> 0.05: less unstructured noise (epsilon from 0.3 was worse)
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.1}
+  coord_halving_eps005:  # epsilon 0.05 throughout: committed and team exploration alone explore
+    decision_mode: termination
+    selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
   # lambda-returns over option decisions, on the best independent learner
   hysteretic_committed_term_lambda:
     decision_mode: termination
