@@ -17,10 +17,13 @@ from zoo.tables import evaluation_at_budget
 
 LABELS = {
     "selector": "Q-network selection (the thesis' settings)",
-    "selector_coordinated": "coordinated selection (QMIX, termination, team exploration that halves, 20k replay)",
+    "selector_coordinated": (
+        "coordinated selection (QMIX, termination, team exploration that halves, 20k replay, epsilon 0.05)"
+    ),
     "thesis": "thesis (the thesis' settings)",
     "qmix_term_team": "qmix_term_team (the first selector_coordinated.yml)",
-    "coord_fast_small_halving": "coord_fast_small_halving (= selector_coordinated.yml)",
+    "coord_fast_small_halving": "coord_fast_small_halving (the second selector_coordinated.yml)",
+    "coord_halving_eps005": "coord_halving_eps005 (= selector_coordinated.yml)",
     "hysteretic_committed_term": "best independent (hysteretic, committed, termination)",
     "vdn_term_team": "VDN (termination, team exploration)",
     "ccea": "CCEA (G)",

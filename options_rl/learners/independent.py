@@ -161,8 +161,8 @@ class IndependentLearner(GradientLearner):
         if min(sizes) < cfg.batch_size:
             return None
         if cfg.replay != "prioritized":  # one draw per agent, in agent order; weights all 1
-            indices = np.stack([self.rng.integers(0, size, cfg.batch_size) for size in sizes])
-            return indices, np.ones(indices.shape, np.float32)
+            uniform = np.stack([self.rng.integers(0, size, cfg.batch_size) for size in sizes])
+            return uniform, np.ones(uniform.shape, np.float32)
         indices, weights = [], []
         beta = self.beta_schedule(progress_remaining)
         for buffer in self.buffers:

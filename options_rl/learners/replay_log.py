@@ -34,7 +34,7 @@ def observation_digest(batch: CollectedBatch) -> np.ndarray:
     if batch.team is not None:
         arrays += [batch.team.observations, batch.team.states]
     for array in arrays:
-        h.update(np.ascontiguousarray(array).reshape(-1).view(np.uint8))  # the bytes, without copying them
+        h.update(np.ascontiguousarray(array).reshape(-1).view(np.uint8).data)  # the bytes, not a copy
     return np.frombuffer(h.digest(), dtype=np.uint8).copy()
 
 

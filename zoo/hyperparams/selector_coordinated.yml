@@ -1,9 +1,10 @@
-# The coordinated selector (coord_fast_small_halving of zoo/hyperparams/ablation.yml, chosen
-# on training seeds 0-4 among the sample-efficiency levers): termination-based decisions,
-# QMIX over the global state with a hysteretic MC loss, committed and team-coordinated
-# exploration that halve as epsilon falls (over the first 15% of training), and a replay of
-# the last 20,000 team decisions. It was qmix_term_team (the same without the schedule and
-# with a 100,000 replay) until the sample-efficiency round.
+# The coordinated selector (coord_halving_eps005 of zoo/hyperparams/ablation.yml): termination-
+# based decisions, QMIX over the global state with a hysteretic MC loss, committed and
+# team-coordinated exploration that halve over the first 15% of training, a replay of the last
+# 20,000 team decisions, and epsilon 0.05 throughout (the structured exploration explores; more
+# epsilon noise delays the split). It tied the previous configuration (coord_fast_small_halving)
+# on training seeds 0-9 and beat it at 5k on two sets of fresh seeds (300-314, 600-614).
+# Before the sample-efficiency round it was qmix_term_team (no schedules, a 100,000 replay).
 # Execution stays per rover, on its own Q-network.
 MultiRover-v0:
   env_kwargs: {}
@@ -20,9 +21,9 @@ MultiRover-v0:
     batch_size: 64
     gamma: 1.0
     target: mc
-    exploration_initial_eps: 0.2
+    exploration_initial_eps: 0.05
     exploration_final_eps: 0.05
-    exploration_fraction: 0.15
+    exploration_fraction: 0.15     # the span of the committed and team exploration's halving
     n_parallel_episodes: 50
     updates_per_episode: 2
     learning_starts: 100
