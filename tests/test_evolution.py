@@ -100,7 +100,7 @@ def test_type_reward_counts_rovers_in_the_radius_on_hand_placed_states():
     assert type_reward(cfg, positions, 1).tolist() == [0.0, 2 / 8]
 
 
-def test_type_reward_kernel_equals_the_numpy_radius_test():
+def test_radius_kernel_equals_the_numpy_distance_test():
     from envs.multi_rover.skills import within_radius_of_type
 
     cfg = RoverConfig()
@@ -110,9 +110,13 @@ def test_type_reward_kernel_equals_the_numpy_radius_test():
     positions = poi[rng.integers(0, len(poi), (400, 8))] + rng.uniform(-1.5, 1.5, (400, 8, 2)) * cfg.obs_radius
     positions[:5, 0] = poi[0] + [cfg.obs_radius, 0.0]
     for kind in range(cfg.n_poi_types):
-        expected = within_radius_of_type(cfg, positions, kind).mean(axis=-1)
+        of_kind = poi[np.asarray(cfg.poi_types) == kind]
+        expected = (((positions[..., None, :] - of_kind) ** 2).sum(axis=-1) <= cfg.obs_radius**2).any(axis=-1)
         assert 0 < expected.mean() < 1
-        assert (type_reward(cfg, positions, kind) == expected).all()
+        assert (within_radius_of_type(cfg, positions, kind) == expected).all()
+        assert (type_reward(cfg, positions, kind) == expected.mean(axis=-1)).all()
+    # Any leading shape: [T, B, N, 2] -> [T, B, N].
+    assert within_radius_of_type(cfg, positions.reshape(4, 100, 8, 2), 0).shape == (4, 100, 8)
 
 
 def test_arrival_sensor_fires_exactly_inside_the_radius():

@@ -137,20 +137,19 @@ def build_observations(
 
 
 @njit(cache=True)
-def fraction_within_radius(pos, poi_pos, radius_sq, out):
-    """out[b] = the fraction of env b's rovers (pos [B, N, 2]) within the radius (squared:
-    radius_sq) of some POI in poi_pos [P, 2] (thesis eq. 8 for the POIs of one type)."""
-    n_envs, n_rovers = pos.shape[0], pos.shape[1]
-    for b in range(n_envs):
-        inside = 0
-        for i in range(n_rovers):
+def within_radius(pos, poi_pos, radius_sq, out):
+    """out[b, i] = whether rover i of env b (pos [B, N, 2]) is within the radius (squared:
+    radius_sq) of some POI in poi_pos [P, 2]."""
+    for b in range(pos.shape[0]):
+        for i in range(pos.shape[1]):
+            inside = False
             for p in range(poi_pos.shape[0]):
                 dx = pos[b, i, 0] - poi_pos[p, 0]
                 dy = pos[b, i, 1] - poi_pos[p, 1]
                 if dx * dx + dy * dy <= radius_sq:
-                    inside += 1
+                    inside = True
                     break
-        out[b] = inside / n_rovers
+            out[b, i] = inside
 
 
 def warm_up() -> None:
@@ -165,7 +164,7 @@ def warm_up() -> None:
     move_rovers(pos, heading, np.ones((1, 2)), heading.copy(), np.zeros((1, 2, 2)), 0.5, 0.5, 1.0, 1.0)
     observe_pois(pos, poi, 1.0, 1, observed)
     advance_sequence(observed, types, seq, progress, np.zeros(1, dtype=np.bool_))
-    fraction_within_radius(pos, poi, 1.0, np.zeros(1))
+    within_radius(pos, poi, 1.0, np.zeros((1, 2), dtype=np.bool_))
     build_observations(
         pos,
         np.ones((1, 2)),

@@ -10,22 +10,18 @@ from envs.multi_rover.config import N_QUADRANTS, RoverConfig
 
 
 def within_radius_of_type(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
-    """[..., N] bool: each rover is within obs_radius of some POI of type `kind`."""
-    poi = np.asarray(config.poi_positions)[np.asarray(config.poi_types) == kind]
-    d2 = ((positions[..., None, :] - poi) ** 2).sum(axis=-1)
-    return (d2 <= config.obs_radius**2).any(axis=-1)
+    """[..., N] bool: each rover (positions [..., N, 2]) is within obs_radius of some POI of
+    type `kind` (the numba kernel)."""
+    poi = np.asarray(config.poi_positions, dtype=np.float64)[np.asarray(config.poi_types) == kind]
+    flat = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, positions.shape[-2], 2)
+    out = np.empty(flat.shape[:2], dtype=bool)
+    kernels.within_radius(flat, np.ascontiguousarray(poi), float(config.obs_radius) ** 2, out)
+    return out.reshape(positions.shape[:-1])
 
 
 def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
-    """Thesis eq. 8, normalised: the fraction [B] of rovers (positions [B, N, 2]) within the
-    radius of a POI of `kind` (the numba kernel; the same values as the mean of
-    within_radius_of_type, which the tests check)."""
-    poi = np.ascontiguousarray(np.asarray(config.poi_positions, dtype=np.float64)[np.asarray(config.poi_types) == kind])
-    out = np.empty(positions.shape[0])
-    kernels.fraction_within_radius(
-        np.ascontiguousarray(positions, dtype=np.float64), poi, float(config.obs_radius) ** 2, out
-    )
-    return out
+    """Thesis eq. 8, normalised: the fraction [B] of rovers within the radius of a POI of `kind`."""
+    return within_radius_of_type(config, positions, kind).mean(axis=-1)
 
 
 def training_starts(
