@@ -136,16 +136,16 @@ class SeedSlicedAdam:
         self.exp_avg_sq = [torch.zeros_like(stacked) for stacked in leaves]
         self.seed_steps = [torch.zeros((), dtype=torch.float32, device=leaves[0].device) for _ in range(n_seeds)]
         # Flat lists in (leaf, seed) order: what the fused kernel takes.
-        hows = [how for _, _, how in stack.pairs]
-        self._param_slices = self._flat([stacked.detach() for stacked in leaves], hows)
-        self._avg_slices = self._flat(self.exp_avg, hows)
-        self._avg_sq_slices = self._flat(self.exp_avg_sq, hows)
+        self._param_slices = self._flat([stacked.detach() for stacked in leaves])
+        self._avg_slices = self._flat(self.exp_avg)
+        self._avg_sq_slices = self._flat(self.exp_avg_sq)
         self._step_list = self.seed_steps * len(leaves)
         self._grads: list[torch.Tensor | None] = [None] * len(leaves)
         self._grad_slices: list[torch.Tensor] = []
 
-    def _flat(self, tensors: list[torch.Tensor], hows: list[str]) -> list[torch.Tensor]:
-        return [part for tensor, how in zip(tensors, hows) for part in ParameterStack._parts(tensor, self.n_seeds, how)]
+    def _flat(self, tensors: list[torch.Tensor]) -> list[torch.Tensor]:
+        """Each seed's slice of each of the leaves' tensors (one per pair), in (leaf, seed) order."""
+        return [part for tensor, (_, _, how) in zip(tensors, self.stack.pairs) for part in self._slices(tensor, how)]
 
     def _slices(self, tensor: torch.Tensor, how: str) -> list[torch.Tensor]:
         return ParameterStack._parts(tensor, self.n_seeds, how)
@@ -164,7 +164,7 @@ class SeedSlicedAdam:
             raise RuntimeError("SeedSlicedAdam.step: a stacked parameter has no gradient (it is not in the loss)")
         if any(g is not mine for g, mine in zip(grads, self._grads)):
             self._grads = grads
-            self._grad_slices = self._flat(grads, [how for _, _, how in self.stack.pairs])  # type: ignore[arg-type]
+            self._grad_slices = self._flat(grads)  # type: ignore[arg-type]
         beta1, beta2 = self.betas
         # What torch.optim.adam's fused path runs after regrouping the lists by device and dtype
         # (they are all on one device, in float32): count the step, then the fused kernel.
