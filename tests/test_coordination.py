@@ -7,7 +7,7 @@ import torch
 from envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.learners.leniency import LeniencyTable
-from options_rl.learners.mixers import QMixer, VDNMixer
+from options_rl.learners.mixers import QMixer, VDNMixer, weighted_agent_sum
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_wrappers import rover_skills
 from tests.tiny_envs import MatrixGame, index_options
@@ -67,6 +67,22 @@ def test_qmix_is_monotonic_in_every_agents_q():
     mixer(q, state).sum().backward()
     assert (q.grad >= 0).all()
     assert torch.allclose(VDNMixer()(q.detach(), None), q.detach().sum(dim=-1))
+
+
+@pytest.mark.parametrize("n_agents, embed", [(8, 32), (3, 5), (12, 16), (12, 32), (20, 64)])
+def test_weighted_agent_sum_gives_bmms_values_and_gradients_bit_for_bit(n_agents, embed):
+    gen = torch.Generator().manual_seed(n_agents)
+    q = torch.randn(300, n_agents, generator=gen)
+    w1 = torch.rand(300, n_agents, embed, generator=gen)
+    grad = torch.randn(300, embed, generator=gen)
+    ours = [t.clone().requires_grad_() for t in (q, w1)]
+    weighted_agent_sum(*ours).backward(grad)
+    reference = [t.clone().requires_grad_() for t in (q, w1)]
+    out = torch.bmm(reference[0].unsqueeze(1), reference[1]).squeeze(1)
+    out.backward(grad)
+    assert torch.equal(weighted_agent_sum(q, w1), out.detach())
+    for mine, theirs in zip(ours, reference):
+        assert torch.equal(mine.grad, theirs.grad)
 
 
 def test_leniency_by_hand():

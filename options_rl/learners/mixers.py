@@ -10,6 +10,31 @@ import torch
 from torch import nn
 
 
+class _WeightedAgentSum(torch.autograd.Function):
+    """agent_qs [M, N], w1 [M, N, E] -> [M, E] = torch.bmm(q[:, None], w1), with the weights'
+    gradient computed the cheap way. For these shapes (one row per sample) torch's CPU bmm runs
+    a scalar loop, and in bmm's backward the weights' gradient is such a bmm with one term per
+    element (an outer product): the elementwise product gives the same values at a tenth of the
+    cost. The forward and the agents' gradient (sums whose order a rewrite would change) stay bmm."""
+
+    @staticmethod
+    def forward(ctx, agent_qs: torch.Tensor, w1: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(agent_qs, w1)
+        return torch.bmm(agent_qs.unsqueeze(1), w1).squeeze(1)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        agent_qs, w1 = ctx.saved_tensors
+        grad_qs = torch.bmm(grad.unsqueeze(1), w1.transpose(1, 2)).squeeze(1)
+        return grad_qs, agent_qs.unsqueeze(2) * grad.unsqueeze(1)
+
+
+def weighted_agent_sum(agent_qs: torch.Tensor, w1: torch.Tensor) -> torch.Tensor:
+    """agent_qs [M, N], w1 [M, N, E] -> [M, E]: QMIX's first mixing layer before its bias,
+    sum_i agent_qs[:, i] * w1[:, i], with torch.bmm's values and gradients."""
+    return _WeightedAgentSum.apply(agent_qs, w1)
+
+
 class VDNMixer(nn.Module):
     """Q_tot = sum_i Q_i (Sunehag et al. 2018)."""
 
@@ -59,5 +84,5 @@ class QMixer(nn.Module):
         if state is None:
             raise ValueError("QMixer needs the global state [M, S]")
         w1, w2 = self.mixing_weights(state)
-        hidden = nn.functional.elu(torch.bmm(agent_qs.unsqueeze(1), w1).squeeze(1) + self.hyper_b1(state))
+        hidden = nn.functional.elu(weighted_agent_sum(agent_qs, w1) + self.hyper_b1(state))
         return (hidden * w2).sum(dim=-1) + self.hyper_b2(state).squeeze(-1)

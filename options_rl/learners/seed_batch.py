@@ -96,7 +96,7 @@ class SeedBatch:
             self.mixer = StackedQMixer(mixers).to(self.device)  # type: ignore[arg-type]
             own = [StackedQMixer.linear_layers(mx) for mx in mixers]  # type: ignore[arg-type]
             for k in range(len(self.mixer.weights)):
-                pairs.append((self.mixer.weights[k], [layers[k].weight for layers in own], "stack"))
+                pairs.append((self.mixer.weights[k], [layers[k].weight for layers in own], self.mixer.layouts[k]))
                 pairs.append((self.mixer.biases[k], [layers[k].bias for layers in own], "stack"))
         self.parameters = ParameterStack(pairs)
         self.targets = ParameterStack(self._network_pairs(self.q_target, [m.q_target for m in self.models]))

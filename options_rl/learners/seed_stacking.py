@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from options_rl.learners.mixers import QMixer
+from options_rl.learners.mixers import QMixer, weighted_agent_sum
 from options_rl.learners.networks import StackedQNetwork
 
 
@@ -39,15 +39,28 @@ class StackedQMixer(nn.Module):
     one-output layer runs per seed: a batched matrix-vector product rounds differently."""
 
     NAMES = ("w1_hidden", "w1_out", "w2_hidden", "w2_out", "b1", "b2_hidden", "b2_out")
+    PER_SEED = 6  # b2_out, run per seed on the seeds' own layout
+    # A layer's weights are held transposed ([S, in, out], "stack_t") where each seed's block is
+    # a whole number of 64-float vectors: the batched product and its weight gradient then run on
+    # contiguous operands (about a quarter faster for the largest layer) and give the same values,
+    # and every element of a seed's block stays in the Adam kernel's vector lanes, whatever the
+    # order (see SeedSlicedAdam). Other layers keep nn.Linear's layout ([S, out, in], "stack").
+    TRANSPOSE_MULTIPLE = 64
 
     def __init__(self, mixers: Sequence[QMixer]) -> None:
         super().__init__()
         self.n_agents, self.embed_dim = mixers[0].n_agents, mixers[0].embed_dim
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
-        for layers in zip(*(self.linear_layers(m) for m in mixers)):
-            self.weights.append(nn.Parameter(torch.stack([layer.weight.detach() for layer in layers]).clone()))
+        self.layouts: list[str] = []
+        for k, layers in enumerate(zip(*(self.linear_layers(m) for m in mixers))):
+            how = (
+                "stack_t" if k != self.PER_SEED and layers[0].weight.numel() % self.TRANSPOSE_MULTIPLE == 0 else "stack"
+            )
+            own = [layer.weight.detach() for layer in layers]
+            self.weights.append(nn.Parameter(ParameterStack._join(own, how).clone()))
             self.biases.append(nn.Parameter(torch.stack([layer.bias.detach() for layer in layers]).clone()))
+            self.layouts.append(how)
 
     @staticmethod
     def linear_layers(mixer: QMixer) -> list[nn.Linear]:
@@ -66,7 +79,8 @@ class StackedQMixer(nn.Module):
         return layers  # type: ignore[return-value]
 
     def _linear(self, k: int, x: torch.Tensor) -> torch.Tensor:
-        return torch.baddbmm(self.biases[k][:, None], x, self.weights[k].transpose(1, 2))
+        weight = self.weights[k] if self.layouts[k] == "stack_t" else self.weights[k].transpose(1, 2)
+        return torch.baddbmm(self.biases[k][:, None], x, weight)
 
     def forward(self, agent_qs: torch.Tensor, states: torch.Tensor) -> torch.Tensor:
         n_seeds, m, n = agent_qs.shape
@@ -75,9 +89,9 @@ class StackedQMixer(nn.Module):
         b1 = self._linear(4, states)
         hidden_b2 = torch.relu(self._linear(5, states))
         # unbind, not indexing per seed: its backward is one stack, not S scatters into zeros.
-        per_seed = zip(hidden_b2.unbind(0), self.weights[6].unbind(0), self.biases[6].unbind(0))
+        per_seed = zip(hidden_b2.unbind(0), self.weights[self.PER_SEED].unbind(0), self.biases[self.PER_SEED].unbind(0))
         b2 = torch.stack([nn.functional.linear(h, w, b) for h, w, b in per_seed])
-        mixed = torch.bmm(agent_qs.reshape(n_seeds * m, 1, n), w1).squeeze(1).view(n_seeds, m, self.embed_dim)
+        mixed = weighted_agent_sum(agent_qs.reshape(n_seeds * m, n), w1).view(n_seeds, m, self.embed_dim)
         return (nn.functional.elu(mixed + b1) * w2).sum(dim=-1) + b2.squeeze(-1)
 
 
@@ -85,18 +99,27 @@ class ParameterStack:
     """The correspondence between stacked leaves and the seeds' own parameters.
 
     pairs: (stacked leaf, the seeds' parameters in seed order, how they stack: "cat" along
-    dim 0, or "stack" as a new dim 0)."""
+    dim 0, "stack" as a new dim 0, or "stack_t" as a new dim 0 of their transposes)."""
 
     def __init__(self, pairs: list[tuple[torch.Tensor, list[torch.Tensor], str]]) -> None:
         self.pairs = pairs
 
     @staticmethod
     def _parts(stacked: torch.Tensor, n: int, how: str) -> list[torch.Tensor]:
+        """Views of `stacked`'s n seed blocks, each in its seed's own layout."""
+        blocks = ParameterStack.blocks(stacked, n, how)
+        return [b.t() for b in blocks] if how == "stack_t" else blocks
+
+    @staticmethod
+    def blocks(stacked: torch.Tensor, n: int, how: str) -> list[torch.Tensor]:
+        """The n contiguous seed blocks of `stacked` (views, in the stacked layout)."""
         return list(torch.chunk(stacked, n)) if how == "cat" else list(stacked.unbind(0))
 
     @staticmethod
     def _join(parts: list[torch.Tensor], how: str) -> torch.Tensor:
-        return torch.cat(parts) if how == "cat" else torch.stack(parts)
+        if how == "cat":
+            return torch.cat(parts)
+        return torch.stack([p.t() for p in parts] if how == "stack_t" else parts)
 
     @torch.no_grad()
     def load_parameters(self) -> None:
@@ -148,7 +171,7 @@ class SeedSlicedAdam:
         return [part for tensor, (_, _, how) in zip(tensors, self.stack.pairs) for part in self._slices(tensor, how)]
 
     def _slices(self, tensor: torch.Tensor, how: str) -> list[torch.Tensor]:
-        return ParameterStack._parts(tensor, self.n_seeds, how)
+        return ParameterStack.blocks(tensor, self.n_seeds, how)
 
     def zero_grad(self) -> None:
         """Zero the leaves' gradients in place (backward then accumulates into them)."""
@@ -194,7 +217,7 @@ class SeedSlicedAdam:
                 state = opt.state.get(p, {})
                 fresh = "step" not in state
                 for mine, name in ((self.exp_avg[k], "exp_avg"), (self.exp_avg_sq[k], "exp_avg_sq")):
-                    part = self._slices(mine, how)[s]
+                    part = ParameterStack._parts(mine, self.n_seeds, how)[s]
                     if fresh:
                         part.zero_()
                     else:
@@ -209,12 +232,13 @@ class SeedSlicedAdam:
     def store_state(self, optimizers: Sequence[torch.optim.Optimizer]) -> None:
         """The slices' moments and steps -> each seed's optimiser state (left empty at step 0)."""
         for k, (_, own, how) in enumerate(self.stack.pairs):
-            avg, avg_sq = self._slices(self.exp_avg[k], how), self._slices(self.exp_avg_sq[k], how)
+            avg = ParameterStack._parts(self.exp_avg[k], self.n_seeds, how)
+            avg_sq = ParameterStack._parts(self.exp_avg_sq[k], self.n_seeds, how)
             for s, (opt, p) in enumerate(zip(optimizers, own)):
                 if float(self.seed_steps[s]) == 0.0:
                     continue
                 opt.state[p] = {
                     "step": self.seed_steps[s].clone(),
-                    "exp_avg": avg[s].clone(),
-                    "exp_avg_sq": avg_sq[s].clone(),
+                    "exp_avg": avg[s].clone(memory_format=torch.contiguous_format),
+                    "exp_avg_sq": avg_sq[s].clone(memory_format=torch.contiguous_format),
                 }
