@@ -266,12 +266,14 @@ class JointReplayBuffer:
         self.pos = int((self.pos + m) % self.capacity)
 
     def arrays(self, inds: np.ndarray) -> dict[str, np.ndarray]:
-        return {
-            "observations": self.observations[inds],
-            "actions": self.actions[inds],
-            "states": self.states[inds],
-            "returns": self.returns[inds],
-        }
+        """The samples at slots inds [M]: observations [M, N, D], actions [M, N], states [M, S], returns [M]."""
+        return {k: v[0] for k, v in joint_rows({k: getattr(self, k)[None] for k in self.ARRAYS}, inds[None]).items()}
+
+    def adopt(self, arrays: dict[str, np.ndarray]) -> None:
+        """Hold the buffer in `arrays` (one per ARRAYS name, views of a larger array, e.g. every
+        seed's), which must already hold its contents."""
+        for key in self.ARRAYS:
+            setattr(self, key, arrays[key])
 
     def state(self, rebuilt: bool = False) -> dict[str, np.ndarray]:
         """The filled rows (with `rebuilt`, none of the REBUILT fields) and the ring position."""
@@ -282,6 +284,18 @@ class JointReplayBuffer:
         """Inverse of `state` (the REBUILT fields, with `rebuilt`, are left as they are)."""
         skip = self.REBUILT if rebuilt else ()
         ring_restore(self, tuple(k for k in self.ARRAYS if k not in skip), state, self.capacity, "joint buffer")
+
+
+def joint_rows(storage: dict[str, np.ndarray], indices: np.ndarray) -> dict[str, np.ndarray]:
+    """G joint buffers' samples at their slots indices [G, M], from storage [G, capacity, ...]
+    (one array per JointReplayBuffer.ARRAYS name), one flat take per array: {name: [G, M, ...]}."""
+    g, m = indices.shape
+    capacity = storage["returns"].shape[1]
+    rows = (indices + capacity * np.arange(g)[:, None]).ravel()
+    return {
+        key: array.reshape((g * capacity,) + array.shape[2:]).take(rows, axis=0).reshape((g, m) + array.shape[2:])
+        for key, array in storage.items()
+    }
 
 
 def ring_state(buffer: Any, keys: tuple[str, ...], n: int) -> dict[str, np.ndarray]:

@@ -27,9 +27,42 @@ def share_storage(buffers: list[OptionReplayBuffer]) -> dict[str, np.ndarray]:
     for key in OptionReplayBuffer.ARRAYS:
         first = getattr(buffers[0], key)
         storage[key] = np.zeros((len(buffers),) + first.shape, dtype=first.dtype)
+    back_buffers(buffers, storage)
+    return storage
+
+
+def back_buffers(buffers: list[OptionReplayBuffer], storage: dict[str, np.ndarray]) -> None:
+    """Point each buffer's arrays at its slice of storage [N, capacity, ...] (which must hold
+    their contents already)."""
+    for key in OptionReplayBuffer.ARRAYS:
         for a, buffer in enumerate(buffers):
             setattr(buffer, key, storage[key][a])
-    return storage
+
+
+def gather_rows(
+    storage: dict[str, np.ndarray], indices: np.ndarray, target: str, gamma: float
+) -> dict[str, np.ndarray]:
+    """G stacked agents' transitions at their slots indices [G, M] from storage [G, capacity, ...]
+    (views are fine), one flat take per array: observations [G, M, D], actions [G, M],
+    rewards [G, M] (and for SMDP targets next_observations, dones, discounts)."""
+    g, m = indices.shape
+    capacity = storage["observations"].shape[1]
+    rows = (indices + capacity * np.arange(g)[:, None]).ravel()
+
+    def take(key: str) -> np.ndarray:
+        flat = storage[key].reshape(g * capacity, -1)
+        return flat.take(rows, axis=0).reshape(g, m, -1)
+
+    out = {
+        "observations": take("observations"),
+        "actions": take("actions")[..., 0].astype(np.int64),
+        "rewards": take("rewards")[..., 0],
+    }
+    if target == "smdp":
+        out["next_observations"] = take("next_observations")
+        out["dones"] = take("dones")[..., 0]
+        out["discounts"] = (gamma ** take("durations")[..., 0]).astype(np.float32)
+    return out
 
 
 def td_targets(
@@ -173,28 +206,14 @@ class IndependentLearner(GradientLearner):
         return np.stack(indices), np.stack(weights)
 
     def gather(self, indices: np.ndarray) -> dict[str, np.ndarray]:
-        """Every agent's transitions at its slots indices [N, M], in one gather per array:
-        observations [N, M, D], actions [N, M], rewards [N, M] (and for SMDP targets
-        next_observations, dones, discounts)."""
-        n, m = indices.shape
-        capacity = self.storage["observations"].shape[1]
-        # Rows of the [N * capacity, ...] views of the shared storage: one flat take per array.
-        rows = (indices + capacity * np.arange(n)[:, None]).ravel()
+        """Every agent's transitions at its slots indices [N, M] (see gather_rows)."""
+        return gather_rows(self.storage, indices, self.config.target, self.config.gamma)
 
-        def take(key: str) -> np.ndarray:
-            flat = self.storage[key].reshape(n * capacity, -1)
-            return flat.take(rows, axis=0).reshape(n, m, -1)
-
-        out = {
-            "observations": take("observations"),
-            "actions": take("actions")[..., 0].astype(np.int64),
-            "rewards": take("rewards")[..., 0],
-        }
-        if self.config.target == "smdp":
-            out["next_observations"] = take("next_observations")
-            out["dones"] = take("dones")[..., 0]
-            out["discounts"] = (self.config.gamma ** take("durations")[..., 0]).astype(np.float32)
-        return out
+    def adopt_storage(self, storage: dict[str, np.ndarray]) -> None:
+        """Hold the buffers in `storage` [N, capacity, ...] (views of a larger array, e.g. every
+        seed's), which must already hold their contents."""
+        self.storage = storage
+        back_buffers(self.buffers, storage)
 
     # ------------------------------------------------------------------ loss
     def td_targets(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -26,10 +26,11 @@ import numpy as np
 import torch
 from stable_baselines3.common.logger import Logger
 
+from options_rl.learners.buffers import JointReplayBuffer, joint_rows
 from options_rl.learners.callbacks import SelectorCallback, as_callback
 from options_rl.learners.collector import BatchRecord
 from options_rl.learners.exploration import epsilon_greedy
-from options_rl.learners.independent import IndependentLearner, weighted_td
+from options_rl.learners.independent import IndependentLearner, gather_rows, weighted_td
 from options_rl.learners.learner_base import check_finite_loss
 from options_rl.learners.losses import elementwise_loss, hysteretic_weights
 from options_rl.learners.mixers import QMixer
@@ -101,6 +102,24 @@ class SeedBatch:
         self.parameters = ParameterStack(pairs)
         self.targets = ParameterStack(self._network_pairs(self.q_target, [m.q_target for m in self.models]))
         self.optimizer = SeedSlicedAdam(self.parameters, self.n_seeds, first.learner.optimizer.param_groups[0])
+        self.storage = self._join_buffers()
+
+    def _join_buffers(self) -> dict[str, np.ndarray]:
+        """Every seed's replay arrays moved into one array per field, [S, ...] (mixing:
+        [S, capacity, ...]; independent: [S * N, capacity, ...], seed-major), each seed's buffers
+        working on their own slices of it from here on: a batch for every seed is then one
+        gather per field."""
+        if self.independent:
+            learners = [m.learner for m in self.models]
+            joint = {k: np.stack([lr.storage[k] for lr in learners]) for k in learners[0].storage}  # type: ignore[union-attr]
+            for s, learner in enumerate(learners):
+                learner.adopt_storage({k: v[s] for k, v in joint.items()})  # type: ignore[union-attr]
+            return {k: v.reshape((-1,) + v.shape[2:]) for k, v in joint.items()}
+        buffers = [m.learner.joint_buffer for m in self.models]  # type: ignore[union-attr]
+        joint = {k: np.stack([getattr(b, k) for b in buffers]) for k in JointReplayBuffer.ARRAYS}
+        for s, buffer in enumerate(buffers):
+            buffer.adopt({k: v[s] for k, v in joint.items()})
+        return joint
 
     @staticmethod
     def _network_pairs(
@@ -234,10 +253,9 @@ class SeedBatch:
     def _independent_step(
         self, drawn: list[tuple[np.ndarray, np.ndarray]], progress_remaining: float
     ) -> list[float | None]:
-        learners = [m.learner for m in self.models if isinstance(m.learner, IndependentLearner)]
         indices = [d[0] for d in drawn]
-        parts = [learner.gather(inds) for learner, inds in zip(learners, indices)]
-        batch = {k: torch.as_tensor(np.concatenate([p[k] for p in parts]), device=self.device) for k in parts[0]}
+        rows = gather_rows(self.storage, np.concatenate(indices), self.config.target, self.config.gamma)
+        batch = {k: torch.as_tensor(v, device=self.device) for k, v in rows.items()}
         batch["weights"] = torch.as_tensor(np.concatenate([d[1] for d in drawn]), device=self.device)
         per_seed = [{"indices": torch.as_tensor(inds)} for inds in indices]
         return self._fused_step(self._independent_losses(batch, progress_remaining), per_seed)
@@ -284,8 +302,8 @@ class SeedBatch:
     def _team_batch(self, indices: list[np.ndarray]) -> dict[str, torch.Tensor]:
         """Every seed's joint decisions at its slots indices[s] [M], stacked over seeds:
         observations [S, M, N, D], actions [S, M, N], states [S, M, S_dim], returns [S, M]."""
-        parts = [m.learner.joint_buffer.arrays(inds) for m, inds in zip(self.models, indices)]  # type: ignore[union-attr]
-        return {k: torch.as_tensor(np.stack([p[k] for p in parts]), device=self.device) for k in parts[0]}
+        rows = joint_rows(self.storage, np.stack(indices))
+        return {k: torch.as_tensor(v, device=self.device) for k, v in rows.items()}
 
     def _mixing_losses(
         self, batch: dict[str, torch.Tensor], progress_remaining: float
