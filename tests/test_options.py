@@ -10,6 +10,7 @@ from gymnasium import spaces
 from options_rl.common_io import META_KEY
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params, unflatten
+from options_rl.options.option import ThresholdTable
 
 
 def make_policy(seed: int = 0, sizes=(6, 5, 2), input_indices=None) -> MLPPolicy:
@@ -83,6 +84,23 @@ def test_sensor_threshold_predicate():
     assert term(np.array([0.9, 0.2, 0.49])) is False
     assert term(np.array([0.0, 0.2, 0.5])) is True
     assert term(np.array([[0.0, 0.6, 0.0], [0.0, 0.1, 0.1]])).tolist() == [True, False]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_threshold_table_equals_each_options_own_predicate(dtype):
+    # 0.1 is not a float32: the table must compare as the scalar predicate does, in obs' dtype.
+    predicates = [SensorThreshold([0, 1], 0.1), SensorThreshold([2, 3], 0.5), SensorThreshold([1, 4], 0.3)]
+    table = ThresholdTable.of(predicates)
+    rng = np.random.default_rng(0)
+    obs = rng.choice(np.array([0.0, 0.1, 0.3, 0.5, 0.7], dtype=dtype), size=(40, 6, 5))
+    current = rng.integers(-1, 3, size=(40, 6))
+    expected = np.zeros(current.shape, dtype=bool)
+    for k, predicate in enumerate(predicates):
+        expected[current == k] = predicate(obs[current == k])
+    assert expected.any() and not expected.all()
+    assert np.array_equal(table(obs, current), expected)
+    assert ThresholdTable.of([SensorThreshold([0], 0.5), SensorThreshold([0, 1], 0.5)]) is None
+    assert ThresholdTable.of([SensorThreshold([0], 0.5), None]) is None
 
 
 def test_library_save_load_round_trips_exactly(tmp_path):

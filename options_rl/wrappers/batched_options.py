@@ -31,6 +31,7 @@ import numpy as np
 from gymnasium import spaces
 
 from options_rl.options import Option
+from options_rl.options.option import ThresholdTable
 from options_rl.wrappers.decision_points import DECISION_MODES, DecisionPoint, SyncEvent
 from options_rl.wrappers.protocol import primitive_action_template
 
@@ -63,6 +64,7 @@ class BatchedOptionRunner:
         self.gamma = float(gamma)
         self.decision_mode = decision_mode
         self.max_steps = np.array([o.max_steps for o in self.options], dtype=np.int64)
+        self._threshold_table = ThresholdTable.of([o.termination for o in self.options])
         if period is None:
             period = int(self.max_steps.min())
         if isinstance(period, bool) or not isinstance(period, (int, np.integer)) or period < 1:
@@ -386,6 +388,8 @@ class BatchedOptionRunner:
 
     def _termination(self, obs: np.ndarray) -> np.ndarray:
         """[B, N]: each agent's running option's termination predicate at obs."""
+        if self._threshold_table is not None:
+            return self._threshold_table(obs, self.current)
         fired = np.zeros(self.current.shape, dtype=bool)
         for k, option in enumerate(self.options):
             if option.termination is None:
