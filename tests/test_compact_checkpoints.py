@@ -61,6 +61,32 @@ def test_a_compact_checkpoint_resumes_bit_identically(library, tmp_path, variant
     assert pointer["episodes_done"] == 120
 
 
+def test_a_log_written_with_blake2b_digests_still_resumes(library, tmp_path, monkeypatch):
+    # Logs from before the digest kind was stored hold blake2b digests and no "digest_kind".
+    trained = model_for(library, "coordinated")
+    trained.replay_log = ReplayLog([b.buffer_size for b in trained.learner.ring_buffers()], "blake2b")
+    trained.learn(60)
+    new_arrays = ReplayLog.arrays
+
+    def as_before(log: ReplayLog) -> dict[str, np.ndarray]:
+        return {k: v for k, v in new_arrays(log).items() if k != "replay_log/digest_kind"}
+
+    monkeypatch.setattr(ReplayLog, "arrays", as_before)
+    trained.save_checkpoint(tmp_path)
+    assert "replay_log/digest_kind" not in stored_arrays(tmp_path)
+    monkeypatch.undo()
+    resumed = model_for(library, "coordinated")
+    resumed.load_checkpoint(tmp_path)
+    assert resumed.replay_log.digest_kind == "blake2b"
+    assert_same_training(trained, resumed)
+    trained.learn(80)
+    resumed.learn(80)
+    assert_same_training(trained, resumed)
+    assert model_for(library, "coordinated").replay_log.digest_kind == "sha256"  # new runs
+    with pytest.raises(ValueError, match="digest_kind='md5'"):
+        ReplayLog([10], "md5")
+
+
 def test_the_log_keeps_only_the_batches_the_buffers_still_hold(library):
     model = model_for(library, "thesis").learn(200)
     log = model.replay_log

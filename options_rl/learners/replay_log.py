@@ -27,15 +27,28 @@ PREFIX = "replay_log/"
 DIGEST_BYTES = 8
 
 
-def observation_digest(batch: CollectedBatch) -> np.ndarray:
-    """8 bytes (blake2b) of a batch's observation arrays (agents', next, team's and states) [8]."""
-    h = hashlib.blake2b(digest_size=DIGEST_BYTES)
+# How a batch's observations are digested: logs written before the "kind" array existed hold
+# blake2b digests; new logs use sha256 (truncated), which CPUs with SHA extensions compute about
+# twice as fast. A log keeps its kind when a resumed run appends to it.
+DIGESTS = {"blake2b": 0, "sha256": 1}
+NEW_DIGEST = "sha256"
+
+
+def observation_digest(batch: CollectedBatch, kind: str = NEW_DIGEST) -> np.ndarray:
+    """8 bytes of a batch's observation arrays (agents', next, team's and states) [8], by `kind`
+    (one of DIGESTS)."""
+    if kind == "blake2b":
+        h: Any = hashlib.blake2b(digest_size=DIGEST_BYTES)
+    elif kind == "sha256":
+        h = hashlib.sha256()
+    else:
+        raise ValueError(f"observation_digest: kind={kind!r} must be one of {sorted(DIGESTS)}")
     arrays = [batch.agents.observations, batch.agents.next_observations]
     if batch.team is not None:
         arrays += [batch.team.observations, batch.team.states]
     for array in arrays:
         h.update(np.ascontiguousarray(array).reshape(-1).view(np.uint8).data)  # the bytes, not a copy
-    return np.frombuffer(h.digest(), dtype=np.uint8).copy()
+    return np.frombuffer(h.digest()[:DIGEST_BYTES], dtype=np.uint8).copy()
 
 
 @dataclass(frozen=True)
@@ -53,7 +66,10 @@ class ReplayLog:
     """The batches (oldest first) whose rows K ring buffers of the given capacities still hold;
     a batch is dropped once the newer ones have refilled every buffer."""
 
-    def __init__(self, capacities: Sequence[int]) -> None:
+    def __init__(self, capacities: Sequence[int], digest_kind: str = NEW_DIGEST) -> None:
+        if digest_kind not in DIGESTS:
+            raise ValueError(f"ReplayLog: digest_kind={digest_kind!r} must be one of {sorted(DIGESTS)}")
+        self.digest_kind = digest_kind
         self.capacities = np.asarray(capacities, dtype=np.int64)
         self.batches: deque[LoggedBatch] = deque()
         self.total_rows = np.zeros(len(self.capacities), dtype=np.int64)  # over the logged batches
@@ -84,6 +100,7 @@ class ReplayLog:
             PREFIX + "choices": choices.astype(np.int16 if small else np.int64),
             PREFIX + "rows": np.array([b.rows for b in self.batches], dtype=np.int64).reshape(-1, len(self.capacities)),
             PREFIX + "digests": np.array([b.digest for b in self.batches], dtype=np.uint8).reshape(-1, DIGEST_BYTES),
+            PREFIX + "digest_kind": np.array([DIGESTS[self.digest_kind]], dtype=np.int64),
         }
 
     @classmethod
@@ -95,7 +112,7 @@ class ReplayLog:
         indices, counts, choices = (arrays[PREFIX + k] for k in ("indices", "choice_counts", "choices"))
         rows, digests = arrays[PREFIX + "rows"], arrays[PREFIX + "digests"]
         n = len(indices)
-        log = cls(capacities)
+        log = cls(capacities, digest_kind_of(arrays))
         if counts.shape != (n,) or rows.shape != (n, len(log.capacities)) or digests.shape != (n, DIGEST_BYTES):
             raise ValueError(
                 f"replay log: {n} batches with counts {counts.shape}, rows {rows.shape} (expected "
@@ -111,6 +128,17 @@ class ReplayLog:
             log.batches.append(batch)
             log.total_rows += batch.rows
         return log
+
+
+def digest_kind_of(arrays: dict[str, np.ndarray]) -> str:
+    """The digest kind a checkpoint's log was written with (blake2b where it names none)."""
+    stored = arrays.get(PREFIX + "digest_kind")
+    if stored is None:
+        return "blake2b"
+    kinds = {code: name for name, code in DIGESTS.items()}
+    if stored.shape != (1,) or int(stored[0]) not in kinds:
+        raise ValueError(f"replay log: digest kind {stored.tolist()} is not one of {sorted(kinds)}")
+    return kinds[int(stored[0])]
 
 
 def replay_into(learner: Any, collector: SemiMDPCollector, log: ReplayLog, batch_seed: Callable[[int], int]) -> None:
@@ -133,7 +161,9 @@ def replay_into(learner: Any, collector: SemiMDPCollector, log: ReplayLog, batch
         except ValueError as err:
             raise not_replayed(logged.index, str(err)) from None
         rows = learner.rows_stored(batch.agents, batch.team)
-        if not np.array_equal(rows, logged.rows) or not np.array_equal(observation_digest(batch), logged.digest):
+        if not np.array_equal(rows, logged.rows) or not np.array_equal(
+            observation_digest(batch, log.digest_kind), logged.digest
+        ):
             raise not_replayed(logged.index, "other observations")
         learner.store(batch.agents, batch.team)
 

@@ -211,7 +211,9 @@ class OptionSelectors:
         self.learner.store(batch.agents, batch.team)
         if self.replay_log is not None:
             rows = self.learner.rows_stored(batch.agents, batch.team)
-            self.replay_log.append(self.batches_done, batch.choices, rows, observation_digest(batch))
+            self.replay_log.append(
+                self.batches_done, batch.choices, rows, observation_digest(batch, self.replay_log.digest_kind)
+            )
 
     def new_replay_log(self) -> ReplayLog | None:
         """An empty replay log for this learner's buffers, or None where the env cannot replay its episodes."""
