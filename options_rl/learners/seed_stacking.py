@@ -58,7 +58,7 @@ class StackedQMixer(nn.Module):
                 "stack_t" if k != self.PER_SEED and layers[0].weight.numel() % self.TRANSPOSE_MULTIPLE == 0 else "stack"
             )
             own = [layer.weight.detach() for layer in layers]
-            self.weights.append(nn.Parameter(ParameterStack._join(own, how).clone()))
+            self.weights.append(nn.Parameter(ParameterStack.join(own, how).clone()))
             self.biases.append(nn.Parameter(torch.stack([layer.bias.detach() for layer in layers]).clone()))
             self.layouts.append(how)
 
@@ -105,7 +105,7 @@ class ParameterStack:
         self.pairs = pairs
 
     @staticmethod
-    def _parts(stacked: torch.Tensor, n: int, how: str) -> list[torch.Tensor]:
+    def seed_views(stacked: torch.Tensor, n: int, how: str) -> list[torch.Tensor]:
         """Views of `stacked`'s n seed blocks, each in its seed's own layout."""
         blocks = ParameterStack.blocks(stacked, n, how)
         return [b.t() for b in blocks] if how == "stack_t" else blocks
@@ -116,7 +116,8 @@ class ParameterStack:
         return list(torch.chunk(stacked, n)) if how == "cat" else list(stacked.unbind(0))
 
     @staticmethod
-    def _join(parts: list[torch.Tensor], how: str) -> torch.Tensor:
+    def join(parts: list[torch.Tensor], how: str) -> torch.Tensor:
+        """The seeds' tensors (each in its own layout) as one stacked tensor (inverse of seed_views)."""
         if how == "cat":
             return torch.cat(parts)
         return torch.stack([p.t() for p in parts] if how == "stack_t" else parts)
@@ -125,13 +126,13 @@ class ParameterStack:
     def load_parameters(self) -> None:
         """Seeds -> stacked leaves."""
         for stacked, own, how in self.pairs:
-            stacked.copy_(self._join([p.detach() for p in own], how))
+            stacked.copy_(self.join([p.detach() for p in own], how))
 
     @torch.no_grad()
     def store_parameters(self) -> None:
         """Stacked leaves -> the seeds' parameters."""
         for stacked, own, how in self.pairs:
-            for p, part in zip(own, self._parts(stacked, len(own), how)):
+            for p, part in zip(own, self.seed_views(stacked, len(own), how)):
                 p.copy_(part)
 
 
@@ -217,7 +218,7 @@ class SeedSlicedAdam:
                 state = opt.state.get(p, {})
                 fresh = "step" not in state
                 for mine, name in ((self.exp_avg[k], "exp_avg"), (self.exp_avg_sq[k], "exp_avg_sq")):
-                    part = ParameterStack._parts(mine, self.n_seeds, how)[s]
+                    part = ParameterStack.seed_views(mine, self.n_seeds, how)[s]
                     if fresh:
                         part.zero_()
                     else:
@@ -232,8 +233,8 @@ class SeedSlicedAdam:
     def store_state(self, optimizers: Sequence[torch.optim.Optimizer]) -> None:
         """The slices' moments and steps -> each seed's optimiser state (left empty at step 0)."""
         for k, (_, own, how) in enumerate(self.stack.pairs):
-            avg = ParameterStack._parts(self.exp_avg[k], self.n_seeds, how)
-            avg_sq = ParameterStack._parts(self.exp_avg_sq[k], self.n_seeds, how)
+            avg = ParameterStack.seed_views(self.exp_avg[k], self.n_seeds, how)
+            avg_sq = ParameterStack.seed_views(self.exp_avg_sq[k], self.n_seeds, how)
             for s, (opt, p) in enumerate(zip(optimizers, own)):
                 if float(self.seed_steps[s]) == 0.0:
                     continue
