@@ -86,13 +86,17 @@ def test_sensor_threshold_predicate():
     assert term(np.array([[0.0, 0.6, 0.0], [0.0, 0.1, 0.1]])).tolist() == [True, False]
 
 
-@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.int64])
 def test_threshold_table_equals_each_options_own_predicate(dtype):
-    # 0.1 is not a float32: the table must compare as the scalar predicate does, in obs' dtype.
-    predicates = [SensorThreshold([0, 1], 0.1), SensorThreshold([2, 3], 0.5), SensorThreshold([1, 4], 0.3)]
+    # 0.1 is not a float32: the table must compare as the scalar predicate does (in float32 for
+    # float32 observations; in float64, not truncated, for integer ones).
+    scale = 10 if dtype == np.int64 else 1
+    predicates = [SensorThreshold([0, 1], 0.1 * scale), SensorThreshold([2, 3], 0.5 * scale)]
+    predicates.append(SensorThreshold([1, 4], 0.35 * scale))
     table = ThresholdTable.of(predicates)
     rng = np.random.default_rng(0)
-    obs = rng.choice(np.array([0.0, 0.1, 0.3, 0.5, 0.7], dtype=dtype), size=(40, 6, 5))
+    values = np.array([0.0, 0.1, 0.3, 0.5, 0.7]) * scale
+    obs = rng.choice(values.astype(dtype), size=(40, 6, 5))
     current = rng.integers(-1, 3, size=(40, 6))
     expected = np.zeros(current.shape, dtype=bool)
     for k, predicate in enumerate(predicates):

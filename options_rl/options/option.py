@@ -39,7 +39,7 @@ class ThresholdTable:
     together: for agents each running one of the options, whether its predicate holds. One
     gather over all K predicates instead of K masked gathers (about 3x faster for the rovers'
     6,000 agents); the same values, as the max and the comparison are exact (thresholds are
-    compared in the observations' dtype, as the scalar comparison does)."""
+    compared in the dtype the scalar comparison uses)."""
 
     def __init__(self, predicates: Sequence[SensorThreshold]) -> None:
         if len({len(p.indices) for p in predicates}) != 1:
@@ -60,7 +60,9 @@ class ThresholdTable:
     def __call__(self, obs: np.ndarray, current: np.ndarray) -> np.ndarray:
         """obs [..., D], current [...] (option indices, -1: none) -> [...] bool (False where none)."""
         obs = np.asarray(obs)
-        holds = obs[..., self.indices].max(axis=-1) >= self.thresholds.astype(obs.dtype)  # [..., K]
+        # As `max >= float` compares: in a floating obs dtype, else in float64.
+        dtype = obs.dtype if np.issubdtype(obs.dtype, np.floating) else np.float64
+        holds = obs[..., self.indices].max(axis=-1) >= self.thresholds.astype(dtype)  # [..., K]
         picked = np.take_along_axis(holds, np.maximum(current, 0)[..., None], axis=-1)[..., 0]
         return picked & (current >= 0)
 
