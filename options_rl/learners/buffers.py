@@ -267,7 +267,7 @@ class JointReplayBuffer:
 
     def arrays(self, inds: np.ndarray) -> dict[str, np.ndarray]:
         """The samples at slots inds [M]: observations [M, N, D], actions [M, N], states [M, S], returns [M]."""
-        return {k: v[0] for k, v in joint_rows({k: getattr(self, k)[None] for k in self.ARRAYS}, inds[None]).items()}
+        return {key: getattr(self, key)[inds] for key in self.ARRAYS}
 
     def adopt(self, arrays: dict[str, np.ndarray]) -> None:
         """Hold the buffer in `arrays` (one per ARRAYS name, views of a larger array, e.g. every
@@ -286,11 +286,11 @@ class JointReplayBuffer:
         ring_restore(self, tuple(k for k in self.ARRAYS if k not in skip), state, self.capacity, "joint buffer")
 
 
-def joint_rows(storage: dict[str, np.ndarray], indices: np.ndarray) -> dict[str, np.ndarray]:
-    """G joint buffers' samples at their slots indices [G, M], from storage [G, capacity, ...]
-    (one array per JointReplayBuffer.ARRAYS name), one flat take per array: {name: [G, M, ...]}."""
+def stacked_rows(storage: dict[str, np.ndarray], indices: np.ndarray) -> dict[str, np.ndarray]:
+    """G stacked buffers' rows at their slots indices [G, M], from storage {name: [G, capacity,
+    ...]} (views are fine), one flat take per array: {name: [G, M, ...]}."""
     g, m = indices.shape
-    capacity = storage["returns"].shape[1]
+    capacity = next(iter(storage.values())).shape[1]
     rows = (indices + capacity * np.arange(g)[:, None]).ravel()
     return {
         key: array.reshape((g * capacity,) + array.shape[2:]).take(rows, axis=0).reshape((g, m) + array.shape[2:])

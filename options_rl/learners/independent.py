@@ -8,7 +8,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.utils import LinearSchedule
 
-from options_rl.learners.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer
+from options_rl.learners.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer, stacked_rows
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.exploration import masked_argmax
 from options_rl.learners.learner_base import GradientLearner
@@ -43,25 +43,21 @@ def gather_rows(
     storage: dict[str, np.ndarray], indices: np.ndarray, target: str, gamma: float
 ) -> dict[str, np.ndarray]:
     """G stacked agents' transitions at their slots indices [G, M] from storage [G, capacity, ...]
-    (views are fine), one flat take per array: observations [G, M, D], actions [G, M],
-    rewards [G, M] (and for SMDP targets next_observations, dones, discounts)."""
-    g, m = indices.shape
-    capacity = storage["observations"].shape[1]
-    rows = (indices + capacity * np.arange(g)[:, None]).ravel()
-
-    def take(key: str) -> np.ndarray:
-        flat = storage[key].reshape(g * capacity, -1)
-        return flat.take(rows, axis=0).reshape(g, m, -1)
-
+    (see stacked_rows): observations [G, M, D], actions [G, M], rewards [G, M] (and for SMDP
+    targets next_observations, dones, discounts)."""
+    keys = ["observations", "actions", "rewards"]
+    if target == "smdp":
+        keys += ["next_observations", "dones", "durations"]
+    rows = stacked_rows({k: storage[k] for k in keys}, indices)  # each [G, M, 1, ...] (SB3's env axis)
     out = {
-        "observations": take("observations"),
-        "actions": take("actions")[..., 0].astype(np.int64),
-        "rewards": take("rewards")[..., 0],
+        "observations": rows["observations"][:, :, 0],
+        "actions": rows["actions"][:, :, 0, 0].astype(np.int64),
+        "rewards": rows["rewards"][:, :, 0],
     }
     if target == "smdp":
-        out["next_observations"] = take("next_observations")
-        out["dones"] = take("dones")[..., 0]
-        out["discounts"] = (gamma ** take("durations")[..., 0]).astype(np.float32)
+        out["next_observations"] = rows["next_observations"][:, :, 0]
+        out["dones"] = rows["dones"][:, :, 0]
+        out["discounts"] = (gamma ** rows["durations"][:, :, 0]).astype(np.float32)
     return out
 
 

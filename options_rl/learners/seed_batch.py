@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.logger import Logger
 
-from options_rl.learners.buffers import JointReplayBuffer, joint_rows
+from options_rl.learners.buffers import JointReplayBuffer, stacked_rows
 from options_rl.learners.callbacks import SelectorCallback, as_callback
 from options_rl.learners.collector import BatchRecord
 from options_rl.learners.exploration import epsilon_greedy
@@ -302,7 +302,7 @@ class SeedBatch:
     def _team_batch(self, indices: list[np.ndarray]) -> dict[str, torch.Tensor]:
         """Every seed's joint decisions at its slots indices[s] [M], stacked over seeds:
         observations [S, M, N, D], actions [S, M, N], states [S, M, S_dim], returns [S, M]."""
-        rows = joint_rows(self.storage, np.stack(indices))
+        rows = stacked_rows(self.storage, np.stack(indices))
         return {k: torch.as_tensor(v, device=self.device) for k, v in rows.items()}
 
     def _mixing_losses(
