@@ -171,3 +171,23 @@ def test_a_replay_log_with_inconsistent_arrays_is_refused():
     del arrays["replay_log/digests"]
     with pytest.raises(ValueError, match="digests"):
         ReplayLog.from_arrays([100], arrays)
+
+
+def test_a_log_that_does_not_replay_when_written_falls_back_to_a_full_checkpoint_that_resumes(library, tmp_path):
+    trained = model_for(library, "coordinated").learn(60)
+    # As on a machine whose arithmetic made the episodes depend on what was computed beside them:
+    # the logged digest of the newest batch is not what a replay gives.
+    newest = trained.replay_log.batches[-1]
+    trained.replay_log.batches[-1] = type(newest)(newest.index, newest.choices, newest.rows, newest.digest ^ 1)
+    with pytest.warns(RuntimeWarning, match="do not replay to what was trained on"):
+        trained.save_checkpoint(tmp_path)
+    names = stored_arrays(tmp_path)
+    assert "joint/observations" in names or any(n.endswith("/observations") for n in names)
+    assert "replay_log/choices" not in names
+    resumed = model_for(library, "coordinated")
+    resumed.load_checkpoint(tmp_path)
+    assert_same_training(trained, resumed)
+    trained.learn(100)
+    resumed.learn(100)
+    assert_same_training(trained, resumed)
+    assert trained.replay_refused  # and later checkpoints stay full without checking again

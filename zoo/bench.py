@@ -22,6 +22,7 @@ import numpy as np  # noqa: E402
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig, parallel_env  # noqa: E402
 from envs.multi_rover.kernels import warm_up  # noqa: E402
+from options_rl.options.dense import flat_parameters, mlp_forward  # noqa: E402
 from options_rl.validation import check_int  # noqa: E402
 
 
@@ -35,7 +36,8 @@ def _rate(run: Callable[[], int], min_seconds: float) -> float:
 
 
 class SkillMLPs:
-    """Four skill-sized MLPs (20 -> 16 tanh -> 2 tanh); rover i runs skill i % 4."""
+    """Four skill-sized MLPs (20 -> 16 tanh -> 2 tanh); rover i runs skill i % 4. Each skill's
+    rows go through the library's fixed-order kernel (options.dense), as MLPPolicy runs them."""
 
     def __init__(self, n_sensors: int, n_skills: int = 4, hidden: int = 16, seed: int = 0) -> None:
         rng = np.random.default_rng(seed)
@@ -44,14 +46,17 @@ class SkillMLPs:
         self.w2 = rng.normal(0, 0.5, (n_skills, hidden, 2)).astype(np.float32)
         self.b2 = np.zeros((n_skills, 1, 2), np.float32)
         self.n_sensors, self.n_skills = n_sensors, n_skills
+        self.params = np.stack(
+            [flat_parameters([self.w1[k], self.w2[k]], [self.b1[k, 0], self.b2[k, 0]]) for k in range(n_skills)]
+        )
+        self.sizes = np.array([n_sensors, hidden, 2])
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         B, N, _ = obs.shape
         # Group rovers by skill: [K, B * N / K, D] so each skill is one matmul.
         grouped = obs[:, :, : self.n_sensors].reshape(B, N // self.n_skills, self.n_skills, -1)
         grouped = grouped.transpose(2, 0, 1, 3).reshape(self.n_skills, -1, self.n_sensors)
-        h = np.tanh(grouped @ self.w1 + self.b1)
-        out = np.tanh(h @ self.w2 + self.b2)
+        out = mlp_forward(grouped, self.params, self.sizes)
         return out.reshape(self.n_skills, B, N // self.n_skills, 2).transpose(1, 2, 0, 3).reshape(B, N, 2)
 
 

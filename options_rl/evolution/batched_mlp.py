@@ -6,7 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from options_rl.options.mlp import ACTIVATIONS, unflatten
+from options_rl.options.dense import mlp_forward
+from options_rl.options.mlp import ACTIVATIONS, n_params, unflatten
 
 
 def population_forward(
@@ -16,15 +17,12 @@ def population_forward(
     activation: str = "tanh",
     output_activation: str = "tanh",
 ) -> np.ndarray:
-    """params [P, n_params], obs [P, M, in] -> out [P, M, out]: individual p acts on obs[p]."""
-    weights, biases = unflatten(params.astype(np.float32, copy=False), layer_sizes)
-    hidden_fn, out_fn = ACTIVATIONS[activation], ACTIVATIONS[output_activation]
-    x = obs.astype(np.float32, copy=False)
-    last = len(weights) - 1
-    for layer, (w, b) in enumerate(zip(weights, biases)):
-        x = x @ w + b[:, None, :]
-        x = out_fn(x) if layer == last else hidden_fn(x)
-    return x
+    """params [P, n_params], obs [P, M, in] -> out [P, M, out]: individual p acts on obs[p],
+    through the same fixed-order kernel as MLPPolicy (options.dense), so an evolved skill acts
+    in evolution exactly as it does once frozen into an option."""
+    if params.shape[-1] != n_params(layer_sizes):
+        raise ValueError(f"{params.shape[-1]} parameters for layer sizes {list(layer_sizes)}")
+    return mlp_forward(obs, params, np.asarray(layer_sizes, dtype=np.int64), activation, output_activation)
 
 
 class PerAgentMLPs:

@@ -141,6 +141,27 @@ def digest_kind_of(arrays: dict[str, np.ndarray]) -> str:
     return kinds[int(stored[0])]
 
 
+def _no_bootstrap(agents: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+    return np.zeros(len(agents))  # lambda returns are stored; only the observations are replayed
+
+
+def replays_as_logged(
+    learner: Any, collector: SemiMDPCollector, logged: LoggedBatch, digest_kind: str, batch_seed: Callable[[int], int]
+) -> CollectedBatch | None:
+    """The batch `logged` replays to, if it has the rows and the observations that were
+    trained on; None where it does not (or the replay is refused)."""
+    try:
+        batch = collector.replay(batch_seed(logged.index), logged.choices, _no_bootstrap)
+    except ValueError:
+        return None
+    rows = learner.rows_stored(batch.agents, batch.team)
+    if not np.array_equal(rows, logged.rows) or not np.array_equal(
+        observation_digest(batch, digest_kind), logged.digest
+    ):
+        return None
+    return batch
+
+
 def replay_into(learner: Any, collector: SemiMDPCollector, log: ReplayLog, batch_seed: Callable[[int], int]) -> None:
     """Rebuild `learner`'s buffers (already restored from the stored fields, positions included)
     by replaying the logged batches into them from where they were first written; refuses a
@@ -151,26 +172,18 @@ def replay_into(learner: Any, collector: SemiMDPCollector, log: ReplayLog, batch
         raise ValueError(f"replay log: its batches add {log.total_rows.tolist()} rows, the buffers hold {held}")
     for buffer, total in zip(buffers, log.total_rows):
         buffer.pos = int((buffer.pos - total) % buffer.buffer_size)
-
-    def no_bootstrap(agents: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
-        return np.zeros(len(agents))  # lambda returns are stored; only the observations are replayed
-
     for logged in log.batches:
-        try:
-            batch = collector.replay(batch_seed(logged.index), logged.choices, no_bootstrap)
-        except ValueError as err:
-            raise not_replayed(logged.index, str(err)) from None
-        rows = learner.rows_stored(batch.agents, batch.team)
-        if not np.array_equal(rows, logged.rows) or not np.array_equal(
-            observation_digest(batch, log.digest_kind), logged.digest
-        ):
-            raise not_replayed(logged.index, "other observations")
+        batch = replays_as_logged(learner, collector, logged, log.digest_kind, batch_seed)
+        if batch is None:
+            raise not_replayed(logged.index)
         learner.store(batch.agents, batch.team)
 
 
-def not_replayed(index: int, what: str) -> ValueError:
+def not_replayed(index: int) -> ValueError:
     return ValueError(
-        f"replay log: batch {index} replays to other episodes than it was trained on ({what}): the env, "
-        "its settings or the decision timing differ from the run's, or its episodes do not depend on the "
-        "reset seed and the actions alone; this checkpoint cannot be restored here"
+        f"replay log: batch {index} replays to other episodes than it was trained on: this compact "
+        "checkpoint rebuilds its replay buffers by replaying episodes, and here they come out different "
+        "(another CPU or library version, or other env settings or decision timing than the run's). "
+        "Its networks still load (the run's model file acts and evaluates); its training resumes on the "
+        "machine that wrote it, which verified the replay when it wrote the checkpoint"
     )

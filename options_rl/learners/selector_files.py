@@ -4,6 +4,7 @@ buffers, or the replay log that rebuilds them). The file formats are persistence
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -18,7 +19,7 @@ from options_rl.learners.persistence import (
     save_checkpoint_unit,
     write_zip,
 )
-from options_rl.learners.replay_log import ReplayLog, replay_into
+from options_rl.learners.replay_log import ReplayLog, replay_into, replays_as_logged
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 if TYPE_CHECKING:
@@ -88,9 +89,10 @@ def save_checkpoint(
     """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one
     consistent unit, with the caller's JSON `metadata`; returns the checkpoint pointer (file
     names, sha256 and sizes in bytes). Where the replay log covers the buffers, it stands in
-    for their observations (replay_log.py)."""
+    for their observations (replay_log.py), once its newest batch is seen to replay here; where
+    it does not, the checkpoint stores the observations themselves (and says so once)."""
     log = model.replay_log
-    compact = log is not None and log.covers(model.learner.ring_buffers())
+    compact = log is not None and log.covers(model.learner.ring_buffers()) and replay_verified(model)
     arrays = model.learner.buffer_arrays(rebuilt=compact)
     if log is not None and compact:
         arrays.update(log.arrays())
@@ -112,6 +114,28 @@ def save_checkpoint(
     }
     params.update({name: module.state_dict() for name, module in model.learner.modules().items()})
     return save_checkpoint_unit(folder, model.episodes_done, data, params, arrays)
+
+
+def replay_verified(model: OptionSelectors) -> bool:
+    """Whether the replay log's newest batch replays to the observations it logged (a compact
+    checkpoint restores only where it does). Checked by replaying it now, with the model's own
+    runner; the answer is kept once it is False (the model then writes full checkpoints)."""
+    log = model.replay_log
+    if log is None or not log.batches or model.replay_refused:
+        return False
+    if (
+        replays_as_logged(model.learner, model.collector, log.batches[-1], log.digest_kind, model.batch_seed)
+        is not None
+    ):
+        return True
+    model.replay_refused = True
+    warnings.warn(
+        f"seed {model.seed}: the episodes of batch {log.batches[-1].index} do not replay to what was trained on, "
+        "so checkpoints store the replay buffers' observations instead of rebuilding them (larger files)",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+    return False
 
 
 def load_checkpoint(model: OptionSelectors, folder: str | Path) -> dict[str, Any]:

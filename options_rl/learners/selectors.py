@@ -127,6 +127,7 @@ class OptionSelectors:
         )
         # Where the env's episodes can be replayed, checkpoints store the choices, not the observations.
         self.replay_log = self.new_replay_log()
+        self.replay_refused = False  # set once a logged batch did not replay (selector_files.replay_verified)
         self.episodes_done = 0
         self.batches_done = 0
         self.total_episodes = 0

@@ -6,6 +6,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from options_rl.options.dense import flat_parameters, mlp_forward
+
 ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "tanh": np.tanh,
     "identity": lambda x: x,
@@ -23,7 +25,8 @@ class MLPPolicy:
     """obs [..., obs_dim] -> action [..., out]: a fully connected net on obs[..., input_indices].
 
     `weights[l]` has shape [in_l, out_l] and `biases[l]` shape [out_l]. Hidden layers use
-    `activation`, the last layer `output_activation`. Works on one observation or any batch.
+    `activation`, the last layer `output_activation`. Works on one observation or any batch;
+    a row's action depends on that row alone, whatever rows share the call (options.dense).
     """
 
     batched = True
@@ -52,6 +55,9 @@ class MLPPolicy:
                 raise ValueError(f"MLPPolicy layer {layer}: weights contain NaN or inf")
         self.activation = activation
         self.output_activation = output_activation
+        # The kernel's form of the (frozen) weights: one flat float32 row [1, P] and the widths.
+        self._params = flat_parameters(self.weights, self.biases)[None]
+        self._sizes = np.asarray(self.layer_sizes, dtype=np.int64)
         self._hidden_fn = _activation(activation)
         self._out_fn = _activation(output_activation)
         self.input_indices = None if input_indices is None else np.asarray(input_indices, dtype=np.int64)
@@ -66,18 +72,27 @@ class MLPPolicy:
         return [self.weights[0].shape[0]] + [w.shape[1] for w in self.weights]
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """obs [..., obs_dim] -> actions [..., out] (float32)."""
         x = np.asarray(obs, dtype=np.float32)
-        if self.input_indices is not None:
-            x = x[..., self.input_indices]
-        if x.shape[-1] != self.weights[0].shape[0]:
+        n_inputs = x.shape[-1] if self.input_indices is None else len(self.input_indices)
+        if n_inputs != self.weights[0].shape[0]:
             raise ValueError(
-                f"MLPPolicy: observation has {x.shape[-1]} inputs, the net expects {self.weights[0].shape[0]}"
+                f"MLPPolicy: observation has {n_inputs} inputs, the net expects {self.weights[0].shape[0]}"
             )
-        last = len(self.weights) - 1
-        for layer, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = x @ w + b
-            x = self._out_fn(x) if layer == last else self._hidden_fn(x)
-        return x
+        if self.input_indices is not None and x.shape[-1] <= int(self.input_indices.max()):
+            raise ValueError(
+                f"MLPPolicy: reads observation entry {int(self.input_indices.max())}, the observation has {x.shape[-1]}"
+            )
+        lead = x.shape[:-1]
+        out = mlp_forward(
+            x.reshape(1, -1, x.shape[-1]),
+            self._params,
+            self._sizes,
+            self.activation,
+            self.output_activation,
+            input_indices=self.input_indices,
+        )
+        return out.reshape(*lead, out.shape[-1])
 
     @classmethod
     def from_flat(cls, params: np.ndarray, layer_sizes: Sequence[int], **kwargs) -> MLPPolicy:
