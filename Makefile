@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench install clean
+.PHONY: run test test-slow test-kernels lint bench install clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,11 +19,21 @@ install: $(STAMP)
 run: $(STAMP)
 	$(PY) -m zoo.experiment quick -f logs
 
+# The fast tier (one test of each kind); test-slow: the long end-to-end, signal, sweep and
+# learning tests; test-kernels: the bit-identity tests under two OpenBLAS kernels and 1 or 2
+# torch threads (a result that changes with the kernel fails on any machine). CI runs all three.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy options_rl
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2 -m "not slow"
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -n 2 -m slow
+
+test-kernels: $(STAMP)
+	OPENBLAS_CORETYPE=Haswell $(PY) -m pytest -q -n 2 -m determinism
+	OPENBLAS_CORETYPE=SandyBridge OMP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 -m determinism
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

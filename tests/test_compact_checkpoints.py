@@ -18,6 +18,9 @@ from tests.helpers import assert_same_training
 from zoo.env_registry import EnvSpec
 from zoo.selector_settings import make_runner
 
+# Bit-identity across batching, replay and resume: CI runs these under several BLAS kernels too.
+pytestmark = pytest.mark.determinism
+
 # A buffer of 400 rows wraps several times in 120 episodes of 10 envs (about 7 decisions per
 # agent and episode), so the log must drop old batches and the replay start mid-ring.
 BASE = dict(n_parallel_episodes=10, learning_starts=10, batch_size=16, buffer_size=400)

@@ -41,6 +41,7 @@ def climbing(seed: int = 0, **overrides) -> OptionSelectors:
     return OptionSelectors(runner, SelectorConfig(**{**config, **overrides}), seed=seed).learn(2000)
 
 
+@pytest.mark.slow
 def test_plain_independent_learners_miss_the_climbing_optimum():
     for seed in (0, 1, 2):  # a negative claim, so over several seeds
         assert climbing(seed).predict(GREEDY_OBS).tolist() != [[0, 0]]
@@ -50,8 +51,8 @@ def test_plain_independent_learners_miss_the_climbing_optimum():
     "variant",
     [
         {"hysteretic_weight": 0.1},
-        {"lenient": True, "leniency_k": 3.0, "leniency_decay": 0.999},
-        {"mixer": "qmix", "hysteretic_weight": 0.05},
+        pytest.param({"lenient": True, "leniency_k": 3.0, "leniency_decay": 0.999}, marks=pytest.mark.slow),
+        pytest.param({"mixer": "qmix", "hysteretic_weight": 0.05}, marks=pytest.mark.slow),
     ],
 )
 def test_cooperative_learners_find_the_climbing_optimum(variant):

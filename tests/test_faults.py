@@ -258,7 +258,7 @@ def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, timeout: float = 120
         time.sleep(0.02)
 
 
-@pytest.mark.parametrize("signum, code", [(15, 143), (9, -9)])
+@pytest.mark.parametrize("signum, code", [pytest.param(15, 143, marks=pytest.mark.slow), (9, -9)])
 def test_a_real_signal_mid_run_then_resume_ends_where_an_uninterrupted_run_ends(library, tmp_path, signum, code):
     reference = _start_run(library, tmp_path / "a", [])
     assert reference.wait(timeout=300) == 0, reference.communicate()

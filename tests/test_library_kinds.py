@@ -38,14 +38,16 @@ def test_sb3_and_scripted_options_round_trip_and_act_identically(tmp_path):
     path = lib.save(tmp_path / "mixed.npz")
     with open(path, "rb") as f:
         assert b"cloudpickle" not in f.read()
-    loaded = OptionLibrary.load(path, observation_space=box, action_space=spaces.Discrete(2))
+    loaded = OptionLibrary.load(
+        path, observation_space=box, action_space=spaces.Discrete(2), trusted_modules=["tests.tiny_parallel_envs"]
+    )
     obs = np.random.default_rng(0).normal(size=(64, 4)).astype(np.float32)
     for a, b in zip(options, loaded):
         np.testing.assert_array_equal(a.act_batch(obs), b.act_batch(obs))
         assert a.name == b.name and a.max_steps == b.max_steps
     assert loaded[1].initiation is not_at_start and loaded[2].termination is not_at_start
     with pytest.raises(ValueError, match="made for actions in Discrete"):
-        OptionLibrary.load(path, action_space=spaces.Box(-1, 1, (2,)))
+        OptionLibrary.load(path, action_space=spaces.Box(-1, 1, (2,)), trusted_modules=["tests"])
 
 
 def test_a_file_naming_a_missing_module_is_refused_clearly(tmp_path):
@@ -58,12 +60,13 @@ def test_a_file_naming_a_missing_module_is_refused_clearly(tmp_path):
     meta.pop("meta_digest")
     meta["options"][0]["policy"]["path"] = "no_such_package.skills:go_right"
     save_npz_with_meta(tmp_path / "bad.npz", meta, contents)
+    trusted = ["tests", "no_such_package"]
     with pytest.raises(ValueError, match=r"bad.npz: option 'right' policy: module 'no_such_package.skills'"):
-        OptionLibrary.load(tmp_path / "bad.npz")
+        OptionLibrary.load(tmp_path / "bad.npz", trusted_modules=trusted)
     meta["options"][0]["policy"] = {"type": "sb3", "policy_class": "os:system"}
     save_npz_with_meta(tmp_path / "hostile.npz", meta, contents)
     with pytest.raises(ValueError, match="refusing to import"):
-        OptionLibrary.load(tmp_path / "hostile.npz")
+        OptionLibrary.load(tmp_path / "hostile.npz", trusted_modules=trusted)
 
 
 def test_closures_cannot_be_saved_by_name(tmp_path):

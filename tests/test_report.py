@@ -39,6 +39,7 @@ def runs(library, tmp_path_factory) -> Path:
     return logs
 
 
+@pytest.mark.slow
 def test_the_report_writes_every_table_and_figure(runs, tmp_path):
     out = report.main([str(runs / "selector"), "--out", str(tmp_path), "--budgets", "50,100"])
     for name in (

@@ -5,6 +5,13 @@ and a vectorised run checkpoints and resumes bit-identically."""
 from __future__ import annotations
 
 import json
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +26,9 @@ from tests.helpers import TINY, assert_same_training, same_models
 from zoo.env_registry import EnvSpec
 from zoo.selector_jobs import seed_groups
 from zoo.selector_settings import make_runner
+
+# Bit-identity across batching, replay and resume: CI runs these under several BLAS kernels too.
+pytestmark = pytest.mark.determinism
 
 BASE = dict(n_parallel_episodes=10, learning_starts=10, batch_size=16, buffer_size=3000)
 VARIANTS = {
@@ -250,3 +260,50 @@ def test_vectorize_refuses_a_shared_learner_before_any_folder_exists(library, tm
             + ["--set", "selector.parameter_sharing=full", "--no-progress"]
         )
     assert not (tmp_path / "selector").exists()
+
+
+def _zoo_train(args: list[str], **popen) -> subprocess.Popen:
+    repo = Path(__file__).resolve().parents[1]
+    return subprocess.Popen(
+        [sys.executable, "-m", "zoo.train", *args],
+        cwd=repo,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(repo)},
+        **popen,
+    )
+
+
+@pytest.mark.parametrize("signum", [pytest.param(signal.SIGTERM, marks=pytest.mark.slow), signal.SIGKILL])
+def test_a_killed_vectorized_group_resumes_by_its_printed_commands_and_seed_by_seed(library, tmp_path, signum):
+    from zoo.train import main
+
+    common = ["selector", "--skills", str(library), "--seeds", "1-2", "--workers", "1", "--vectorize"]
+    common += ["--n-episodes", "400", *TINY[2:]]
+    straight = main([*common, "-f", str(tmp_path / "a")])
+    proc = _zoo_train([*common, "-f", str(tmp_path / "b")])
+    cut = [tmp_path / "b" / "selector" / d.name for d in straight]
+    deadline = time.time() + 300
+    while not all((d / "checkpoint.json").exists() for d in cut):
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() < deadline
+        time.sleep(0.02)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    if signum == signal.SIGTERM:
+        assert proc.returncode == 143 and "Traceback" not in err
+        commands = [line.split("continue with: ", 1)[1] for line in err.splitlines() if "continue with: " in line]
+        assert len(commands) == len(cut), err
+    else:
+        assert proc.returncode == -signal.SIGKILL
+        commands = [f"python -m zoo.train selector --resume {d} --no-progress" for d in cut]
+    for command in commands:  # each seed continues alone, from the group's checkpoint
+        argv = shlex.split(command)
+        assert argv[:3] == ["python", "-m", "zoo.train"], command
+        resumed = _zoo_train([*argv[3:], "--no-progress"] if "--no-progress" not in argv else argv[3:])
+        out, err = resumed.communicate(timeout=300)
+        assert resumed.returncode == 0, err
+    for a, b in zip(straight, cut):
+        same_models(a, b)
+        assert (a / "progress.csv").read_text() == (b / "progress.csv").read_text()

@@ -39,6 +39,7 @@ def two_jobs(library: Path, root: Path) -> list:
     return jobs
 
 
+@pytest.mark.slow
 def test_local_and_ray_backends_give_the_same_per_seed_results(library, tmp_path):
     pytest.importorskip("ray")
     import ray
@@ -73,6 +74,7 @@ def _wait_for(path_glob: str, root: Path, proc: subprocess.Popen, timeout: float
 LONG = ["--n-episodes", "300", *TINY[2:]]
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_retried_from_its_checkpoint_and_the_sweep_ends_as_an_uninterrupted_one(library, tmp_path):
     straight = _sweep(
         ["zoo.train", "selector", "--skills", str(library), "-f", str(tmp_path / "a"), "--seeds", "0-1", *LONG]
@@ -91,6 +93,7 @@ def test_a_killed_worker_is_retried_from_its_checkpoint_and_the_sweep_ends_as_an
         same_models(tmp_path / "a" / "selector" / run, tmp_path / "b" / "selector" / run)
 
 
+@pytest.mark.slow
 def test_ctrl_c_then_resume_finishes_a_sweep_with_nothing_lost(library, tmp_path):
     args = [
         "zoo.ablation",

@@ -80,6 +80,7 @@ def decoy_corridor() -> Corridor:
     return Corridor(length=40, max_steps=60, start=5.0, near_reward=0.1)
 
 
+@pytest.mark.slow
 def test_sb3_dqn_with_two_options_solves_what_the_flat_agent_does_not():
     kwargs = dict(
         learning_starts=100,

@@ -105,6 +105,7 @@ def test_explain_grid_matches_the_q_network_argmax(run_dir, tmp_path):
         assert grids[k, :, j, i].tolist() == q.argmax(axis=-1).tolist()
 
 
+@pytest.mark.slow
 def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
     out = experiment.main(
         [
@@ -184,6 +185,7 @@ def test_seeds_are_values_everywhere_and_a_count_is_n_seeds():
     assert resolve_seeds(parser.parse_args([]), [9]) == [9]
 
 
+@pytest.mark.slow
 def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
     from zoo import ablation
 

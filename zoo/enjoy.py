@@ -18,6 +18,7 @@ from options_rl.wrappers.recording import StepRecorder
 from zoo.cli import run_cli
 from zoo.plot import save_paths_plot
 from zoo.runs import load_run
+from zoo.trust import add_trust_argument
 
 
 def enjoy(
@@ -78,6 +79,7 @@ def main(argv: list[str] | None = None) -> None:
     target = parser.add_mutually_exclusive_group()
     target.add_argument("--rrd", type=Path, default=None, help="where to write the recording")
     target.add_argument("--spawn", action="store_true", help="open the rerun viewer instead of writing a file")
+    add_trust_argument(parser)
     args = parser.parse_args(argv)
     rrd, plots, rewards = enjoy(args.run, args.n_episodes, args.rrd, args.spawn)
     for k, reward in enumerate(rewards):

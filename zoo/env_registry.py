@@ -20,6 +20,7 @@ from options_rl.options import OptionLibrary
 from options_rl.wrappers import ObservationChanged, VectorParallelEnv
 from options_rl.wrappers.decision_points import SyncEvent
 from zoo.hyperparams_io import parse_yaml_value
+from zoo.trust import check_env_factory_trusted, extra_trusted
 
 DEFAULT_ENV_ID = "MultiRover-v0"
 # env id -> the module of its domain hooks (an env not listed gets GenericHooks)
@@ -81,6 +82,7 @@ class EnvSpec:
     def make_parallel(self) -> ParallelEnv:
         """One PettingZoo ParallelEnv with the kwargs; ValueError naming the id if it cannot be made."""
         if ":" in self.env_id:
+            check_env_factory_trusted(self.env_id)
             module_name, _, attr = self.env_id.partition(":")
             try:
                 factory = getattr(importlib.import_module(module_name), attr)
@@ -112,7 +114,7 @@ class EnvSpec:
         self.hooks.check_library(self, library, source)
 
     def load_library(self, path: Any) -> OptionLibrary:
-        library = OptionLibrary.load(path)
+        library = OptionLibrary.load(path, trusted_modules=extra_trusted())
         self.check_library(library, str(path))
         return library
 

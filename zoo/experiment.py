@@ -31,6 +31,7 @@ from zoo.run_dirs import next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
+from zoo.trust import add_trust_argument
 
 PRESETS = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -98,6 +99,7 @@ def main(argv: list[str] | None = None) -> Path:
         metavar="EXPERIMENT_FOLDER",
         help="continue this experiment: finished runs are kept, partial ones resume",
     )
+    add_trust_argument(parser)
     args = parser.parse_args(argv)
     start = time.perf_counter()
     resume_command = f"python -m zoo.experiment {args.name}"

@@ -21,6 +21,7 @@ from envs.multi_rover.skills import swept_observation
 from options_rl.explain import decision_grid, plot_grid, plot_panel
 from zoo.cli import run_cli
 from zoo.runs import load_run
+from zoo.trust import add_trust_argument
 
 XLABEL, YLABEL = "distance to nearest rover", "distance to nearest POI of the next type"
 
@@ -159,6 +160,7 @@ def main(argv: list[str] | None = None) -> None:
         metavar=("XLO", "XHI", "YLO", "YHI"),
         help="the sweep's ranges (default: the values seen at decisions)",
     )
+    add_trust_argument(parser)
     args = parser.parse_args(argv)
     if args.features is not None or not load_run(args.run).is_rover:
         if args.features is None:

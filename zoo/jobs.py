@@ -28,8 +28,21 @@ from typing import Any
 
 from zoo.progress import progress_bar
 from zoo.sweep_files import load_result, save_result
+from zoo.trust import TRUST_VARIABLE
 
 BACKENDS = ("local", "ray")
+
+
+# The zoo's own job functions: the only targets a Job (and so a sweep.json) may name.
+JOB_TARGETS = frozenset(
+    {
+        "zoo.selector_jobs:train_selector_job",
+        "zoo.selector_jobs:train_seed_batch_job",
+        "zoo.ccea_training:ccea_job",
+        "zoo.particle_study:flat_ppo_job",
+        "zoo.particle_skills:build_skills",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -45,6 +58,12 @@ class Job:
     resources: dict[str, float] = field(default_factory=lambda: {"num_cpus": 1})
     resumable: bool = False
 
+    def __post_init__(self) -> None:
+        if self.target not in JOB_TARGETS:
+            raise ValueError(
+                f"job target {self.target!r} is not one of the zoo's jobs {sorted(JOB_TARGETS)}; refusing it"
+            )
+
     def with_kwargs(self, **kwargs: Any) -> Job:
         """The same job with these arguments added or replaced."""
         return replace(self, kwargs={**self.kwargs, **kwargs})
@@ -55,10 +74,17 @@ class JobFailed(RuntimeError):
 
 
 def resolve(target: str) -> Callable[..., Any]:
+    """The zoo function a job target names; refuses any target outside JOB_TARGETS before import."""
+    if target not in JOB_TARGETS:
+        raise ValueError(f"job target {target!r} is not one of the zoo's jobs {sorted(JOB_TARGETS)}; refusing it")
     module, _, name = target.partition(":")
-    if not module or not name:
-        raise ValueError(f"job target {target!r}: expected 'module:function'")
     return getattr(importlib.import_module(module), name)
+
+
+def trust_runtime_env() -> dict[str, Any] | None:
+    """Ray's runtime_env that gives the cluster's workers this invocation's trusted modules (zoo/trust.py)."""
+    value = os.environ.get(TRUST_VARIABLE)
+    return None if not value else {"env_vars": {TRUST_VARIABLE: value}}
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -197,9 +223,16 @@ class JobRunner:
             return
         try:
             if self.ray_address is not None:
-                ray.init(address=self.ray_address, include_dashboard=False, log_to_driver=False)
+                ray.init(
+                    address=self.ray_address,
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    runtime_env=trust_runtime_env(),
+                )
             else:
-                ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
+                ray.init(
+                    num_cpus=self.workers, include_dashboard=False, log_to_driver=False, runtime_env=trust_runtime_env()
+                )
         except (ConnectionError, RuntimeError, ValueError) as err:
             raise ValueError(f"--ray-address {self.ray_address!r}: cannot join the Ray cluster ({err})") from None
 

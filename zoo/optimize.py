@@ -37,6 +37,7 @@ from zoo.hyperparams_io import apply_overrides, load_hyperparams
 from zoo.jobs import JobRunner
 from zoo.seeds import positive_int
 from zoo.sweeps import add_runner_arguments, runner_from_args
+from zoo.trust import TrustedEnv, add_trust_argument
 
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "halving", "none")
@@ -177,7 +178,8 @@ class SelectorTrials:
 def main(argv: list[str] | None = None) -> Any:
     parser = argparse.ArgumentParser(prog="python -m zoo.optimize", description=__doc__.split("\n")[0])
     parser.add_argument("--algo", default="selector_coordinated", help="the learner preset (a zoo/hyperparams yml)")
-    parser.add_argument("--env", default=DEFAULT_ENV_ID)
+    parser.add_argument("--env", default=DEFAULT_ENV_ID, action=TrustedEnv)
+    add_trust_argument(parser)
     parser.add_argument("--skills", default=None)
     parser.add_argument("--hyperparams", type=Path, default=None, help="the base yml (default: the preset's)")
     parser.add_argument("--search-space", type=Path, default=None, help="default zoo/hyperparams/search_spaces.yml")

@@ -7,12 +7,17 @@ import argparse
 from typing import Any
 
 from zoo.env_registry import DEFAULT_ENV_ID, parse_env_kwargs
+from zoo.trust import TrustedEnv, add_trust_argument
 
 
 def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--env", default=None, help=f"a PettingZoo registry id or a 'module:factory' path (default {DEFAULT_ENV_ID})"
+        "--env",
+        default=None,
+        action=TrustedEnv,
+        help=f"a PettingZoo registry id or a 'module:factory' path (default {DEFAULT_ENV_ID}); a path given here is trusted",
     )
+    add_trust_argument(parser)
     parser.add_argument(
         "--env-kwargs",
         nargs="*",

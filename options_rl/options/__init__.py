@@ -3,5 +3,14 @@
 from options_rl.options.library import OptionLibrary
 from options_rl.options.mlp import MLPPolicy
 from options_rl.options.option import Option, SB3Policy, SensorThreshold
+from options_rl.options.trust import DEFAULT_TRUSTED_MODULES, UntrustedCodeError
 
-__all__ = ["MLPPolicy", "Option", "OptionLibrary", "SB3Policy", "SensorThreshold"]
+__all__ = [
+    "DEFAULT_TRUSTED_MODULES",
+    "MLPPolicy",
+    "Option",
+    "OptionLibrary",
+    "SB3Policy",
+    "SensorThreshold",
+    "UntrustedCodeError",
+]

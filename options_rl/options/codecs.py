@@ -1,7 +1,7 @@
 """How each kind of option part becomes JSON + arrays in a library file, and back, without
 unpickling: MLP policies, Stable-Baselines3 policies (weights + a description of their class,
-spaces and architecture), scripted callables named by "module:function", and predicates
-(SensorThreshold or a scripted callable)."""
+spaces and architecture), scripted callables named by "module:function" (imported only from trusted modules:
+options/trust.py), and predicates (SensorThreshold or a scripted callable)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from gymnasium import spaces
 
 from options_rl.options.mlp import MLPPolicy
 from options_rl.options.option import SB3Policy, SensorThreshold
+from options_rl.options.trust import DEFAULT_TRUSTED_MODULES, import_trusted
 
 # Classes an SB3 description may name: SB3's own policies and torch's activation modules.
 SB3_CLASS_PREFIXES = ("stable_baselines3.",)
@@ -66,7 +67,8 @@ def callable_path(fn: Any) -> str | None:
 
 
 def import_path(path: Any, what: str) -> Any:
-    """The object that 'module:qualname' names; ValueError naming the path if it is not there."""
+    """The object that 'module:qualname' names; ValueError naming the path if it is not there.
+    Only for paths checked against a prefix allowlist first (_restricted_class)."""
     if not isinstance(path, str) or ":" not in path:
         raise ValueError(f"{what}: {path!r} is not a 'module:function' path")
     module_name, _, qualname = path.partition(":")
@@ -125,6 +127,7 @@ def policy_from_spec(
     option: str,
     observation_space: spaces.Space,
     action_space: spaces.Space,
+    trusted: tuple[str, ...] = DEFAULT_TRUSTED_MODULES,
 ) -> Any:
     if not isinstance(spec, dict):
         raise ValueError(f"option {option!r}: policy spec {spec!r} is not a mapping")
@@ -134,13 +137,17 @@ def policy_from_spec(
     if kind == "sb3":
         return _sb3_from_spec(spec, arrays, prefix, option)
     if kind == "scripted":
-        return scripted_from_spec(spec, f"option {option!r} policy")
+        return scripted_from_spec(spec, f"option {option!r} policy", trusted)
     raise ValueError(f"option {option!r}: unknown policy type {kind!r}")
 
 
-def scripted_from_spec(spec: dict[str, Any], what: str) -> Callable:
-    """A scripted callable: the function that `path` names, or the class it names built with `kwargs`."""
-    obj = import_path(spec.get("path"), what)
+TRUST_HINT = "pass trusted_modules=[{module!r}] to OptionLibrary.load (the zoo: --trust-module {module})"
+
+
+def scripted_from_spec(spec: dict[str, Any], what: str, trusted: tuple[str, ...] = DEFAULT_TRUSTED_MODULES) -> Callable:
+    """A scripted callable: the function that `path` names, or the class it names built with
+    `kwargs`; imported only from the `trusted` modules (options/trust.py)."""
+    obj = import_trusted(spec.get("path"), what, trusted, TRUST_HINT)
     kwargs = spec.get("kwargs")
     if kwargs is not None:
         if not isinstance(obj, type) or not isinstance(kwargs, dict):
@@ -289,7 +296,9 @@ def predicate_to_spec(fn: Callable | None, option: str, label: str) -> dict[str,
     )
 
 
-def predicate_from_spec(spec: Any, option: str, label: str, obs_dim: int) -> Callable | None:
+def predicate_from_spec(
+    spec: Any, option: str, label: str, obs_dim: int, trusted: tuple[str, ...] = DEFAULT_TRUSTED_MODULES
+) -> Callable | None:
     if spec is None:
         return None
     if not isinstance(spec, dict):
@@ -309,5 +318,5 @@ def predicate_from_spec(spec: Any, option: str, label: str, obs_dim: int) -> Cal
             raise ValueError(f"option {option!r}: {label} threshold {threshold!r} must be a finite number")
         return SensorThreshold(indices, threshold)
     if spec.get("type") == "scripted":
-        return scripted_from_spec(spec, f"option {option!r} {label}")
+        return scripted_from_spec(spec, f"option {option!r} {label}", trusted)
     raise ValueError(f"option {option!r}: unknown {label} spec {spec!r}")

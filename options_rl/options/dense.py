@@ -55,13 +55,17 @@ def tanh32(a):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def tanh_kernel(x):  # pragma: no cover - compiled
-    """Elementwise tanh32 of a float32 array (any shape), as a new array."""
-    flat = x.ravel()
+def _tanh_flat(flat):  # pragma: no cover - compiled
     out = np.empty_like(flat)
     for k in range(flat.size):
         out[k] = tanh32(flat[k])
-    return out.reshape(x.shape)
+    return out
+
+
+def tanh32_array(x: np.ndarray) -> np.ndarray:
+    """The kernels' tanh elementwise: float32 [...] -> float32 [...] (for tests and plots)."""
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    return _tanh_flat(x.reshape(-1)).reshape(x.shape)
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")

@@ -4,7 +4,8 @@ The file holds the options' arrays and a JSON description (no pickled code): nam
 limits, each policy (an MLP, a Stable-Baselines3 policy rebuilt from its class, spaces and
 weights, or a scripted function named by "module:function"), termination and initiation
 predicates, the observation and action spaces, the env config the skills were made for and
-training figures. The metadata carries its own checksum, each array one too.
+training figures. The metadata carries its own checksum, each array one too. Loading imports
+scripted code only from trusted modules (options/trust.py).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from options_rl.options.codecs import (
     space_to_spec,
 )
 from options_rl.options.option import Option
+from options_rl.options.trust import UntrustedCodeError
+from options_rl.options.trust import trusted_modules as trusted_modules_of
 
 FORMAT = "options-rl/option-library"
 VERSION = 2
@@ -106,14 +109,30 @@ class OptionLibrary(Sequence[Option]):
         observation_space: spaces.Space | None = None,
         action_space: spaces.Space | None = None,
         env_config: dict[str, Any] | None = None,
+        trusted_modules: Sequence[str] = (),
     ) -> OptionLibrary:
-        """Read a library; checks its format, shapes and checksums, and (if given) that it was
-        made for these spaces and `env_config`. Raises ValueError naming the file and what is wrong."""
+        """Read a library without unpickling; check its format, shapes and checksums, and (if
+        given) that it was made for these spaces and `env_config`.
+
+        Args:
+            path: the .npz file.
+            observation_space, action_space, env_config: what the options are to be used with.
+            trusted_modules: modules (and their submodules) whose scripted policies and
+                predicates the file may name, besides the project's own domains
+                (options.trust.DEFAULT_TRUSTED_MODULES). Anything else is refused before import.
+
+        Raises:
+            UntrustedCodeError: the file names code outside the trusted modules.
+            ValueError: naming the file and what else is wrong.
+        """
+        trusted = trusted_modules_of(trusted_modules)
         meta, arrays = load_npz_with_meta(path, "option library")
         try:
-            library = cls._from_meta(meta, arrays)
+            library = cls._from_meta(meta, arrays, trusted)
         except (KeyError, TypeError, IndexError, AttributeError) as err:
             raise ValueError(f"{path}: the library's metadata is malformed ({type(err).__name__}: {err})") from err
+        except UntrustedCodeError as err:
+            raise UntrustedCodeError(f"{path}: {err}") from None
         except ValueError as err:
             raise ValueError(f"{path}: {err}") from err
         library.check_compatible(
@@ -122,7 +141,7 @@ class OptionLibrary(Sequence[Option]):
         return library
 
     @classmethod
-    def _from_meta(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> OptionLibrary:
+    def _from_meta(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray], trusted: tuple[str, ...]) -> OptionLibrary:
         if meta.get("format") != FORMAT:
             raise ValueError(f"format {meta.get('format')!r} is not {FORMAT!r}")
         if meta.get("version") not in READABLE_VERSIONS:
@@ -135,14 +154,14 @@ class OptionLibrary(Sequence[Option]):
             raise ValueError(f"options {meta['options']!r} is not a list")
         for i, spec in enumerate(meta["options"]):
             name = spec["name"]
-            policy = policy_from_spec(spec["policy"], arrays, f"option{i}", name, obs_space, act_space)
+            policy = policy_from_spec(spec["policy"], arrays, f"option{i}", name, obs_space, act_space, trusted)
             options.append(
                 Option(
                     policy,
                     name=name,
                     max_steps=spec["max_steps"],
-                    termination=predicate_from_spec(spec["termination"], name, "termination", obs_dim),
-                    initiation=predicate_from_spec(spec["initiation"], name, "initiation", obs_dim),
+                    termination=predicate_from_spec(spec["termination"], name, "termination", obs_dim, trusted),
+                    initiation=predicate_from_spec(spec["initiation"], name, "initiation", obs_dim, trusted),
                 )
             )
         return cls(

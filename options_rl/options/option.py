@@ -145,19 +145,35 @@ class Option:
 
 
 class SB3Policy:
-    """Adapter: an SB3 model's deterministic predict as a batched policy."""
+    """Adapter: an SB3 model's deterministic predict as a batched policy.
+
+    torch's CPU matrix products pick their kernels by the number of rows (seen: 1-15 rows and
+    11,999 rows give other bits than the same rows inside 12,000), so a row's action would
+    depend on the rows beside it. The rows are therefore always predicted in blocks of exactly
+    `block_rows` (the last one padded by repeating its final row): every row goes through the
+    same product shape, and its action is a function of that row alone.
+    """
 
     batched = True
+    block_rows = 256
 
     def __init__(self, model: Any) -> None:
         self.model = model
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """obs [obs_dim] or [..., obs_dim] -> action [...action shape] or [..., ...action shape]."""
         obs = np.asarray(obs, dtype=np.float32)
-        flat = obs.reshape(-1, obs.shape[-1]) if obs.ndim > 1 else obs
-        action, _ = self.model.predict(flat, deterministic=True)
-        action = np.asarray(action)
-        return action.reshape(obs.shape[:-1] + action.shape[1:]) if obs.ndim > 1 else action
+        flat = obs.reshape(-1, obs.shape[-1])
+        rows, block = len(flat), self.block_rows
+        if rows == 0:  # no observation: one block of zeros gives the actions' shape and dtype
+            padded = np.zeros((block, flat.shape[-1]), np.float32)
+        elif rows % block:
+            padded = np.concatenate([flat, np.repeat(flat[-1:], -rows % block, axis=0)])
+        else:
+            padded = flat
+        parts = [self.model.predict(padded[k : k + block], deterministic=True)[0] for k in range(0, len(padded), block)]
+        action = np.concatenate([np.asarray(p) for p in parts])[:rows]
+        return action.reshape(obs.shape[:-1] + action.shape[1:]) if obs.ndim > 1 else action[0]
 
 
 def _batched(fn: Callable, obs: np.ndarray, one: Callable[[np.ndarray], Any]) -> np.ndarray:
