@@ -179,6 +179,7 @@ def test_exploration_windows_use_the_env_horizon():
     assert plan.start.max() == 6 and plan.end.max() <= 14
 
 
+@pytest.mark.slow
 def test_qmix_and_independent_learners_train_on_the_tiny_env():
     for mixer in ("none", "vdn", "qmix"):
         vec = VectorParallelEnv([lambda: LineWorld(length=4, max_cycles=8, step_cost=0.05) for _ in range(4)])

@@ -46,7 +46,13 @@ def stored_arrays(folder: Path) -> list[str]:
         return [name.removesuffix(".npy") for name in archive.namelist()]
 
 
-@pytest.mark.parametrize("variant", sorted(VARIANTS))
+@pytest.mark.parametrize(
+    "variant",
+    [
+        pytest.param(v, marks=pytest.mark.slow) if v in ("lambda_lenient", "smdp_per_double") else v
+        for v in sorted(VARIANTS)
+    ],
+)
 def test_a_compact_checkpoint_resumes_bit_identically(library, tmp_path, variant):
     trained = model_for(library, variant).learn(120)
     assert all(b.full for b in trained.learner.ring_buffers())  # the rings have wrapped
@@ -64,6 +70,7 @@ def test_a_compact_checkpoint_resumes_bit_identically(library, tmp_path, variant
     assert pointer["episodes_done"] == 120
 
 
+@pytest.mark.slow
 def test_a_log_written_with_blake2b_digests_still_resumes(library, tmp_path, monkeypatch):
     # Logs from before the digest kind was stored hold blake2b digests and no "digest_kind".
     trained = model_for(library, "coordinated")
@@ -99,6 +106,7 @@ def test_the_log_keeps_only_the_batches_the_buffers_still_hold(library):
     assert [b.index for b in log.batches] == list(range(model.batches_done - len(log.batches), model.batches_done))
 
 
+@pytest.mark.slow
 def test_a_buffer_that_has_not_wrapped_is_replayed_from_the_first_batch(library, tmp_path):
     model = model_for(library, "coordinated").learn(20)  # 400 rows are not full after 20 episodes
     assert not model.joint_buffer.full and [b.index for b in model.replay_log.batches] == [0, 1]
@@ -108,6 +116,7 @@ def test_a_buffer_that_has_not_wrapped_is_replayed_from_the_first_batch(library,
     assert_same_training(model, resumed)
 
 
+@pytest.mark.slow
 def test_after_a_full_checkpoint_the_next_ones_store_arrays_until_the_log_covers_the_buffers(library, tmp_path):
     model = model_for(library, "thesis").learn(120)
     model.replay_log = None  # as a model whose env was not replayable wrote it
@@ -147,6 +156,7 @@ def test_a_non_replayable_env_checkpoints_its_observations(library, tmp_path, mo
     assert_same_training(model, resumed)
 
 
+@pytest.mark.slow
 def test_a_seed_trained_in_a_batch_logs_the_same_replay_as_alone(library, tmp_path):
     seeds = [3, 4]
     alone = [model_for(library, "coordinated", seed=s).learn(60) for s in seeds]

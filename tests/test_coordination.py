@@ -50,7 +50,7 @@ def test_plain_independent_learners_miss_the_climbing_optimum():
 @pytest.mark.parametrize(
     "variant",
     [
-        {"hysteretic_weight": 0.1},
+        pytest.param({"hysteretic_weight": 0.1}, marks=pytest.mark.slow),
         pytest.param({"lenient": True, "leniency_k": 3.0, "leniency_decay": 0.999}, marks=pytest.mark.slow),
         pytest.param({"mixer": "qmix", "hysteretic_weight": 0.05}, marks=pytest.mark.slow),
     ],

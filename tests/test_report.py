@@ -107,6 +107,7 @@ def validate_marl_eval(data: dict) -> int:
     return n_runs
 
 
+@pytest.mark.slow
 def test_marl_eval_json_follows_the_documented_layout(runs, tmp_path):
     out = report.main([str(runs / "selector"), "--out", str(tmp_path)])
     data = json.loads((out / "marl_eval.json").read_text())

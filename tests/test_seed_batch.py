@@ -65,7 +65,9 @@ def models_for(library, variant: str) -> tuple[list[OptionSelectors], str]:
     return [OptionSelectors(runner(library, mode, 10), config, seed=s) for s in SEEDS], mode
 
 
-@pytest.mark.parametrize("variant", sorted(VARIANTS))
+@pytest.mark.parametrize(
+    "variant", [pytest.param(v, marks=pytest.mark.slow) if v in ("smdp_per_double",) else v for v in sorted(VARIANTS)]
+)
 def test_a_seed_in_a_batch_trains_exactly_as_alone(library, variant):
     alone, mode = models_for(library, variant)
     for m in alone:
@@ -275,7 +277,8 @@ def _zoo_train(args: list[str], **popen) -> subprocess.Popen:
     )
 
 
-@pytest.mark.parametrize("signum", [pytest.param(signal.SIGTERM, marks=pytest.mark.slow), signal.SIGKILL])
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
 def test_a_killed_vectorized_group_resumes_by_its_printed_commands_and_seed_by_seed(library, tmp_path, signum):
     from zoo.train import main
 

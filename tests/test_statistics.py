@@ -24,6 +24,7 @@ def test_iqm_pools_runs_and_tasks_and_its_interval_shrinks_with_agreement():
     assert flat.low == flat.value == flat.high == pytest.approx(0.7)
 
 
+@pytest.mark.slow
 def test_probability_of_improvement_is_one_half_between_equals_and_one_for_dominance():
     x = np.linspace(0.5, 0.9, 9)
     assert st.probability_of_improvement(x, x).value == pytest.approx(0.5)

@@ -113,14 +113,19 @@ def test_sb3_trained_policy_runs_as_an_option_in_both_wrappers():
     obs, _ = parallel.reset(seed=0)
     obs, rewards, *_, infos = parallel.step({a: 0 for a in parallel.agents})
     assert infos["rover_0"]["option"] == "ppo" and infos["rover_0"]["option_duration"] == 5
-    # inside the option wrapper the rover follows exactly the trajectory of the model's own actions
-    wrapped, plain = OptionWrapper(SingleRoverEnv(), [option]), SingleRoverEnv()
+    # inside the option wrapper the rover follows exactly the trajectory of the option's actions,
+    # which are the model's own (up to the rounding of torch's product for one row against a block)
+    wrapped, plain, by_model = OptionWrapper(SingleRoverEnv(), [option]), SingleRoverEnv(), SingleRoverEnv()
     wrapped.reset(seed=3)
     o, _ = plain.reset(seed=3)
+    m, _ = by_model.reset(seed=3)
     wrapped.step(0)
     for _ in range(5):
-        o, *_ = plain.step(model.predict(o, deterministic=True)[0])
+        np.testing.assert_allclose(option.act(o), model.predict(o, deterministic=True)[0], atol=1e-5)
+        o, *_ = plain.step(option.act(o))
+        m, *_ = by_model.step(model.predict(m, deterministic=True)[0])
     np.testing.assert_array_equal(wrapped.env.core.positions, plain.core.positions)
+    np.testing.assert_allclose(by_model.core.positions, plain.core.positions, atol=1e-4)
 
 
 # ---------------------------------------------------------------------- multi-agent

@@ -159,6 +159,7 @@ def test_train_skills_writes_the_library_and_curves(tmp_path):
     assert len((run / "fitness.csv").read_text().splitlines()) == 1 + 4 * 3
 
 
+@pytest.mark.slow
 def test_many_seeds_run_in_parallel_processes_one_folder_each(library, tmp_path):
     runs = train.main(["selector", "--skills", str(library), "-f", str(tmp_path), "--seeds", "3-4", *TINY])
     assert [r.name for r in runs] == ["MultiRover-v0_1", "MultiRover-v0_2"]
@@ -218,6 +219,7 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
     assert "| thesis (the thesis' settings) | 2 |" in (first / "report" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_benchmarks_print_their_tables(library, capsys):
     from zoo import bench
 
