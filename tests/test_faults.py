@@ -330,3 +330,42 @@ def test_a_real_sigint_during_the_first_evaluation_is_not_lost(library, tmp_path
     assert stopped.value.exit_code == 130
     run = tmp_path / "selector" / "MultiRover-v0_1"
     assert (run / "checkpoint.json").exists() and not (run / "model.zip").exists()
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
+def test_a_sweeps_workers_exit_when_its_parent_is_killed(library, tmp_path):
+    proc = _start_run(library, tmp_path, ["--seeds", "0-1", "--workers", "2"])
+    deadline = time.time() + 120
+    workers: list[int] = []
+    while len(workers) < 2:  # the pool's workers (the resource tracker is a child too)
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() < deadline
+        workers = [c for c in _children(proc.pid) if "spawn_main" in (Path("/proc") / str(c) / "cmdline").read_text()]
+        time.sleep(0.05)
+    proc.kill()
+    proc.communicate(timeout=60)
+    deadline = time.time() + 20
+    while any(_alive(w) for w in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers)

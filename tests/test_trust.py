@@ -127,3 +127,21 @@ def test_a_run_config_naming_an_untrusted_env_factory_is_refused(tmp_path, libra
     with pytest.raises(ValueError, match=r"'subprocess:run' names code in module 'subprocess'.*--trust-module"):
         load_run(run)
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("name", ["../../x.zip", "/etc/passwd", "sub/model.zip", ".."])
+def test_a_checkpoint_pointer_naming_a_file_outside_its_folder_is_refused(tmp_path, name):
+    from options_rl.learners.persistence import CHECKPOINT_POINTER, load_checkpoint_unit, save_checkpoint_unit
+
+    folder = tmp_path / "run"
+    folder.mkdir()
+    pointer = save_checkpoint_unit(folder, 10, {"episodes_done": 10}, {}, {"x": np.zeros(3)})
+    pointer["model"] = name
+    pointer["sha256"][name] = pointer["sha256"].pop(next(k for k in pointer["sha256"] if k.endswith(".zip")))
+    (folder / CHECKPOINT_POINTER).write_text(json.dumps(pointer))
+    with pytest.raises(ValueError, match="not a plain file name inside the run folder"):
+        load_checkpoint_unit(folder)
+    pointer["sha256"].pop(name)
+    (folder / CHECKPOINT_POINTER).write_text(json.dumps(pointer))
+    with pytest.raises(ValueError, match="has no sha256"):
+        load_checkpoint_unit(folder)

@@ -106,6 +106,30 @@ def one_core() -> Iterator[None]:
         yield
 
 
+def die_with_parent(parent_pid: int) -> None:
+    """A pool worker's start: end it (SIGKILL) when the process that made the pool dies, as a
+    SIGKILLed parent's workers were left alive and idle. Linux's PR_SET_PDEATHSIG; elsewhere a
+    thread watches for the parent's death."""
+    import ctypes
+    import threading
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # PR_SET_PDEATHSIG = 1
+            if os.getppid() != parent_pid:  # the parent died before the call took effect
+                os._exit(1)
+            return
+    except (AttributeError, OSError):
+        pass
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def _worker(job: Job) -> dict[str, Any]:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the runner passes stops on; a job that checkpoints listens
     return run_job(job)
@@ -244,7 +268,9 @@ class JobRunner:
     # ------------------------------------------------------------------ local processes
     def _pool(self) -> ProcessPoolExecutor:
         if self._executor is None:
-            self._executor = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
+            self._executor = ProcessPoolExecutor(
+                self.workers, mp_context=mp.get_context("spawn"), initializer=die_with_parent, initargs=(os.getpid(),)
+            )
         return self._executor
 
     def _run_local(self, jobs: list[Job], todo: list[int], finished: Callable, retried: dict[str, int]) -> None:

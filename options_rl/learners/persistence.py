@@ -139,10 +139,27 @@ def read_pointer(folder: str | Path) -> dict[str, Any]:
     return pointer
 
 
+def check_pointer_names(folder: Path, pointer: dict[str, Any]) -> None:
+    """A pointer names plain files inside its own folder, each with its sha256; refuses others."""
+    digests = pointer.get("sha256")
+    if not isinstance(digests, dict):
+        raise ValueError(f"{folder / CHECKPOINT_POINTER}: no sha256 of the checkpoint's files")
+    for key in ("model", "buffers"):
+        name = pointer.get(key)
+        if not isinstance(name, str) or name not in digests:
+            raise ValueError(f"{folder / CHECKPOINT_POINTER}: its {key} file {name!r} has no sha256 in the pointer")
+    for name in digests:
+        if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name or "\\" in name:
+            raise ValueError(
+                f"{folder / CHECKPOINT_POINTER}: names {name!r}, not a plain file name inside the run folder; refusing it"
+            )
+
+
 def load_checkpoint_unit(folder: str | Path) -> tuple[dict[str, Any], dict[str, Any], dict[str, np.ndarray]]:
     """(data, params, buffer arrays) of the checkpoint that `checkpoint.json` names, checksums verified."""
     folder = Path(folder)
     pointer = read_pointer(folder)
+    check_pointer_names(folder, pointer)
     for name, digest in pointer["sha256"].items():
         path = folder / name
         if not path.is_file():
@@ -167,4 +184,6 @@ def read_checkpoint_metadata(folder: str | Path) -> dict[str, Any]:
 
 def checkpoint_model_path(folder: str | Path) -> Path:
     """The networks' zip of the folder's current checkpoint."""
-    return Path(folder) / read_pointer(folder)["model"]
+    pointer = read_pointer(folder)
+    check_pointer_names(Path(folder), pointer)
+    return Path(folder) / pointer["model"]
