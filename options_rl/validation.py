@@ -11,6 +11,11 @@ from typing import Any
 import numpy as np
 
 
+class UserCodeError(RuntimeError):
+    """An exception raised inside the user's own code (an env factory, a scripted option or
+    predicate), re-raised naming what called it; its __cause__ keeps the original traceback."""
+
+
 def fail(label: str, value: Any, why: str) -> None:
     raise ValueError(f"{label}={value!r}: {why}")
 

@@ -103,3 +103,13 @@ def line_options(max_steps: int = 2) -> list[Option]:
         Option(stay, name="stay", max_steps=max_steps),
         Option(go_left, name="left", max_steps=max_steps, initiation=not_at_start),
     ]
+
+
+def line_world(length: int = 5, max_cycles: int = 8) -> LineWorld:
+    """A 'module:factory' for the zoo's --env."""
+    return LineWorld(length=length, max_cycles=max_cycles)
+
+
+def buggy_line_world(length: int = 5) -> LineWorld:
+    """A factory with a bug of its own (the zoo must show its traceback, not blame the kwargs)."""
+    return LineWorld(length=length, no_such_argument=1)  # type: ignore[call-arg]

@@ -11,12 +11,14 @@ a library checked by its spaces, and time-series logging.
 from __future__ import annotations
 
 import importlib
+import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
 from pettingzoo import ParallelEnv
 
 from options_rl.options import OptionLibrary
+from options_rl.validation import UserCodeError
 from options_rl.wrappers import ObservationChanged, VectorParallelEnv
 from options_rl.wrappers.decision_points import SyncEvent
 from zoo.hyperparams_io import parse_yaml_value
@@ -89,9 +91,15 @@ class EnvSpec:
             except (ImportError, AttributeError) as err:
                 raise ValueError(f"--env {self.env_id!r}: cannot import the factory ({err})") from None
             try:
-                return factory(**self.env_kwargs)
-            except TypeError as err:
+                inspect.signature(factory).bind(**self.env_kwargs)
+            except TypeError as err:  # the kwargs do not fit the factory's parameters: the user's input
                 raise ValueError(f"--env {self.env_id!r} with env_kwargs {self.env_kwargs}: {err}") from None
+            except ValueError:  # a callable without a signature (a builtin): its own call decides
+                pass
+            try:
+                return factory(**self.env_kwargs)
+            except Exception as err:  # inside the user's factory: keep its traceback
+                raise UserCodeError(f"--env {self.env_id!r}: the factory raised {type(err).__name__}: {err}") from err
         import pettingzoo
 
         try:

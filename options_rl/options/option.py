@@ -7,6 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from options_rl.options.mlp import MLPPolicy
+from options_rl.validation import UserCodeError
+
 Policy = Callable[[np.ndarray], np.ndarray]
 Predicate = Callable[[np.ndarray], bool]
 
@@ -178,8 +181,17 @@ class SB3Policy:
 
 def _batched(fn: Callable, obs: np.ndarray, one: Callable[[np.ndarray], Any]) -> np.ndarray:
     obs = np.asarray(obs)
-    if getattr(fn, "batched", False):
-        return np.asarray(fn(obs))
-    flat = obs.reshape(-1, obs.shape[-1])
-    out = np.stack([np.asarray(one(x)) for x in flat])
+    try:
+        if getattr(fn, "batched", False):
+            return np.asarray(fn(obs))
+        flat = obs.reshape(-1, obs.shape[-1])
+        out = np.stack([np.asarray(one(x)) for x in flat])
+    except Exception as err:
+        if isinstance(fn, LIBRARY_CALLABLES):
+            raise
+        raise UserCodeError(f"scripted {fn!r} raised {type(err).__name__}: {err}") from err
     return out.reshape(obs.shape[:-1] + out.shape[1:])
+
+
+# The library's own policies and predicates: their errors are the library's, not the user's code.
+LIBRARY_CALLABLES: tuple[type, ...] = (MLPPolicy, SB3Policy, SensorThreshold)

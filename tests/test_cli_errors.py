@@ -1,0 +1,83 @@
+"""The zoo's commands end by kind of error: one line for a refused input or an OS error (the
+path named, a full disk with how to go on), the traceback for errors in the user's own code and
+for bugs, and every traceback with --debug."""
+
+from __future__ import annotations
+
+import errno
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from options_rl.validation import UserCodeError
+from zoo.cli import EXIT_OS, EXIT_USAGE, run_cli
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def raising(err: BaseException):
+    def main(argv):
+        raise err
+
+    return main
+
+
+def test_a_refused_input_is_one_line_and_debug_shows_its_traceback(capsys):
+    with pytest.raises(SystemExit) as stop:
+        run_cli("prog", raising(ValueError("--seed -1: must be >= 0")), [])
+    assert stop.value.code == EXIT_USAGE
+    assert capsys.readouterr().err == "prog: error: --seed -1: must be >= 0\n"
+    with pytest.raises(ValueError, match="--seed -1"):
+        run_cli("prog", raising(ValueError("--seed -1: must be >= 0")), ["--debug"])
+
+
+def test_an_os_error_is_one_line_naming_the_path_and_a_full_disk_says_how_to_go_on(capsys):
+    with pytest.raises(SystemExit) as stop:
+        run_cli("prog", raising(PermissionError(errno.EACCES, "Permission denied", "/ro/run")), [])
+    assert stop.value.code == EXIT_OS
+    assert capsys.readouterr().err == "prog: error: Permission denied (/ro/run)\n"
+    with pytest.raises(SystemExit):
+        run_cli("prog", raising(OSError(errno.ENOSPC, "No space left on device", "/full/x.npz")), [])
+    err = capsys.readouterr().err
+    assert "No space left on device (/full/x.npz)" in err and "--resume" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("err", [TypeError("a bug"), KeyError("a bug"), UserCodeError("in your factory")])
+def test_a_bug_or_an_error_in_user_code_keeps_its_traceback(err):
+    with pytest.raises(type(err)):
+        run_cli("prog", raising(err), [])
+
+
+def _train(args: list[str]) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "zoo.train", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
+
+
+def test_a_factory_with_a_bug_shows_its_traceback_and_bad_kwargs_are_one_line(tmp_path):
+    import yaml
+    from gymnasium import spaces
+
+    from options_rl.options import OptionLibrary
+    from tests.test_library_kinds import OBS
+    from tests.tiny_parallel_envs import line_options
+
+    lib = OptionLibrary(line_options(), observation_space=OBS, action_space=spaces.Discrete(3))
+    lib = lib.save(tmp_path / "lib.npz")
+    hyperparams = tmp_path / "hp.yml"
+    ids = ["tests.tiny_parallel_envs:buggy_line_world", "tests.tiny_parallel_envs:line_world"]
+    hyperparams.write_text(yaml.safe_dump({i: {"n_episodes": 20} for i in ids}))
+    common = ["--skills", str(lib), "--hyperparams", str(hyperparams), "-f", str(tmp_path / "logs")]
+    buggy = _train(["selector", "--env", ids[0], *common])
+    assert buggy.returncode == 1 and "Traceback" in buggy.stderr
+    assert "no_such_argument" in buggy.stderr and "the factory raised TypeError" in buggy.stderr
+    bad = _train(["selector", "--env", ids[1], "--env-kwargs", "width:3", *common])
+    assert bad.returncode == EXIT_USAGE and "Traceback" not in bad.stderr
+    assert "unexpected keyword argument 'width'" in bad.stderr and bad.stderr.count("\n") == 1
