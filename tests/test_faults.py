@@ -369,3 +369,37 @@ def test_a_sweeps_workers_exit_when_its_parent_is_killed(library, tmp_path):
     while any(_alive(w) for w in workers) and time.time() < deadline:
         time.sleep(0.1)
     assert not any(_alive(w) for w in workers)
+
+
+def test_a_cut_or_missing_progress_csv_is_resumed_with_a_warning_naming_the_episodes_lost(tmp_path):
+    from zoo.csv_log import AppendingCSVOutputFormat, kept_rows
+
+    path = tmp_path / "progress.csv"
+    lines = ["episode,reward"] + [f"{e},0.5" for e in range(25, 501, 25)]
+    path.write_text("\n".join(lines[:5] + lines[9:13]) + "\n12")  # rows 125-200 and after 300 gone, a cut row
+    with pytest.warns(UserWarning) as caught:
+        header, rows = kept_rows(path, 500)
+    said = " | ".join(str(w.message) for w in caught)
+    assert "line 10 is unreadable" in said
+    assert "episodes 100-225 are missing" in said and "episodes 300-500 are missing" in said
+    assert [r[0] for r in rows] == ["25", "50", "75", "100", "225", "250", "275", "300"]
+    path.write_bytes(b"episode,reward\n\xff\xfe\n")
+    with pytest.raises(ValueError, match="progress.csv: not a readable progress.csv"):
+        kept_rows(path, 25)
+    path.unlink()
+    with pytest.warns(UserWarning, match="progress.csv is missing: the rows for episodes 1-500 are lost"):
+        AppendingCSVOutputFormat(str(path), keep_until=500).close()
+
+
+@pytest.mark.parametrize(
+    "bad, said",
+    [
+        (["--seed", "-1"], "seed=-1: must be >= 0"),
+        (["--seeds", "5,1000000"], "seed=1000000: must be <= 999999"),
+        (["--set", "n_eval_episodes=100000000"], "n_eval_episodes=100000000: must be <= 20000"),
+    ],
+)
+def test_a_bad_seed_or_size_is_refused_before_any_folder_exists(library, tmp_path, bad, said):
+    with pytest.raises(ValueError, match=said):
+        train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "logs"), *bad, "--no-progress"])
+    assert not (tmp_path / "logs").exists()

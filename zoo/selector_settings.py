@@ -23,6 +23,8 @@ EVALUATION_SEED_BASE = 10_000  # validation starts of seed s: the seed stream 10
 # training batches (SeedSequence([s, batch]) hashes) never use it.
 TEST_STARTS_SEED = 987_654_321
 MAX_SEED = 1_000_000
+# Validation episodes run as one batch of envs (tests run in chunks of 1,000): a bound on their memory.
+MAX_EVAL_EPISODES = 20_000
 MAX_EPISODES = 100_000_000
 
 
@@ -55,6 +57,13 @@ class SelectorRunHyperparams:
             "test_every",
         ):
             object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
+        check_int(
+            label("n_eval_episodes"),
+            self.n_eval_episodes,
+            1,
+            MAX_EVAL_EPISODES,
+            " (the validation episodes run as one batch of envs, whose memory grows with it)",
+        )
         if not isinstance(self.env_kwargs, dict):
             raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of the env's kwargs")
 

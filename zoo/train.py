@@ -27,6 +27,7 @@ import yaml
 
 from envs.multi_rover import RoverConfig
 from options_rl.common_io import atomic_write_text
+from options_rl.validation import check_int
 from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted, run_cli
 from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
@@ -40,6 +41,7 @@ from zoo.run_arguments import (
 )
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
+from zoo.selector_settings import MAX_SEED
 from zoo.sweeps import add_runner_arguments, runner_from_args
 
 PROG = "python -m zoo.train"
@@ -184,7 +186,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     hp = SelectorRunHyperparams.from_dict(selector_hyperparams(args, env_id))
     spec = EnvSpec(env_id, hp.env_kwargs)
     spec.load_library(args.skills)  # refuse a bad env or library before any folder exists
-    seeds = resolve_seeds(args, [args.seed])
+    seeds = [check_int("seed", s, 0, MAX_SEED - 1) for s in resolve_seeds(args, [args.seed])]  # before any folder
     skills = str(Path(args.skills).resolve())
     method = Path(args.hyperparams).stem if args.hyperparams is not None else "selector"
     device = check_device(args.device)
