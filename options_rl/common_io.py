@@ -110,6 +110,8 @@ def save_npz_with_meta(
 def load_npz_with_meta(path: str | Path, what: str) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Read a file written by save_npz_with_meta; never unpickles. ValueError names what is wrong."""
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{what} file {path} is a directory; give the file inside it")
     if not path.is_file():
         raise FileNotFoundError(f"{what} file {path} does not exist")
     with open(path, "rb") as f:

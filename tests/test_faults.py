@@ -181,6 +181,25 @@ def test_a_locked_run_folder_refuses_a_second_writer(tmp_path):
         with pytest.raises(ValueError, match="in use by pid"):
             RunLock(tmp_path).acquire()
     RunLock(tmp_path).acquire().release()  # free again
+    assert not (tmp_path / ".lock").exists()  # and a folder nobody writes keeps no lock file
+    held = RunLock(tmp_path).acquire()
+    opened_before = os.open(tmp_path / ".lock", os.O_RDWR)  # a writer that opened the file in time...
+    held.release()
+    late = RunLock(tmp_path).acquire()  # ...and one that comes after the file was removed
+    import fcntl
+
+    fcntl.flock(opened_before, fcntl.LOCK_EX | fcntl.LOCK_NB)  # the old inode: no longer the lock
+    with pytest.raises(ValueError, match="in use"):
+        RunLock(tmp_path).acquire()
+    os.close(opened_before)
+    late.release()
+
+
+def test_a_finished_run_keeps_no_lock_and_a_folder_for_a_library_is_named(library, tmp_path):
+    [run] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY])
+    assert not (run / ".lock").exists()
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        train.main(["selector", "--skills", str(library.parent), "-f", str(tmp_path), *TINY])
 
 
 def test_resume_refuses_changed_settings_and_a_shorter_budget(library, tmp_path):
