@@ -422,3 +422,29 @@ def test_a_bad_seed_or_size_is_refused_before_any_folder_exists(library, tmp_pat
     with pytest.raises(ValueError, match=said):
         train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "logs"), *bad, "--no-progress"])
     assert not (tmp_path / "logs").exists()
+
+
+@pytest.mark.slow
+def test_a_seeds_sweep_whose_parent_was_killed_resumes_every_seed_from_its_sweep_file(library, tmp_path):
+    seeds = ["--seeds", "0-2", "--workers", "2"]
+    [*straight] = train.main(
+        ["selector", "--skills", str(library), "-f", str(tmp_path / "a"), "--n-episodes", "400", *TINY[2:], *seeds]
+    )
+    proc = _start_run(library, tmp_path / "b", seeds)
+    _wait_for_checkpoint(tmp_path / "b" / "selector" / "MultiRover-v0_1", proc)
+    proc.kill()  # the parent: seed 2 never began
+    proc.communicate(timeout=60)
+    [sweep] = (tmp_path / "b" / "sweeps").iterdir()
+    assert (sweep / "sweep.json").is_file()
+    resumed = subprocess.run(
+        [sys.executable, "-m", "zoo.train", "selector", "--resume", str(sweep), "--no-progress"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    for a in straight:
+        b = tmp_path / "b" / "selector" / a.name
+        same_models(a, b)
+        assert (a / "progress.csv").read_text() == (b / "progress.csv").read_text()

@@ -42,6 +42,7 @@ from zoo.run_arguments import (
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.selector_settings import MAX_SEED
+from zoo.sweep_files import read_sweep, write_sweep
 from zoo.sweeps import add_runner_arguments, runner_from_args
 
 PROG = "python -m zoo.train"
@@ -117,6 +118,8 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
     from zoo.selector_training import SelectorRun
 
     run_dir = Path(args.resume)
+    if (run_dir / "sweep.json").is_file():
+        return resume_sweep_command(args, run_dir)
     config_path = run_dir / "config.yml"
     saved = read_run_config(run_dir)
     hp_dict = dict(saved["hyperparams"])
@@ -213,19 +216,49 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
             ).train(progress=not args.no_progress)
         ]
     else:
-        results = run_jobs(runner, jobs, not args.no_progress)
+        results = run_sweep_jobs(args, runner, jobs, spec)
     report_results(results)
     return [Path(job.kwargs["run_dir"]) for job in jobs]
 
 
-def run_jobs(runner: Any, jobs: list, progress: bool) -> list[dict[str, Any]]:
-    """The jobs on the command's runner; one result per seed (vectorised jobs expanded)."""
+def run_sweep_jobs(args: argparse.Namespace, runner: Any, jobs: list, spec: EnvSpec) -> list[dict[str, Any]]:
+    """Several seeds' jobs as a sweep: its sweep.json first (in logs/sweeps/selector_<env>_<n>/),
+    so that `--resume` on that folder finishes the sweep after any stop, the parent's death
+    included, starting the seeds that never began and continuing the others."""
+    folder = next_run_dir(args.log_folder, "sweeps", f"selector_{spec.file_name()}")
+    write_sweep(folder, jobs, {"command": "zoo.train selector"})
+    return run_jobs(runner, jobs, not args.no_progress, folder)
+
+
+def run_jobs(runner: Any, jobs: list, progress: bool, sweep: Path | None = None) -> list[dict[str, Any]]:
+    """The jobs on the command's runner; one result per seed (vectorised jobs expanded). With a
+    `sweep` folder, finished jobs' results are kept there and an interruption names the sweep."""
     assert runner is not None
     runner.progress = progress
-    report = runner.run(jobs)
+    report = runner.run(jobs, results_dir=None if sweep is None else sweep / "results")
     if report.retried:
         print(f"retried after a worker died: {report.retried}")
-    return expand_results(report.results)
+    results = expand_results(report.results)
+    if sweep is not None and report.interrupted:
+        signum = next(r["interrupted"] for r in results if r.get("interrupted"))
+        for r in results:
+            if r.get("interrupted") and r.get("started", True):
+                print(interrupted_message(r), file=sys.stderr)
+        raise RunInterrupted(
+            f"interrupted: the sweep continues with: python -m zoo.train selector --resume {sweep}",
+            EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM,
+        )
+    return results
+
+
+def resume_sweep_command(args: argparse.Namespace, folder: Path) -> list[Path]:
+    """--resume SWEEP: the sweep's jobs that have no result yet, each continuing from its
+    checkpoint where it has one and starting afresh where it never began."""
+    jobs, _ = read_sweep(folder)
+    jobs = [job.with_kwargs(resume=True) for job in jobs]
+    results = run_jobs(runner_from_args(args, "selector seeds"), jobs, not args.no_progress, folder)
+    report_results(results)
+    return [Path(d) for job in jobs for d in job.kwargs.get("run_dirs", [job.kwargs.get("run_dir")])]
 
 
 def train_vectorized(
@@ -258,7 +291,7 @@ def train_vectorized(
         runs = [SelectorRun(dirs[s], Path(skills), hp, s, env_id, tb_log, device) for s in seeds]
         results = train_seed_batch(runs, progress=not args.no_progress)
     else:
-        results = run_jobs(runner, jobs, not args.no_progress)
+        results = run_sweep_jobs(args, runner, jobs, spec)
     report_results(results)
     return [dirs[s] for s in seeds]
 
