@@ -220,3 +220,34 @@ def test_one_trials_parameters_export_as_a_hyperparameter_file(tmp_path):
     assert hp["selector"]["mixer"] == "qmix"  # the rest is the preset's (selector_coordinated)
     with pytest.raises(ValueError, match="--trial-id 5"):
         optimize.main(["--storage", storage, "--study-name", "s", "--trial-id", "5", "-f", str(tmp_path)])
+
+
+def test_a_trial_whose_process_died_is_failed_queued_again_and_reported(tmp_path):
+    import optuna
+
+    from zoo.optimize import fail_stale_trials, make_storage, write_report
+
+    log = str(tmp_path / "study.log")
+    code = (
+        "import os, optuna\n"
+        "from zoo.optimize import make_storage, trial_owner\n"
+        f"study = optuna.create_study(study_name='s', storage=make_storage({log!r}), load_if_exists=True)\n"
+        "trial = study.ask({'lr': optuna.distributions.FloatDistribution(0.001, 0.1)})\n"
+        "trial.set_user_attr('owner', trial_owner())\n"
+        "os.kill(os.getpid(), 9)\n"
+    )
+    dead = subprocess.run([sys.executable, "-c", code], cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert dead.returncode == -9
+    study = optuna.create_study(study_name="s", storage=make_storage(log), load_if_exists=True)
+    [trial] = study.trials
+    assert trial.state == optuna.trial.TrialState.RUNNING
+    assert fail_stale_trials(study) == [0]
+    states = [t.state for t in study.trials]
+    assert states == [optuna.trial.TrialState.FAIL, optuna.trial.TrialState.WAITING]
+    assert study.trials[1].system_attrs["fixed_params"] == trial.params  # run with the same parameters
+    assert fail_stale_trials(study) == []  # once
+    write_report(study, {}, "MultiRover-v0", tmp_path / "report")
+    assert (
+        "died while running (failed, their parameters queued again): trials [0]"
+        in (tmp_path / "report" / "report.md").read_text()
+    )

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import copy
+import os
+import socket
 import sys
 from collections.abc import Callable
 from importlib import resources
@@ -113,12 +115,52 @@ def make_storage(storage: str | None) -> Any:
     return JournalStorage(JournalFileBackend(storage))
 
 
+def trial_owner() -> str:
+    """'host:pid' of this process: where a running trial lives."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def owner_is_dead(owner: Any) -> bool:
+    """Whether a trial's 'host:pid' owner is a process of this host that no longer runs (owners
+    on other hosts cannot be checked from here, and count as alive)."""
+    if not isinstance(owner, str) or owner.count(":") != 1:
+        return False
+    host, _, pid = owner.partition(":")
+    if host != socket.gethostname() or not pid.isdigit():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
+
+
+def fail_stale_trials(study: Any) -> list[int]:
+    """Mark FAIL the RUNNING trials whose process died (a SIGKILL leaves them RUNNING forever in a
+    JournalStorage, which has no heartbeat) and queue their parameters again; returns their numbers."""
+    import optuna
+
+    stale = [
+        t
+        for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+        if owner_is_dead(t.user_attrs.get("owner"))
+    ]
+    for trial in stale:
+        study._storage.set_trial_user_attr(trial._trial_id, "stale", True)
+        study._storage.set_trial_state_values(trial._trial_id, state=optuna.trial.TrialState.FAIL)
+        study.enqueue_trial(dict(trial.params), user_attrs={"retry_of": trial.number}, skip_if_exists=False)
+    return [t.number for t in stale]
+
+
 def staged_objective(evaluate_stage: Callable[[int, int], float], budgets: list[int]) -> Callable[[Any], float]:
     """An Optuna objective that calls evaluate_stage(trial_number, budget) at each budget,
     reports the value and prunes where the pruner says so; its value is the last stage's."""
     import optuna
 
     def objective(trial: Any) -> float:
+        trial.set_user_attr("owner", trial_owner())  # so a later process can tell that it died
         value = float("nan")
         for budget in budgets:
             value = evaluate_stage(trial, budget)
@@ -240,6 +282,9 @@ def main(argv: list[str] | None = None) -> Any:
         sampler=make_sampler(args.sampler, args.seed, args.n_startup_trials),
         pruner=make_pruner(args.pruner, args.n_evaluations, args.n_startup_trials),
     )
+    stale = fail_stale_trials(study)
+    if stale:
+        print(f"trials {stale} had died while running (their process is gone): marked failed and queued again")
     runner = runner_from_args(args, "trial seeds")
     runner.reuse_pool, runner.progress = True, False
     trials = SelectorTrials(
@@ -282,6 +327,12 @@ def write_report(study: Any, base: dict[str, Any], env_id: str, folder: Path) ->
         "",
         f"trials: {len(states)} ({complete} complete, {pruned} pruned: {pruned / max(len(states), 1):.0%})",
     ]
+    stale = [t.number for t in study.trials if t.user_attrs.get("stale")]
+    running = [t.number for t in study.trials if t.state == optuna.trial.TrialState.RUNNING]
+    if stale:
+        lines.append(f"died while running (failed, their parameters queued again): trials {stale}")
+    if running:
+        lines.append(f"still running when this report was written: trials {running}")
     if complete:
         best = study.best_trial
         lines += [
