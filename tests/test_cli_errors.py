@@ -81,3 +81,43 @@ def test_a_factory_with_a_bug_shows_its_traceback_and_bad_kwargs_are_one_line(tm
     bad = _train(["selector", "--env", ids[1], "--env-kwargs", "width:3", *common])
     assert bad.returncode == EXIT_USAGE and "Traceback" not in bad.stderr
     assert "unexpected keyword argument 'width'" in bad.stderr and bad.stderr.count("\n") == 1
+
+
+def test_exploration_that_needs_a_horizon_is_refused_before_any_folder_exists(tmp_path):
+    import yaml
+    from gymnasium import spaces
+
+    from options_rl.options import OptionLibrary
+    from tests.test_library_kinds import OBS
+    from tests.tiny_parallel_envs import line_options
+    from zoo import train
+
+    lib = OptionLibrary(line_options(), observation_space=OBS, action_space=spaces.Discrete(3)).save(tmp_path / "l.npz")
+    env = "tests.tiny_parallel_envs:line_world_without_horizon"
+    hyperparams = tmp_path / "hp.yml"
+    hyperparams.write_text(yaml.safe_dump({env: {"n_episodes": 20, "selector": {"committed_exploration": 0.5}}}))
+    args = ["selector", "--env", env, "--skills", str(lib), "--hyperparams", str(hyperparams)]
+    with pytest.raises(ValueError, match="need the env's horizon"):
+        train.main([*args, "-f", str(tmp_path / "logs"), "--no-progress"])
+    assert not (tmp_path / "logs").exists()
+
+
+def test_an_error_in_a_scripted_option_keeps_its_traceback_and_leaves_no_run_folder(tmp_path):
+    import yaml
+    from gymnasium import spaces
+
+    from options_rl.options import Option, OptionLibrary
+    from tests.test_library_kinds import OBS
+    from tests.tiny_parallel_envs import broken_policy, line_options
+    from zoo import train
+
+    options = [*line_options()[:2], Option(broken_policy, name="broken", max_steps=2)]
+    lib = OptionLibrary(options, observation_space=OBS, action_space=spaces.Discrete(3)).save(tmp_path / "l.npz")
+    env = "tests.tiny_parallel_envs:line_world"
+    hyperparams = tmp_path / "hp.yml"
+    hyperparams.write_text(yaml.safe_dump({env: {"n_episodes": 20, "selector": {"exploration_initial_eps": 1.0}}}))
+    args = ["selector", "--env", env, "--skills", str(lib), "--hyperparams", str(hyperparams)]
+    with pytest.raises(UserCodeError, match="raised RuntimeError: a bug in the user's skill") as caught:
+        train.main([*args, "-f", str(tmp_path / "logs"), "--no-progress"])
+    assert isinstance(caught.value.__cause__, RuntimeError)  # the skill's own traceback
+    assert list((tmp_path / "logs" / "selector").iterdir()) == []

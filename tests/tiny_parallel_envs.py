@@ -113,3 +113,27 @@ def line_world(length: int = 5, max_cycles: int = 8) -> LineWorld:
 def buggy_line_world(length: int = 5) -> LineWorld:
     """A factory with a bug of its own (the zoo must show its traceback, not blame the kwargs)."""
     return LineWorld(length=length, no_such_argument=1)  # type: ignore[call-arg]
+
+
+class _NoHorizon:
+    """LineWorld seen through a wrapper that hides its max_cycles (as many envs' wrappers do)."""
+
+    def __init__(self, env: LineWorld) -> None:
+        self._env = env
+
+    def __getattr__(self, name: str):
+        if name == "max_cycles":
+            raise AttributeError(name)
+        return getattr(self._env, name)
+
+
+def line_world_without_horizon(length: int = 5) -> LineWorld:
+    return _NoHorizon(LineWorld(length=length, max_cycles=8))  # type: ignore[return-value]
+
+
+def broken_policy(obs: np.ndarray) -> np.ndarray:
+    """A scripted skill with a bug of its own."""
+    raise RuntimeError("a bug in the user's skill")
+
+
+broken_policy.batched = True  # type: ignore[attr-defined]

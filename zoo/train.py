@@ -16,10 +16,12 @@ exits 2; SIGINT / SIGTERM write a checkpoint and exit 130 / 143, saying how to r
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import shutil
 import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -188,7 +190,8 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     env_id = args.env or DEFAULT_ENV_ID
     hp = SelectorRunHyperparams.from_dict(selector_hyperparams(args, env_id))
     spec = EnvSpec(env_id, hp.env_kwargs)
-    spec.load_library(args.skills)  # refuse a bad env or library before any folder exists
+    library = spec.load_library(args.skills)  # refuse a bad env or library before any folder exists
+    check_horizon(spec, library, hp)
     seeds = [check_int("seed", s, 0, MAX_SEED - 1) for s in resolve_seeds(args, [args.seed])]  # before any folder
     skills = str(Path(args.skills).resolve())
     method = Path(args.hyperparams).stem if args.hyperparams is not None else "selector"
@@ -210,15 +213,43 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     if len(jobs) == 1:
         from zoo.selector_training import SelectorRun
 
-        results = [
-            SelectorRun(
-                Path(jobs[0].kwargs["run_dir"]), Path(skills), hp, seeds[0], env_id, args.tensorboard_log, device
-            ).train(progress=not args.no_progress)
-        ]
+        run_dir = Path(jobs[0].kwargs["run_dir"])
+        with removed_if_it_fails_to_start([run_dir]):
+            results = [
+                SelectorRun(run_dir, Path(skills), hp, seeds[0], env_id, args.tensorboard_log, device).train(
+                    progress=not args.no_progress
+                )
+            ]
     else:
         results = run_sweep_jobs(args, runner, jobs, spec)
     report_results(results)
     return [Path(job.kwargs["run_dir"]) for job in jobs]
+
+
+@contextlib.contextmanager
+def removed_if_it_fails_to_start(run_dirs: list[Path]) -> Iterator[None]:
+    """On an error (not a stop on a signal), remove the run folders that hold no checkpoint yet:
+    they cannot be resumed, and the error says what to fix before starting again."""
+    try:
+        yield
+    except (RunInterrupted, KeyboardInterrupt):
+        raise
+    except BaseException:
+        for run_dir in run_dirs:
+            if not (run_dir / "checkpoint.json").exists():
+                shutil.rmtree(run_dir, ignore_errors=True)
+        raise
+
+
+def check_horizon(spec: EnvSpec, library: Any, hp: Any) -> None:
+    """Refuse, before any folder exists, exploration that needs a horizon the env does not give."""
+    from options_rl.learners.selectors import HORIZON_NEEDED
+    from zoo.selector_settings import make_runner
+
+    if hp.selector.needs_horizon:
+        probe = make_runner(spec, library, hp.decision_mode, 1, hp.decision_period, hp.selector.gamma)
+        if probe.horizon is None:
+            raise ValueError(f"--env {spec.env_id!r}: {HORIZON_NEEDED}")
 
 
 def run_sweep_jobs(args: argparse.Namespace, runner: Any, jobs: list, spec: EnvSpec) -> list[dict[str, Any]]:
@@ -288,8 +319,9 @@ def train_vectorized(
     jobs = [seed_batch_job([dirs[s] for s in group], skills, hp, group, **job_options) for group in groups]
     if len(jobs) == 1:
         env_id, tb_log, device = job_options["env_id"], job_options["tensorboard_log"], job_options["device"]
-        runs = [SelectorRun(dirs[s], Path(skills), hp, s, env_id, tb_log, device) for s in seeds]
-        results = train_seed_batch(runs, progress=not args.no_progress)
+        with removed_if_it_fails_to_start(list(dirs.values())):
+            runs = [SelectorRun(dirs[s], Path(skills), hp, s, env_id, tb_log, device) for s in seeds]
+            results = train_seed_batch(runs, progress=not args.no_progress)
     else:
         results = run_sweep_jobs(args, runner, jobs, spec)
     report_results(results)

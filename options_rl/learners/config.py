@@ -154,6 +154,17 @@ class SelectorConfig:
         if self.mixer != "none" and self.lenient:
             fail("lenient", "lenient learning applies to independent learners (mixer: none)")
 
+    @property
+    def needs_horizon(self) -> bool:
+        """Whether committed or team exploration is ever on (their plans span the episode's horizon)."""
+        values = (
+            self.committed_exploration,
+            self.team_exploration,
+            self.committed_exploration_final or 0.0,
+            self.team_exploration_final or 0.0,
+        )
+        return any(v > 0 for v in values)
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SelectorConfig:
         return dataclass_from_dict(cls, data)

@@ -39,6 +39,11 @@ from options_rl.learners.persistence import MODEL_FORMAT, MODEL_VERSION, read_mo
 from options_rl.learners.replay_log import ReplayLog, observation_digest
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
+HORIZON_NEEDED = (
+    "committed and team exploration need the env's horizon: give the env `horizon` or "
+    "`max_cycles` (primitive steps per episode)"
+)
+
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
 
 
@@ -96,6 +101,8 @@ class OptionSelectors:
         ).to(self.device)
         self.q_target = copy.deepcopy(self.q_net)
         self.controller = MultiAgentController(self.q_net, self.device)
+        if cfg.needs_horizon and runner.horizon is None:
+            raise ValueError(HORIZON_NEEDED)
         mask_fn = runner.action_mask if runner.has_initiation_sets else None
         self.learner: IndependentLearner | MixingLearner
         if cfg.mixer == "none":
@@ -184,10 +191,7 @@ class OptionSelectors:
             return None
         horizon = self.runner.horizon
         if horizon is None:
-            raise ValueError(
-                "committed and team exploration need the env's horizon: give the env `horizon` or "
-                "`max_cycles` (primitive steps per episode)"
-            )
+            raise ValueError(HORIZON_NEEDED)
         return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team, self.config.team_exploration_timing)
 
     # ------------------------------------------------------------------ training
