@@ -448,3 +448,34 @@ def test_a_seeds_sweep_whose_parent_was_killed_resumes_every_seed_from_its_sweep
         b = tmp_path / "b" / "selector" / a.name
         same_models(a, b)
         assert (a / "progress.csv").read_text() == (b / "progress.csv").read_text()
+
+
+def test_a_full_disk_mid_run_is_one_line_and_the_run_resumes_to_an_uninterrupted_end(
+    library, tmp_path, monkeypatch, capsys
+):
+    import errno
+
+    from options_rl.learners import persistence
+    from zoo.cli import EXIT_OS, run_cli
+
+    args = ["selector", "--skills", str(library), "--n-episodes", "200", *TINY[2:]]
+    [straight] = train.main([*args, "-f", str(tmp_path / "a")])
+    real_write = persistence.write_zip
+    calls = {"n": 0}
+
+    def disk_fills_at_the_second_checkpoint(path, data, params):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real_write(path, data, params)
+
+    monkeypatch.setattr(persistence, "write_zip", disk_fills_at_the_second_checkpoint)
+    with pytest.raises(SystemExit) as stop:
+        run_cli("python -m zoo.train", train.main, [*args, "-f", str(tmp_path / "b")])
+    assert stop.value.code == EXIT_OS
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left on device" in err and "--resume" in err and "Traceback" not in err
+    monkeypatch.undo()
+    [cut] = (tmp_path / "b" / "selector").iterdir()
+    train.main(["selector", "--resume", str(cut), "--no-progress"])
+    same_models(straight, cut)
