@@ -11,13 +11,17 @@ from typing import Any
 import numpy as np
 
 
+class UsageError(ValueError):
+    """A value the user gave is refused (the message names it); the zoo prints it as one line."""
+
+
 class UserCodeError(RuntimeError):
     """An exception raised inside the user's own code (an env factory, a scripted option or
     predicate), re-raised naming what called it; its __cause__ keeps the original traceback."""
 
 
 def fail(label: str, value: Any, why: str) -> None:
-    raise ValueError(f"{label}={value!r}: {why}")
+    raise UsageError(f"{label}={value!r}: {why}")
 
 
 def is_integer(value: Any) -> bool:

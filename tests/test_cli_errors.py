@@ -34,6 +34,17 @@ def test_a_refused_input_is_one_line_and_debug_shows_its_traceback(capsys):
         run_cli("prog", raising(ValueError("--seed -1: must be >= 0")), ["--debug"])
 
 
+def test_an_os_error_on_a_path_the_user_gave_is_one_line_naming_it(capsys, tmp_path, library):
+    from zoo import train
+
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(SystemExit) as stop:
+        run_cli("prog", train.main, ["selector", "--skills", str(library), "-f", str(tmp_path / "a_file")])
+    assert stop.value.code == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Errno" not in err and "a_file" in err
+
+
 def test_an_os_error_is_one_line_naming_the_path_and_a_full_disk_says_how_to_go_on(capsys):
     with pytest.raises(SystemExit) as stop:
         run_cli("prog", raising(PermissionError(errno.EACCES, "Permission denied", "/ro/run")), [])

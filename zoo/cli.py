@@ -63,7 +63,8 @@ def run_cli(prog: str, main: Callable[[list[str] | None], Any], argv: list[str] 
     except (ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError, NonFiniteTrainingError) as err:
         if debug:
             raise
-        print(f"{prog}: error: {err}", file=sys.stderr)
+        text = os_error_line(err) if isinstance(err, OSError) and err.errno is not None else str(err)
+        print(f"{prog}: error: {text}", file=sys.stderr)
         raise SystemExit(EXIT_USAGE) from None
     except OSError as err:
         if debug:
