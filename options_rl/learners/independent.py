@@ -86,6 +86,11 @@ def td_targets(
             next_value = next_q.masked_fill(~mask, -torch.inf).max(dim=-1).values
         else:
             next_value = next_q.max(dim=-1).values
+        if mask is not None:
+            # Where no option may start (as at a terminal state) there is nothing to bootstrap
+            # from: the value is 0, not the -inf of an empty max (0 * -inf was NaN) nor the
+            # value of a forbidden option (the masked argmax of an empty set).
+            next_value = torch.where(mask.any(dim=-1), next_value, torch.zeros_like(next_value))
         return batch["rewards"] + (1 - batch["dones"]) * batch["discounts"] * next_value
 
 
@@ -258,9 +263,10 @@ class IndependentLearner(GradientLearner):
         x = torch.as_tensor(np.ascontiguousarray(next_obs), dtype=torch.float32, device=self.device)
         q = self.q_target(x[None].expand(self.n_agents, -1, -1)).cpu().numpy()  # [N, M, K]
         q = q[agent, np.arange(len(agent))]  # [M, K]: each row from its own agent's network
-        if self.mask_fn is not None:
-            q = np.where(self.mask_fn(next_obs), q, -np.inf)
-        return q.max(axis=-1)
+        if self.mask_fn is None:
+            return q.max(axis=-1)
+        allowed = np.asarray(self.mask_fn(next_obs), dtype=bool)
+        return np.where(allowed.any(axis=-1), np.where(allowed, q, -np.inf).max(axis=-1), 0.0)  # none allowed: 0
 
     # ------------------------------------------------------------------ checkpoints
     def rows_stored(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> np.ndarray:
