@@ -47,3 +47,36 @@ def test_a_masked_target_is_finite_where_no_option_may_start(double_q):
     expected = [1.0, 0.5 + 0.5 * best_second, 0.0 + 0.9 * 5.0, 0.2]
     np.testing.assert_allclose(got[0], expected)
     assert np.isfinite(got).all()
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_committed_exploration_runs_with_epsilon_zero(library, batched):
+    from options_rl.learners import OptionSelectors
+    from options_rl.learners.seed_batch import SeedBatch
+    from options_rl.options import OptionLibrary
+    from zoo.env_registry import EnvSpec
+    from zoo.selector_settings import make_runner
+
+    config = SelectorConfig(
+        n_parallel_episodes=4,
+        learning_starts=4,
+        exploration_initial_eps=0.0,
+        exploration_final_eps=0.0,
+        committed_exploration=1.0,
+    )
+    runner = make_runner(EnvSpec("MultiRover-v0"), OptionLibrary.load(library), "fixed", 4)
+    model = OptionSelectors(runner, config, seed=0)
+    plans = []
+    original = model.exploration_plan
+
+    def spy(*args, **kwargs):
+        plans.append(original(*args, **kwargs))
+        return plans[-1]
+
+    model.exploration_plan = spy  # type: ignore[method-assign]
+    if batched:
+        fused = make_runner(EnvSpec("MultiRover-v0"), OptionLibrary.load(library), "fixed", 4)
+        SeedBatch([model], fused).learn(8)
+    else:
+        model.learn(8)
+    assert len(plans) == 2 and all(p is not None for p in plans)

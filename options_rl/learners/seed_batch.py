@@ -170,7 +170,7 @@ class SeedBatch:
         is the sum of the shorter segments that other seeds' points cut it into."""
         runner, models = self.runner, self.models
         shape = (self.block, models[0].n_agents)
-        plans = [m.exploration_plan(shape, progress_remaining) if epsilon > 0 else None for m in models]
+        plans = [m.exploration_plan(shape, progress_remaining) for m in models]  # also with epsilon 0
         point = runner.reset(seed=[m.batch_seed(m.batches_done) for m in models])
         collectors = [m.collector for m in models]
         records = [BatchRecord(shape, point.obs.shape[-1], c.gamma, c.team) for c in collectors]

@@ -203,7 +203,7 @@ class OptionSelectors:
         """Run one batch of episodes with exploring choices and store the transitions;
         returns each episode's undiscounted team return [B]."""
         shape = (self.runner.n_envs, self.n_agents)
-        plan = self.exploration_plan(shape, progress_remaining) if epsilon > 0 else None
+        plan = self.exploration_plan(shape, progress_remaining)  # also with epsilon 0
         batch = self.collector.collect(
             self.controller, epsilon, self.rng, self.batch_seed(self.batches_done), plan, self.bootstrap_value_fn()
         )
