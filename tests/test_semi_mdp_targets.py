@@ -80,3 +80,20 @@ def test_committed_exploration_runs_with_epsilon_zero(library, batched):
     else:
         model.learn(8)
     assert len(plans) == 2 and all(p is not None for p in plans)
+
+
+def test_predict_never_chooses_an_option_whose_initiation_set_excludes_the_state():
+    from options_rl.learners import OptionSelectors
+    from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
+    from tests.tiny_parallel_envs import LineWorld, line_options
+
+    runner = BatchedOptionRunner(VectorParallelEnv([lambda: LineWorld(starts=[0, 2])]), line_options())
+    model = OptionSelectors(runner, SelectorConfig(n_parallel_episodes=1, learning_starts=1), seed=0)
+    with torch.no_grad():  # make "left" (option 2) every agent's greedy favourite
+        model.q_net.biases[-1][..., 2] += 100.0
+    point = runner.reset(seed=0)
+    chosen = model.predict(point.obs)
+    allowed = runner.action_mask(point.obs)
+    assert allowed[0, 0].tolist() == [True, True, False]  # agent 0 is at the start: "left" may not start
+    assert chosen[0, 0] != 2 and chosen[0, 1] == 2
+    runner.step(chosen)  # accepted by the runner

@@ -176,7 +176,11 @@ class OptionSelectors:
         return self.controller.q_values(obs)
 
     def predict(self, obs: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-        """Greedy option choices [B, N] at obs [B, N, D], among those the mask [B, N, K] allows."""
+        """Greedy option choices [B, N] at obs [B, N, D], among those the mask [B, N, K] allows;
+        without a mask, among those whose initiation sets hold at obs (so that
+        `runner.step(model.predict(obs))` never picks an option that may not start)."""
+        if mask is None:
+            mask = self.runner.initiation_mask(np.asarray(obs))
         return self.controller.greedy(obs, mask)
 
     def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float]:
