@@ -118,3 +118,36 @@ def index_options(n: int):
         return f
 
     return [Option(constant(k), name=f"a{k}", max_steps=1) for k in range(n)]
+
+
+class StepLine(gym.Env):
+    """Positions 0..length on a line, observed one-hot; action 1 moves right, 0 stays. Reaching
+    `length` pays 1 and ends the episode; truncated after `max_steps`."""
+
+    def __init__(self, length: int = 3, max_steps: int = 20) -> None:
+        self.length, self.max_steps = length, max_steps
+        self.observation_space = gym.spaces.Box(0.0, 1.0, shape=(length + 1,), dtype=np.float32)
+        self.action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x, self.t = 0, 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self.x = min(self.x + int(action), self.length)
+        self.t += 1
+        terminated = self.x == self.length
+        return self._obs(), float(terminated), terminated, self.t >= self.max_steps and not terminated, {}
+
+    def _obs(self):
+        obs = np.zeros(self.length + 1, dtype=np.float32)
+        obs[self.x] = 1.0
+        return obs
+
+
+def move_right(obs: np.ndarray) -> np.ndarray:
+    return np.ones(np.shape(obs)[:-1], dtype=np.int64)
+
+
+move_right.batched = True  # type: ignore[attr-defined]

@@ -17,8 +17,8 @@ class OptionReplayBuffer(ReplayBuffer):
 
     SB3's DQN target reads them: r + (1 - done) * discounts * max_a Q'(s', a). A Monte Carlo
     target is the same formula with done = 1 and r = the return to the episode's end.
-    `extend` appends many transitions at once; `add` (SB3's one-at-a-time form) records the
-    option's duration too (default 1: a primitive action).
+    `extend` appends many transitions at once (the library's learners); `add` is SB3's form,
+    and reads each option's duration from OptionWrapper's `info["option_duration"]`.
     """
 
     ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "durations")
@@ -28,20 +28,35 @@ class OptionReplayBuffer(ReplayBuffer):
         buffer_size: int,
         observation_space: spaces.Space,
         action_space: spaces.Discrete,
-        gamma: float = 1.0,
-        device: str = "cpu",
+        gamma: float | None = None,
+        device: Any = "cpu",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
     ) -> None:
+        """SB3's ReplayBuffer arguments (so that it serves as an SB3 algorithm's
+        `replay_buffer_class`), plus `gamma`, the algorithm's discount (required: the samples'
+        discounts are gamma ** k). OptionDQN passes its own."""
+        if gamma is None or not 0.0 <= float(gamma) <= 1.0:
+            raise ValueError(
+                f"OptionReplayBuffer: gamma={gamma!r}: give the algorithm's discount in [0, 1] "
+                "(with SB3: replay_buffer_kwargs={'gamma': ...}, or use OptionDQN, which passes its own)"
+            )
+        if optimize_memory_usage:
+            raise ValueError(
+                "OptionReplayBuffer: optimize_memory_usage=True is not supported (next observations are kept)"
+            )
         super().__init__(
             buffer_size,
             observation_space,
             action_space,
             device=device,
-            n_envs=1,
+            n_envs=n_envs,
             optimize_memory_usage=False,
-            handle_timeout_termination=False,
+            handle_timeout_termination=handle_timeout_termination,
         )
         self.gamma = float(gamma)
-        self.durations = np.zeros((self.buffer_size, 1), dtype=np.int64)
+        self.durations = np.zeros((self.buffer_size, self.n_envs), dtype=np.int64)
 
     def add(
         self,
@@ -51,12 +66,15 @@ class OptionReplayBuffer(ReplayBuffer):
         reward: np.ndarray,
         done: np.ndarray,
         infos: list[dict[str, Any]],
-        duration: int | np.ndarray = 1,
+        duration: int | np.ndarray | list[int] | None = None,
     ) -> None:
-        """SB3's add for one transition (n_envs = 1), with the option's duration in primitive steps."""
+        """SB3's add for one step of its n_envs envs; each option's duration k is `duration`, else
+        `info["option_duration"]` (what OptionWrapper reports), else 1 (a primitive action)."""
         pos = self.pos
         super().add(obs, next_obs, action, reward, done, infos)
-        self.durations[pos] = np.asarray(duration, dtype=np.int64).reshape(1)
+        if duration is None:
+            duration = [int(info.get("option_duration", 1)) for info in infos]
+        self.durations[pos] = np.asarray(duration, dtype=np.int64).reshape(self.n_envs)
 
     def extend(  # type: ignore[override]  # batched: M transitions at once, returns their slots
         self,
@@ -102,14 +120,17 @@ class OptionReplayBuffer(ReplayBuffer):
         return out
 
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> ReplayBufferSamples:
-        a = self.arrays(batch_inds)
+        """SB3's sampling (ReplayBuffer._get_samples, written out to read each sample's own
+        duration at the env index it draws), with discounts = gamma ** k."""
+        env_inds = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        dones = self.dones[batch_inds, env_inds] * (1 - self.timeouts[batch_inds, env_inds])
         return ReplayBufferSamples(
-            observations=self.to_torch(a["observations"]),
-            actions=self.to_torch(a["actions"][:, None]),
-            next_observations=self.to_torch(a["next_observations"]),
-            dones=self.to_torch(a["dones"][:, None]),
-            rewards=self.to_torch(a["rewards"][:, None]),
-            discounts=self.to_torch(a["discounts"][:, None]),
+            observations=self.to_torch(self._normalize_obs(self.observations[batch_inds, env_inds, :], env)),  # type: ignore[arg-type]
+            actions=self.to_torch(self.actions[batch_inds, env_inds, :]),
+            next_observations=self.to_torch(self._normalize_obs(self.next_observations[batch_inds, env_inds, :], env)),  # type: ignore[arg-type]
+            dones=self.to_torch(dones.reshape(-1, 1)),
+            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_inds].reshape(-1, 1), env)),
+            discounts=self.to_torch((self.gamma ** self.durations[batch_inds, env_inds]).reshape(-1, 1)),
         )
 
     def state(self, bootstrap: bool = True, rebuilt: bool = False) -> dict[str, np.ndarray]:
@@ -179,7 +200,9 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         eps: float = 1e-6,
         device: str = "cpu",
     ) -> None:
-        super().__init__(buffer_size, observation_space, action_space, gamma=gamma, device=device)
+        super().__init__(
+            buffer_size, observation_space, action_space, gamma=gamma, device=device, handle_timeout_termination=False
+        )
         if not alpha >= 0:
             raise ValueError(f"alpha={alpha!r}: must be >= 0")
         self.alpha, self.eps = float(alpha), float(eps)

@@ -152,7 +152,9 @@ class IndependentLearner(GradientLearner):
                     alpha=config.per_alpha,
                     eps=config.per_eps,
                 )
-            return OptionReplayBuffer(config.buffer_size, observation_space, act_space, gamma=config.gamma)
+            return OptionReplayBuffer(
+                config.buffer_size, observation_space, act_space, gamma=config.gamma, handle_timeout_termination=False
+            )
 
         self.buffers = [make_buffer() for _ in range(self.n_agents)]
         self.storage = share_storage(self.buffers)
