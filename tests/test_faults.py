@@ -269,6 +269,18 @@ def _start_run(library: Path, log: Path, extra: list[str]) -> subprocess.Popen:
     )
 
 
+def _resume_in_a_new_process(folder: Path) -> None:
+    """`zoo.train selector --resume FOLDER` (a run or a sweep) as a user would run it; it must succeed."""
+    resumed = subprocess.run(
+        [sys.executable, "-m", "zoo.train", "selector", "--resume", str(folder), "--no-progress"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
+    assert resumed.returncode == 0, resumed.stderr
+
+
 def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, timeout: float = 120.0) -> None:
     start = time.time()
     while not (run / "checkpoint.json").exists():
@@ -289,14 +301,7 @@ def test_a_real_signal_mid_run_then_resume_ends_where_an_uninterrupted_run_ends(
     assert proc.returncode == code
     if signum == 15:
         assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
-    resumed = subprocess.run(
-        [sys.executable, "-m", "zoo.train", "selector", "--resume", str(cut), "--no-progress"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO)},
-    )
-    assert resumed.returncode == 0, resumed.stderr
+    _resume_in_a_new_process(cut)
     straight = tmp_path / "a" / "selector" / "MultiRover-v0_1"
     same_models(straight, cut)
     assert (straight / "progress.csv").read_text() == (cut / "progress.csv").read_text()
@@ -436,14 +441,7 @@ def test_a_seeds_sweep_whose_parent_was_killed_resumes_every_seed_from_its_sweep
     proc.communicate(timeout=60)
     [sweep] = (tmp_path / "b" / "sweeps").iterdir()
     assert (sweep / "sweep.json").is_file()
-    resumed = subprocess.run(
-        [sys.executable, "-m", "zoo.train", "selector", "--resume", str(sweep), "--no-progress"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO)},
-    )
-    assert resumed.returncode == 0, resumed.stderr
+    _resume_in_a_new_process(sweep)
     for a in straight:
         b = tmp_path / "b" / "selector" / a.name
         same_models(a, b)
