@@ -58,8 +58,7 @@ class MLPPolicy:
         # The kernel's form of the (frozen) weights: one flat float32 row [1, P] and the widths.
         self._params = flat_parameters(self.weights, self.biases)[None]
         self._sizes = np.asarray(self.layer_sizes, dtype=np.int64)
-        self._hidden_fn = _activation(activation)
-        self._out_fn = _activation(output_activation)
+        _activation(activation), _activation(output_activation)  # refuse an unknown name here, not at the first call
         self.input_indices = None if input_indices is None else np.asarray(input_indices, dtype=np.int64)
         if self.input_indices is not None and len(self.input_indices) != self.weights[0].shape[0]:
             raise ValueError(
