@@ -32,8 +32,12 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -n 2 -m slow
 
 test-kernels: $(STAMP)
-	OPENBLAS_CORETYPE=Haswell $(PY) -m pytest -q -n 2 -m determinism
-	OPENBLAS_CORETYPE=SandyBridge OMP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 -m determinism
+	@if grep -qw avx2 /proc/cpuinfo 2>/dev/null; then \
+		OPENBLAS_CORETYPE=Haswell $(PY) -m pytest -q -n 2 -m determinism; \
+	else echo "test-kernels: this CPU has no AVX2, the Haswell kernel is skipped"; fi
+	@if grep -qw avx /proc/cpuinfo 2>/dev/null; then \
+		OPENBLAS_CORETYPE=SandyBridge OMP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 -m determinism; \
+	else echo "test-kernels: this CPU has no AVX, the SandyBridge kernel is skipped"; fi
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
