@@ -25,7 +25,9 @@ def train(device: str, **overrides) -> OptionSelectors:
     return OptionSelectors(runner, config, seed=4, device=device).learn(32)
 
 
-@pytest.mark.parametrize("variant", sorted(VARIANTS))
+@pytest.mark.parametrize(
+    "variant", [pytest.param(v, marks=pytest.mark.slow) if v == "qmix" else v for v in sorted(VARIANTS)]
+)
 def test_device_cpu_and_auto_here_give_the_default_results(variant):
     reference = train("cpu", **VARIANTS[variant])
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())

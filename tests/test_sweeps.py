@@ -133,6 +133,7 @@ def test_ctrl_c_then_resume_finishes_a_sweep_with_nothing_lost(library, tmp_path
     assert strip == [line.rsplit("|", 2)[0] for line in again]
 
 
+@pytest.mark.slow
 def test_two_processes_share_one_journal_storage(library, tmp_path):
     pytest.importorskip("optuna")
     import optuna
