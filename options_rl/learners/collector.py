@@ -72,10 +72,16 @@ class BatchRecord:
         self._open: tuple[np.ndarray, int] | None = None  # the segment since the last decision point
 
     def choose(
-        self, obs: np.ndarray, needs_decision: np.ndarray, choices: np.ndarray, states: np.ndarray | None
+        self,
+        obs: np.ndarray,
+        needs_decision: np.ndarray,
+        choices: np.ndarray,
+        states: np.ndarray | None,
+        alive: np.ndarray | None = None,
     ) -> None:
         """At a decision point: the agents that need one start choices [B, N] at obs [B, N, D]
-        (a team point, with the envs' states [B, S] or None, where a mixer wants it)."""
+        (a team point, with the envs' states [B, S] or None, and which agents are still in
+        their episodes, alive [B, N] or None for all, where a mixer wants it)."""
         nd = needs_decision
         self.pending_obs[nd] = obs[nd]
         self.pending_act[nd] = choices[nd]
@@ -83,7 +89,8 @@ class BatchRecord:
         if self.team:
             envs = np.flatnonzero(nd.any(axis=1))
             state = states[envs] if states is not None else np.zeros((len(envs), 1))
-            self.team_points.append((envs, self.pending_obs[envs].copy(), self.pending_act[envs].copy(), state))
+            here = np.ones((len(envs), nd.shape[1]), dtype=bool) if alive is None else alive[envs]
+            self.team_points.append((envs, self.pending_obs[envs].copy(), self.pending_act[envs].copy(), state, here))
 
     def advance(self, point: DecisionPoint, block: slice = slice(None)) -> bool:
         """Record the runner's step to `point` for this batch's envs (`block` of the runner's);
@@ -184,7 +191,7 @@ class SemiMDPCollector:
         t = 0
         while True:
             choices = choose(point, t)
-            record.choose(point.obs, point.needs_decision, choices, self.states(runner))
+            record.choose(point.obs, point.needs_decision, choices, self.states(runner), point.alive)
             point = runner.step(choices)
             t += point.steps
             record.advance(point)
@@ -246,4 +253,5 @@ class SemiMDPCollector:
             np.concatenate([p[2] for p in points]),
             np.concatenate([p[3] for p in points]),
             np.concatenate(returns),
+            np.concatenate([p[4] for p in points]),
         )

@@ -3,6 +3,8 @@ value regressed on the team's Monte Carlo return; execution stays per agent."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
@@ -13,6 +15,31 @@ from options_rl.learners.losses import elementwise_loss, hysteretic_weights
 from options_rl.learners.mixers import QMixer, VDNMixer
 from options_rl.learners.networks import StackedQNetwork
 from options_rl.learners.transitions import AgentTransitions, TeamTransitions
+
+# agent Q-values [..., M, N], states [..., M, S] -> team values [..., M]
+Mix = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def team_td(
+    agent_qs: torch.Tensor, alive: torch.Tensor, states: torch.Tensor, returns: torch.Tensor, mix: Mix
+) -> torch.Tensor:
+    """The team TD errors G - Q_tot [..., M], Q_tot = mix(Q_i masked by alive, s).
+
+    Args:
+        agent_qs: [..., M, N] each agent's Q-value of the option it was running.
+        alive: [..., M, N] bool, which agents were still in the episode: a departed agent's
+            Q-value enters the mixer as 0, so no reward earned after it left is credited to it.
+        states: [..., M, S] the global states.
+        returns: [..., M] the team's return from each decision point on.
+        mix: the mixer (VDN's sum or QMIX's monotonic network).
+    """
+    return returns - mix(torch.where(alive, agent_qs, torch.zeros_like(agent_qs)), states)
+
+
+def team_losses(td: torch.Tensor, hysteresis: float, loss: str) -> torch.Tensor:
+    """The mean hysteretic loss over the last axis of td [..., M] -> [...] (one per batch)."""
+    weight = hysteretic_weights(td.detach(), hysteresis)
+    return (weight * elementwise_loss(td, loss)).mean(dim=-1)
 
 
 class MixingLearner(GradientLearner):
@@ -40,19 +67,19 @@ class MixingLearner(GradientLearner):
     def store(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> None:
         if team is None:
             raise ValueError("a mixing learner stores team transitions: collect with team=True")
-        self.joint_buffer.extend(team.observations, team.options, team.states, team.returns)
+        self.joint_buffer.extend(team.observations, team.options, team.states, team.returns, team.alive)
 
     def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> torch.Tensor:
-        """batch: observations [M, N, D], actions [M, N], states [M, S], returns [M] -> scalar loss."""
+        """batch: observations [M, N, D], actions [M, N], states [M, S], returns [M], alive
+        [M, N] -> scalar loss."""
         obs = batch["observations"].transpose(0, 1)  # [N, M, D]
         q = self.q_net(obs).gather(-1, batch["actions"].T[..., None]).squeeze(-1).T  # [M, N]
-        td = batch["returns"] - self.mixer(q, batch["states"])
-        weight = hysteretic_weights(td.detach(), self.hysteresis_schedule(progress_remaining))
-        return (weight * elementwise_loss(td, self.config.loss)).mean()
+        td = team_td(q, batch["alive"], batch["states"], batch["returns"], self.mixer)
+        return team_losses(td, self.hysteresis_schedule(progress_remaining), self.config.loss)
 
     def sample(self, progress_remaining: float = 1.0) -> dict[str, torch.Tensor] | None:
         """A batch of joint decisions (observations [M, N, D], actions [M, N], states [M, S],
-        returns [M]), or None while the buffer holds fewer than batch_size."""
+        returns [M], alive [M, N]), or None while the buffer holds fewer than batch_size."""
         inds = self.sample_indices()
         return None if inds is None else self.batch_at(inds)
 

@@ -32,9 +32,9 @@ from options_rl.learners.collector import BatchRecord
 from options_rl.learners.exploration import epsilon_greedy
 from options_rl.learners.independent import IndependentLearner, gather_rows, weighted_td
 from options_rl.learners.learner_base import check_finite_loss
-from options_rl.learners.losses import elementwise_loss, hysteretic_weights
-from options_rl.learners.mixers import QMixer
-from options_rl.learners.mixing import MixingLearner
+from options_rl.learners.losses import elementwise_loss
+from options_rl.learners.mixers import QMixer, VDNMixer
+from options_rl.learners.mixing import MixingLearner, team_losses, team_td
 from options_rl.learners.networks import StackedQNetwork
 from options_rl.learners.seed_stacking import ParameterStack, SeedSlicedAdam, StackedQMixer, stack_q_networks
 from options_rl.learners.selectors import OptionSelectors
@@ -195,7 +195,11 @@ class SeedBatch:
                     point.needs_decision[block],
                 )
                 record.choose(
-                    point.obs[block], point.needs_decision[block], c, None if states is None else states[block]
+                    point.obs[block],
+                    point.needs_decision[block],
+                    c,
+                    None if states is None else states[block],
+                    point.alive[block],
                 )
                 choices[block] = c
             point = runner.step(choices)
@@ -301,7 +305,8 @@ class SeedBatch:
 
     def _team_batch(self, indices: list[np.ndarray]) -> dict[str, torch.Tensor]:
         """Every seed's joint decisions at its slots indices[s] [M], stacked over seeds:
-        observations [S, M, N, D], actions [S, M, N], states [S, M, S_dim], returns [S, M]."""
+        observations [S, M, N, D], actions [S, M, N], states [S, M, S_dim], returns [S, M],
+        alive [S, M, N]."""
         rows = stacked_rows(self.storage, np.stack(indices))
         return {k: torch.as_tensor(v, device=self.device) for k, v in rows.items()}
 
@@ -319,14 +324,9 @@ class SeedBatch:
         actions = batch["actions"].transpose(1, 2).reshape(n_seeds * n, m)
         q = self.q_net(per_agent_obs).gather(-1, actions[..., None]).squeeze(-1)  # [S * N, M]
         agent_qs = q.view(n_seeds, n, m).transpose(1, 2)  # [S, M, N]
-        returns = batch["returns"]
-        if self.mixer is not None:
-            q_tot = self.mixer(agent_qs, batch["states"])
-        else:
-            q_tot = agent_qs.sum(dim=-1)  # VDN
-        td = returns - q_tot
-        weight = hysteretic_weights(td.detach(), hysteresis)
-        return (weight * elementwise_loss(td, cfg.loss)).mean(dim=1), td.detach()
+        mix = self.mixer if self.mixer is not None else VDNMixer()
+        td = team_td(agent_qs, batch["alive"], batch["states"], batch["returns"], mix)
+        return team_losses(td, hysteresis, cfg.loss), td.detach()
 
     # ------------------------------------------------------------------ training
     def learn(

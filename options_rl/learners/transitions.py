@@ -39,13 +39,16 @@ class TeamTransitions:
 
     observations [M, N, D]: every agent's observation at its last decision; options [M, N]:
     the options then running; states [M, S]: the global state (S = 1, zeros, without one);
-    returns [M]: the team's return from this decision point on, discounted from its own time.
+    returns [M]: the team's return from this decision point on, discounted from its own time;
+    alive [M, N] bool: which agents were still in the episode (the mixers give a departed
+    agent's Q-value zero weight, as PyMARL feeds dead agents zeros).
     """
 
     observations: np.ndarray
     options: np.ndarray
     states: np.ndarray
     returns: np.ndarray
+    alive: np.ndarray
 
     def __len__(self) -> int:
         return len(self.returns)
