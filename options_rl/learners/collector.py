@@ -30,6 +30,8 @@ class CollectedBatch:
 
 # agent indices [M], next observations [M, D] -> bootstrap values [M] (max over allowed options)
 ValueFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# observations [E, N, D], alive [E, N], states [E, S] -> the team's values [E] (mixer of the agents' best)
+TeamValueFunction = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
 def lambda_return(
@@ -69,6 +71,10 @@ class BatchRecord:
         self.team_points: list[tuple[np.ndarray, ...]] = []
         self.segments: list[tuple[np.ndarray, int]] = []
         self.chosen: list[np.ndarray] = []
+        # Envs truncated at the end of a segment: (segment, envs [E], obs [E, N, D], the agents
+        # still in the episode until then [E, N], states [E, S]): the team's return bootstraps there.
+        self.truncations: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self._truncated = np.zeros(shape[0], dtype=bool)
         self._open: tuple[np.ndarray, int] | None = None  # the segment since the last decision point
 
     def choose(
@@ -92,10 +98,12 @@ class BatchRecord:
             here = np.ones((len(envs), nd.shape[1]), dtype=bool) if alive is None else alive[envs]
             self.team_points.append((envs, self.pending_obs[envs].copy(), self.pending_act[envs].copy(), state, here))
 
-    def advance(self, point: DecisionPoint, block: slice = slice(None)) -> bool:
-        """Record the runner's step to `point` for this batch's envs (`block` of the runner's);
-        returns whether options of these envs ended there, which makes it their decision point
-        (else the step is part of a longer segment: another block's agents decided)."""
+    def advance(self, point: DecisionPoint, block: slice = slice(None), final_states: np.ndarray | None = None) -> bool:
+        """Record the runner's step to `point` for this batch's envs (`block` of the runner's;
+        `final_states` [B, S]: their global states at this step, where an env was truncated and
+        a QMIX mixer needs them); returns whether options of these envs ended there, which makes
+        it their decision point (else the step is part of a longer segment: another block's
+        agents decided)."""
         ret = point.team_return[block]
         seg = self._open
         self._open = (ret, point.steps) if seg is None else (seg[0] + self.gamma ** seg[1] * ret, seg[1] + point.steps)
@@ -104,6 +112,8 @@ class BatchRecord:
             return False
         self.segments.append(self._open)
         self._open = None
+        if self.team:
+            self._note_truncations(point, block, ended, final_states)
         b, i = np.nonzero(ended)
         self.decisions.append(
             (
@@ -119,12 +129,33 @@ class BatchRecord:
         )
         return True
 
+    def _note_truncations(
+        self, point: DecisionPoint, block: slice, ended: np.ndarray, final_states: np.ndarray | None
+    ) -> None:
+        """Keep what the team's bootstrap needs for envs truncated at this step: their final
+        observations, the agents whose options the truncation ended, and their states."""
+        newly = np.asarray(point.truncated[block]) & ~self._truncated
+        if not newly.any():
+            return
+        self._truncated |= newly
+        envs = np.flatnonzero(newly)
+        staying = ended[envs] & ~np.asarray(point.agent_terminal[block])[envs]
+        states = np.zeros((len(envs), 1)) if final_states is None else np.asarray(final_states)[envs]
+        obs = np.asarray(point.next_obs[block])[envs]
+        self.truncations.append((len(self.segments) - 1, envs, obs, staying, states))
+
 
 class SemiMDPCollector:
     """Collects per-agent option transitions with "mc" (return to the episode's end), "smdp"
     (the option's own discounted reward, bootstrapped from where it ended) or "lambda"
     (lambda-returns over the agent's decisions, bootstrapped with `value_fn` at collection
-    time) returns."""
+    time) returns, and the team's Monte Carlo returns for the mixers.
+
+    Truncation is bootstrapped through for every target: "smdp" rows keep terminal False;
+    "mc" and "lambda" returns end in `value_fn` at a truncated agent's last decision; the team's
+    return of a truncated episode ends in `team_value_fn` (the mixer of the agents' best
+    options at the final state). Termination ends every return with nothing added.
+    """
 
     def __init__(
         self,
@@ -146,20 +177,28 @@ class SemiMDPCollector:
         seed: int,
         plan: ExplorationPlan | None,
         value_fn: ValueFunction | None = None,
+        team_value_fn: TeamValueFunction | None = None,
     ) -> CollectedBatch:
-        """One batch; `value_fn` gives the bootstrap values that "lambda" targets need."""
+        """One batch; `value_fn` gives the bootstrap values that "lambda" targets (and "mc"
+        targets of truncated episodes) need, `team_value_fn` the team's at a truncation."""
         runner = self.runner
 
         def explore(point: DecisionPoint, t: int) -> np.ndarray:
             mask = runner.initiation_mask(point.obs)
             return controller.explore(point.obs, epsilon, rng, plan, t, mask, point.needs_decision)
 
-        return self._run(explore, seed, value_fn)
+        return self._run(explore, seed, value_fn, team_value_fn)
 
-    def replay(self, seed: int, choices: np.ndarray, value_fn: ValueFunction | None = None) -> CollectedBatch:
+    def replay(
+        self,
+        seed: int,
+        choices: np.ndarray,
+        value_fn: ValueFunction | None = None,
+        team_value_fn: TeamValueFunction | None = None,
+    ) -> CollectedBatch:
         """The batch that `collect` made from reset seed `seed` where its agents chose `choices`
         (its CollectedBatch.choices [C]), drawing nothing: the same transitions where the env's
-        episodes depend on the reset seed and the actions alone (and `value_fn` is the same)."""
+        episodes depend on the reset seed and the actions alone (and the value functions are the same)."""
         choices = np.asarray(choices)
         used = 0
 
@@ -174,13 +213,17 @@ class SemiMDPCollector:
             used += k
             return out
 
-        batch = self._run(recorded, seed, value_fn)
+        batch = self._run(recorded, seed, value_fn, team_value_fn)
         if used != len(choices):
             raise ValueError(f"replay: the episodes ended after {used} of the {len(choices)} recorded choices")
         return batch
 
     def _run(
-        self, choose: Callable[[DecisionPoint, int], np.ndarray], seed: int, value_fn: ValueFunction | None
+        self,
+        choose: Callable[[DecisionPoint, int], np.ndarray],
+        seed: int,
+        value_fn: ValueFunction | None,
+        team_value_fn: TeamValueFunction | None,
     ) -> CollectedBatch:
         """Run one batch from reset seed `seed`, `choose(point, t)` giving the choices [B, N]."""
         if self.target == "lambda" and value_fn is None:
@@ -194,20 +237,37 @@ class SemiMDPCollector:
             record.choose(point.obs, point.needs_decision, choices, self.states(runner), point.alive)
             point = runner.step(choices)
             t += point.steps
-            record.advance(point)
+            record.advance(point, final_states=self.final_states(runner, point))
             if point.done.all():
                 break
-        return self.transitions(record, point.episode_return, value_fn)
+        return self.transitions(record, point.episode_return, value_fn, team_value_fn)
 
     def states(self, runner: BatchedOptionRunner) -> np.ndarray | None:
         """`runner`'s global states [B, S] where the team transitions keep them, else None."""
         return runner.state() if self.team and self.team_state else None
 
+    def final_states(self, runner: BatchedOptionRunner, point: DecisionPoint) -> np.ndarray | None:
+        """The global states [B, S] at the step to `point` where an env was truncated there and
+        the team keeps states (an auto-reset env's from info["final_state"]), else None."""
+        if not (self.team and self.team_state and np.asarray(point.truncated).any()):
+            return None
+        states = np.array(runner.state(), dtype=np.float32)
+        final = point.info.get("final_state") if isinstance(point.info, dict) else None
+        for b, state in (final or {}).items():
+            states[b] = state
+        return states
+
     def transitions(
-        self, record: BatchRecord, episode_returns: np.ndarray, value_fn: ValueFunction | None = None
+        self,
+        record: BatchRecord,
+        episode_returns: np.ndarray,
+        value_fn: ValueFunction | None = None,
+        team_value_fn: TeamValueFunction | None = None,
     ) -> CollectedBatch:
         """The typed transitions of one batch from its raw records."""
-        team = self._team_transitions(record.team_points, record.segments, record.shape[0]) if self.team else None
+        team = None
+        if self.team:
+            team = self._team_transitions(record, team_value_fn)
         agents = self._agent_transitions(record.decisions, record.shape, value_fn)
         choices = np.concatenate(record.chosen) if record.chosen else np.zeros(0, dtype=np.int64)
         return CollectedBatch(agents, team, episode_returns, choices)
@@ -226,10 +286,18 @@ class SemiMDPCollector:
             decisions = lambda_rows
         elif self.target == "mc":
             # Returns to the episode's end, accumulated backwards over each agent's decisions
-            # (the rows stay in this reversed order, as the buffers have always received them).
+            # (the rows stay in this reversed order, as the buffers have always received them);
+            # a truncated agent's last decision bootstraps from where its option ended.
             future = np.zeros(shape)
+            last = np.ones(shape, dtype=bool)  # no later decision of this agent seen yet
             rows: list[tuple[np.ndarray, ...]] = []
-            for b, i, obs, act, ret, dur, _, terminal in reversed(decisions):
+            for b, i, obs, act, ret, dur, nxt, terminal in reversed(decisions):
+                open_end = last[b, i] & ~terminal
+                if open_end.any() and value_fn is not None:
+                    future[b[open_end], i[open_end]] = value_fn(i[open_end], nxt[open_end])
+                elif open_end.any() and not self.team:  # (a mixer trains on the team's rows alone)
+                    raise ValueError("mc targets of truncated episodes need a value function to bootstrap from")
+                last[b, i] = False
                 g = ret + (self.gamma**dur) * future[b, i]
                 future[b, i] = g
                 rows.append((b, i, obs, act, g, dur, obs, np.ones_like(terminal)))
@@ -238,13 +306,21 @@ class SemiMDPCollector:
         agent, obs, act, ret, dur, nxt, terminal = fields
         return AgentTransitions(agent, obs, act, ret, dur, nxt, terminal.astype(bool))
 
-    def _team_transitions(
-        self, points: list[tuple[np.ndarray, ...]], segments: list[tuple[np.ndarray, int]], n_envs: int
-    ) -> TeamTransitions:
-        """The team's return from each decision point on, discounted from that point's own time."""
-        future = np.zeros(n_envs)
+    def _team_transitions(self, record: BatchRecord, team_value_fn: TeamValueFunction | None) -> TeamTransitions:
+        """The team's return from each decision point on, discounted from that point's own time;
+        an env truncated at the end of segment c starts from the team's value there."""
+        points, segments = record.team_points, record.segments
+        starts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for c, envs, obs, staying, states in record.truncations:
+            if team_value_fn is None:
+                raise ValueError("team returns of truncated episodes need a team value function to bootstrap from")
+            starts[c] = (envs, np.where(staying.any(axis=1), team_value_fn(obs, staying, states), 0.0))
+        future = np.zeros(record.shape[0])
         returns = [np.zeros(0)] * len(points)
         for c in range(len(points) - 1, -1, -1):
+            if c in starts:
+                envs, values = starts[c]
+                future[envs] = values
             seg_return, seg_steps = segments[c]
             future = seg_return + (self.gamma**seg_steps) * future
             returns[c] = future[points[c][0]]

@@ -259,11 +259,13 @@ class IndependentLearner(GradientLearner):
 
     @torch.no_grad()
     def bootstrap_values(self, agent: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
-        """max over allowed options of agent[m]'s target network at next_obs[m] [M, D] -> [M]."""
+        """max over allowed options of agent[m]'s target network at next_obs[m] [M, D] -> [M]
+        (Monte Carlo targets keep no target network: the online one)."""
         if len(agent) == 0:
             return np.zeros(0)
         x = torch.as_tensor(np.ascontiguousarray(next_obs), dtype=torch.float32, device=self.device)
-        q = self.q_target(x[None].expand(self.n_agents, -1, -1)).cpu().numpy()  # [N, M, K]
+        net = self.q_net if self.config.target == "mc" else self.q_target
+        q = net(x[None].expand(self.n_agents, -1, -1)).cpu().numpy()  # [N, M, K]
         q = q[agent, np.arange(len(agent))]  # [M, K]: each row from its own agent's network
         if self.mask_fn is None:
             return q.max(axis=-1)

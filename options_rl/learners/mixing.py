@@ -69,6 +69,37 @@ class MixingLearner(GradientLearner):
             raise ValueError("a mixing learner stores team transitions: collect with team=True")
         self.joint_buffer.extend(team.observations, team.options, team.states, team.returns, team.alive)
 
+    @torch.no_grad()
+    def team_values(
+        self, obs: np.ndarray, alive: np.ndarray, states: np.ndarray, mask: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The team's value where its episodes were truncated: the mixer of each staying agent's
+        best allowed option's Q-value (the others count as 0, as in the loss).
+
+        Args:
+            obs: [E, N, D] the agents' final observations.
+            alive: [E, N] bool, the agents still in the episode until the truncation.
+            states: [E, S] the global states there.
+            mask: [E, N, K] bool, the options that may start there (None: all); an agent
+                that may start none adds 0.
+        Returns:
+            [E] float64.
+        """
+        x = torch.as_tensor(np.ascontiguousarray(np.swapaxes(obs, 0, 1)), dtype=torch.float32, device=self.device)
+        q = self.q_net(x).transpose(0, 1)  # [E, N, K]
+        if mask is not None:
+            allowed = torch.as_tensor(mask, device=self.device)
+            q = torch.where(allowed, q, torch.full_like(q, -torch.inf))
+        best = q.max(dim=-1).values
+        alive_t = torch.as_tensor(alive, device=self.device) & torch.isfinite(best)
+        state_t = torch.as_tensor(np.asarray(states, dtype=np.float32), device=self.device)
+        return (
+            -team_td(best, alive_t, state_t, torch.zeros(len(obs), device=self.device), self.mixer)
+            .cpu()
+            .numpy()
+            .astype(float)
+        )
+
     def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> torch.Tensor:
         """batch: observations [M, N, D], actions [M, N], states [M, S], returns [M], alive
         [M, N] -> scalar loss."""

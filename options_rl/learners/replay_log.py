@@ -145,13 +145,17 @@ def _no_bootstrap(agents: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
     return np.zeros(len(agents))  # lambda returns are stored; only the observations are replayed
 
 
+def _no_team_bootstrap(obs: np.ndarray, alive: np.ndarray, states: np.ndarray) -> np.ndarray:
+    return np.zeros(len(obs))  # the team's returns are stored too
+
+
 def replays_as_logged(
     learner: Any, collector: SemiMDPCollector, logged: LoggedBatch, digest_kind: str, batch_seed: Callable[[int], int]
 ) -> CollectedBatch | None:
     """The batch `logged` replays to, if it has the rows and the observations that were
     trained on; None where it does not (or the replay is refused)."""
     try:
-        batch = collector.replay(batch_seed(logged.index), logged.choices, _no_bootstrap)
+        batch = collector.replay(batch_seed(logged.index), logged.choices, _no_bootstrap, _no_team_bootstrap)
     except ValueError:
         return None
     rows = learner.rows_stored(batch.agents, batch.team)

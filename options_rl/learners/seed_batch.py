@@ -204,14 +204,18 @@ class SeedBatch:
                 choices[block] = c
             point = runner.step(choices)
             t += point.steps
+            final_states = collectors[0].final_states(runner, point)
             for s, record in enumerate(records):
                 block = self._block(s)
-                deciding[s] = record.advance(point, block) and not point.done[block].all()
+                finals = None if final_states is None else final_states[block]
+                deciding[s] = record.advance(point, block, finals) and not point.done[block].all()
             if point.done.all():
                 break
         returns = []
         for s, (m, record) in enumerate(zip(models, records)):
-            batch = m.collector.transitions(record, point.episode_return[self._block(s)], m.bootstrap_value_fn())
+            batch = m.collector.transitions(
+                record, point.episode_return[self._block(s)], m.bootstrap_value_fn(), m.team_value_fn()
+            )
             m.store(batch)
             returns.append(batch.episode_returns)
         return returns

@@ -28,7 +28,7 @@ from stable_baselines3.common.utils import LinearSchedule, get_device
 
 from options_rl.learners import selector_files
 from options_rl.learners.callbacks import SelectorCallback, as_callback
-from options_rl.learners.collector import CollectedBatch, SemiMDPCollector, ValueFunction
+from options_rl.learners.collector import CollectedBatch, SemiMDPCollector, TeamValueFunction, ValueFunction
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.controller import MultiAgentController
 from options_rl.learners.exploration import ExplorationPlan, committed_plan
@@ -209,7 +209,13 @@ class OptionSelectors:
         shape = (self.runner.n_envs, self.n_agents)
         plan = self.exploration_plan(shape, progress_remaining)  # also with epsilon 0
         batch = self.collector.collect(
-            self.controller, epsilon, self.rng, self.batch_seed(self.batches_done), plan, self.bootstrap_value_fn()
+            self.controller,
+            epsilon,
+            self.rng,
+            self.batch_seed(self.batches_done),
+            plan,
+            self.bootstrap_value_fn(),
+            self.team_value_fn(),
         )
         self.store(batch)
         return batch.episode_returns
@@ -231,11 +237,22 @@ class OptionSelectors:
         return ReplayLog([b.buffer_size for b in self.learner.ring_buffers()])
 
     def bootstrap_value_fn(self) -> ValueFunction | None:
-        """What lambda-returns bootstrap from at collection (the learner's target values); None
-        for targets that need none."""
-        if self.config.target == "lambda" and isinstance(self.learner, IndependentLearner):
+        """What lambda-returns, and Monte Carlo returns of truncated episodes, bootstrap from at
+        collection (the learner's values); None for targets that need none."""
+        if self.config.target in ("lambda", "mc") and isinstance(self.learner, IndependentLearner):
             return self.learner.bootstrap_values
         return None
+
+    def team_value_fn(self) -> TeamValueFunction | None:
+        """What the team's return of a truncated episode bootstraps from (mixers), else None."""
+        if not isinstance(self.learner, MixingLearner):
+            return None
+        learner, runner = self.learner, self.runner
+
+        def values(obs: np.ndarray, alive: np.ndarray, states: np.ndarray) -> np.ndarray:
+            return learner.team_values(obs, alive, states, runner.initiation_mask(obs))
+
+        return values
 
     def train_step(self, progress_remaining: float) -> float | None:
         return self.learner.train_step(progress_remaining)

@@ -9,7 +9,7 @@ Agents must be homogeneous (same observation and action spaces). An agent that i
 has finished has zeros as its observation and False in `alive` [B, N]; its actions are not
 passed on. When an env's episode ends it is reset at once (with `autoreset`): `obs[b]` is
 the new episode's first observation and info["final_obs"][b] the last one of the ended
-episode. `terminated` and `truncated` [B] stay apart, and per agent in info["terminations"]
+episode (and info["final_state"][b], where the env has `state()`, its last global state). `terminated` and `truncated` [B] stay apart, and per agent in info["terminations"]
 and info["truncations"] [B, N].
 """
 
@@ -92,6 +92,7 @@ class VectorParallelEnv:
         shape = (self.n_envs, self.n_agents)
         obs = np.zeros(shape + (self.obs_dim,), dtype=np.float32)
         final_obs = np.zeros_like(obs)
+        final_states: dict[int, np.ndarray] = {}  # env b -> its state() before an auto-reset
         reward = np.zeros(shape)
         agent_terms, agent_truncs = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
         terminated, truncated = np.zeros(self.n_envs, dtype=bool), np.zeros(self.n_envs, dtype=bool)
@@ -116,6 +117,8 @@ class VectorParallelEnv:
                 terminated[b] = not truncated[b]
                 final_obs[b] = obs[b]
                 if self.autoreset:
+                    if callable(getattr(env, "state", None)):
+                        final_states[b] = np.asarray(env.state(), dtype=np.float32).reshape(-1)
                     obs[b] = self._reset_one(b, None, None)
         info = {
             "alive": self.alive.copy(),
@@ -124,6 +127,8 @@ class VectorParallelEnv:
             "final_obs": final_obs,
             "agent_infos": list(self.last_infos),
         }
+        if final_states:
+            info["final_state"] = final_states
         return obs, reward, terminated, truncated, info
 
     def state(self) -> np.ndarray:
