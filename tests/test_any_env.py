@@ -115,7 +115,7 @@ def test_masked_options_are_never_chosen():
     vec = VectorParallelEnv([lambda: LineWorld(length=4, max_cycles=8) for _ in range(4)])
     model = OptionSelectors(
         BatchedOptionRunner(vec, line_options()),
-        SelectorConfig(**FAST, exploration_initial_eps=1.0, exploration_final_eps=1.0, committed_exploration=0.5),
+        config=SelectorConfig(**FAST, exploration_initial_eps=1.0, exploration_final_eps=1.0, committed_exploration=0.5),
         seed=0,
     )
     model.learn(40)
@@ -126,7 +126,7 @@ def test_masked_options_are_never_chosen():
 def _collect(env_fns, gamma, target, team=False):
     runner = BatchedOptionRunner(VectorParallelEnv(env_fns), line_options(max_steps=2), gamma=gamma)
     collector = SemiMDPCollector(runner, gamma, target, team=team, team_state=team)
-    controller = MultiAgentController(OptionSelectors(runner, SelectorConfig(gamma=gamma), seed=0).q_net)
+    controller = MultiAgentController(OptionSelectors(runner, config=SelectorConfig(gamma=gamma), seed=0).q_net)
     return collector.collect(controller, 0.0, np.random.default_rng(0), 0, None), runner
 
 
@@ -169,12 +169,13 @@ def test_team_returns_are_discounted_from_each_decisions_own_time(monkeypatch):
 def test_one_gamma_owned_by_the_learner():
     runner = BatchedOptionRunner(VectorParallelEnv([LineWorld]), line_options(), gamma=0.9)
     with pytest.raises(ValueError, match="differs from the runner's gamma"):
-        OptionSelectors(runner, SelectorConfig(gamma=1.0))
+        OptionSelectors(runner, config=SelectorConfig(gamma=1.0))
 
 
 def test_exploration_windows_use_the_env_horizon():
     runner = BatchedOptionRunner(VectorParallelEnv([lambda: LineWorld(max_cycles=7)] * 2), line_options())
-    model = OptionSelectors(runner, SelectorConfig(committed_exploration=1.0, **FAST), seed=0)
+    config = SelectorConfig(committed_exploration=1.0, **{**FAST, "n_parallel_episodes": 2})
+    model = OptionSelectors(runner, config=config, seed=0)
     plan = model.exploration_plan((400, 2))
     assert plan.start.max() == 6 and plan.end.max() <= 14
 
@@ -183,7 +184,7 @@ def test_exploration_windows_use_the_env_horizon():
 def test_qmix_and_independent_learners_train_on_the_tiny_env():
     for mixer in ("none", "vdn", "qmix"):
         vec = VectorParallelEnv([lambda: LineWorld(length=4, max_cycles=8, step_cost=0.05) for _ in range(4)])
-        model = OptionSelectors(BatchedOptionRunner(vec, line_options()), SelectorConfig(**FAST, mixer=mixer), seed=1)
+        model = OptionSelectors(BatchedOptionRunner(vec, line_options()), config=SelectorConfig(**FAST, mixer=mixer), seed=1)
         model.learn(400)
         obs = np.array([[[0.0, 0.0], [0.5, 0.0]]], np.float32)
         assert model.predict(obs).tolist() == [[0, 0]], mixer  # "right" is the way to the goal

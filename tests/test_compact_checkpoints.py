@@ -38,7 +38,7 @@ VARIANTS = {
 def model_for(library: Path, variant: str, seed: int = 5, spec: EnvSpec | None = None) -> OptionSelectors:
     mode, overrides = VARIANTS[variant]
     runner = make_runner(spec or EnvSpec("MultiRover-v0"), OptionLibrary.load(library), mode, 10)
-    return OptionSelectors(runner, SelectorConfig(**{**BASE, **overrides}), seed=seed)
+    return OptionSelectors(runner, config=SelectorConfig(**{**BASE, **overrides}), seed=seed)
 
 
 def stored_arrays(folder: Path) -> list[str]:
@@ -64,8 +64,8 @@ def test_a_compact_checkpoint_resumes_bit_identically(library, tmp_path, variant
     resumed = model_for(library, variant)
     resumed.load_checkpoint(tmp_path)
     assert_same_training(trained, resumed)  # every buffer field, observations included
-    trained.learn(160)
-    resumed.learn(160)
+    trained.learn(40, reset_num_episodes=False)
+    resumed.learn(40, reset_num_episodes=False)
     assert_same_training(trained, resumed)
     assert pointer["episodes_done"] == 120
 
@@ -89,8 +89,8 @@ def test_a_log_written_with_blake2b_digests_still_resumes(library, tmp_path, mon
     resumed.load_checkpoint(tmp_path)
     assert resumed.replay_log.digest_kind == "blake2b"
     assert_same_training(trained, resumed)
-    trained.learn(80)
-    resumed.learn(80)
+    trained.learn(20, reset_num_episodes=False)
+    resumed.learn(20, reset_num_episodes=False)
     assert_same_training(trained, resumed)
     assert model_for(library, "coordinated").replay_log.digest_kind == "sha256"  # new runs
     with pytest.raises(ValueError, match="digest_kind='md5'"):
@@ -125,10 +125,10 @@ def test_after_a_full_checkpoint_the_next_ones_store_arrays_until_the_log_covers
 
     resumed = model_for(library, "thesis")
     resumed.load_checkpoint(tmp_path / "full")
-    resumed.learn(130)  # one batch: the log does not cover the buffers yet
+    resumed.learn(10, reset_num_episodes=False)  # one batch: the log does not cover the buffers yet
     resumed.save_checkpoint(tmp_path / "early")
     assert "agent0/observations" in stored_arrays(tmp_path / "early")
-    resumed.learn(400)
+    resumed.learn(270, reset_num_episodes=False)
     resumed.save_checkpoint(tmp_path / "later")
     assert "agent0/observations" not in stored_arrays(tmp_path / "later")
     again = model_for(library, "thesis")
@@ -200,7 +200,7 @@ def test_a_log_that_does_not_replay_when_written_falls_back_to_a_full_checkpoint
     resumed = model_for(library, "coordinated")
     resumed.load_checkpoint(tmp_path)
     assert_same_training(trained, resumed)
-    trained.learn(100)
-    resumed.learn(100)
+    trained.learn(40, reset_num_episodes=False)
+    resumed.learn(40, reset_num_episodes=False)
     assert_same_training(trained, resumed)
     assert trained.replay_refused  # and later checkpoints stay full without checking again

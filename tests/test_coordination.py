@@ -38,7 +38,7 @@ def climbing(seed: int = 0, **overrides) -> OptionSelectors:
         learning_rate=3e-3,
         updates_per_episode=0.5,
     )
-    return OptionSelectors(runner, SelectorConfig(**{**config, **overrides}), seed=seed).learn(2000)
+    return OptionSelectors(runner, config=SelectorConfig(**{**config, **overrides}), seed=seed).learn(2000)
 
 
 @pytest.mark.slow
@@ -100,7 +100,7 @@ def test_leniency_by_hand():
 
 def test_lenient_loss_ignores_forgiven_negative_errors():
     runner = BatchedOptionRunner(MatrixGame([[0, 1], [1, 0]]), index_options(2))
-    model = OptionSelectors(runner, SelectorConfig(lenient=True, leniency_k=50.0), seed=0)
+    model = OptionSelectors(runner, config=SelectorConfig(lenient=True, leniency_k=50.0), seed=0)
     batch = {
         "observations": torch.ones(2, 2, 2),
         "actions": torch.zeros(2, 2, dtype=torch.int64),
@@ -115,7 +115,7 @@ def test_lenient_loss_ignores_forgiven_negative_errors():
 
 def test_team_exploration_holds_one_option_across_a_group():
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=200), rover_skills())
-    model = OptionSelectors(runner, SelectorConfig(team_exploration=1.0), seed=0)
+    model = OptionSelectors(runner, config=SelectorConfig(team_exploration=1.0), seed=0)
     plan = model.exploration_plan((200, 8))
     for b in range(200):
         group = plan.explorer[b]
@@ -165,7 +165,7 @@ def test_mixers_train_and_save_on_the_rover_domain(tmp_path):
             BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills(), decision_mode="termination"
         )
         model = OptionSelectors(
-            runner, SelectorConfig(mixer=mixer, n_parallel_episodes=8, learning_starts=8, batch_size=16), seed=0
+            runner, config=SelectorConfig(mixer=mixer, n_parallel_episodes=8, learning_starts=8, batch_size=16), seed=0
         ).learn(24)
         assert model.updates_done > 0 and model.joint_buffer.size() > 24
         loaded = OptionSelectors.load(model.save(tmp_path / f"{mixer}.zip"), runner)

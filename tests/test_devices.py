@@ -22,7 +22,7 @@ VARIANTS = {
 def train(device: str, **overrides) -> OptionSelectors:
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())
     config = SelectorConfig(**{**FAST, "n_parallel_episodes": 8, "learning_starts": 8, **overrides})
-    return OptionSelectors(runner, config, seed=4, device=device).learn(32)
+    return OptionSelectors(runner, config=config, seed=4, device=device).learn(32)
 
 
 @pytest.mark.parametrize(
@@ -31,7 +31,7 @@ def train(device: str, **overrides) -> OptionSelectors:
 def test_device_cpu_and_auto_here_give_the_default_results(variant):
     reference = train("cpu", **VARIANTS[variant])
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())
-    default = OptionSelectors(runner, reference.config, seed=4).learn(32)
+    default = OptionSelectors(runner, config=reference.config, seed=4).learn(32)
     obs = BatchedRoverCore(RoverConfig(), n_envs=6).reset(seed=2)
     np.testing.assert_array_equal(default.q_values(obs), reference.q_values(obs))
     if not torch.cuda.is_available():

@@ -30,7 +30,7 @@ FAST = dict(n_parallel_episodes=8, learning_starts=8, batch_size=16, buffer_size
 
 def rover_model(seed: int = 5, **overrides) -> OptionSelectors:
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())
-    return OptionSelectors(runner, SelectorConfig(**{**FAST, **overrides}), seed=seed)
+    return OptionSelectors(runner, config=SelectorConfig(**{**FAST, **overrides}), seed=seed)
 
 
 def q_fingerprint(model: OptionSelectors) -> np.ndarray:
@@ -44,7 +44,7 @@ def test_a_kill_at_any_stage_of_a_checkpoint_write_leaves_the_previous_one_resum
     first = rover_model()
     first.learn(48, callback=lambda m: m.episodes_done < 16)
     first.save_checkpoint(tmp_path)  # the complete checkpoint at 16 episodes
-    first.learn(48, callback=lambda m: m.episodes_done < 32)
+    first.learn(32, callback=lambda m: m.episodes_done < 32, reset_num_episodes=False)
 
     class Killed(BaseException):
         pass
@@ -70,7 +70,7 @@ def test_a_kill_at_any_stage_of_a_checkpoint_write_leaves_the_previous_one_resum
     resumed = rover_model()
     resumed.load_checkpoint(tmp_path)
     assert resumed.episodes_done == expected
-    resumed.learn(48)
+    resumed.learn(48 - resumed.episodes_done, reset_num_episodes=False)
     np.testing.assert_array_equal(q_fingerprint(straight), q_fingerprint(resumed))
     assert straight.episode_rewards == resumed.episode_rewards
 
@@ -136,7 +136,7 @@ def test_a_loss_that_turns_nan_stops_training_before_the_update():
     game = MatrixGame([[0.0, float("nan")], [float("nan"), 1.0]])
     model = OptionSelectors(
         BatchedOptionRunner(game, index_options(2)),
-        SelectorConfig(
+        config=SelectorConfig(
             n_parallel_episodes=16,
             learning_starts=16,
             batch_size=16,

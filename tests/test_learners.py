@@ -24,7 +24,7 @@ FAST = dict(n_parallel_episodes=16, learning_starts=16, batch_size=16, buffer_si
 def matrix_selectors(payoff, seed=0, **overrides) -> OptionSelectors:
     game = MatrixGame(payoff)
     runner = BatchedOptionRunner(game, index_options(len(payoff)))
-    return OptionSelectors(runner, SelectorConfig(**{**FAST, **overrides}), seed=seed)
+    return OptionSelectors(runner, config=SelectorConfig(**{**FAST, **overrides}), seed=seed)
 
 
 def test_independent_learners_reach_the_optimum_of_a_simple_team_game():
@@ -96,7 +96,7 @@ def test_hysteretic_weights_by_hand():
 def rover_selectors(seed=0, **overrides) -> OptionSelectors:
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())
     return OptionSelectors(
-        runner, SelectorConfig(**{**FAST, "n_parallel_episodes": 8, "learning_starts": 8, **overrides}), seed=seed
+        runner, config=SelectorConfig(**{**FAST, "n_parallel_episodes": 8, "learning_starts": 8, **overrides}), seed=seed
     )
 
 
@@ -144,7 +144,7 @@ def test_resume_after_an_interruption_equals_the_uninterrupted_run(tmp_path):
         first.save_checkpoint(tmp_path / replay)
         resumed = rover_selectors(seed=5, replay=replay, committed_exploration=0.5)
         resumed.load_checkpoint(tmp_path / replay)
-        resumed.learn(48)
+        resumed.learn(24, reset_num_episodes=False)
         obs = BatchedRoverCore(RoverConfig(), n_envs=4).reset(seed=2)
         np.testing.assert_array_equal(straight.q_values(obs), resumed.q_values(obs))
         assert straight.episode_rewards == resumed.episode_rewards

@@ -61,3 +61,14 @@ def test_the_buffer_takes_sb3s_arguments_and_refuses_a_missing_or_other_gamma():
         OptionReplayBuffer(100, box, act)
     with pytest.raises(ValueError, match="the option wrapper discounts inside options by"):
         OptionDQN("MlpPolicy", OptionWrapper(StepLine(), OPTIONS, gamma=0.99), gamma=GAMMA)
+
+
+def test_the_buffer_refuses_an_option_reward_discounted_with_another_gamma():
+    box, act = spaces.Box(0, 1, (4,), np.float32), spaces.Discrete(2)
+    buffer = OptionReplayBuffer(100, box, act, gamma=0.5)
+    obs = np.zeros((1, 4), np.float32)
+    buffer.add(obs, obs, np.array([0]), np.array([1.0]), np.array([0.0]), [{"option_duration": 2, "option_gamma": 0.5}])
+    with pytest.raises(ValueError, match=r"discounts with gamma=0.99, the algorithm with gamma=0.5"):
+        buffer.add(
+            obs, obs, np.array([0]), np.array([1.0]), np.array([0.0]), [{"option_duration": 2, "option_gamma": 0.99}]
+        )

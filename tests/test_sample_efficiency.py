@@ -45,7 +45,7 @@ def test_a_shared_networks_gradient_reaches_every_agents_transitions(sharing):
 def test_a_shared_network_exports_each_agent_as_its_own_sb3_qnetwork(tmp_path):
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())
     config = SelectorConfig(**{**FAST, "n_parallel_episodes": 8, "learning_starts": 8}, parameter_sharing="full")
-    model = OptionSelectors(runner, config, seed=0).learn(24)
+    model = OptionSelectors(runner, config=config, seed=0).learn(24)
     obs = BatchedRoverCore(RoverConfig(), n_envs=5).reset(seed=1)
     for agent in (0, 5):
         sb3 = model.q_net.to_sb3_qnetwork(agent, spaces.Box(0, 1, (24,), np.float32), spaces.Discrete(4))
@@ -128,12 +128,12 @@ def test_exploration_schedules_at_the_start_middle_and_end_of_training():
         team_exploration_final=0.1,
         exploration_fraction=0.5,
     )
-    model = OptionSelectors(runner, config, seed=0)
+    model = OptionSelectors(runner, config=config, seed=0)
     assert model.exploration_probabilities(1.0) == pytest.approx((0.6, 0.3))  # start
     assert model.exploration_probabilities(0.75) == pytest.approx((0.3, 0.2))  # half-way through the decay
     assert model.exploration_probabilities(0.5) == pytest.approx((0.0, 0.1))  # decay over
     assert model.exploration_probabilities(0.0) == pytest.approx((0.0, 0.1))  # end
-    constant = OptionSelectors(runner, SelectorConfig(committed_exploration=0.6), seed=0)
+    constant = OptionSelectors(runner, config=SelectorConfig(committed_exploration=0.6), seed=0)
     assert constant.exploration_probabilities(0.0) == (0.6, 0.0)
     with pytest.raises(ValueError, match="committed_exploration_final"):
         SelectorConfig(committed_exploration_final=1.5)

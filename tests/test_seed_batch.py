@@ -62,7 +62,7 @@ def runner(library, mode: str, n_envs: int):
 def models_for(library, variant: str) -> tuple[list[OptionSelectors], str]:
     mode, overrides = VARIANTS[variant]
     config = SelectorConfig(**{**BASE, **overrides})
-    return [OptionSelectors(runner(library, mode, 10), config, seed=s) for s in SEEDS], mode
+    return [OptionSelectors(runner(library, mode, 10), config=config, seed=s) for s in SEEDS], mode
 
 
 @pytest.mark.parametrize(
@@ -93,7 +93,7 @@ def test_a_batch_continues_from_its_seeds_checkpoints_bit_identically(library, t
     resumed, _ = models_for(library, "coordinated")
     for m in resumed:
         m.load_checkpoint(tmp_path / f"seed_{m.seed}")
-    SeedBatch(resumed, runner(library, mode, n)).learn(60)
+    SeedBatch(resumed, runner(library, mode, n)).learn(30, reset_num_episodes=False)
     for a, b in zip(straight, resumed):
         assert_same_training(a, b)
 
@@ -110,14 +110,14 @@ def test_seed_batch_refuses_what_it_cannot_batch(library):
     models, mode = models_for(library, "thesis")
     with pytest.raises(ValueError, match="holds 20 envs"):
         SeedBatch(models, runner(library, mode, 20))
-    other = OptionSelectors(runner(library, mode, 10), SelectorConfig(**{**BASE, "learning_rate": 0.01}), seed=99)
+    other = OptionSelectors(runner(library, mode, 10), config=SelectorConfig(**{**BASE, "learning_rate": 0.01}), seed=99)
     with pytest.raises(ValueError, match="seed 99's selector config differs"):
         SeedBatch([models[0], other], runner(library, mode, 20))
     with pytest.raises(ValueError, match="repeat"):
         SeedBatch([models[0], models[0]], runner(library, mode, 20))
     for overrides, match in (({"parameter_sharing": "full"}, "parameter_sharing"), ({"lenient": True}, "lenient")):
         config = SelectorConfig(**{**BASE, **overrides})
-        pair = [OptionSelectors(runner(library, mode, 10), config, seed=s) for s in (0, 1)]
+        pair = [OptionSelectors(runner(library, mode, 10), config=config, seed=s) for s in (0, 1)]
         with pytest.raises(ValueError, match=match):
             SeedBatch(pair, runner(library, mode, 20))
 
@@ -221,7 +221,7 @@ def test_a_seed_batch_on_cuda_matches_the_cpu_within_float_tolerance(library, va
     config = SelectorConfig(**{**BASE, **overrides})
     q = {}
     for device in ("cpu", "cuda"):
-        models = [OptionSelectors(runner(library, mode, 10), config, seed=s, device=device) for s in SEEDS[:3]]
+        models = [OptionSelectors(runner(library, mode, 10), config=config, seed=s, device=device) for s in SEEDS[:3]]
         SeedBatch(models, runner(library, mode, 30)).learn(20)
         obs = BatchedRoverCore(RoverConfig(), n_envs=4).reset(seed=1)
         q[device] = np.stack([m.q_values(obs) for m in models])

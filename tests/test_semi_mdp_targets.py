@@ -65,7 +65,7 @@ def test_committed_exploration_runs_with_epsilon_zero(library, batched):
         committed_exploration=1.0,
     )
     runner = make_runner(EnvSpec("MultiRover-v0"), OptionLibrary.load(library), "fixed", 4)
-    model = OptionSelectors(runner, config, seed=0)
+    model = OptionSelectors(runner, config=config, seed=0)
     plans = []
     original = model.exploration_plan
 
@@ -88,7 +88,7 @@ def test_predict_never_chooses_an_option_whose_initiation_set_excludes_the_state
     from tests.tiny_parallel_envs import LineWorld, line_options
 
     runner = BatchedOptionRunner(VectorParallelEnv([lambda: LineWorld(starts=[0, 2])]), line_options())
-    model = OptionSelectors(runner, SelectorConfig(n_parallel_episodes=1, learning_starts=1), seed=0)
+    model = OptionSelectors(runner, config=SelectorConfig(n_parallel_episodes=1, learning_starts=1), seed=0)
     with torch.no_grad():  # make "left" (option 2) every agent's greedy favourite
         model.q_net.biases[-1][..., 2] += 100.0
     point = runner.reset(seed=0)

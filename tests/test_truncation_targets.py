@@ -26,7 +26,7 @@ def _collector(n_agents: int, team: bool, max_cycles: int = 3, length: int = 30)
         lambda: LineWorld(n_agents=n_agents, length=length, starts=[0] * n_agents, max_cycles=max_cycles, step_cost=0.1)
     ]
     runner = BatchedOptionRunner(VectorParallelEnv(fns), line_options(max_steps=2), gamma=G, decision_mode="fixed")
-    model = OptionSelectors(runner, SelectorConfig(gamma=G, mixer="vdn" if team else "none"), seed=0)
+    model = OptionSelectors(runner, config=SelectorConfig(gamma=G, mixer="vdn" if team else "none"), seed=0)
     return SemiMDPCollector(runner, G, "mc", team=team, team_state=False), model
 
 
@@ -107,5 +107,5 @@ def test_training_with_a_time_limit_learns_finite_values():
     for mixer in ("none", "vdn", "qmix"):
         runner = BatchedOptionRunner(VectorParallelEnv(fns), line_options(max_steps=2), gamma=G)
         config = SelectorConfig(gamma=G, mixer=mixer, n_parallel_episodes=4, learning_starts=4, batch_size=8)
-        model = OptionSelectors(runner, config, seed=0).learn(24)
+        model = OptionSelectors(runner, config=config, seed=0).learn(24)
         assert np.isfinite(model.last_loss), mixer

@@ -264,12 +264,12 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
     from zoo.selector_settings import SelectorRunHyperparams, make_runner
 
     hp = SelectorRunHyperparams.from_dict(load_hyperparams(yml, "MultiRover-v0"))
-    spec, per_seed = EnvSpec("MultiRover-v0"), hp.selector.n_parallel_episodes
+    spec, per_seed = EnvSpec("MultiRover-v0"), hp.selector.parallel_episodes
 
     def runner(n_envs: int):
         return make_runner(spec, options, hp.decision_mode, n_envs, hp.decision_period, hp.selector.gamma)
 
-    models = [OptionSelectors(runner(per_seed), hp.selector, seed=s) for s in range(n_seeds)]
+    models = [OptionSelectors(runner(per_seed), config=hp.selector, seed=s) for s in range(n_seeds)]
     totals = dict.fromkeys(("env", "acting", "buffer", "updates"), 0.0)
     for m in models:
         m.learner.store = _Timed(m.learner.store, totals, "buffer")

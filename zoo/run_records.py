@@ -110,7 +110,7 @@ def read_run(folder: Path) -> RunRecord:
         task=str(meta.get("task") or task_name(env_kwargs, env_id)),
         seed=int(meta["seed"]),
         tests=tests,
-        batch=int(summary.get("episodes_per_batch", (hyper.get("selector") or {}).get("n_parallel_episodes", 1))),
+        batch=int(summary.get("episodes_per_batch") or (hyper.get("selector") or {}).get("n_parallel_episodes") or 1),
         seconds=summary.get("seconds"),
         training=read_training(folder / "progress.csv"),
         env_id=env_id,

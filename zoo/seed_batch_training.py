@@ -76,13 +76,18 @@ def _train_group(runs: list[SelectorRun], sessions: list[Any]) -> None:
         first.spec,
         first.library,
         hp.decision_mode,
-        hp.selector.n_parallel_episodes * len(runs),
+        hp.selector.parallel_episodes * len(runs),
         hp.decision_period,
         hp.selector.gamma,
     )
     batch = SeedBatch([r.model for r in runs], runner)
     try:
-        batch.learn(hp.n_episodes, callbacks=[s.callback for s in sessions], loggers=[s.logger for s in sessions])
+        batch.learn(
+            max(hp.n_episodes - first.model.episodes_done, 0),
+            callbacks=[s.callback for s in sessions],
+            loggers=[s.logger for s in sessions],
+            reset_num_episodes=False,
+        )
     except NonFiniteTrainingError as err:
         culprit = next((r for r in runs if f"seed {r.seed}:" in str(err)), first)
         raise culprit.diverged(err) from err

@@ -66,12 +66,12 @@ class SelectorRun:
         self.library = self.spec.load_library(library_path)
         gamma = hp.selector.gamma
         runner = make_runner(
-            self.spec, self.library, hp.decision_mode, hp.selector.n_parallel_episodes, hp.decision_period, gamma
+            self.spec, self.library, hp.decision_mode, hp.selector.parallel_episodes, hp.decision_period, gamma
         )
         self.eval_runner = make_runner(
             self.spec, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma
         )
-        self.model = OptionSelectors(runner, hp.selector, seed=self.seed, device=device)
+        self.model = OptionSelectors(runner, config=hp.selector, seed=self.seed, device=device)
         self.validation = EvaluationLog(self.run_dir / "evaluations.npz")
         self.test_runners: list[BatchedOptionRunner] | None = None
         self.test = EvaluationLog(self.run_dir / "test.npz", extra={"starts_seed": np.array(TEST_STARTS_SEED)})
@@ -145,7 +145,12 @@ class SelectorRun:
         with one_core():
             session = self.begin(progress, resume, stop_at)
             try:
-                self.model.learn(self.hp.n_episodes, callback=session.callback, logger=session.logger)
+                self.model.learn(
+                    max(self.hp.n_episodes - self.model.episodes_done, 0),
+                    callback=session.callback,
+                    logger=session.logger,
+                    reset_num_episodes=False,
+                )
             except NonFiniteTrainingError as err:
                 raise self.diverged(err) from err
             finally:

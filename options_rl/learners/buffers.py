@@ -69,7 +69,16 @@ class OptionReplayBuffer(ReplayBuffer):
         duration: int | np.ndarray | list[int] | None = None,
     ) -> None:
         """SB3's add for one step of its n_envs envs; each option's duration k is `duration`, else
-        `info["option_duration"]` (what OptionWrapper reports), else 1 (a primitive action)."""
+        `info["option_duration"]` (what OptionWrapper reports), else 1 (a primitive action). An
+        option's reward discounted with another gamma than this buffer's (OptionWrapper's
+        `info["option_gamma"]`) is refused: its target would mix two discounts."""
+        for info in infos:
+            wrapped = info.get("option_gamma")
+            if wrapped is not None and not np.isclose(float(wrapped), self.gamma, rtol=0, atol=1e-12):
+                raise ValueError(
+                    f"OptionReplayBuffer: the option wrapper discounts with gamma={wrapped!r}, the algorithm "
+                    f"with gamma={self.gamma!r}: give OptionWrapper(..., gamma={self.gamma!r})"
+                )
         pos = self.pos
         super().add(obs, next_obs, action, reward, done, infos)
         if duration is None:

@@ -45,3 +45,57 @@ def as_callback(callback: SelectorCallback | Callable[[OptionSelectors], Any] | 
     if callable(callback):
         return FunctionCallback(callback)
     raise TypeError(f"callback must be a SelectorCallback or a callable, got {type(callback).__name__}")
+
+
+class CallbackList(SelectorCallback):
+    """Several callbacks run in order; training stops where any returns False (all still run)."""
+
+    def __init__(self, callbacks: list[SelectorCallback]) -> None:
+        self.callbacks = callbacks
+
+    def init_callback(self, model: OptionSelectors) -> None:
+        super().init_callback(model)
+        for c in self.callbacks:
+            c.init_callback(model)
+
+    def on_training_start(self) -> None:
+        for c in self.callbacks:
+            c.on_training_start()
+
+    def on_batch_end(self) -> bool:
+        results = [c.on_batch_end() for c in self.callbacks]
+        return all(r is not False for r in results)
+
+    def on_training_end(self) -> None:
+        for c in self.callbacks:
+            c.on_training_end()
+
+
+class ProgressBarCallback(SelectorCallback):
+    """A tqdm bar over the episodes of one `learn` (SB3's ProgressBarCallback, without rich)."""
+
+    def on_training_start(self) -> None:
+        try:
+            from tqdm.auto import tqdm
+        except ImportError as err:  # tqdm comes with the zoo extra and with SB3's
+            raise ImportError("progress_bar=True needs tqdm: pip install tqdm") from err
+        model = self.model
+        self._start = model.episodes_done
+        self.bar = tqdm(total=model.total_episodes - model.episodes_done, unit="episode")
+
+    def on_batch_end(self) -> bool:
+        self.bar.update(self.model.episodes_done - self._start - self.bar.n)
+        return True
+
+    def on_training_end(self) -> None:
+        self.bar.close()
+
+
+def with_progress_bar(
+    callback: SelectorCallback | Callable[[OptionSelectors], Any] | None, progress_bar: bool
+) -> SelectorCallback | Callable[[OptionSelectors], Any] | None:
+    """The callback, followed by a progress bar where asked."""
+    if not progress_bar:
+        return callback
+    first = as_callback(callback)
+    return ProgressBarCallback() if first is None else CallbackList([first, ProgressBarCallback()])

@@ -20,6 +20,7 @@ MAX_HIDDEN = 4096
 MAX_BUFFER = 10_000_000
 MAX_BATCH = 1_000_000
 MAX_PARALLEL = 100_000
+DEFAULT_PARALLEL_EPISODES = 50
 MAX_UPDATES_PER_EPISODE = 1000.0
 
 
@@ -43,7 +44,9 @@ class SelectorConfig:
     exploration_initial_eps: float = 0.2
     exploration_final_eps: float = 0.05
     exploration_fraction: float = 0.5  # share of training over which epsilon decays
-    n_parallel_episodes: int = 50
+    # episodes per batch: None takes the env's (a runner's or a batched env's n_envs; 50 copies of
+    # an env built from a factory); a number must match what the env runs
+    n_parallel_episodes: int | None = None
     updates_per_episode: float = 1.0
     learning_starts: int = 100  # episodes before the first update
     replay: str = "uniform"
@@ -103,7 +106,11 @@ class SelectorConfig:
         )
         setv("batch_size", check_int(label("batch_size"), self.batch_size, 1, MAX_BATCH))
         setv("target_update_interval", check_int(label("target_update_interval"), self.target_update_interval, 1))
-        setv("n_parallel_episodes", check_int(label("n_parallel_episodes"), self.n_parallel_episodes, 1, MAX_PARALLEL))
+        if self.n_parallel_episodes is not None:
+            setv(
+                "n_parallel_episodes",
+                check_int(label("n_parallel_episodes"), self.n_parallel_episodes, 1, MAX_PARALLEL),
+            )
         setv("learning_starts", check_int(label("learning_starts"), self.learning_starts, 0))
         setv("mixer_embed", check_int(label("mixer_embed"), self.mixer_embed, 1, MAX_HIDDEN))
         # A learning rate above 1 diverges Adam on any task: refuse it rather than train NaNs.
@@ -153,6 +160,12 @@ class SelectorConfig:
             )
         if self.mixer != "none" and self.lenient:
             fail("lenient", "lenient learning applies to independent learners (mixer: none)")
+
+    @property
+    def parallel_episodes(self) -> int:
+        """Episodes per batch where an env is built from a factory: n_parallel_episodes, or the
+        thesis' 50 where it is None."""
+        return DEFAULT_PARALLEL_EPISODES if self.n_parallel_episodes is None else self.n_parallel_episodes
 
     @property
     def needs_horizon(self) -> bool:

@@ -338,20 +338,22 @@ class SeedBatch:
         total_episodes: int,
         callbacks: Sequence[SelectorCallback | Callable[[OptionSelectors], Any] | None] | None = None,
         loggers: Sequence[Logger | None] | None = None,
+        reset_num_episodes: bool = True,
     ) -> SeedBatch:
-        """Train every seed to `total_episodes`, as each model's `learn(total_episodes,
-        callbacks[s], loggers[s])` would. A callback that returns False stops every seed at that
-        batch's end (the seeds stay in lockstep)."""
+        """Train every seed on `total_episodes` more episodes, as each model's
+        `learn(total_episodes, callbacks[s], loggers[s], reset_num_episodes=...)` would. A
+        callback that returns False stops every seed at that batch's end (the seeds stay in
+        lockstep)."""
         n_seeds = self.n_seeds
         hooks = [as_callback(c) for c in (callbacks or [None] * n_seeds)]
         logs = list(loggers or [None] * n_seeds)
         if len(hooks) != n_seeds or len(logs) != n_seeds:
             raise ValueError(f"SeedBatch.learn: give one callback and one logger per seed ({n_seeds})")
-        for m in self.models:
-            m.set_total_episodes(total_episodes)
         done = {m.episodes_done for m in self.models}
-        if len(done) != 1:
+        if len(done) != 1 and not reset_num_episodes:
             raise ValueError(f"SeedBatch.learn: the seeds are at different episodes {sorted(done)}")
+        for m in self.models:
+            m.set_total_episodes(total_episodes, reset_num_episodes)
         self.load_from_seeds()
         for m, h in zip(self.models, hooks):
             if h is not None:

@@ -4,6 +4,7 @@ buffers, or the replay log that rebuilds them). The file formats are persistence
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -11,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from options_rl.learners.config import SelectorConfig
+from options_rl.learners.env_setup import DetachedRunner
 from options_rl.learners.persistence import (
     MODEL_FORMAT,
     MODEL_VERSION,
@@ -20,7 +22,6 @@ from options_rl.learners.persistence import (
     write_zip,
 )
 from options_rl.learners.replay_log import ReplayLog, replay_into, replays_as_logged
-from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 if TYPE_CHECKING:
     from options_rl.learners.selectors import OptionSelectors
@@ -36,6 +37,8 @@ def model_data(model: OptionSelectors) -> dict[str, Any]:
         "n_options": model.n_options,
         "obs_dim": model.obs_dim,
         "option_names": model.option_names,
+        "agent_names": model.agent_names,
+        "state_dim": model.state_dim,
         "seed": model.seed,
         "episodes_done": model.episodes_done,
     }
@@ -52,19 +55,39 @@ def save_model(model: OptionSelectors, path: str | Path) -> Path:
 
 
 def load_model(
-    cls: type[OptionSelectors], path: str | Path, runner: BatchedOptionRunner, **kwargs: Any
+    cls: type[OptionSelectors], path: str | Path, env: Any = None, options: Any = None, **kwargs: Any
 ) -> OptionSelectors:
-    """A model saved by `save`, for acting (and further training) over `runner`."""
+    """A model saved by `save`, over `env` (anything OptionSelectors takes), or detached (env
+    None: it acts on observations, with the initiation sets of `options` where given)."""
     data, params = read_model(path)
-    if data["n_agents"] != runner.n_agents or data["n_options"] != runner.n_options:
-        raise ValueError(
-            f"{path}: made for {data['n_agents']!r} agents x {data['n_options']!r} options, the "
-            f"runner has {runner.n_agents} agents x {runner.n_options} options"
+    config = SelectorConfig.from_dict(data["config"])
+    if env is None:
+        env = DetachedRunner(
+            int(config.n_parallel_episodes or 1),
+            int(data["n_agents"]),
+            int(data["obs_dim"]),
+            list(data["option_names"]),
+            config.gamma,
+            int(data.get("state_dim") or 1),
+            None if options is None else list(options),
+            data.get("agent_names"),
         )
-    names = [o.name for o in runner.options]
+        options = None
+    else:
+        config = dataclasses.replace(config, n_parallel_episodes=None)  # the env's batch, whatever it was
+    model = cls(env, options, config, seed=data["seed"], **kwargs)
+    made, here = (
+        (data["n_agents"], data["n_options"], data["obs_dim"]),
+        (model.n_agents, model.n_options, model.obs_dim),
+    )
+    if made != here:
+        raise ValueError(
+            f"{path}: made for {made[0]!r} agents x {made[1]!r} options with {made[2]!r} observation features, "
+            f"the env has {here[0]} agents x {here[1]} options with {here[2]}"
+        )
+    names = [o.name for o in model.runner.options]
     if data["option_names"] != names:
         raise ValueError(f"{path}: trained with options {data['option_names']}, the runner has {names}")
-    model = cls(runner, SelectorConfig.from_dict(data["config"]), seed=data["seed"], **kwargs)
     if model.config.parameter_sharing != "none":
         if "shared_q_net" not in params:
             raise ValueError(f"{path}: the shared Q-network's parameters are missing")

@@ -16,7 +16,8 @@ Training runs `n_parallel_episodes` episodes at a time, stores every decision, t
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -27,17 +28,27 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import LinearSchedule, get_device
 
 from options_rl.learners import selector_files
-from options_rl.learners.callbacks import SelectorCallback, as_callback
+from options_rl.learners.callbacks import SelectorCallback, as_callback, with_progress_bar
 from options_rl.learners.collector import CollectedBatch, SemiMDPCollector, TeamValueFunction, ValueFunction
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.controller import MultiAgentController
+from options_rl.learners.env_setup import (
+    DETACHED,
+    DetachedRunner,
+    RunnerSettings,
+    agent_names_of,
+    as_runner,
+    with_batch,
+)
 from options_rl.learners.exploration import ExplorationPlan, committed_plan
 from options_rl.learners.independent import IndependentLearner
 from options_rl.learners.mixing import MixingLearner
 from options_rl.learners.networks import make_q_network
 from options_rl.learners.persistence import MODEL_FORMAT, MODEL_VERSION, read_model
 from options_rl.learners.replay_log import ReplayLog, observation_digest
+from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner
+from options_rl.wrappers.decision_points import DEFAULT_DECISION_MODE, DEFAULT_TERMINATION_TRIGGER, SyncEvent
 
 HORIZON_NEEDED = (
     "committed and team exploration need the env's horizon: give the env `horizon` or "
@@ -58,36 +69,70 @@ def resolve_device(device: str | torch.device) -> torch.device:
 
 
 class OptionSelectors:
-    """Option selectors for N agents over a BatchedOptionRunner (B envs at a time).
+    """Option selectors for N agents: each agent's Q-network chooses among K options.
 
-    runner: the semi-MDP over the env; its gamma must equal `config.gamma`.
-    config: every hyperparameter (SelectorConfig); seed: all randomness (networks,
-    exploration, replay sampling) derives from it.
+    Args:
+        env: what to train on: a PettingZoo ParallelEnv (it and n_parallel_episodes - 1 deep
+            copies), a factory of one, a `ParallelOptionWrapper` (its env, options and decision
+            settings), an env with the batched protocol (B envs x N agents as one object), or
+            a ready `BatchedOptionRunner` (then without `options`; its gamma must equal the
+            config's). Built here, the runner takes the config's gamma: it is given once.
+        options: the K options (a list of Option or an OptionLibrary), unless `env` is a runner.
+        config: every hyperparameter (SelectorConfig; thesis defaults).
+        seed: all randomness (networks, exploration, replay sampling) derives from it.
+        decision_mode, period, sync_event, termination_trigger: how the options run on an env
+            built here (BatchedOptionRunner; defaults in decision_points.py).
+        observation_space: one agent's observation space, for the replay buffers (default:
+            an unbounded Box [D]).
+        option_names: the names the model files record (default: the options' names).
+        device: "cpu", "cuda", "cuda:N" or "auto" (SB3's): where the networks, the sampled
+            batches and the mixer live; acting, the env and the buffers stay in numpy.
     """
 
     def __init__(
         self,
-        runner: BatchedOptionRunner,
+        env: Any,
+        options: Sequence[Option] | None = None,
         config: SelectorConfig | None = None,
         *,
         seed: int = 0,
+        decision_mode: str = DEFAULT_DECISION_MODE,
+        period: int | None = None,
+        sync_event: SyncEvent | None = None,
+        termination_trigger: str = DEFAULT_TERMINATION_TRIGGER,
         observation_space: spaces.Space | None = None,
         option_names: list[str] | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
-        """`device` ("cpu", "cuda", "auto" as in SB3): where the networks, the sampled batches and
-        the mixer live; acting, the env and the buffers stay in numpy on the CPU."""
-        self.config = cfg = config if config is not None else SelectorConfig()
+        if isinstance(options, SelectorConfig):
+            raise TypeError("OptionSelectors(env, options, config): pass the SelectorConfig as config=...")
+        cfg = config if config is not None else SelectorConfig()
+        self.detached = isinstance(env, DetachedRunner)
+        settings = RunnerSettings(decision_mode, period, sync_event, termination_trigger)
+        runner = env if self.detached else as_runner(env, options, cfg, settings)
+        self.config = cfg = with_batch(cfg, runner)
         self.device = resolve_device(device)
         if not np.isclose(runner.gamma, cfg.gamma, rtol=0, atol=1e-12):
             raise ValueError(
                 f"SelectorConfig.gamma={cfg.gamma!r} differs from the runner's gamma={runner.gamma!r}: "
-                "build the BatchedOptionRunner with the selector's gamma"
+                "build the BatchedOptionRunner with the selector's gamma (or give the env itself)"
             )
         self.runner = runner
+        self._build(runner, cfg, int(seed), observation_space, option_names)
+
+    def _build(
+        self,
+        runner: Any,
+        cfg: SelectorConfig,
+        seed: int,
+        observation_space: spaces.Space | None,
+        option_names: list[str] | None,
+    ) -> None:
+        """The networks, learner, collector, schedules and counters."""
         self.n_agents, self.n_options, self.obs_dim = runner.n_agents, runner.n_options, runner.obs_dim
         self.option_names = option_names or [o.name for o in runner.options]
-        self.seed = int(seed)
+        self.agent_names = agent_names_of(runner)
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
         generator = torch.Generator().manual_seed(seed)
         self.q_net = make_q_network(
@@ -101,9 +146,10 @@ class OptionSelectors:
         ).to(self.device)
         self.q_target = copy.deepcopy(self.q_net)
         self.controller = MultiAgentController(self.q_net, self.device)
-        if cfg.needs_horizon and runner.horizon is None:
+        if cfg.needs_horizon and runner.horizon is None and not self.detached:
             raise ValueError(HORIZON_NEEDED)
         mask_fn = runner.action_mask if runner.has_initiation_sets else None
+        self.state_dim = runner.state_dim if cfg.mixer == "qmix" else 1
         self.learner: IndependentLearner | MixingLearner
         if cfg.mixer == "none":
             obs_space = observation_space or spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)  # flat [D]
@@ -111,8 +157,7 @@ class OptionSelectors:
                 cfg, self.q_net, self.q_target, obs_space, self.rng, seed, mask_fn, device=self.device
             )
         else:
-            state_dim = runner.state_dim if cfg.mixer == "qmix" else 1
-            self.learner = MixingLearner(cfg, self.q_net, state_dim, self.rng, generator, device=self.device)
+            self.learner = MixingLearner(cfg, self.q_net, self.state_dim, self.rng, generator, device=self.device)
         self.collector = SemiMDPCollector(
             runner,
             cfg.gamma,
@@ -175,13 +220,41 @@ class OptionSelectors:
         """Q-values [B, N, K] of every agent's network at obs [B, N, D]."""
         return self.controller.q_values(obs)
 
-    def predict(self, obs: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-        """Greedy option choices [B, N] at obs [B, N, D], among those the mask [B, N, K] allows;
-        without a mask, among those whose initiation sets hold at obs (so that
-        `runner.step(model.predict(obs))` never picks an option that may not start)."""
+    def predict(self, obs: np.ndarray | dict[str, Any], mask: np.ndarray | None = None) -> Any:
+        """Greedy option choices at obs, among those the mask allows; without a mask, among those
+        whose initiation sets hold at obs (so that `runner.step(model.predict(obs))` never picks
+        an option that may not start).
+
+        Args:
+            obs: [B, N, D] (or [N, D]: one env), or a PettingZoo observation dict {agent: [D]}
+                for the agents present (a ParallelOptionWrapper's).
+            mask: [B, N, K] bool (or [N, K]; for a dict, [N, K] over all agents), None: the
+                options' initiation sets.
+        Returns:
+            choices [B, N] int (or [N]); for a dict, {agent: option index} for its agents.
+        """
+        if isinstance(obs, dict):
+            return self._predict_dict(obs, mask)
+        obs = np.asarray(obs)
+        if obs.ndim == 2:
+            return self.predict(obs[None], None if mask is None else np.asarray(mask)[None])[0]
         if mask is None:
-            mask = self.runner.initiation_mask(np.asarray(obs))
+            mask = self.runner.initiation_mask(obs)
         return self.controller.greedy(obs, mask)
+
+    def _predict_dict(self, obs: dict[str, Any], mask: np.ndarray | None) -> dict[str, int]:
+        unknown = [a for a in obs if a not in self.agent_names]
+        if unknown:
+            raise ValueError(f"predict: agents {unknown} are not this model's ({self.agent_names})")
+        stacked = np.zeros((1, self.n_agents, self.obs_dim), dtype=np.float32)
+        for agent, o in obs.items():
+            stacked[0, self.agent_names.index(agent)] = np.asarray(o, dtype=np.float32).reshape(-1)
+        allowed = self.runner.initiation_mask(stacked) if mask is None else np.asarray(mask, dtype=bool)[None]
+        if allowed is not None:
+            present = np.isin(self.agent_names, list(obs))
+            allowed = allowed | ~present[None, :, None]  # absent agents: any (their choice is dropped)
+        choices = self.controller.greedy(stacked, allowed)[0]
+        return {agent: int(choices[self.agent_names.index(agent)]) for agent in obs}
 
     def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float]:
         """(committed, team) exploration probabilities at this point of training (1: the start),
@@ -262,13 +335,29 @@ class OptionSelectors:
         total_episodes: int,
         callback: SelectorCallback | Callable[[OptionSelectors], Any] | None = None,
         logger: Logger | None = None,
+        progress_bar: bool = False,
+        reset_num_episodes: bool = True,
     ) -> OptionSelectors:
-        """Train until `total_episodes` episodes are done (whole batches of runner.n_envs).
-        The callback's `on_batch_end` (or a plain `callback(model)`) runs after each batch;
-        False stops training at that consistent point. `logger` (SB3's) gets one dump per batch:
-        episodes done, the batch's mean and std training reward, epsilon and the last loss."""
-        self.set_total_episodes(total_episodes)
-        hooks = as_callback(callback)
+        """Train on `total_episodes` more episodes, as SB3's `learn(total_timesteps)`.
+
+        Args:
+            total_episodes: episodes to train on, in whole batches of n_parallel_episodes (a
+                number that is not a multiple is rounded up, with a warning).
+            callback: a SelectorCallback, or a plain `fn(model)`; its `on_batch_end` runs after
+                each batch and its updates; False stops training at that consistent point.
+            logger: SB3's Logger, one dump per batch: episodes done, the batch's mean and std
+                training reward, epsilon and the last loss.
+            progress_bar: show a tqdm bar over the episodes.
+            reset_num_episodes: count from 0 (the schedules start again, as SB3's
+                `reset_num_timesteps`); False goes on from `episodes_done` (resuming: the
+                schedules span episodes_done + total_episodes).
+        Returns:
+            self.
+        """
+        if self.detached:
+            raise RuntimeError(DETACHED)
+        self.set_total_episodes(total_episodes, reset_num_episodes)
+        hooks = as_callback(with_progress_bar(callback, progress_bar))
         if hooks is not None:
             hooks.init_callback(self)
             hooks.on_training_start()
@@ -290,10 +379,21 @@ class OptionSelectors:
         return self
 
     # The steps of one training batch, shared with SeedBatch (which runs them for several seeds).
-    def set_total_episodes(self, total_episodes: int) -> None:
-        if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 1:
-            raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 1")
-        self.total_episodes = int(total_episodes)
+    def set_total_episodes(self, total_episodes: int, reset_num_episodes: bool = True) -> None:
+        """Where this `learn` ends: total_episodes more than now (after a reset to 0, with
+        reset_num_episodes)."""
+        if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 0:
+            raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 0")
+        batch = self.runner.n_envs
+        if total_episodes % batch:
+            warnings.warn(
+                f"learn({total_episodes}): training runs whole batches of {batch} episodes, so "
+                f"{-(-total_episodes // batch) * batch} episodes",
+                stacklevel=3,
+            )
+        if reset_num_episodes:
+            self.episodes_done = 0
+        self.total_episodes = self.episodes_done + int(total_episodes)
 
     def schedule_point(self) -> tuple[float, float]:
         """(progress remaining, epsilon) for the next batch."""
@@ -330,8 +430,10 @@ class OptionSelectors:
         logger.dump(step=self.episodes_done)
 
     @torch.no_grad()
-    def evaluate(self, runner: BatchedOptionRunner, seed: int = 10_000) -> np.ndarray:
-        """Greedy episodes on `runner` (one batch of runner.n_envs); returns their team returns [B]."""
+    def evaluate(self, runner: BatchedOptionRunner | None = None, seed: int = 10_000) -> np.ndarray:
+        """Greedy episodes on `runner` (default: the model's; one batch of runner.n_envs);
+        returns their team returns [B]. See `evaluate_selectors` for n episodes."""
+        runner = self.runner if runner is None else runner
         point = runner.reset(seed=seed)
         while not point.done.all():
             point = runner.step(self.predict(point.obs, runner.initiation_mask(point.obs)))
@@ -349,9 +451,20 @@ class OptionSelectors:
         return read_model(path)
 
     @classmethod
-    def load(cls, path: str | Path, runner: BatchedOptionRunner, **kwargs: Any) -> OptionSelectors:
-        """A model saved by `save`, for acting (and further training) over `runner`."""
-        return selector_files.load_model(cls, path, runner, **kwargs)
+    def load(
+        cls, path: str | Path, env: Any = None, options: Sequence[Option] | None = None, **kwargs: Any
+    ) -> OptionSelectors:
+        """A model saved by `save`.
+
+        Args:
+            path: the model zip.
+            env: what to act and train on (anything the constructor takes: a runner, or an env
+                with `options`); None: the model acts on observations alone (`predict`,
+                `q_values`), with the options' initiation sets where `options` are given.
+            options: the options, as for the constructor (their names must be the model's).
+            kwargs: the constructor's keyword arguments (device, decision_mode, ...).
+        """
+        return selector_files.load_model(cls, path, env, options, **kwargs)
 
     def save_checkpoint(self, folder: str | Path, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
         """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one

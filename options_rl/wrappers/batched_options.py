@@ -4,16 +4,16 @@ This is the one implementation of "run the chosen options until the next decisio
 ParallelOptionWrapper (PettingZoo) runs it with B = 1 through an adapter, and the
 selectors train on it directly over the batched core.
 
-Decision modes
-- "fixed" (the thesis): every agent chooses together every `period` primitive steps.
-- "termination": an agent chooses again when its option's termination fires, when its
+Decision modes (defaults and the semi-MDP's definition: decision_points.py)
+- "termination" (default): an agent chooses again when its option's termination fires, when its
   option's `max_steps` have passed, or when `sync_event` fires for its env (then all of
   that env's agents choose). With `termination_trigger="enter"` (default) a termination
   fires when its predicate turns true (false one step before): a rover skill ends on
   entering its POI's radius, while a rover that chose it already inside keeps it until
   `max_steps` or the sync event, instead of deciding again at every step. "level" ends the
-  option whenever the predicate holds (the textbook beta(s)). `step` returns as soon as any agent needs a decision; the
-  choices of agents that do not need one are ignored.
+  option whenever the predicate holds (the textbook beta(s)). `step` returns as soon as any
+  agent needs a decision; the choices of agents that do not need one are ignored.
+- "fixed" (the thesis): every agent chooses together every `period` primitive steps.
 An episode's end ends every option of that env. Envs end on their own: a batch is B
 episodes, one per env; an env whose episode ended is left alone (its further steps, e.g.
 after an adapter's auto-reset, are ignored) until every env's episode has ended. An agent
@@ -32,7 +32,15 @@ from gymnasium import spaces
 
 from options_rl.options import Option
 from options_rl.options.option import ThresholdTable
-from options_rl.wrappers.decision_points import DECISION_MODES, DecisionPoint, SyncEvent
+from options_rl.wrappers.decision_points import (
+    DECISION_MODES,
+    DEFAULT_DECISION_MODE,
+    DEFAULT_GAMMA,
+    DEFAULT_TERMINATION_TRIGGER,
+    TERMINATION_TRIGGERS,
+    DecisionPoint,
+    SyncEvent,
+)
 from options_rl.wrappers.protocol import primitive_action_template
 
 
@@ -44,11 +52,11 @@ class BatchedOptionRunner:
         env: Any,
         options: Sequence[Option],
         *,
-        gamma: float = 1.0,
-        decision_mode: str = "fixed",
+        gamma: float = DEFAULT_GAMMA,
+        decision_mode: str = DEFAULT_DECISION_MODE,
         period: int | None = None,
         sync_event: SyncEvent | None = None,
-        termination_trigger: str = "enter",
+        termination_trigger: str = DEFAULT_TERMINATION_TRIGGER,
     ) -> None:
         if len(options) == 0:
             raise ValueError("BatchedOptionRunner needs at least one option")
@@ -56,7 +64,7 @@ class BatchedOptionRunner:
             raise ValueError(f"decision_mode={decision_mode!r}: must be one of {DECISION_MODES}")
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma={gamma!r}: must be in [0, 1]")
-        if termination_trigger not in ("enter", "level"):
+        if termination_trigger not in TERMINATION_TRIGGERS:
             raise ValueError(f"termination_trigger={termination_trigger!r}: must be 'enter' or 'level'")
         self.termination_trigger = termination_trigger
         self.env = env

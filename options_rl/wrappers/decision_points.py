@@ -1,5 +1,19 @@
-"""What a BatchedOptionRunner speaks: its decision modes, the sync events that make every
-agent of an env choose again, and the DecisionPoint each reset and step returns."""
+"""The semi-MDP, in one place: what a BatchedOptionRunner speaks (its decision modes and their
+defaults, the sync events that make every agent of an env choose again, and the DecisionPoint
+each reset and step returns). Every face runs it: `BatchedOptionRunner` (B envs x N agents),
+`ParallelOptionWrapper` (PettingZoo, B = 1), `OptionWrapper` (Gymnasium, B = N = 1) and the
+selectors built from an env.
+
+One semi-MDP, with these defaults everywhere:
+- decisions: "termination" (an agent chooses again when its option ends: its termination
+  fires, its `max_steps` pass, or the episode ends); "fixed" (the thesis) makes every agent
+  choose together every `period` primitive steps;
+- termination trigger: "enter" (a termination fires when its predicate turns true: an option
+  started inside its own termination region runs on until `max_steps`); "level" ends it
+  whenever the predicate holds after a step (the textbook beta(s));
+- gamma: 1.0 (undiscounted, the thesis); an option of k steps returns sum_j gamma^j r_j and
+  is discounted by gamma^k, with k in `option_duration`.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +24,10 @@ from typing import Any
 import numpy as np
 
 DECISION_MODES = ("fixed", "termination")
+TERMINATION_TRIGGERS = ("enter", "level")
+DEFAULT_DECISION_MODE = "termination"
+DEFAULT_TERMINATION_TRIGGER = "enter"
+DEFAULT_GAMMA = 1.0
 SyncEvent = Callable[[np.ndarray, np.ndarray, dict[str, Any]], np.ndarray]
 
 

@@ -21,7 +21,12 @@ from pettingzoo import ParallelEnv
 from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 from options_rl.wrappers.choices import option_index
-from options_rl.wrappers.decision_points import SyncEvent
+from options_rl.wrappers.decision_points import (
+    DEFAULT_DECISION_MODE,
+    DEFAULT_GAMMA,
+    DEFAULT_TERMINATION_TRIGGER,
+    SyncEvent,
+)
 from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 
@@ -32,12 +37,12 @@ class ParallelOptionWrapper(ParallelEnv):
         self,
         env: ParallelEnv,
         options: Sequence[Option],
-        gamma: float = 1.0,
+        gamma: float = DEFAULT_GAMMA,
         *,
-        decision_mode: str = "fixed",
+        decision_mode: str = DEFAULT_DECISION_MODE,
         period: int | None = None,
         sync_event: SyncEvent | None = None,
-        termination_trigger: str = "enter",
+        termination_trigger: str = DEFAULT_TERMINATION_TRIGGER,
     ) -> None:
         self.env = env
         self.options = list(options)
