@@ -115,7 +115,9 @@ def test_masked_options_are_never_chosen():
     vec = VectorParallelEnv([lambda: LineWorld(length=4, max_cycles=8) for _ in range(4)])
     model = OptionSelectors(
         BatchedOptionRunner(vec, line_options()),
-        config=SelectorConfig(**FAST, exploration_initial_eps=1.0, exploration_final_eps=1.0, committed_exploration=0.5),
+        config=SelectorConfig(
+            **FAST, exploration_initial_eps=1.0, exploration_final_eps=1.0, committed_exploration=0.5
+        ),
         seed=0,
     )
     model.learn(40)
@@ -184,7 +186,9 @@ def test_exploration_windows_use_the_env_horizon():
 def test_qmix_and_independent_learners_train_on_the_tiny_env():
     for mixer in ("none", "vdn", "qmix"):
         vec = VectorParallelEnv([lambda: LineWorld(length=4, max_cycles=8, step_cost=0.05) for _ in range(4)])
-        model = OptionSelectors(BatchedOptionRunner(vec, line_options()), config=SelectorConfig(**FAST, mixer=mixer), seed=1)
+        model = OptionSelectors(
+            BatchedOptionRunner(vec, line_options()), config=SelectorConfig(**FAST, mixer=mixer), seed=1
+        )
         model.learn(400)
         obs = np.array([[[0.0, 0.0], [0.5, 0.0]]], np.float32)
         assert model.predict(obs).tolist() == [[0, 0]], mixer  # "right" is the way to the goal

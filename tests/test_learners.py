@@ -6,14 +6,10 @@ import torch
 from gymnasium import spaces
 
 from envs.multi_rover import BatchedRoverCore, RoverConfig
-from options_rl.learners import (
-    OptionSelectors,
-    PrioritizedOptionReplayBuffer,
-    SelectorConfig,
-    StackedQNetwork,
-    SumTree,
-    hysteretic_weights,
-)
+from options_rl.learners import OptionSelectors, PrioritizedOptionReplayBuffer, SelectorConfig
+from options_rl.learners.buffers import SumTree
+from options_rl.learners.losses import hysteretic_weights
+from options_rl.learners.networks import StackedQNetwork
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_wrappers import rover_skills
 from tests.tiny_envs import MatrixGame, index_options
@@ -96,7 +92,9 @@ def test_hysteretic_weights_by_hand():
 def rover_selectors(seed=0, **overrides) -> OptionSelectors:
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=8), rover_skills())
     return OptionSelectors(
-        runner, config=SelectorConfig(**{**FAST, "n_parallel_episodes": 8, "learning_starts": 8, **overrides}), seed=seed
+        runner,
+        config=SelectorConfig(**{**FAST, "n_parallel_episodes": 8, "learning_starts": 8, **overrides}),
+        seed=seed,
     )
 
 

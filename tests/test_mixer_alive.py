@@ -21,7 +21,9 @@ def _team_batch(monkeypatch):
     monkeypatch.setattr(MultiAgentController, "explore", lambda self, obs, *a, **k: np.zeros(obs.shape[:2], int))
     env = VectorParallelEnv([lambda: LineWorld(n_agents=2, length=3, starts=[0, 2], max_cycles=10)])
     runner = BatchedOptionRunner(env, line_options(max_steps=2), decision_mode="fixed", period=2)
-    model = OptionSelectors(runner, config=SelectorConfig(mixer="vdn", n_parallel_episodes=1, learning_starts=1), seed=0)
+    model = OptionSelectors(
+        runner, config=SelectorConfig(mixer="vdn", n_parallel_episodes=1, learning_starts=1), seed=0
+    )
     collector = SemiMDPCollector(runner, 1.0, "mc", team=True, team_state=False)
     return collector.collect(model.controller, 0.0, np.random.default_rng(0), 0, None), model
 

@@ -110,7 +110,9 @@ def test_seed_batch_refuses_what_it_cannot_batch(library):
     models, mode = models_for(library, "thesis")
     with pytest.raises(ValueError, match="holds 20 envs"):
         SeedBatch(models, runner(library, mode, 20))
-    other = OptionSelectors(runner(library, mode, 10), config=SelectorConfig(**{**BASE, "learning_rate": 0.01}), seed=99)
+    other = OptionSelectors(
+        runner(library, mode, 10), config=SelectorConfig(**{**BASE, "learning_rate": 0.01}), seed=99
+    )
     with pytest.raises(ValueError, match="seed 99's selector config differs"):
         SeedBatch([models[0], other], runner(library, mode, 20))
     with pytest.raises(ValueError, match="repeat"):

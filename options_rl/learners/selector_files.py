@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.env_setup import DetachedRunner
+from options_rl.learners.env_setup import DetachedRunner, is_batched
 from options_rl.learners.persistence import (
     MODEL_FORMAT,
     MODEL_VERSION,
@@ -22,6 +22,7 @@ from options_rl.learners.persistence import (
     write_zip,
 )
 from options_rl.learners.replay_log import ReplayLog, replay_into, replays_as_logged
+from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 if TYPE_CHECKING:
     from options_rl.learners.selectors import OptionSelectors
@@ -73,8 +74,8 @@ def load_model(
             data.get("agent_names"),
         )
         options = None
-    else:
-        config = dataclasses.replace(config, n_parallel_episodes=None)  # the env's batch, whatever it was
+    elif is_batched(env) or isinstance(env, BatchedOptionRunner):  # the env's batch, whatever it was
+        config = dataclasses.replace(config, n_parallel_episodes=None)
     model = cls(env, options, config, seed=data["seed"], **kwargs)
     made, here = (
         (data["n_agents"], data["n_options"], data["obs_dim"]),

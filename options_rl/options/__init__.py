@@ -2,7 +2,7 @@
 
 from options_rl.options.library import OptionLibrary
 from options_rl.options.mlp import MLPPolicy
-from options_rl.options.option import Option, SB3Policy, SensorThreshold
+from options_rl.options.option import Option, SB3Policy, SensorThreshold, batched
 from options_rl.options.trust import DEFAULT_TRUSTED_MODULES, UntrustedCodeError
 
 __all__ = [
@@ -13,4 +13,5 @@ __all__ = [
     "SB3Policy",
     "SensorThreshold",
     "UntrustedCodeError",
+    "batched",
 ]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -177,6 +177,23 @@ class SB3Policy:
         parts = [self.model.predict(padded[k : k + block], deterministic=True)[0] for k in range(0, len(padded), block)]
         action = np.concatenate([np.asarray(p) for p in parts])[:rows]
         return action.reshape(obs.shape[:-1] + action.shape[1:]) if obs.ndim > 1 else action[0]
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def batched(fn: F) -> F:
+    """Mark a scripted policy or predicate as batched: it takes observations [M, D] and returns
+    [M, ...] (actions) or [M] bool, so options call it once per step for all agents instead of
+    once per agent. Returns fn itself, marked (`fn.batched = True`).
+
+    Example:
+        @batched
+        def go_right(obs):  # [M, D] -> [M]
+            return np.full(len(obs), 2)
+    """
+    fn.batched = True  # type: ignore[attr-defined]
+    return fn
 
 
 def _batched(fn: Callable, obs: np.ndarray, one: Callable[[np.ndarray], Any]) -> np.ndarray:
