@@ -108,12 +108,15 @@ class BatchRecord:
         seg = self._open
         self._open = (ret, point.steps) if seg is None else (seg[0] + self.gamma ** seg[1] * ret, seg[1] + point.steps)
         ended = point.ended[block]
-        if not ended.any():
+        if not ended.any() and not np.asarray(point.done[block]).all():
             return False
+        # (the envs can also end after all their agents have left: the segment closes there)
         self.segments.append(self._open)
         self._open = None
         if self.team:
             self._note_truncations(point, block, ended, final_states)
+        if not ended.any():
+            return False
         b, i = np.nonzero(ended)
         self.decisions.append(
             (

@@ -276,7 +276,7 @@ class BatchedOptionRunner:
                 self.alive &= still_alive | ~active[:, None]
             self._finish(terminated, truncated, finished_env)
             active = active & ~finished_env
-            if ended.any():
+            if ended.any() or not active.any():  # (an env can end after all its agents have left)
                 break
         self._obs = obs
         next_obs = obs  # an env that ended and auto-reset reports its final observation in info
@@ -315,9 +315,7 @@ class BatchedOptionRunner:
                 continue
             act = np.asarray(option.act_batch(obs[sel]))
             if actions is None:
-                actions = primitive_action_template(
-                    self.action_space, self.current.shape, act.shape[-1] if act.ndim > 1 else 1
-                )
+                actions = primitive_action_template(self.action_space, self.current.shape, act.shape[1:])
             if actions.dtype.kind in "iu" and act.dtype.kind == "f":
                 if not np.array_equal(act, np.round(act)):
                     raise ValueError(
@@ -326,7 +324,7 @@ class BatchedOptionRunner:
                     )
             actions[sel] = act
         if actions is None:
-            actions = primitive_action_template(self.action_space, self.current.shape, 1)
+            actions = primitive_action_template(self.action_space, self.current.shape)
         return actions
 
     # ------------------------------------------------------------------ internals

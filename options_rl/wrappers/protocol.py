@@ -38,11 +38,14 @@ class BatchedMultiAgentEnv(Protocol):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]: ...
 
 
-def primitive_action_template(space: spaces.Space | None, shape: tuple[int, int], width: int) -> np.ndarray:
+def primitive_action_template(
+    space: spaces.Space | None, shape: tuple[int, int], trailing: tuple[int, ...] = ()
+) -> np.ndarray:
     """An array for B x N primitive actions in the space's own dtype and shape, filled with a
-    valid action (ignored for agents that run no option); without a space, float64 [B, N, width]."""
+    valid action (ignored for agents that run no option); without a space, float64 [B, N,
+    *trailing] (trailing: one action's shape, as the options return it; () for scalars)."""
     if space is None:
-        return np.zeros(shape + (width,), dtype=np.float64)
+        return np.zeros(shape + tuple(trailing), dtype=np.float64)
     if isinstance(space, spaces.Discrete):
         return np.full(shape, space.start, dtype=np.int64)
     if isinstance(space, spaces.MultiDiscrete):
