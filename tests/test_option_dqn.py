@@ -72,3 +72,29 @@ def test_the_buffer_refuses_an_option_reward_discounted_with_another_gamma():
         buffer.add(
             obs, obs, np.array([0]), np.array([1.0]), np.array([0.0]), [{"option_duration": 2, "option_gamma": 0.99}]
         )
+
+
+@pytest.mark.slow
+def test_qr_dqn_from_sb3_contrib_learns_gamma_to_the_k_values_with_the_option_buffer():
+    from sb3_contrib import QRDQN
+
+    env = OptionWrapper(StepLine(), OPTIONS, gamma=GAMMA)
+    model = QRDQN(
+        "MlpPolicy",
+        env,
+        gamma=GAMMA,
+        replay_buffer_class=OptionReplayBuffer,
+        replay_buffer_kwargs={"gamma": GAMMA},
+        learning_starts=50,
+        exploration_fraction=0.5,
+        exploration_final_eps=0.3,
+        train_freq=1,
+        target_update_interval=25,
+        learning_rate=3e-3,
+        policy_kwargs={"net_arch": [32], "n_quantiles": 11},
+        seed=0,
+    ).learn(3000)
+    obs = torch.as_tensor(np.eye(4, dtype=np.float32)[:1])
+    with torch.no_grad():
+        q = model.policy.quantile_net(obs).mean(dim=1).numpy()[0]  # [K]: the mean over quantiles
+    np.testing.assert_allclose(q, [0.25, 0.25], atol=0.05)  # gamma^2 * 1, as DQN's (plain gamma: 0.5)
