@@ -25,7 +25,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(VENV)/bin/mypy options_rl
+	$(VENV)/bin/mypy options_rl envs zoo
 	$(PY) -m pytest -q -n 2 -m "not slow"
 
 test-slow: $(STAMP)
@@ -42,7 +42,7 @@ test-kernels: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(VENV)/bin/mypy options_rl
+	$(VENV)/bin/mypy options_rl envs zoo
 
 bench: $(STAMP)
 	$(PY) -m zoo.bench env

@@ -54,8 +54,8 @@ class SkillMLPs:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         B, N, _ = obs.shape
         # Group rovers by skill: [K, B * N / K, D] so each skill is one matmul.
-        grouped = obs[:, :, : self.n_sensors].reshape(B, N // self.n_skills, self.n_skills, -1)
-        grouped = grouped.transpose(2, 0, 1, 3).reshape(self.n_skills, -1, self.n_sensors)
+        by_rover = obs[:, :, : self.n_sensors].reshape(B, N // self.n_skills, self.n_skills, -1)
+        grouped = by_rover.transpose(2, 0, 1, 3).reshape(self.n_skills, -1, self.n_sensors)
         out = mlp_forward(grouped, self.params, self.sizes)
         return out.reshape(self.n_skills, B, N // self.n_skills, 2).transpose(1, 2, 0, 3).reshape(B, N, 2)
 
@@ -271,17 +271,18 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
 
     models = [OptionSelectors(runner(per_seed), config=hp.selector, seed=s) for s in range(n_seeds)]
     totals = dict.fromkeys(("env", "acting", "buffer", "updates"), 0.0)
+    # Each stage's time, by wrapping the bound methods of these instances.
     for m in models:
-        m.learner.store = _Timed(m.learner.store, totals, "buffer")
+        m.learner.store = _Timed(m.learner.store, totals, "buffer")  # type: ignore[method-assign]
+    trainer: OptionSelectors | SeedBatch
     if n_seeds == 1:
         trainer, batched = models[0], models[0].runner
-        trainer.train_step = _Timed(trainer.train_step, totals, "updates")
     else:
         batched = runner(per_seed * n_seeds)
         trainer = SeedBatch(models, batched)
-        trainer.train_step = _Timed(trainer.train_step, totals, "updates")
+    trainer.train_step = _Timed(trainer.train_step, totals, "updates")  # type: ignore[method-assign]
     batched.env.step = _Timed(batched.env.step, totals, "env")
-    batched.primitive_actions = _Timed(batched.primitive_actions, totals, "acting")
+    batched.primitive_actions = _Timed(batched.primitive_actions, totals, "acting")  # type: ignore[method-assign]
     start = time.perf_counter()
     trainer.learn(n_episodes)
     wall = time.perf_counter() - start

@@ -28,7 +28,8 @@ class EvaluationLog:
         if self.path is None:
             return self.last_mean
         buffer = io.BytesIO()
-        np.savez(buffer, timesteps=np.asarray(self.episodes), results=np.stack(self.results), **self.extra)
+        arrays = {"timesteps": np.asarray(self.episodes), "results": np.stack(self.results), **self.extra}
+        np.savez(buffer, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as its options
         atomic_write_bytes(self.path, buffer.getvalue())
         return float(self.results[-1].mean())
 

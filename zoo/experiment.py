@@ -33,7 +33,7 @@ from zoo.sweep_files import write_sweep
 from zoo.sweeps import add_runner_arguments, run_sweep
 from zoo.trust import add_trust_argument
 
-PRESETS = {
+PRESETS: dict[str, dict[str, Any]] = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
     "thesis": {"seeds": 15, "episodes": 15000, "skill_generations": None, "methods": "selector,ccea,ccea_d"},
     # The README's main job: a few minutes, with the coordinated selector beside the thesis' one.
@@ -46,15 +46,21 @@ PRESETS = {
 }
 # method -> the hyperparameter yml of a selector method (CCEA methods have none); any variant
 # of zoo/hyperparams/ablation.yml is a method too (its overrides on selector.yml)
-METHODS = {"selector": "selector", "selector_coordinated": "selector_coordinated", "ccea": None, "ccea_d": None}
+METHODS: dict[str, str | None] = {
+    "selector": "selector",
+    "selector_coordinated": "selector_coordinated",
+    "ccea": None,
+    "ccea_d": None,
+}
 
 
 def method_hyperparams(method: str, variants: dict[str, Any]) -> dict[str, Any]:
     """The hyperparameter mapping of a selector method: its yml, or an ablation variant's overrides."""
     from zoo.ablation import merge
 
-    if method in METHODS:
-        return load_hyperparams(METHODS[method], ENV_ID)
+    name = METHODS.get(method)
+    if name is not None:
+        return load_hyperparams(name, ENV_ID)
     return merge(load_hyperparams("selector", ENV_ID), variants[method] or {})
 
 
@@ -159,8 +165,10 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
         if preset["skill_generations"] is not None:
             hp_dict["generations"] = preset["skill_generations"]
         hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **task.env_kwargs}
-        hp = SkillHyperparams.from_dict(hp_dict)
-        lib, skill_results = train_skills(RoverConfig.from_dict(hp.env_kwargs), hp, seed=0, workers=args.workers)
+        skill_hp = SkillHyperparams.from_dict(hp_dict)
+        lib, skill_results = train_skills(
+            RoverConfig.from_dict(skill_hp.env_kwargs), skill_hp, seed=0, workers=args.workers
+        )
         (run_dir / "skills").mkdir()
         library = lib.save(run_dir / "skills" / "skills.npz")
         write_fitness_csv(run_dir / "skills" / "fitness.csv", skill_results)

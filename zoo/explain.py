@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -56,11 +57,12 @@ def explain(run_dir: Path, resolution: int = 60, out_dir: Path | None = None, ma
     def q_fn(obs: np.ndarray) -> np.ndarray:
         return model.q_values(np.repeat(obs[:, None], cfg.n_rovers, axis=1))
 
-    grids = []
-    for k in range(cfg.n_poi_types):
-        choices, _ = decision_grid(q_fn, lambda x, y, k=k: swept_observation(cfg, refs[k], k, x, y), xs, ys)
-        grids.append(choices)
-    grids = np.stack(grids)  # [types, agents, len(ys), len(xs)]
+    def sweep(k: int) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        return lambda x, y: swept_observation(cfg, refs[k], k, x, y)
+
+    grids = np.stack(
+        [decision_grid(q_fn, sweep(k), xs, ys)[0] for k in range(cfg.n_poi_types)]
+    )  # [types, agents, len(ys), len(xs)]
     names = run.library.names
     panel = plot_panel(
         out_dir / "decision_boundary_agent_0.png", grids[0, 0], xs, ys, names, "rover_0, next type 0", XLABEL, YLABEL

@@ -55,7 +55,7 @@ def scripted_baselines(spec: EnvSpec, library: Any, n_test: int) -> dict[str, An
     random = option_policy_returns(
         spec, library, lambda p, rng: rng.integers(0, len(library), p.needs_decision.shape), n_test, TEST_STARTS_SEED
     )
-    best, best_val = None, -np.inf
+    best, best_val = np.zeros(0, dtype=np.int64), -np.inf
     for perm in itertools.permutations(scripted, n_agents):
         fixed = np.array(perm)
         val = option_policy_returns(

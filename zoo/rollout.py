@@ -45,7 +45,9 @@ def main(argv: list[str] | None = None) -> None:
     save_paths_plot(config, np.stack(paths), reward, run_dir / "paths.png")
     import matplotlib.pyplot as plt
 
-    plt.imsave(run_dir / "frame.png", env.render())
+    frame = env.render()
+    assert frame is not None  # render_mode="rgb_array"
+    plt.imsave(run_dir / "frame.png", frame)
     print(f"scripted split team, seed {args.seed}: global reward {reward:.2f}")
     print(f"wrote {run_dir / 'paths.png'} and {run_dir / 'frame.png'}")
 

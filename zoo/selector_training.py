@@ -124,7 +124,7 @@ class SelectorRun:
         metadata = self.model.load_checkpoint(self.run_dir)
         self.seconds_before = float(metadata.get("seconds", 0.0))
         self.validation.restore(self.model.episodes_done)
-        if self.test.path.is_file():
+        if self.test.path is not None and self.test.path.is_file():
             self.test.restore(self.model.episodes_done)
 
     def train(self, progress: bool = True, resume: bool = False, stop_at: int | None = None) -> dict[str, Any]:

@@ -49,7 +49,7 @@ def _check(scores: np.ndarray, what: str) -> np.ndarray:
 
 
 def _intervals(
-    scores: dict[str, np.ndarray], func: Callable[[np.ndarray], np.ndarray], reps: int, seed: int
+    scores: dict[str, np.ndarray], func: Callable[..., np.ndarray], reps: int, seed: int
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     library, _ = _rliable()
     # rliable's stratified resampling draws from numpy's global generator (np.random.choice),
@@ -91,9 +91,11 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray, reps: int = BOOTSTR
     x, y = _check(x, "probability_of_improvement x"), _check(y, "probability_of_improvement y")
     if x.shape[1] != y.shape[1]:
         raise ValueError(f"probability_of_improvement: {x.shape[1]} tasks against {y.shape[1]}")
-    points, intervals = _intervals(
-        {"xy": [x, y]}, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]), reps, seed
-    )
+
+    def improvement(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.array([metrics.probability_of_improvement(a, b)])
+
+    points, intervals = _intervals({"xy": [x, y]}, improvement, reps, seed)  # type: ignore[dict-item]
     return Estimate(float(points["xy"][0]), float(intervals["xy"][0, 0]), float(intervals["xy"][1, 0]))
 
 

@@ -47,7 +47,12 @@ def rover_action(value: Any, agent: str) -> np.ndarray:
 class MultiRoverParallelEnv(ParallelEnv):
     """PettingZoo ParallelEnv over a `BatchedRoverCore` with one env."""
 
-    metadata = {"name": "multi_rover_v0", "render_modes": ["rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata: dict[str, Any] = {
+        "name": "multi_rover_v0",
+        "render_modes": ["rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(self, config: RoverConfig | None = None, render_mode: str | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

@@ -23,7 +23,7 @@ class BatchedEnv(Protocol):
     n_envs: int
     n_agents: int
 
-    def reset(self, **kwargs: Any) -> np.ndarray: ...
+    def reset(self, *args: Any, **kwargs: Any) -> np.ndarray: ...  # reset(**reset_kwargs) -> obs [B, N, D]
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]: ...
 

@@ -11,7 +11,7 @@ from options_rl.options.mlp import MLPPolicy
 from options_rl.validation import UserCodeError
 
 Policy = Callable[[np.ndarray], np.ndarray]
-Predicate = Callable[[np.ndarray], bool]
+Predicate = Callable[[np.ndarray], Any]  # obs [D] -> bool; batched: obs [M, D] -> [M] bool
 
 
 class SensorThreshold:
