@@ -216,74 +216,96 @@ class BatchedOptionRunner:
         if self._obs is None or self.done.all():
             raise RuntimeError("step() called before reset() or after the episodes ended")
         self._start(np.asarray(choices))
-        obs = self._obs
-        steps = 0
-        active = ~self.done  # envs whose episode goes on
-        team_return = np.zeros(self.env.n_envs)
-        team_discount = 1.0
-        agent_terminal = np.zeros(self.current.shape, dtype=bool)
+        seg = _Segment(self._obs, ~self.done, self.env.n_envs, self.current.shape)
         # Fast path (e.g. the rover core): no alive mask, every env running and every agent in
         # it; nothing of that changes inside this call, since an env's end ends the call.
-        fast = not self._env_has_alive and bool(self.alive.all()) and bool(active.all())
+        fast = not self._env_has_alive and bool(self.alive.all()) and bool(seg.active.all())
         while True:
-            actions = self.primitive_actions(obs, everyone=fast)
-            prev_obs = obs
-            obs, reward, terminated, truncated, info = self.env.step(actions)
-            obs = np.asarray(obs)
-            steps += 1
+            prev_obs = seg.obs
+            obs, reward, terminated, truncated, info = self.env.step(self.primitive_actions(prev_obs, everyone=fast))
+            seg.obs = np.asarray(obs)
+            seg.steps += 1
             reward = np.asarray(reward, dtype=np.float64)
             if reward.ndim == 1:
                 reward = reward[:, None]
             terminated = np.asarray(terminated, dtype=bool)
             truncated = np.asarray(truncated, dtype=bool)
-            if fast:
-                team_reward = reward.mean(axis=1)
-                self.episode_return += team_reward
-                team_return += team_discount * team_reward
-                team_discount *= self.gamma
-                self.option_return += self.discount * reward
-                self.discount *= self.gamma
-                self.elapsed += 1
-                ended = self._ended(prev_obs, obs, info)
-                finished_env = terminated | truncated
-                if finished_env.any():
-                    truncated = truncated & ~terminated
-                    ended = ended | finished_env[:, None]
-                    agent_terminal |= np.broadcast_to(terminated[:, None], ended.shape) & finished_env[:, None]
-                    self.alive &= ~finished_env[:, None]
-                    self._finish(terminated, truncated, finished_env)
-                    active = active & ~finished_env
-                if ended.any():
-                    break
-                continue
-            else:
-                live = active[:, None] & self.alive
-                team_reward = np.where(active, reward.mean(axis=1), 0.0)
-                self.episode_return += team_reward
-                team_return += team_discount * team_reward
-                team_discount *= self.gamma
-                self.option_return += np.where(live, self.discount * reward, 0.0)
-                self.discount = np.where(live, self.discount * self.gamma, self.discount)
-                self.elapsed += live
-                terminated = terminated & active
-                truncated = truncated & active & ~terminated
-                finished_env = terminated | truncated
-                still_alive = self._env_alive(info) & ~finished_env[:, None]
-                left = live & ~still_alive  # agents whose episode ended at this step
-                if left.any():
-                    agent_terminal |= left & self._agent_terminated(info, terminated)
-                ended = live & (self._ended(prev_obs, obs, info) | left)
-                self.alive &= still_alive | ~active[:, None]
-            self._finish(terminated, truncated, finished_env)
-            active = active & ~finished_env
-            if ended.any() or not active.any():  # (an env can end after all its agents have left)
+            advance = self._advance_everyone if fast else self._advance_live
+            ended, finished_env = advance(seg, prev_obs, reward, terminated, truncated, info)
+            if ended.any() or not seg.active.any():  # (an env can end after all its agents have left)
                 break
+        return self._decision_point(seg, info, ended, finished_env)
+
+    def _advance_everyone(
+        self,
+        seg: _Segment,
+        prev_obs: np.ndarray,
+        reward: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        info: dict[str, Any],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One primitive step's bookkeeping where every agent of every env runs (the fast
+        path); returns (options ended [B, N], envs finished [B])."""
+        team_reward = reward.mean(axis=1)
+        seg.add_team_reward(team_reward, self.gamma)
+        self.episode_return += team_reward
+        self.option_return += self.discount * reward
+        self.discount *= self.gamma
+        self.elapsed += 1
+        ended = self._ended(prev_obs, seg.obs, info)
+        finished_env = terminated | truncated
+        if finished_env.any():
+            ended = ended | finished_env[:, None]
+            seg.agent_terminal |= np.broadcast_to(terminated[:, None], ended.shape) & finished_env[:, None]
+            self.alive &= ~finished_env[:, None]
+            self._finish(terminated, truncated & ~terminated, finished_env)
+            seg.active = seg.active & ~finished_env
+        return ended, finished_env
+
+    def _advance_live(
+        self,
+        seg: _Segment,
+        prev_obs: np.ndarray,
+        reward: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        info: dict[str, Any],
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """One primitive step's bookkeeping for the agents still in running envs (envs that
+        ended, agents that left: untouched); returns (options ended [B, N], envs finished [B])."""
+        active = seg.active
+        live = active[:, None] & self.alive
+        team_reward = np.where(active, reward.mean(axis=1), 0.0)
+        seg.add_team_reward(team_reward, self.gamma)
+        self.episode_return += team_reward
+        self.option_return += np.where(live, self.discount * reward, 0.0)
+        self.discount = np.where(live, self.discount * self.gamma, self.discount)
+        self.elapsed += live
+        terminated = terminated & active
+        truncated = truncated & active & ~terminated
+        finished_env = terminated | truncated
+        still_alive = self._env_alive(info) & ~finished_env[:, None]
+        left = live & ~still_alive  # agents whose episode ended at this step
+        if left.any():
+            seg.agent_terminal |= left & self._agent_terminated(info, terminated)
+        ended = live & (self._ended(prev_obs, seg.obs, info) | left)
+        self.alive &= still_alive | ~active[:, None]
+        self._finish(terminated, truncated, finished_env)
+        seg.active = active & ~finished_env
+        return ended, finished_env
+
+    def _decision_point(
+        self, seg: _Segment, info: dict[str, Any], ended: np.ndarray, finished_env: np.ndarray
+    ) -> DecisionPoint:
+        """Where a step ends: who decides next, the ended options' returns and durations."""
+        obs = seg.obs
         self._obs = obs
         next_obs = obs  # an env that ended and auto-reset reports its final observation in info
         final = info.get("final_obs") if isinstance(info, dict) else None
         if final is not None and finished_env.any():
             next_obs = np.where(finished_env[:, None, None], np.asarray(final), obs)
-        self.needs_decision = ended & self.alive & active[:, None]
+        self.needs_decision = ended & self.alive & seg.active[:, None]
         return DecisionPoint(
             obs,
             self.needs_decision.copy(),
@@ -292,13 +314,13 @@ class BatchedOptionRunner:
             self.done.copy(),
             self.episode_return.copy(),
             info,
-            steps,
+            seg.steps,
             terminated=self.terminated.copy(),
             truncated=self.truncated.copy(),
-            team_return=team_return,
+            team_return=seg.team_return,
             ended=ended,
             alive=self.alive.copy(),
-            agent_terminal=agent_terminal,
+            agent_terminal=seg.agent_terminal,
             next_obs=next_obs,
         )
 
@@ -404,3 +426,19 @@ class BatchedOptionRunner:
             if sel.any():
                 fired[sel] = option.terminates_batch(obs[sel])
         return fired
+
+
+class _Segment:
+    """The state of one `step` call: observations now [B, N, D], which envs still run [B],
+    primitive steps so far, the team's discounted return [B] and which agents left by
+    termination [B, N]."""
+
+    def __init__(self, obs: np.ndarray, active: np.ndarray, n_envs: int, shape: tuple[int, int]) -> None:
+        self.obs, self.active, self.steps = obs, active, 0
+        self.team_return = np.zeros(n_envs)
+        self.team_discount = 1.0
+        self.agent_terminal = np.zeros(shape, dtype=bool)
+
+    def add_team_reward(self, team_reward: np.ndarray, gamma: float) -> None:
+        self.team_return += self.team_discount * team_reward
+        self.team_discount *= gamma
