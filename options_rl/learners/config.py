@@ -71,16 +71,20 @@ class SelectorConfig:
     td_lambda: float = 0.8  # target "lambda": lambda-returns over option decisions (1 = MC)
 
     def __post_init__(self) -> None:
-        def label(name: str) -> str:
-            return f"SelectorConfig.{name}"
+        self._check_choices()
+        self._check_sizes()
+        self._check_reals()
+        self._check_combinations()
 
-        def fail(name: str, why: str) -> None:
-            raise ValueError(f"{label(name)}={getattr(self, name)!r}: {why}")
+    @staticmethod
+    def _label(name: str) -> str:
+        return f"SelectorConfig.{name}"
 
-        def setv(name: str, value: Any) -> None:
-            object.__setattr__(self, name, value)
+    def _set(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
 
-        setv("hidden_sizes", check_int_list(label("hidden_sizes"), self.hidden_sizes, 1, MAX_HIDDEN))
+    def _check_choices(self) -> None:
+        self._set("hidden_sizes", check_int_list(self._label("hidden_sizes"), self.hidden_sizes, 1, MAX_HIDDEN))
         for name, choices in (
             ("target", TARGETS),
             ("replay", REPLAYS),
@@ -90,68 +94,61 @@ class SelectorConfig:
             ("parameter_sharing", SHARING),
             ("team_exploration_timing", TEAM_TIMINGS),
         ):
-            check_choice(label(name), getattr(self, name), choices)
+            check_choice(self._label(name), getattr(self, name), choices)
         for name in ("double_q", "lenient"):
-            setv(name, check_bool(label(name), getattr(self, name)))
-        setv(
-            "buffer_size",
-            check_int(
-                label("buffer_size"),
-                self.buffer_size,
-                1,
-                MAX_BUFFER,
-                f" ({MAX_BUFFER:,} transitions of 8 agents with 12 features already need "
-                f"{bytes_text(MAX_BUFFER * 8 * 12 * 4 * 2)})",
-            ),
+            self._set(name, check_bool(self._label(name), getattr(self, name)))
+
+    def _check_sizes(self) -> None:
+        memory = (
+            f" ({MAX_BUFFER:,} transitions of 8 agents with 12 features already need "
+            f"{bytes_text(MAX_BUFFER * 8 * 12 * 4 * 2)})"
         )
-        setv("batch_size", check_int(label("batch_size"), self.batch_size, 1, MAX_BATCH))
-        setv("target_update_interval", check_int(label("target_update_interval"), self.target_update_interval, 1))
+        self._set("buffer_size", check_int(self._label("buffer_size"), self.buffer_size, 1, MAX_BUFFER, memory))
+        bounds: tuple[tuple[str, int, int | None], ...] = (
+            ("batch_size", 1, MAX_BATCH),
+            ("target_update_interval", 1, None),
+            ("learning_starts", 0, None),
+            ("mixer_embed", 1, MAX_HIDDEN),
+        )
         if self.n_parallel_episodes is not None:
-            setv(
-                "n_parallel_episodes",
-                check_int(label("n_parallel_episodes"), self.n_parallel_episodes, 1, MAX_PARALLEL),
-            )
-        setv("learning_starts", check_int(label("learning_starts"), self.learning_starts, 0))
-        setv("mixer_embed", check_int(label("mixer_embed"), self.mixer_embed, 1, MAX_HIDDEN))
+            bounds += (("n_parallel_episodes", 1, MAX_PARALLEL),)
+        for name, low, high in bounds:
+            self._set(name, check_int(self._label(name), getattr(self, name), low, high))
+
+    def _check_reals(self) -> None:
+        # (name, low, high, low open); None values are allowed where the field's default is None.
         # A learning rate above 1 diverges Adam on any task: refuse it rather than train NaNs.
-        setv("learning_rate", check_real(label("learning_rate"), self.learning_rate, 0.0, 1.0, low_open=True))
-        if self.learning_rate_final is not None:
-            setv(
-                "learning_rate_final",
-                check_real(label("learning_rate_final"), self.learning_rate_final, 0.0, 1.0, low_open=True),
-            )
-        for name in (
-            "gamma",
-            "exploration_initial_eps",
-            "exploration_final_eps",
-            "exploration_fraction",
-            "per_beta_initial",
-            "committed_exploration",
-            "team_exploration",
-            "td_lambda",
-        ):
-            setv(name, check_real(label(name), getattr(self, name), 0.0, 1.0))
-        for name in ("committed_exploration_final", "team_exploration_final"):
-            if getattr(self, name) is not None:
-                setv(name, check_real(label(name), getattr(self, name), 0.0, 1.0))
-        setv(
-            "updates_per_episode",
-            check_real(
-                label("updates_per_episode"), self.updates_per_episode, 0.0, MAX_UPDATES_PER_EPISODE, low_open=True
-            ),
+        bounds = (
+            ("learning_rate", 0.0, 1.0, True),
+            ("learning_rate_final", 0.0, 1.0, True),
+            ("gamma", 0.0, 1.0, False),
+            ("exploration_initial_eps", 0.0, 1.0, False),
+            ("exploration_final_eps", 0.0, 1.0, False),
+            ("exploration_fraction", 0.0, 1.0, False),
+            ("per_beta_initial", 0.0, 1.0, False),
+            ("committed_exploration", 0.0, 1.0, False),
+            ("team_exploration", 0.0, 1.0, False),
+            ("td_lambda", 0.0, 1.0, False),
+            ("committed_exploration_final", 0.0, 1.0, False),
+            ("team_exploration_final", 0.0, 1.0, False),
+            ("updates_per_episode", 0.0, MAX_UPDATES_PER_EPISODE, True),
+            ("hysteretic_weight", 0.0, 1.0, True),
+            ("hysteretic_weight_final", 0.0, 1.0, True),
+            ("leniency_k", 0.0, 1e6, True),
+            ("leniency_decay", 0.0, 1.0, True),
+            ("per_alpha", 0.0, 10.0, False),
+            ("per_eps", 0.0, 1.0, True),
         )
-        setv(
-            "hysteretic_weight", check_real(label("hysteretic_weight"), self.hysteretic_weight, 0.0, 1.0, low_open=True)
-        )
-        if self.hysteretic_weight_final is not None:
-            setv(
-                "hysteretic_weight_final",
-                check_real(label("hysteretic_weight_final"), self.hysteretic_weight_final, 0.0, 1.0, low_open=True),
-            )
-        setv("leniency_k", check_real(label("leniency_k"), self.leniency_k, 0.0, 1e6, low_open=True))
-        setv("leniency_decay", check_real(label("leniency_decay"), self.leniency_decay, 0.0, 1.0, low_open=True))
-        setv("per_alpha", check_real(label("per_alpha"), self.per_alpha, 0.0, 10.0))
-        setv("per_eps", check_real(label("per_eps"), self.per_eps, 0.0, 1.0, low_open=True))
+        for name, low, high, low_open in bounds:
+            value = getattr(self, name)
+            if value is None and name.endswith("_final"):
+                continue
+            self._set(name, check_real(self._label(name), value, low, high, low_open=low_open))
+
+    def _check_combinations(self) -> None:
+        def fail(name: str, why: str) -> None:
+            raise ValueError(f"{self._label(name)}={getattr(self, name)!r}: {why}")
+
         if self.mixer != "none" and (self.target != "mc" or self.replay != "uniform"):
             fail(
                 "mixer",
