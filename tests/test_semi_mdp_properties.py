@@ -224,6 +224,31 @@ def rows_key(agent, obs, option):
     return (int(agent), round(float(obs[0]), 6), round(float(obs[1]), 9), int(option))
 
 
+def check_smdp_targets(a, got, expected, e: Episodes, thresholds, gamma: float, runner) -> None:
+    """The learner's SMDP target at the collected rows a (got: row index by key; expected: the
+    reference's runs by key): r + (1 - terminal) gamma^k max over allowed Q(s', .)."""
+    n_options = len(thresholds)
+    q_fixed = np.array([1.0, -2.0, 4.0])[:n_options]
+
+    class FixedQ(torch.nn.Module):
+        def forward(self, x):
+            return torch.as_tensor(q_fixed, dtype=torch.float32).expand(*x.shape[:-1], n_options)
+
+    batch = {
+        "rewards": torch.as_tensor(a.returns[None], dtype=torch.float32),
+        "dones": torch.as_tensor(a.terminal[None], dtype=torch.float32),
+        "discounts": torch.as_tensor((gamma**a.durations)[None], dtype=torch.float32),
+        "next_observations": torch.as_tensor(a.next_observations[None]),
+    }
+    targets = td_targets(FixedQ(), FixedQ(), batch, SelectorConfig(target="smdp"), runner.action_mask).numpy()[0]
+    for key, r in expected.items():
+        m = got[key]
+        feature = e.features[key[0], r["s1"], r["i"]]
+        best = max(q for q, th in zip(q_fixed, thresholds) if feature >= th)
+        want = r["ret"] + (0.0 if r["terminal"] else gamma ** r["dur"] * best)
+        np.testing.assert_allclose(targets[m], want, rtol=1e-5, atol=1e-5)
+
+
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -265,26 +290,7 @@ def test_targets_equal_the_reference_on_random_semi_mdps(monkeypatch, seed, gamm
         assert a.durations[m] == r["dur"] and bool(a.terminal[m]) == r["terminal"]
         np.testing.assert_allclose(a.next_observations[m], e.obs(key[0], r["i"], r["s1"]), rtol=1e-6)
 
-    # the learner's SMDP target at these rows: r + (1 - terminal) gamma^k max over allowed Q(s', .)
-    q_fixed = np.array([1.0, -2.0, 4.0])[:n_options]
-
-    class FixedQ(torch.nn.Module):
-        def forward(self, x):
-            return torch.as_tensor(q_fixed, dtype=torch.float32).expand(*x.shape[:-1], n_options)
-
-    batch = {
-        "rewards": torch.as_tensor(a.returns[None], dtype=torch.float32),
-        "dones": torch.as_tensor(a.terminal[None], dtype=torch.float32),
-        "discounts": torch.as_tensor((gamma**a.durations)[None], dtype=torch.float32),
-        "next_observations": torch.as_tensor(a.next_observations[None]),
-    }
-    targets = td_targets(FixedQ(), FixedQ(), batch, SelectorConfig(target="smdp"), runner.action_mask).numpy()[0]
-    for key, r in expected.items():
-        m = got[key]
-        feature = e.features[key[0], r["s1"], r["i"]]
-        best = max(q for q, th in zip(q_fixed, thresholds) if feature >= th)
-        want = r["ret"] + (0.0 if r["terminal"] else gamma ** r["dur"] * best)
-        np.testing.assert_allclose(targets[m], want, rtol=1e-5, atol=1e-5)
+    check_smdp_targets(a, got, expected, e, thresholds, gamma, runner)
 
     for target in ("mc", "lambda"):
         batch_t, _ = collect(e, thresholds, max_steps, gamma, target, lam, False, monkeypatch)

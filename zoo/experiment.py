@@ -156,23 +156,7 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
             "skills": str(args.skills) if args.skills else "trained here",
         },
     )
-    library = args.skills
-    if library is None:
-        from zoo.plot import plot_fitness, write_fitness_csv
-        from zoo.skill_training import SkillHyperparams, train_skills
-
-        hp_dict = load_hyperparams("skills", ENV_ID)
-        if preset["skill_generations"] is not None:
-            hp_dict["generations"] = preset["skill_generations"]
-        hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **task.env_kwargs}
-        skill_hp = SkillHyperparams.from_dict(hp_dict)
-        lib, skill_results = train_skills(
-            RoverConfig.from_dict(skill_hp.env_kwargs), skill_hp, seed=0, workers=args.workers
-        )
-        (run_dir / "skills").mkdir()
-        library = lib.save(run_dir / "skills" / "skills.npz")
-        write_fitness_csv(run_dir / "skills" / "fitness.csv", skill_results)
-        plot_fitness(run_dir / "skills" / "fitness.png", skill_results)
+    library = args.skills if args.skills is not None else train_experiment_skills(run_dir, preset, task, args.workers)
     skills = str(Path(library).resolve())
     jobs: list[Job] = []
     for method in methods:
@@ -195,6 +179,25 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
     meta = {"preset": args.name, "methods": methods, "episodes": episodes, "task": task.name}
     write_sweep(run_dir, jobs, meta)
     return run_dir, jobs, meta
+
+
+def train_experiment_skills(run_dir: Path, preset: dict[str, Any], task: Any, workers: int) -> Path:
+    """Algorithm 1's skills for the task (the preset's generations), saved with their fitness
+    curves under run_dir/skills; returns the library's path."""
+    from zoo.plot import plot_fitness, write_fitness_csv
+    from zoo.skill_training import SkillHyperparams, train_skills
+
+    hp_dict = load_hyperparams("skills", ENV_ID)
+    if preset["skill_generations"] is not None:
+        hp_dict["generations"] = preset["skill_generations"]
+    hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **task.env_kwargs}
+    skill_hp = SkillHyperparams.from_dict(hp_dict)
+    lib, skill_results = train_skills(RoverConfig.from_dict(skill_hp.env_kwargs), skill_hp, seed=0, workers=workers)
+    (run_dir / "skills").mkdir()
+    library = lib.save(run_dir / "skills" / "skills.npz")
+    write_fitness_csv(run_dir / "skills" / "fitness.csv", skill_results)
+    plot_fitness(run_dir / "skills" / "fitness.png", skill_results)
+    return Path(library)
 
 
 def ccea_jobs(

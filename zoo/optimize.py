@@ -217,7 +217,7 @@ class SelectorTrials:
         return float(sum(scores) / len(scores))
 
 
-def main(argv: list[str] | None = None) -> Any:
+def parse_arguments(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m zoo.optimize", description=__doc__.split("\n")[0])
     parser.add_argument("--algo", default="selector_coordinated", help="the learner preset (a zoo/hyperparams yml)")
     parser.add_argument("--env", default=DEFAULT_ENV_ID, action=TrustedEnv)
@@ -246,7 +246,11 @@ def main(argv: list[str] | None = None) -> Any:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="fixed overrides of the base")
     parser.add_argument("--seed", type=int, default=None, help="the sampler's seed")
     add_runner_arguments(parser)
-    args = parser.parse_args(argv)
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> Any:
+    args = parse_arguments(argv)
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -274,6 +278,31 @@ def main(argv: list[str] | None = None) -> Any:
             f"must be a multiple of eval_every={hp.eval_every}"
         )
     budgets = [step * (k + 1) for k in range(args.n_evaluations)]
+    study = open_study(args, study_name, storage)
+    runner = runner_from_args(args, "trial seeds")
+    runner.reuse_pool, runner.progress = True, False
+    trials = SelectorTrials(
+        base, space, str(Path(args.skills).resolve()), args.env, folder, args.n_seeds_per_trial, runner
+    )
+    try:
+        study.optimize(
+            staged_objective(trials, budgets),
+            n_trials=args.n_trials,
+            n_jobs=args.n_jobs,
+            callbacks=stop_callbacks(args.max_total_trials),
+            catch=(),
+        )
+    except KeyboardInterrupt:
+        print("interrupted: the study keeps every finished trial; run the same command to go on", file=sys.stderr)
+    finally:
+        runner.close()
+    return write_report(study, base, args.env, folder)
+
+
+def open_study(args: argparse.Namespace, study_name: str, storage: Any) -> Any:
+    """The study (created or loaded), its dead trials marked failed and queued again."""
+    import optuna
+
     study = optuna.create_study(
         study_name=study_name,
         storage=storage,
@@ -285,27 +314,17 @@ def main(argv: list[str] | None = None) -> Any:
     stale = fail_stale_trials(study)
     if stale:
         print(f"trials {stale} had died while running (their process is gone): marked failed and queued again")
-    runner = runner_from_args(args, "trial seeds")
-    runner.reuse_pool, runner.progress = True, False
-    trials = SelectorTrials(
-        base, space, str(Path(args.skills).resolve()), args.env, folder, args.n_seeds_per_trial, runner
-    )
-    callbacks = []
-    if args.max_total_trials is not None:
-        callbacks.append(
-            optuna.study.MaxTrialsCallback(
-                args.max_total_trials, states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
-            )
-        )
-    try:
-        study.optimize(
-            staged_objective(trials, budgets), n_trials=args.n_trials, n_jobs=args.n_jobs, callbacks=callbacks, catch=()
-        )
-    except KeyboardInterrupt:
-        print("interrupted: the study keeps every finished trial; run the same command to go on", file=sys.stderr)
-    finally:
-        runner.close()
-    return write_report(study, base, args.env, folder)
+    return study
+
+
+def stop_callbacks(max_total_trials: int | None) -> list[Any]:
+    """Optuna's MaxTrialsCallback where the study (all processes) has a trial budget."""
+    import optuna
+
+    if max_total_trials is None:
+        return []
+    states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    return [optuna.study.MaxTrialsCallback(max_total_trials, states=states)]
 
 
 def best_hyperparams(study: Any, base: dict[str, Any], env_id: str, trial: Any = None) -> dict[str, Any]:

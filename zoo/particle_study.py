@@ -153,7 +153,11 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--n-test", type=positive_int, default=1000)
     add_runner_arguments(parser)
     parser.add_argument("--out", type=Path, default=None, help="also copy the table here (e.g. docs/results)")
-    args = parser.parse_args(argv)
+    return run_study(parser.parse_args(argv))
+
+
+def run_study(args: argparse.Namespace) -> Path:
+    """Build (or reuse) the skills, run every method's seeds and the baselines, write the table."""
     seeds = resolve_seeds(args, list(range(5)))
     methods = args.methods.split(",")
     unknown = [m for m in methods if m not in (*METHODS, "flat_ppo")]
@@ -185,31 +189,48 @@ def main(argv: list[str] | None = None) -> Path:
     baselines = scripted_baselines(spec, library, args.n_test)
     episodes = hps["independent"].n_episodes
     max_cycles = int(env_kwargs.get("max_cycles", 25))
+    jobs = study_jobs(out, methods, seeds, hps, str(Path(library_path).resolve()), episodes * max_cycles, args.n_test)
+    results = runner.run(jobs).results
+    if any(r.get("interrupted") for r in results):
+        raise RunInterrupted(f"interrupted; the selector runs keep their checkpoints under {out}", EXIT_SIGINT)
+    write_results(out, results, baselines, episodes, max_cycles, args, start)
+    return out
+
+
+def study_jobs(
+    out: Path, methods: list[str], seeds: list[int], hps: dict[str, Any], skills: str, env_steps: int, n_test: int
+) -> list[Job]:
+    """One job per method and seed, each in its own run folder under `out`."""
     jobs = []
     for method in methods:
         for seed in seeds:
             run_dir = out / method / f"seed_{seed}"
             run_dir.mkdir(parents=True)
             if method == "flat_ppo":
+                env_kwargs = hps["independent"].env_kwargs
+                kwargs = {"seed": seed, "env_kwargs": env_kwargs, "env_steps": env_steps, "n_test": n_test}
                 jobs.append(
                     Job(
                         "zoo.particle_study:flat_ppo_job",
-                        {
-                            "seed": seed,
-                            "env_kwargs": env_kwargs,
-                            "env_steps": episodes * max_cycles,
-                            "n_test": args.n_test,
-                            "run_dir": str(run_dir),
-                        },
+                        {**kwargs, "run_dir": str(run_dir)},
                         label=f"{method} seed {seed}",
                     )
                 )
-                continue
-            skills = str(Path(library_path).resolve())
-            jobs.append(selector_job(run_dir, skills, hps[method], seed, method=method, env_id=ENV_ID))
-    results = runner.run(jobs).results
-    if any(r.get("interrupted") for r in results):
-        raise RunInterrupted(f"interrupted; the selector runs keep their checkpoints under {out}", EXIT_SIGINT)
+            else:
+                jobs.append(selector_job(run_dir, skills, hps[method], seed, method=method, env_id=ENV_ID))
+    return jobs
+
+
+def write_results(
+    out: Path,
+    results: list[dict[str, Any]],
+    baselines: dict[str, Any],
+    episodes: int,
+    max_cycles: int,
+    args: argparse.Namespace,
+    start: float,
+) -> None:
+    """results.csv and the table particle_spread.md (copied to --out where given), printed."""
     csv_rows = ["method,seed,test_mean,seconds"] + [
         f"{r['method']},{r['seed']},{r['test_mean']:.4f},{r['seconds']:.1f}" for r in results
     ]
@@ -233,7 +254,6 @@ def main(argv: list[str] | None = None) -> Path:
         args.out.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(out / "particle_spread.md", args.out / "particle_spread.md")
     print(text)
-    return out
 
 
 if __name__ == "__main__":
