@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from zoo.progress import progress_bar
-from zoo.sweep_files import load_result, save_result
+from zoo.result_files import load_result, save_result
 from zoo.trust import TRUST_VARIABLE
 
 BACKENDS = ("local", "ray")
