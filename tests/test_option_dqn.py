@@ -16,6 +16,15 @@ from tests.tiny_envs import StepLine, move_right
 
 GAMMA = 0.5
 OPTIONS = [Option(move_right, name="two", max_steps=2), Option(move_right, name="one", max_steps=1)]
+# what DQN and QR-DQN learn the corridor with
+LEARNING = dict(
+    learning_starts=50,
+    exploration_fraction=0.5,
+    exploration_final_eps=0.3,
+    train_freq=1,
+    target_update_interval=25,
+    learning_rate=3e-3,
+)
 
 
 def q_at_start(model) -> np.ndarray:
@@ -30,19 +39,7 @@ def test_dqn_on_the_option_wrapper_learns_gamma_to_the_k_values():
     # DQN learns gamma * 1 = 0.5). Q(0, one) = gamma * V(1), V(1) = max(Q(1, two) = gamma * 1
     # inside the option, Q(1, one) = gamma * V(2) = 0.5) = 0.5, so Q(0, one) = 0.25 too.
     env = OptionWrapper(StepLine(), OPTIONS, gamma=GAMMA)
-    model = OptionDQN(
-        "MlpPolicy",
-        env,
-        gamma=GAMMA,
-        learning_starts=50,
-        exploration_fraction=0.5,
-        exploration_final_eps=0.3,
-        train_freq=1,
-        target_update_interval=25,
-        learning_rate=3e-3,
-        policy_kwargs={"net_arch": [32]},
-        seed=0,
-    ).learn(3000)
+    model = OptionDQN("MlpPolicy", env, gamma=GAMMA, **LEARNING, policy_kwargs={"net_arch": [32]}, seed=0).learn(3000)
     np.testing.assert_allclose(q_at_start(model), [0.25, 0.25], atol=0.04)
     assert isinstance(model.replay_buffer, OptionReplayBuffer)
     durations = model.replay_buffer.durations[: model.replay_buffer.size(), 0]
@@ -85,12 +82,7 @@ def test_qr_dqn_from_sb3_contrib_learns_gamma_to_the_k_values_with_the_option_bu
         gamma=GAMMA,
         replay_buffer_class=OptionReplayBuffer,
         replay_buffer_kwargs={"gamma": GAMMA},
-        learning_starts=50,
-        exploration_fraction=0.5,
-        exploration_final_eps=0.3,
-        train_freq=1,
-        target_update_interval=25,
-        learning_rate=3e-3,
+        **LEARNING,
         policy_kwargs={"net_arch": [32], "n_quantiles": 11},
         seed=0,
     ).learn(3000)
