@@ -142,3 +142,16 @@ def test_the_batched_decorator_marks_a_function_called_once_for_all_agents():
         warnings.simplefilter("error")
         np.testing.assert_array_equal(option.act_batch(np.zeros((5, 2))), [2] * 5)
     assert calls == [(5, 2)]
+
+
+def test_the_horizon_is_found_through_wrappers_or_given():
+    from options_rl.wrappers.protocol import find_horizon
+    from tests.tiny_parallel_envs import Wrapped, line_world_without_horizon
+
+    assert find_horizon(Wrapped(LineWorld(max_cycles=7))) == 7
+    assert VectorParallelEnv([lambda: Wrapped(LineWorld(max_cycles=7))]).horizon == 7
+    assert find_horizon(line_world_without_horizon()) is None
+    runner = BatchedOptionRunner(VectorParallelEnv([line_world_without_horizon]), line_options(), horizon=8)
+    assert runner.horizon == 8
+    with pytest.raises(ValueError, match="horizon=0"):
+        BatchedOptionRunner(VectorParallelEnv([LineWorld]), line_options(), horizon=0)

@@ -132,3 +132,26 @@ def test_an_error_in_a_scripted_option_keeps_its_traceback_and_leaves_no_run_fol
         train.main([*args, "-f", str(tmp_path / "logs"), "--no-progress"])
     assert isinstance(caught.value.__cause__, RuntimeError)  # the skill's own traceback
     assert list((tmp_path / "logs" / "selector").iterdir()) == []
+
+
+def test_a_horizon_the_env_does_not_give_is_taken_from_the_command_line(tmp_path):
+    import yaml
+    from gymnasium import spaces
+
+    from options_rl.options import OptionLibrary
+    from tests.test_library_kinds import OBS
+    from tests.tiny_parallel_envs import line_options
+    from zoo import train
+
+    lib = OptionLibrary(line_options(), observation_space=OBS, action_space=spaces.Discrete(3)).save(tmp_path / "l.npz")
+    env = "tests.tiny_parallel_envs:line_world_without_horizon"
+    hyperparams = tmp_path / "hp.yml"
+    selector = {"committed_exploration": 0.5, "n_parallel_episodes": 4, "learning_starts": 4, "batch_size": 8}
+    hp = {"n_episodes": 8, "eval_every": 4, "n_eval_episodes": 4, "n_test_episodes": 4, "test_every": 8}
+    hyperparams.write_text(yaml.safe_dump({env: {**hp, "selector": selector}}))
+    args = ["selector", "--env", env, "--skills", str(lib), "--hyperparams", str(hyperparams), "--horizon", "8"]
+    train.main([*args, "-f", str(tmp_path / "logs"), "--no-progress"])
+    (run,) = (tmp_path / "logs" / "selector").iterdir()
+    assert (run / "model.zip").is_file()
+    config = yaml.safe_load((run / "config.yml").read_text())
+    assert config.get("horizon", config.get("hyperparams", {}).get("horizon")) == 8, config

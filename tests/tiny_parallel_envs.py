@@ -116,15 +116,42 @@ def buggy_line_world(length: int = 5) -> LineWorld:
 
 
 class _NoHorizon:
-    """LineWorld seen through a wrapper that hides its max_cycles (as many envs' wrappers do)."""
+    """LineWorld seen through a wrapper that hides its max_cycles and the env inside it: an
+    env that does not say how long its episodes are."""
 
     def __init__(self, env: LineWorld) -> None:
         self._env = env
 
     def __getattr__(self, name: str):
-        if name == "max_cycles":
+        if name in ("max_cycles", "unwrapped", "env"):
             raise AttributeError(name)
         return getattr(self._env, name)
+
+
+class Wrapped:
+    """LineWorld inside a wrapper that does not forward max_cycles, as many wrappers: the
+    horizon is found through `env` / `unwrapped`."""
+
+    def __init__(self, env: LineWorld) -> None:
+        self.env = env
+        self.possible_agents = env.possible_agents
+        self.metadata = env.metadata
+
+    def reset(self, *args, **kwargs):
+        return self.env.reset(*args, **kwargs)
+
+    def step(self, actions):
+        return self.env.step(actions)
+
+    def observation_space(self, agent):
+        return self.env.observation_space(agent)
+
+    def action_space(self, agent):
+        return self.env.action_space(agent)
+
+    @property
+    def agents(self):
+        return self.env.agents
 
 
 def line_world_without_horizon(length: int = 5) -> LineWorld:

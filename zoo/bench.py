@@ -267,7 +267,9 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
     spec, per_seed = EnvSpec("MultiRover-v0"), hp.selector.parallel_episodes
 
     def runner(n_envs: int):
-        return make_runner(spec, options, hp.decision_mode, n_envs, hp.decision_period, hp.selector.gamma)
+        return make_runner(
+            spec, options, hp.decision_mode, n_envs, hp.decision_period, hp.selector.gamma, horizon=hp.horizon
+        )
 
     models = [OptionSelectors(runner(per_seed), config=hp.selector, seed=s) for s in range(n_seeds)]
     totals = dict.fromkeys(("env", "acting", "buffer", "updates"), 0.0)

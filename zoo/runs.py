@@ -38,7 +38,9 @@ class LoadedRun:
 
     def runner(self, n_envs: int, env_wrapper=None) -> BatchedOptionRunner:
         hp = self.hyperparams
-        runner = make_runner(self.spec, self.library, hp.decision_mode, n_envs, hp.decision_period, hp.selector.gamma)
+        runner = make_runner(
+            self.spec, self.library, hp.decision_mode, n_envs, hp.decision_period, hp.selector.gamma, horizon=hp.horizon
+        )
         if env_wrapper is not None:
             runner.env = env_wrapper(runner.env)
         return runner

@@ -79,6 +79,7 @@ def _train_group(runs: list[SelectorRun], sessions: list[Any]) -> None:
         hp.selector.parallel_episodes * len(runs),
         hp.decision_period,
         hp.selector.gamma,
+        hp.horizon,
     )
     batch = SeedBatch([r.model for r in runs], runner)
     try:

@@ -39,14 +39,16 @@ class SelectorRunHyperparams:
     n_test_episodes: int = 1000  # test episodes on the held-out TEST_STARTS_SEED starts
     test_every: int = 1000  # episodes between tests (for sample-efficiency curves); the last one is the final test
     checkpoint_every: int = 2500
+    horizon: int | None = None  # primitive steps per episode, where the env does not say (max_cycles)
     selector: SelectorConfig = SelectorConfig()
 
     def __post_init__(self) -> None:
         def label(name: str) -> str:
             return f"selector hyperparameter {name}"
 
-        if self.decision_period is not None:
-            object.__setattr__(self, "decision_period", check_int(label("decision_period"), self.decision_period, 1))
+        for name in ("decision_period", "horizon"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
         check_choice(label("decision_mode"), self.decision_mode, DECISION_MODES)
         for name in (
             "n_episodes",
@@ -89,6 +91,7 @@ def make_runner(
     n_envs: int,
     period: int | None = None,
     gamma: float = 1.0,
+    horizon: int | None = None,
 ) -> BatchedOptionRunner:
     """The env's batched form running the library's options; in termination mode the domain's
     sync event (for the rovers: the sequence advanced) makes every agent of an env choose again."""
@@ -99,6 +102,7 @@ def make_runner(
         period=period,
         gamma=gamma,
         sync_event=spec.sync_event(),
+        horizon=horizon,
     )
 
 
@@ -119,7 +123,10 @@ def make_test_runners(
 ) -> list[BatchedOptionRunner]:
     """Runners for the hp.n_test_episodes test episodes, in batches of `chunk` envs."""
     sizes = [min(chunk, hp.n_test_episodes - lo) for lo in range(0, hp.n_test_episodes, chunk)]
-    return [make_runner(spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma) for n in sizes]
+    return [
+        make_runner(spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma, horizon=hp.horizon)
+        for n in sizes
+    ]
 
 
 def test_returns(model: OptionSelectors, runners: list[BatchedOptionRunner]) -> np.ndarray:

@@ -66,10 +66,16 @@ class SelectorRun:
         self.library = self.spec.load_library(library_path)
         gamma = hp.selector.gamma
         runner = make_runner(
-            self.spec, self.library, hp.decision_mode, hp.selector.parallel_episodes, hp.decision_period, gamma
+            self.spec,
+            self.library,
+            hp.decision_mode,
+            hp.selector.parallel_episodes,
+            hp.decision_period,
+            gamma,
+            hp.horizon,
         )
         self.eval_runner = make_runner(
-            self.spec, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma
+            self.spec, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma, hp.horizon
         )
         self.model = OptionSelectors(runner, config=hp.selector, seed=self.seed, device=device)
         self.validation = EvaluationLog(self.run_dir / "evaluations.npz")

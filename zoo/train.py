@@ -170,10 +170,12 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
 
 
 def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any]:
-    """The yml entry of the env id, with --set, --n-episodes and --env-kwargs applied."""
+    """The yml entry of the env id, with --set, --n-episodes, --horizon and --env-kwargs applied."""
     hp_dict = apply_overrides(load_hyperparams("selector", env_id, args.hyperparams), args.set)
     if args.n_episodes is not None:
         hp_dict["n_episodes"] = args.n_episodes
+    if args.horizon is not None:
+        hp_dict["horizon"] = args.horizon
     if args.env_kwargs:
         hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **args.env_kwargs}
     return hp_dict
@@ -247,7 +249,9 @@ def check_horizon(spec: EnvSpec, library: Any, hp: Any) -> None:
     from zoo.selector_settings import make_runner
 
     if hp.selector.needs_horizon:
-        probe = make_runner(spec, library, hp.decision_mode, 1, hp.decision_period, hp.selector.gamma)
+        probe = make_runner(
+            spec, library, hp.decision_mode, 1, hp.decision_period, hp.selector.gamma, horizon=hp.horizon
+        )
         if probe.horizon is None:
             raise ValueError(f"--env {spec.env_id!r}: {HORIZON_NEEDED}")
 
@@ -367,6 +371,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_seed_arguments(selector)
     add_runner_arguments(selector)
     selector.add_argument("--n-episodes", type=positive_int, default=None, help="override the yaml's n_episodes")
+    selector.add_argument(
+        "--horizon",
+        type=positive_int,
+        default=None,
+        help="primitive steps per episode, for an env that does not say (no max_cycles); the yml's `horizon`",
+    )
     selector.add_argument(
         "--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/selector.yml)"
     )

@@ -41,7 +41,7 @@ from options_rl.wrappers.decision_points import (
     DecisionPoint,
     SyncEvent,
 )
-from options_rl.wrappers.protocol import primitive_action_template
+from options_rl.wrappers.protocol import find_horizon, primitive_action_template
 
 
 class BatchedOptionRunner:
@@ -57,7 +57,14 @@ class BatchedOptionRunner:
         period: int | None = None,
         sync_event: SyncEvent | None = None,
         termination_trigger: str = DEFAULT_TERMINATION_TRIGGER,
+        horizon: int | None = None,
     ) -> None:
+        """horizon: the episode length in primitive steps, where the env does not say (see `horizon`)."""
+        if horizon is not None and (
+            isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1
+        ):
+            raise ValueError(f"horizon={horizon!r}: must be an integer >= 1 (primitive steps per episode)")
+        self._horizon = None if horizon is None else int(horizon)
         if len(options) == 0:
             raise ValueError("BatchedOptionRunner needs at least one option")
         if decision_mode not in DECISION_MODES:
@@ -133,12 +140,8 @@ class BatchedOptionRunner:
 
     @property
     def horizon(self) -> int | None:
-        """The env's episode length in primitive steps (`horizon` or PettingZoo's `max_cycles`), or None."""
-        for name in ("horizon", "max_cycles"):
-            value = getattr(self.env, name, None)
-            if value is not None:
-                return int(value)
-        return None
+        """The episode length in primitive steps: the one given, else the env's (`find_horizon`), or None."""
+        return self._horizon if self._horizon is not None else find_horizon(self.env)
 
     @property
     def replayable(self) -> bool:

@@ -59,3 +59,18 @@ def primitive_action_template(
         f"primitive actions in a {type(space).__name__} space are not supported "
         "(Box, Discrete, MultiDiscrete and MultiBinary are)"
     )
+
+
+def find_horizon(env: Any) -> int | None:
+    """An env's episode length in primitive steps: its `horizon` or PettingZoo's `max_cycles`,
+    looked up on it and through its wrappers (`env`, `unwrapped`); None where none says."""
+    seen: set[int] = set()
+    while env is not None and id(env) not in seen:
+        seen.add(id(env))
+        for name in ("horizon", "max_cycles"):
+            value = getattr(env, name, None)
+            if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+                return int(value)
+        inner = getattr(env, "env", None)
+        env = inner if inner is not None else getattr(env, "unwrapped", None)
+    return None

@@ -22,6 +22,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from options_rl.wrappers.protocol import find_horizon
+
 
 def block_env_seeds(seed: int | Sequence[int] | None, n_envs: int) -> list[int | None]:
     """Each env's reset seed: seed + b for one seed; for K block seeds, seeds[k] + j for env j of
@@ -67,7 +69,7 @@ class VectorParallelEnv:
         if not isinstance(self.observation_space, spaces.Box):
             raise ValueError(f"observations must be a Box space, got {self.observation_space}")
         self.obs_dim = int(np.prod(self.observation_space.shape))
-        self.horizon = horizon if horizon is not None else getattr(first, "max_cycles", None)
+        self.horizon = horizon if horizon is not None else find_horizon(first)
         if callable(getattr(first, "state", None)) and getattr(first, "state_space", None) is not None:
             self.state_space = first.state_space
         self.autoreset = autoreset
