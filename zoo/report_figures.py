@@ -21,9 +21,30 @@ def _figure(width: float = 7, height: float = 4.5):
     return fig
 
 
-def _finish(fig, ax, path: Path, title: str, xlabel: str, ylabel: str, legend: str = "upper left") -> Path:
-    """The report's shared look: labels, a [0, 1] return axis, grid, legend; saved atomically."""
-    ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02))
+def return_axis(values: np.ndarray | list[float]) -> tuple[float, float]:
+    """An axis for returns: [0, 1] (with a margin) where every value lies in it, as the rovers'
+    fraction of the sequence; else the data's own range with a 5% margin (any return scale)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0 or (v.min() >= 0.0 and v.max() <= 1.0):
+        return -0.02, 1.02
+    lo, hi = float(v.min()), float(v.max())
+    pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
+    return lo - pad, hi + pad
+
+
+def _finish(
+    fig,
+    ax,
+    path: Path,
+    title: str,
+    xlabel: str,
+    ylabel: str,
+    legend: str = "upper left",
+    ylim: tuple[float, float] = (-0.02, 1.02),
+) -> Path:
+    """The report's shared look: labels, the return axis, grid, legend; saved atomically."""
+    ax.set(xlabel=xlabel, ylabel=ylabel, ylim=ylim)
     ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc=legend)
@@ -35,6 +56,7 @@ def plot_sample_efficiency(task: str, runs: list[RunRecord], path: Path) -> Path
     fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
     drawn = False
+    shown: list[float] = []
     for method in ordered_methods(sorted({r.method for r in runs})):
         method_runs = [r for r in runs if r.method == method]
         points = sorted(set.intersection(*(set(r.tests) for r in method_runs)))
@@ -45,11 +67,12 @@ def plot_sample_efficiency(task: str, runs: list[RunRecord], path: Path) -> Path
         x = np.array(points)
         ax.plot(x, [e.value for e in curve], marker=".", label=f"{label(method)} ({len(method_runs)})")
         ax.fill_between(x, [e.low for e in curve], [e.high for e in curve], alpha=0.2, linewidth=0)
+        shown += [v for e in curve for v in (e.low, e.high)]
         drawn = True
     if not drawn:
         return None
     title = f"{task}: IQM of the greedy test return over seeds, 95% stratified-bootstrap CI"
-    return _finish(fig, ax, path, title, "training episodes", "IQM test return")
+    return _finish(fig, ax, path, title, "training episodes", "IQM test return", ylim=return_axis(shown))
 
 
 def plot_profiles(task: str, runs: list[RunRecord], budget: int, path: Path) -> Path | None:
@@ -60,7 +83,9 @@ def plot_profiles(task: str, runs: list[RunRecord], budget: int, path: Path) -> 
             scores[method] = np.array(s)[:, None]
     if not scores:
         return None
-    taus = np.linspace(0.0, 1.0, 41)
+    all_scores = np.concatenate([v.ravel() for v in scores.values()])
+    low, high = (0.0, 1.0) if return_axis(all_scores) == (-0.02, 1.02) else (all_scores.min(), all_scores.max())
+    taus = np.linspace(low, high, 41)  # the rovers' [0, 1], else the returns' own range
     profiles, cis = performance_profile(scores, taus)
     fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
@@ -96,6 +121,7 @@ def plot_training(task: str, runs: list[RunRecord], path: Path, window: int = 20
     fig = _figure(8, 4.5)
     ax = fig.add_subplot(1, 1, 1)
     drawn = False
+    shown: list[float] = []
     for method in ordered_methods(sorted({r.method for r in runs})):
         curves = [r.training for r in runs if r.method == method and r.training is not None]
         if not curves:
@@ -111,8 +137,11 @@ def plot_training(task: str, runs: list[RunRecord], path: Path, window: int = 20
         half = 1.96 * smooth.std(axis=0, ddof=1) / np.sqrt(len(curves)) if len(curves) > 1 else 0 * mean
         ax.plot(grid, mean, label=f"{label(method)} ({len(curves)} seeds)", linewidth=1.4)
         ax.fill_between(grid, mean - half, mean + half, alpha=0.2, linewidth=0)
+        shown += [*(mean - half).tolist(), *(mean + half).tolist()]
         drawn = True
     if not drawn:
         return None
     title = f"{task}: training reward (exploration included), mean over seeds with 95% CI"
-    return _finish(fig, ax, path, title, "episode", "training reward (moving mean over episodes)")
+    return _finish(
+        fig, ax, path, title, "episode", "training reward (moving mean over episodes)", ylim=return_axis(shown)
+    )
