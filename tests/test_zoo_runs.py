@@ -238,7 +238,18 @@ def test_benchmarks_print_their_tables(library, capsys):
     assert out.count("termination") >= 3 and "to_type_3" in out and "scripted 4 + 4 split" in out
 
 
-def test_the_readme_tables_are_the_generated_files():
+def test_readme_tables_copies_the_generated_tables_and_checks_them(tmp_path):
+    # (the project's own README is checked by .ci/run: python -m zoo.readme_tables --check)
     from zoo import readme_tables
 
-    assert readme_tables.main(["--check"])  # exits 1 where README.md and docs/results/ differ
+    (tmp_path / "docs" / "results").mkdir(parents=True)
+    (tmp_path / "docs" / "results" / "t.md").write_text("| a |\n|---|\n| 1 |\n")
+    (tmp_path / "README.md").write_text("intro\n<!-- t.md -->\nold\n<!-- /t.md -->\nend\n")
+    with pytest.raises(SystemExit) as stopped:
+        readme_tables.main(["--check", "--root", str(tmp_path)])
+    assert stopped.value.code == 1
+    assert readme_tables.main(["--root", str(tmp_path)]) is True
+    assert "<!-- t.md -->\n| a |\n|---|\n| 1 |\n<!-- /t.md -->" in (tmp_path / "README.md").read_text()
+    assert readme_tables.main(["--check", "--root", str(tmp_path)])
+    with pytest.raises(ValueError, match="no README.md and docs/results/"):
+        readme_tables.main(["--root", str(tmp_path / "elsewhere")])

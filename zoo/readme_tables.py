@@ -1,7 +1,7 @@
 """Copy the generated result tables (docs/results/*.md) into README.md verbatim, between the
 markers `<!-- NAME.md -->` and `<!-- /NAME.md -->`; `--check` exits 1 if the README differs.
 
-    python -m zoo.readme_tables [--check]
+    python -m zoo.readme_tables [--check] [--root DIR]   (DIR: the project's checkout, default .)
 """
 
 from __future__ import annotations
@@ -13,8 +13,6 @@ from pathlib import Path
 
 from options_rl.common_io import atomic_write_text
 from zoo.cli import run_cli
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def synced(readme: str, results: Path) -> str:
@@ -33,10 +31,13 @@ def synced(readme: str, results: Path) -> str:
 def main(argv: list[str] | None = None) -> bool:
     parser = argparse.ArgumentParser(prog="python -m zoo.readme_tables", description=__doc__.split("\n")[0])
     parser.add_argument("--check", action="store_true", help="only check that the README is in sync")
+    parser.add_argument("--root", type=Path, default=Path("."), help="the project's checkout (default: here)")
     args = parser.parse_args(argv)
-    readme = ROOT / "README.md"
+    readme = args.root / "README.md"
+    if not readme.is_file() or not (args.root / "docs" / "results").is_dir():
+        raise ValueError(f"--root {args.root}: no README.md and docs/results/ there (run it in the project's checkout)")
     text = readme.read_text()
-    new = synced(text, ROOT / "docs" / "results")
+    new = synced(text, args.root / "docs" / "results")
     if args.check:
         if new != text:
             print("README.md differs from docs/results: run python -m zoo.readme_tables", file=sys.stderr)
