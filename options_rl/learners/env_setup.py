@@ -40,6 +40,17 @@ class RunnerSettings:
     sync_event: SyncEvent | None = None
     termination_trigger: str = DEFAULT_TERMINATION_TRIGGER
 
+    @classmethod
+    def of(cls, runner: Any) -> RunnerSettings:
+        """The settings a runner runs with (the defaults where it has none: a detached model's)."""
+        default = cls()
+        return cls(
+            getattr(runner, "decision_mode", default.decision_mode),
+            getattr(runner, "period", default.period),
+            getattr(runner, "sync_event", default.sync_event),
+            getattr(runner, "termination_trigger", default.termination_trigger),
+        )
+
 
 def is_batched(env: Any) -> bool:
     """Whether env follows the batched protocol (B envs x N agents as one object)."""
@@ -58,8 +69,7 @@ def as_runner(
             )
         return env
     if isinstance(env, ParallelOptionWrapper):
-        inner = env.runner
-        settings = RunnerSettings(inner.decision_mode, inner.period, inner.sync_event, inner.termination_trigger)
+        settings = RunnerSettings.of(env.runner)
         options, env = (env.options if options is None else options), env.env
     if options is None:
         raise ValueError(

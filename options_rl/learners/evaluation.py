@@ -46,16 +46,9 @@ def evaluate_selectors(
     if env is None:
         runner = model.runner
     else:
-        own = model.runner
-        settings = RunnerSettings(
-            getattr(own, "decision_mode", RunnerSettings.decision_mode),
-            getattr(own, "period", None),
-            getattr(own, "sync_event", None),
-            getattr(own, "termination_trigger", RunnerSettings.termination_trigger),
-        )
         if options is None and not isinstance(env, (BatchedOptionRunner, ParallelOptionWrapper)):
-            options = own.options
-        runner = as_runner(env, options, model.config, settings)
+            options = model.runner.options
+        runner = as_runner(env, options, model.config, RunnerSettings.of(model.runner))
     returns: list[float] = []
     batch = 0
     while len(returns) < n:
