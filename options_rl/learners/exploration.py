@@ -112,6 +112,15 @@ def masked_argmax(q: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return np.where(mask, q, -np.inf).argmax(axis=-1)
 
 
+def masked_max(q: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    """max over the last axis among the allowed options (mask [..., K] bool, None: all); 0 where
+    none is allowed (nothing to bootstrap from, as at a terminal state)."""
+    if mask is None:
+        return q.max(axis=-1)
+    mask = np.asarray(mask, dtype=bool)
+    return np.where(mask.any(axis=-1), np.where(mask, q, -np.inf).max(axis=-1), 0.0)
+
+
 def random_allowed(
     rng: np.random.Generator, shape: tuple[int, ...], n_options: int, mask: np.ndarray | None
 ) -> np.ndarray:

@@ -10,7 +10,7 @@ from stable_baselines3.common.utils import LinearSchedule
 
 from options_rl.learners.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer, stacked_rows
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.exploration import masked_argmax
+from options_rl.learners.exploration import masked_argmax, masked_max
 from options_rl.learners.learner_base import GradientLearner
 from options_rl.learners.leniency import LeniencyTable
 from options_rl.learners.losses import elementwise_loss, hysteretic_weights
@@ -267,10 +267,7 @@ class IndependentLearner(GradientLearner):
         net = self.q_net if self.config.target == "mc" else self.q_target
         q = net(x[None].expand(self.n_agents, -1, -1)).cpu().numpy()  # [N, M, K]
         q = q[agent, np.arange(len(agent))]  # [M, K]: each row from its own agent's network
-        if self.mask_fn is None:
-            return q.max(axis=-1)
-        allowed = np.asarray(self.mask_fn(next_obs), dtype=bool)
-        return np.where(allowed.any(axis=-1), np.where(allowed, q, -np.inf).max(axis=-1), 0.0)  # none allowed: 0
+        return masked_max(q, None if self.mask_fn is None else self.mask_fn(next_obs))
 
     # ------------------------------------------------------------------ checkpoints
     def rows_stored(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> np.ndarray:

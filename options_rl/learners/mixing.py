@@ -10,6 +10,7 @@ import torch
 
 from options_rl.learners.buffers import JointReplayBuffer
 from options_rl.learners.config import SelectorConfig
+from options_rl.learners.exploration import masked_max
 from options_rl.learners.learner_base import GradientLearner
 from options_rl.learners.losses import elementwise_loss, hysteretic_weights
 from options_rl.learners.mixers import QMixer, VDNMixer
@@ -86,19 +87,12 @@ class MixingLearner(GradientLearner):
             [E] float64.
         """
         x = torch.as_tensor(np.ascontiguousarray(np.swapaxes(obs, 0, 1)), dtype=torch.float32, device=self.device)
-        q = self.q_net(x).transpose(0, 1)  # [E, N, K]
-        if mask is not None:
-            allowed = torch.as_tensor(mask, device=self.device)
-            q = torch.where(allowed, q, torch.full_like(q, -torch.inf))
-        best = q.max(dim=-1).values
-        alive_t = torch.as_tensor(alive, device=self.device) & torch.isfinite(best)
+        q = self.q_net(x).transpose(0, 1).cpu().numpy()  # [E, N, K]
+        best = torch.as_tensor(masked_max(q, mask), dtype=torch.float32, device=self.device)  # [E, N]
+        alive_t = torch.as_tensor(alive, device=self.device)
         state_t = torch.as_tensor(np.asarray(states, dtype=np.float32), device=self.device)
-        return (
-            -team_td(best, alive_t, state_t, torch.zeros(len(obs), device=self.device), self.mixer)
-            .cpu()
-            .numpy()
-            .astype(float)
-        )
+        zero = torch.zeros(len(obs), device=self.device)
+        return -team_td(best, alive_t, state_t, zero, self.mixer).cpu().numpy().astype(float)
 
     def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> torch.Tensor:
         """batch: observations [M, N, D], actions [M, N], states [M, S], returns [M], alive
