@@ -19,7 +19,6 @@ import argparse
 import contextlib
 import copy
 import shutil
-import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -30,10 +29,10 @@ import yaml
 from envs.multi_rover import RoverConfig
 from options_rl.common_io import atomic_write_text
 from options_rl.validation import check_int
-from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted, run_cli
+from zoo.cli import RunInterrupted, run_cli
 from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec
 from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import expand_results, resolve
+from zoo.jobs import resolve
 from zoo.run_arguments import (
     add_env_arguments,
     add_run_arguments,
@@ -44,8 +43,8 @@ from zoo.run_arguments import (
 from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
 from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
 from zoo.selector_settings import MAX_SEED
-from zoo.sweep_files import read_sweep, write_sweep
 from zoo.sweeps import add_runner_arguments, runner_from_args
+from zoo.train_jobs import interrupted_message, report_results, resume_sweep_command, run_sweep_jobs
 
 PROG = "python -m zoo.train"
 
@@ -102,16 +101,6 @@ def train_domain_skills(args: argparse.Namespace, env_id: str) -> Path:
     library.save(run_dir / "skills.npz")
     print(f"skills: {summary}; wrote {run_dir / 'skills.npz'}")
     return run_dir
-
-
-def interrupted_message(result: dict[str, Any]) -> RunInterrupted:
-    signum = result["interrupted"]
-    name = signal.Signals(signum).name
-    return RunInterrupted(
-        f"{name}: seed {result['seed']} stopped at {result['episodes']} episodes, checkpoint saved; "
-        f"continue with: python -m zoo.train selector --resume {result['run_dir']}",
-        EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM,
-    )
 
 
 def resume_selector_command(args: argparse.Namespace) -> list[Path]:
@@ -256,46 +245,6 @@ def check_horizon(spec: EnvSpec, library: Any, hp: Any) -> None:
             raise ValueError(f"--env {spec.env_id!r}: {HORIZON_NEEDED}")
 
 
-def run_sweep_jobs(args: argparse.Namespace, runner: Any, jobs: list, spec: EnvSpec) -> list[dict[str, Any]]:
-    """Several seeds' jobs as a sweep: its sweep.json first (in logs/sweeps/selector_<env>_<n>/),
-    so that `--resume` on that folder finishes the sweep after any stop, the parent's death
-    included, starting the seeds that never began and continuing the others."""
-    folder = next_run_dir(args.log_folder, "sweeps", f"selector_{spec.file_name()}")
-    write_sweep(folder, jobs, {"command": "zoo.train selector"})
-    return run_jobs(runner, jobs, not args.no_progress, folder)
-
-
-def run_jobs(runner: Any, jobs: list, progress: bool, sweep: Path | None = None) -> list[dict[str, Any]]:
-    """The jobs on the command's runner; one result per seed (vectorised jobs expanded). With a
-    `sweep` folder, finished jobs' results are kept there and an interruption names the sweep."""
-    assert runner is not None
-    runner.progress = progress
-    report = runner.run(jobs, results_dir=None if sweep is None else sweep / "results")
-    if report.retried:
-        print(f"retried after a worker died: {report.retried}")
-    results = expand_results(report.results)
-    if sweep is not None and report.interrupted:
-        signum = next(r["interrupted"] for r in results if r.get("interrupted"))
-        for r in results:
-            if r.get("interrupted") and r.get("started", True):
-                print(interrupted_message(r), file=sys.stderr)
-        raise RunInterrupted(
-            f"interrupted: the sweep continues with: python -m zoo.train selector --resume {sweep}",
-            EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM,
-        )
-    return results
-
-
-def resume_sweep_command(args: argparse.Namespace, folder: Path) -> list[Path]:
-    """--resume SWEEP: the sweep's jobs that have no result yet, each continuing from its
-    checkpoint where it has one and starting afresh where it never began."""
-    jobs, _ = read_sweep(folder)
-    jobs = [job.with_kwargs(resume=True) for job in jobs]
-    results = run_jobs(runner_from_args(args, "selector seeds"), jobs, not args.no_progress, folder)
-    report_results(results)
-    return [Path(d) for job in jobs for d in job.kwargs.get("run_dirs", [job.kwargs.get("run_dir")])]
-
-
 def train_vectorized(
     args: argparse.Namespace,
     seeds: list[int],
@@ -330,24 +279,6 @@ def train_vectorized(
         results = run_sweep_jobs(args, runner, jobs, spec)
     report_results(results)
     return [dirs[s] for s in seeds]
-
-
-def report_results(results: list[dict[str, Any]]) -> None:
-    """One line per finished seed; an interruption ends the command with the resume hint."""
-    for r in results:
-        if r.get("started", True) and not r["interrupted"]:
-            print(
-                f"seed {r['seed']}: {r['episodes']} episodes in {r['seconds']:.1f} s, greedy reward "
-                f"{r['final_greedy']:.3f} -> {r['run_dir']}"
-            )
-    stopped = [r for r in results if r["interrupted"]]
-    if stopped:
-        started = [r for r in stopped if r.get("started", True)]
-        for r in started[:-1]:
-            print(interrupted_message(r), file=sys.stderr)
-        if started:
-            raise interrupted_message(started[-1])
-        raise RunInterrupted("interrupted before the runs started", EXIT_SIGINT)
 
 
 def build_parser() -> argparse.ArgumentParser:
