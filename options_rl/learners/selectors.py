@@ -16,7 +16,6 @@ Training runs `n_parallel_episodes` episodes at a time, stores every decision, t
 from __future__ import annotations
 
 import copy
-import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,7 +24,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.utils import LinearSchedule, get_device
+from stable_baselines3.common.utils import get_device
 
 from options_rl.learners import selector_files
 from options_rl.learners.callbacks import SelectorCallback, as_callback, with_progress_bar
@@ -40,20 +39,15 @@ from options_rl.learners.env_setup import (
     as_runner,
     with_batch,
 )
-from options_rl.learners.exploration import ExplorationPlan, committed_plan
 from options_rl.learners.independent import IndependentLearner
 from options_rl.learners.mixing import MixingLearner
 from options_rl.learners.networks import make_q_network
 from options_rl.learners.persistence import MODEL_FORMAT, MODEL_VERSION, read_model
 from options_rl.learners.replay_log import ReplayLog, observation_digest
+from options_rl.learners.training_schedule import HORIZON_NEEDED, TrainingSchedule
 from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DEFAULT_DECISION_MODE, DEFAULT_TERMINATION_TRIGGER, SyncEvent
-
-HORIZON_NEEDED = (
-    "committed and team exploration need the env's horizon: give the env `horizon` or "
-    "`max_cycles` (primitive steps per episode)"
-)
 
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
 
@@ -68,7 +62,7 @@ def resolve_device(device: str | torch.device) -> torch.device:
     return get_device(device)
 
 
-class OptionSelectors:
+class OptionSelectors(TrainingSchedule):
     """Option selectors for N agents: each agent's Q-network chooses among K options.
 
     Args:
@@ -166,25 +160,10 @@ class OptionSelectors:
             team_state=cfg.mixer == "qmix",
             td_lambda=cfg.td_lambda,
         )
-        self.epsilon_schedule = LinearSchedule(
-            cfg.exploration_initial_eps, cfg.exploration_final_eps, cfg.exploration_fraction
-        )
-        final = cfg.committed_exploration_final
-        self.committed_schedule = LinearSchedule(
-            cfg.committed_exploration, cfg.committed_exploration if final is None else final, cfg.exploration_fraction
-        )
-        final = cfg.team_exploration_final
-        self.team_schedule = LinearSchedule(
-            cfg.team_exploration, cfg.team_exploration if final is None else final, cfg.exploration_fraction
-        )
+        self.init_schedules(cfg)
         # Where the env's episodes can be replayed, checkpoints store the choices, not the observations.
         self.replay_log = self.new_replay_log()
         self.replay_refused = False  # set once a logged batch did not replay (selector_files.replay_verified)
-        self.episodes_done = 0
-        self.batches_done = 0
-        self.total_episodes = 0
-        self.last_loss = float("nan")
-        self.episode_rewards: list[float] = []
 
     # ------------------------------------------------------------------ parts, for inspection
     @property
@@ -255,21 +234,6 @@ class OptionSelectors:
             allowed = allowed | ~present[None, :, None]  # absent agents: any (their choice is dropped)
         choices = self.controller.greedy(stacked, allowed)[0]
         return {agent: int(choices[self.agent_names.index(agent)]) for agent in obs}
-
-    def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float]:
-        """(committed, team) exploration probabilities at this point of training (1: the start),
-        constant or linear to their final values over exploration_fraction, as epsilon."""
-        return float(self.committed_schedule(progress_remaining)), float(self.team_schedule(progress_remaining))
-
-    def exploration_plan(self, shape: tuple[int, int], progress_remaining: float = 1.0) -> ExplorationPlan | None:
-        """This batch's committed / team exploration plan for [B, N] agents (None: none)."""
-        p, p_team = self.exploration_probabilities(progress_remaining)
-        if p <= 0 and p_team <= 0:
-            return None
-        horizon = self.runner.horizon
-        if horizon is None:
-            raise ValueError(HORIZON_NEEDED)
-        return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team, self.config.team_exploration_timing)
 
     # ------------------------------------------------------------------ training
     def batch_seed(self, batch: int) -> int:
@@ -377,57 +341,6 @@ class OptionSelectors:
             if hooks is not None:
                 hooks.on_training_end()
         return self
-
-    # The steps of one training batch, shared with SeedBatch (which runs them for several seeds).
-    def set_total_episodes(self, total_episodes: int, reset_num_episodes: bool = True) -> None:
-        """Where this `learn` ends: total_episodes more than now (after a reset to 0, with
-        reset_num_episodes)."""
-        if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 0:
-            raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 0")
-        batch = self.runner.n_envs
-        if total_episodes % batch:
-            warnings.warn(
-                f"learn({total_episodes}): training runs whole batches of {batch} episodes, so "
-                f"{-(-total_episodes // batch) * batch} episodes",
-                stacklevel=3,
-            )
-        if reset_num_episodes:
-            self.episodes_done = 0
-        self.total_episodes = self.episodes_done + int(total_episodes)
-
-    def schedule_point(self) -> tuple[float, float]:
-        """(progress remaining, epsilon) for the next batch."""
-        progress_remaining = 1.0 - self.episodes_done / self.total_episodes
-        return progress_remaining, float(self.epsilon_schedule(progress_remaining))
-
-    def record_batch(self, rewards: np.ndarray) -> None:
-        """Count a collected batch and keep its episodes' training rewards [B]."""
-        self.batches_done += 1
-        self.episodes_done += self.runner.n_envs
-        self.episode_rewards.extend(rewards.tolist())
-
-    def updates_due(self) -> int:
-        """Gradient steps after this batch: updates_per_episode per episode once learning_starts is reached."""
-        if self.episodes_done < self.config.learning_starts:
-            return 0
-        return int(round(self.config.updates_per_episode * self.runner.n_envs))
-
-    def record_losses(self, losses: list[float]) -> None:
-        """Keep the batch's mean loss and check that the parameters stayed finite."""
-        if losses:
-            self.last_loss = float(np.mean(losses))
-            self.learner.check_parameters()
-
-    def log_batch(self, logger: Logger | None, rewards: np.ndarray, epsilon: float) -> None:
-        """One dump per batch (SB3's rollout-level logging)."""
-        if logger is None:
-            return
-        logger.record("episode", self.episodes_done)
-        logger.record("train/reward_mean", float(rewards.mean()))
-        logger.record("train/reward_std", float(rewards.std()))
-        logger.record("train/epsilon", epsilon)
-        logger.record("train/loss", self.last_loss)
-        logger.dump(step=self.episodes_done)
 
     @torch.no_grad()
     def evaluate(self, runner: BatchedOptionRunner | None = None, seed: int = 10_000) -> np.ndarray:

@@ -1,0 +1,117 @@
+"""Where an OptionSelectors' training stands: its schedules (epsilon, committed and team
+exploration, over exploration_fraction), its counters (episodes, batches, the last loss,
+every episode's training reward), and the steps of one training batch, which SeedBatch runs
+for several seeds at once."""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.utils import LinearSchedule
+
+from options_rl.learners.config import SelectorConfig
+from options_rl.learners.exploration import ExplorationPlan, committed_plan
+
+HORIZON_NEEDED = (
+    "committed and team exploration need the env's horizon: give the env `horizon` or "
+    "`max_cycles` (primitive steps per episode)"
+)
+
+
+class TrainingSchedule:
+    """The schedules and counters of a model with `config`, `runner` (n_envs, horizon),
+    `learner`, `rng` and `n_options`."""
+
+    config: SelectorConfig
+    runner: Any
+    learner: Any
+    rng: np.random.Generator
+    n_options: int
+
+    def init_schedules(self, cfg: SelectorConfig) -> None:
+        """The schedules from the config, and the counters at their start."""
+        self.epsilon_schedule = LinearSchedule(
+            cfg.exploration_initial_eps, cfg.exploration_final_eps, cfg.exploration_fraction
+        )
+        final = cfg.committed_exploration_final
+        self.committed_schedule = LinearSchedule(
+            cfg.committed_exploration, cfg.committed_exploration if final is None else final, cfg.exploration_fraction
+        )
+        final = cfg.team_exploration_final
+        self.team_schedule = LinearSchedule(
+            cfg.team_exploration, cfg.team_exploration if final is None else final, cfg.exploration_fraction
+        )
+        self.episodes_done = 0
+        self.batches_done = 0
+        self.total_episodes = 0
+        self.last_loss = float("nan")
+        self.episode_rewards: list[float] = []
+
+    def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float]:
+        """(committed, team) exploration probabilities at this point of training (1: the start),
+        constant or linear to their final values over exploration_fraction, as epsilon."""
+        return float(self.committed_schedule(progress_remaining)), float(self.team_schedule(progress_remaining))
+
+    def exploration_plan(self, shape: tuple[int, int], progress_remaining: float = 1.0) -> ExplorationPlan | None:
+        """This batch's committed / team exploration plan for [B, N] agents (None: none)."""
+        p, p_team = self.exploration_probabilities(progress_remaining)
+        if p <= 0 and p_team <= 0:
+            return None
+        horizon = self.runner.horizon
+        if horizon is None:
+            raise ValueError(HORIZON_NEEDED)
+        return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team, self.config.team_exploration_timing)
+
+    # The steps of one training batch, shared with SeedBatch (which runs them for several seeds).
+    def set_total_episodes(self, total_episodes: int, reset_num_episodes: bool = True) -> None:
+        """Where this `learn` ends: total_episodes more than now (after a reset to 0, with
+        reset_num_episodes)."""
+        if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 0:
+            raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 0")
+        batch = self.runner.n_envs
+        if total_episodes % batch:
+            warnings.warn(
+                f"learn({total_episodes}): training runs whole batches of {batch} episodes, so "
+                f"{-(-total_episodes // batch) * batch} episodes",
+                stacklevel=3,
+            )
+        if reset_num_episodes:
+            self.episodes_done = 0
+        self.total_episodes = self.episodes_done + int(total_episodes)
+
+    def schedule_point(self) -> tuple[float, float]:
+        """(progress remaining, epsilon) for the next batch."""
+        progress_remaining = 1.0 - self.episodes_done / self.total_episodes
+        return progress_remaining, float(self.epsilon_schedule(progress_remaining))
+
+    def record_batch(self, rewards: np.ndarray) -> None:
+        """Count a collected batch and keep its episodes' training rewards [B]."""
+        self.batches_done += 1
+        self.episodes_done += self.runner.n_envs
+        self.episode_rewards.extend(rewards.tolist())
+
+    def updates_due(self) -> int:
+        """Gradient steps after this batch: updates_per_episode per episode once learning_starts is reached."""
+        if self.episodes_done < self.config.learning_starts:
+            return 0
+        return int(round(self.config.updates_per_episode * self.runner.n_envs))
+
+    def record_losses(self, losses: list[float]) -> None:
+        """Keep the batch's mean loss and check that the parameters stayed finite."""
+        if losses:
+            self.last_loss = float(np.mean(losses))
+            self.learner.check_parameters()
+
+    def log_batch(self, logger: Logger | None, rewards: np.ndarray, epsilon: float) -> None:
+        """One dump per batch (SB3's rollout-level logging)."""
+        if logger is None:
+            return
+        logger.record("episode", self.episodes_done)
+        logger.record("train/reward_mean", float(rewards.mean()))
+        logger.record("train/reward_std", float(rewards.std()))
+        logger.record("train/epsilon", epsilon)
+        logger.record("train/loss", self.last_loss)
+        logger.dump(step=self.episodes_done)
