@@ -5,10 +5,13 @@ The parts, each in its own module:
 - controller (`MultiAgentController`): the stacked Q-networks and how agents choose;
 - exploration: epsilon-greedy and committed / team exploration plans;
 - collector (`SemiMDPCollector`): one batch of episodes through a BatchedOptionRunner,
-  turned into typed transitions (MC returns to the end, or SMDP option rewards);
+  turned into typed transitions (MC, SMDP or lambda targets; the mixers' team returns);
 - learners: `IndependentLearner` (a buffer, loss and Adam state per agent; hysteretic,
   lenient, PER, SMDP + double-DQN) or `MixingLearner` (VDN / QMIX team value);
-- selector_files: what the model zip and the checkpoint hold (persistence: their formats).
+- selector_files: what the model zip and the checkpoint hold (persistence: their formats);
+- env_setup: the runner built from the env the user gives (`as_runner`);
+- training_schedule (`TrainingSchedule`): epsilon and exploration schedules, the counters,
+  and the steps of one training batch.
 Training runs `n_parallel_episodes` episodes at a time, stores every decision, then takes
 `updates_per_episode` gradient steps per finished episode.
 """
