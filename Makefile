@@ -11,13 +11,13 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[dev,ray]'
+	$(PY) -m pip install --quiet -e '.[zoo,dev,ray]'
 	touch $(STAMP)
 
 install: $(STAMP)
 
 run: $(STAMP)
-	$(PY) -m zoo.experiment quick -f logs
+	$(PY) -m options_rl.zoo.experiment quick -f logs
 
 # The fast tier (one test of each kind); test-slow: the long end-to-end, signal, sweep and
 # learning tests; test-kernels: the bit-identity tests under two OpenBLAS kernels and 1 or 2
@@ -25,7 +25,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(VENV)/bin/mypy options_rl envs zoo
+	$(VENV)/bin/mypy options_rl
 	$(PY) -m pytest -q -n 2 -m "not slow"
 
 test-slow: $(STAMP)
@@ -42,10 +42,10 @@ test-kernels: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	$(VENV)/bin/mypy options_rl envs zoo
+	$(VENV)/bin/mypy options_rl
 
 bench: $(STAMP)
-	$(PY) -m zoo.bench env
+	$(PY) -m options_rl.zoo.bench env
 
 clean:
 	rm -rf $(VENV) logs/*/

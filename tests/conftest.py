@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from envs.multi_rover import RoverConfig
+from options_rl.envs.multi_rover import RoverConfig
 from options_rl.options import OptionLibrary
 
 

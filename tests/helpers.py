@@ -36,7 +36,7 @@ def same_models(a: Path, b: Path) -> None:
 
 def signal_at(monkeypatch, episodes: int, signum: int) -> None:
     """Make every SelectorRun act as if `signum` arrived right after its evaluation at `episodes`."""
-    from zoo.selector_training import SelectorRun
+    from options_rl.zoo.training.selector_training import SelectorRun
 
     evaluate_now = SelectorRun.evaluate_now
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.multi_rover.config import RoverConfig
+from options_rl.envs.multi_rover.config import RoverConfig
 
 
 def reference_move(config: RoverConfig, pos: np.ndarray, heading: np.ndarray, actions: np.ndarray):

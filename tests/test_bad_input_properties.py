@@ -13,8 +13,8 @@ from gymnasium import spaces
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from envs.multi_rover import RoverConfig, parallel_env
 from options_rl.common_io import META_KEY, save_npz_with_meta
+from options_rl.envs.multi_rover import RoverConfig, parallel_env
 from options_rl.learners import SelectorConfig
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import ParallelOptionWrapper

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
-from envs.multi_rover.skills import difference_rewards, sequence_progress
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover.skills import difference_rewards, sequence_progress
 from options_rl.evolution import EvolutionConfig
 from options_rl.evolution.ccea import CCEA, form_teams
 
@@ -82,7 +82,7 @@ EASY = {"coupling": 1, "obs_radius": 5.0}
 
 
 def test_a_team_on_several_envs_acts_as_the_same_team_copied_to_each():
-    from zoo.ccea_training import make_ccea
+    from options_rl.zoo.training.ccea_training import make_ccea
 
     cfg = RoverConfig(**EASY)
     run = make_ccea(cfg, "ccea", 3, evolution=EvolutionConfig(population_size=10))

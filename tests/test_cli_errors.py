@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from options_rl.validation import UserCodeError
-from zoo.cli import EXIT_OS, EXIT_USAGE, run_cli
+from options_rl.zoo.runs.exits import EXIT_OS, EXIT_USAGE, run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -35,7 +35,7 @@ def test_a_refused_input_is_one_line_and_debug_shows_its_traceback(capsys):
 
 
 def test_an_os_error_on_a_path_the_user_gave_is_one_line_naming_it(capsys, tmp_path, library):
-    from zoo import train
+    from options_rl.zoo import train
 
     (tmp_path / "a_file").write_text("")
     with pytest.raises(SystemExit) as stop:
@@ -64,7 +64,7 @@ def test_a_bug_or_an_error_in_user_code_keeps_its_traceback(err):
 
 def _train(args: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "zoo.train", *args],
+        [sys.executable, "-m", "options_rl.zoo.train", *args],
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -99,9 +99,9 @@ def test_exploration_that_needs_a_horizon_is_refused_before_any_folder_exists(tm
     from gymnasium import spaces
 
     from options_rl.options import OptionLibrary
+    from options_rl.zoo import train
     from tests.test_library_kinds import OBS
     from tests.tiny_parallel_envs import line_options
-    from zoo import train
 
     lib = OptionLibrary(line_options(), observation_space=OBS, action_space=spaces.Discrete(3)).save(tmp_path / "l.npz")
     env = "tests.tiny_parallel_envs:line_world_without_horizon"
@@ -118,9 +118,9 @@ def test_an_error_in_a_scripted_option_keeps_its_traceback_and_leaves_no_run_fol
     from gymnasium import spaces
 
     from options_rl.options import Option, OptionLibrary
+    from options_rl.zoo import train
     from tests.test_library_kinds import OBS
     from tests.tiny_parallel_envs import broken_policy, line_options
-    from zoo import train
 
     options = [*line_options()[:2], Option(broken_policy, name="broken", max_steps=2)]
     lib = OptionLibrary(options, observation_space=OBS, action_space=spaces.Discrete(3)).save(tmp_path / "l.npz")
@@ -139,9 +139,9 @@ def test_a_horizon_the_env_does_not_give_is_taken_from_the_command_line(tmp_path
     from gymnasium import spaces
 
     from options_rl.options import OptionLibrary
+    from options_rl.zoo import train
     from tests.test_library_kinds import OBS
     from tests.tiny_parallel_envs import line_options
-    from zoo import train
 
     lib = OptionLibrary(line_options(), observation_space=OBS, action_space=spaces.Discrete(3)).save(tmp_path / "l.npz")
     env = "tests.tiny_parallel_envs:line_world_without_horizon"

@@ -14,9 +14,9 @@ from options_rl.learners.persistence import read_pointer
 from options_rl.learners.replay_log import ReplayLog
 from options_rl.learners.seed_batch import SeedBatch
 from options_rl.options import OptionLibrary
+from options_rl.zoo.domains.registry import EnvSpec
+from options_rl.zoo.training.selector_settings import make_runner
 from tests.helpers import assert_same_training
-from zoo.env_registry import EnvSpec
-from zoo.selector_settings import make_runner
 
 # Bit-identity across batching, replay and resume: CI runs these under several BLAS kernels too.
 pytestmark = pytest.mark.determinism

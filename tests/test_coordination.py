@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.learners.leniency import LeniencyTable
 from options_rl.learners.mixers import QMixer, VDNMixer, weighted_agent_sum

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.learners.selectors import resolve_device
 from options_rl.wrappers import BatchedOptionRunner

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
-from envs.multi_rover.skills import arrival_sensor, training_starts, type_reward
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover.skills import arrival_sensor, training_starts, type_reward
 from options_rl.evolution import (
     EvolutionConfig,
     initial_population,
@@ -101,7 +101,7 @@ def test_type_reward_counts_rovers_in_the_radius_on_hand_placed_states():
 
 
 def test_radius_kernel_equals_the_numpy_distance_test():
-    from envs.multi_rover.skills import within_radius_of_type
+    from options_rl.envs.multi_rover.skills import within_radius_of_type
 
     cfg = RoverConfig()
     rng = np.random.default_rng(5)

@@ -14,15 +14,15 @@ import numpy as np
 import pytest
 import torch
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig, persistence
 from options_rl.wrappers import BatchedOptionRunner
+from options_rl.zoo import train
+from options_rl.zoo.runs.folders import RunLock, next_run_dir
 from tests.helpers import TINY, same_models, signal_at
 from tests.test_wrappers import rover_skills
 from tests.tiny_envs import MatrixGame, index_options
-from zoo import train
-from zoo.run_dirs import RunLock, next_run_dir
 
 REPO = Path(__file__).resolve().parents[1]
 FAST = dict(n_parallel_episodes=8, learning_starts=8, batch_size=16, buffer_size=2000)
@@ -227,7 +227,7 @@ def test_a_longer_budget_on_resume_is_applied_and_recorded(library, tmp_path):
 def test_a_corrupt_last_line_of_progress_csv_survives_resume(library, tmp_path, monkeypatch):
     import signal
 
-    from zoo.cli import RunInterrupted
+    from options_rl.zoo.runs.exits import RunInterrupted
 
     [straight] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "a"), *TINY])
     signal_at(monkeypatch, 50, signal.SIGTERM)
@@ -248,7 +248,7 @@ def _start_run(library: Path, log: Path, extra: list[str]) -> subprocess.Popen:
     args = [
         sys.executable,
         "-m",
-        "zoo.train",
+        "options_rl.zoo.train",
         "selector",
         "--skills",
         str(library),
@@ -270,9 +270,9 @@ def _start_run(library: Path, log: Path, extra: list[str]) -> subprocess.Popen:
 
 
 def _resume_in_a_new_process(folder: Path) -> None:
-    """`zoo.train selector --resume FOLDER` (a run or a sweep) as a user would run it; it must succeed."""
+    """`options_rl.zoo.train selector --resume FOLDER` (a run or a sweep) as a user would run it; it must succeed."""
     resumed = subprocess.run(
-        [sys.executable, "-m", "zoo.train", "selector", "--resume", str(folder), "--no-progress"],
+        [sys.executable, "-m", "options_rl.zoo.train", "selector", "--resume", str(folder), "--no-progress"],
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -312,7 +312,7 @@ def test_a_bad_input_on_the_command_line_prints_one_line(library, tmp_path):
         [
             sys.executable,
             "-m",
-            "zoo.train",
+            "options_rl.zoo.train",
             "selector",
             "--skills",
             str(library),
@@ -328,7 +328,7 @@ def test_a_bad_input_on_the_command_line_prints_one_line(library, tmp_path):
     )
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        "python -m zoo.train: error: SelectorConfig.learning_rate='abc': must be a number in (0.0, 1.0], not str"
+        "options-rl train: error: SelectorConfig.learning_rate='abc': must be a number in (0.0, 1.0], not str"
     ]
     assert not (tmp_path / "selector").exists() or not any((tmp_path / "selector").iterdir())  # no orphan folder
 
@@ -338,8 +338,8 @@ def test_a_real_sigint_during_the_first_evaluation_is_not_lost(library, tmp_path
     they run (a sweep forwarding Ctrl-C at start-up) still ends in a checkpoint and exit 130."""
     import signal
 
-    from zoo.cli import RunInterrupted
-    from zoo.selector_training import SelectorRun
+    from options_rl.zoo.runs.exits import RunInterrupted
+    from options_rl.zoo.training.selector_training import SelectorRun
 
     evaluate_now = SelectorRun.evaluate_now
 
@@ -396,7 +396,7 @@ def test_a_sweeps_workers_exit_when_its_parent_is_killed(library, tmp_path):
 
 
 def test_a_cut_or_missing_progress_csv_is_resumed_with_a_warning_naming_the_episodes_lost(tmp_path):
-    from zoo.csv_log import AppendingCSVOutputFormat, kept_rows
+    from options_rl.zoo.runs.csv_log import AppendingCSVOutputFormat, kept_rows
 
     path = tmp_path / "progress.csv"
     lines = ["episode,reward"] + [f"{e},0.5" for e in range(25, 501, 25)]
@@ -454,7 +454,7 @@ def test_a_full_disk_mid_run_is_one_line_and_the_run_resumes_to_an_uninterrupted
     import errno
 
     from options_rl.learners import persistence
-    from zoo.cli import EXIT_OS, run_cli
+    from options_rl.zoo.runs.exits import EXIT_OS, run_cli
 
     args = ["selector", "--skills", str(library), "--n-episodes", "200", *TINY[2:]]
     [straight] = train.main([*args, "-f", str(tmp_path / "a")])
@@ -469,7 +469,7 @@ def test_a_full_disk_mid_run_is_one_line_and_the_run_resumes_to_an_uninterrupted
 
     monkeypatch.setattr(persistence, "write_zip", disk_fills_at_the_second_checkpoint)
     with pytest.raises(SystemExit) as stop:
-        run_cli("python -m zoo.train", train.main, [*args, "-f", str(tmp_path / "b")])
+        run_cli("options-rl train", train.main, [*args, "-f", str(tmp_path / "b")])
     assert stop.value.code == EXIT_OS
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "No space left on device" in err and "--resume" in err and "Traceback" not in err

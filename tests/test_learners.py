@@ -5,7 +5,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, PrioritizedOptionReplayBuffer, SelectorConfig
 from options_rl.learners.buffers import SumTree
 from options_rl.learners.losses import hysteretic_weights

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig, scripted
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig, scripted
 from tests.reference_rover import reference_move, reference_observations
 
 

@@ -5,7 +5,7 @@ import pettingzoo
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from envs.multi_rover import ENV_ID, BatchedRoverCore, RoverConfig, parallel_env
+from options_rl.envs.multi_rover import ENV_ID, BatchedRoverCore, RoverConfig, parallel_env
 
 
 def test_parallel_api_test_passes():

@@ -14,8 +14,12 @@ from pettingzoo.test import parallel_api_test  # noqa: E402
 
 from options_rl.options import OptionLibrary  # noqa: E402
 from options_rl.wrappers import ParallelOptionWrapper  # noqa: E402
-from zoo import enjoy, explain, train  # noqa: E402
-from zoo.env_registry import EnvSpec  # noqa: E402
+from options_rl.zoo import (
+    enjoy,
+    explain,
+    train,  # noqa: E402
+)
+from options_rl.zoo.domains.registry import EnvSpec  # noqa: E402
 
 ENV_ID = "mpe2.simple_spread_v3:parallel_env"
 KWARGS = {"N": 3, "max_cycles": 25, "continuous_actions": False}
@@ -23,7 +27,7 @@ KWARGS = {"N": 3, "max_cycles": 25, "continuous_actions": False}
 
 @pytest.fixture(scope="module")
 def spread_library(tmp_path_factory) -> Path:
-    from zoo.particle_skills import build_skills
+    from options_rl.zoo.domains.particle_skills import build_skills
 
     library, _ = build_skills(EnvSpec(ENV_ID, KWARGS), seed=0, timesteps=500)
     return library.save(tmp_path_factory.mktemp("spread") / "skills.npz")

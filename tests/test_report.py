@@ -1,4 +1,4 @@
-"""zoo.report over tiny run folders: every table and figure, short runs marked, marl-eval's
+"""options_rl.zoo.report over tiny run folders: every table and figure, short runs marked, marl-eval's
 layout, TensorBoard beside the CSV, and the task suite's layouts and bounds."""
 
 import json
@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from options_rl.zoo import report, train
+from options_rl.zoo.reporting.tables import task_table
+from options_rl.zoo.runs.records import collect
 from tests.helpers import TINY_SETS
-from zoo import report, train
-from zoo.report_tables import task_table
-from zoo.run_records import collect
 
 
 def tiny(episodes: int) -> list[str]:
@@ -133,20 +133,20 @@ def test_tensorboard_gets_one_point_per_batch_beside_the_csv(runs):
 
 
 def test_report_errors_name_the_folder(tmp_path):
-    from zoo.cli import run_cli
+    from options_rl.zoo.runs.exits import run_cli
 
     with pytest.raises(FileNotFoundError, match="no run folders"):
         report.main([str(tmp_path)])
     with pytest.raises(SystemExit) as stop:
-        run_cli("python -m zoo.report", report.main, [str(tmp_path / "absent")])
+        run_cli("options-rl report", report.main, [str(tmp_path / "absent")])
     assert stop.value.code == 2
     with pytest.raises(ValueError, match="--budgets"):
         report.parse_budgets("15000,5000")
 
 
 def test_every_task_of_the_suite_needs_a_split_team():
-    from envs.multi_rover import scripted
-    from zoo.task_suite import load_tasks, scripted_bounds
+    from options_rl.envs.multi_rover import scripted
+    from options_rl.zoo.task_suite import load_tasks, scripted_bounds
 
     tasks = load_tasks()
     assert {"default", "reordered", "short_time", "twelve_rovers", "five_types"} <= set(tasks)
@@ -159,7 +159,7 @@ def test_every_task_of_the_suite_needs_a_split_team():
 
 
 def test_a_bad_task_is_refused_by_name():
-    from zoo.task_suite import Task, get_task
+    from options_rl.zoo.task_suite import Task, get_task
 
     with pytest.raises(ValueError, match="unknown"):
         get_task("no_such_task")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from zoo.report_figures import return_axis
+from options_rl.zoo.reporting.figures import return_axis
 
 
 def test_returns_in_zero_one_keep_the_rovers_axis():

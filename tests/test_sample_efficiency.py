@@ -6,7 +6,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.learners.collector import SemiMDPCollector, lambda_return
 from options_rl.learners.networks import SharedQNetwork

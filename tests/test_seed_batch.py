@@ -17,15 +17,15 @@ import numpy as np
 import pytest
 import torch
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.learners.seed_batch import SeedBatch
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import VectorParallelEnv
+from options_rl.zoo.domains.registry import EnvSpec
+from options_rl.zoo.training.selector_jobs import seed_groups
+from options_rl.zoo.training.selector_settings import make_runner
 from tests.helpers import TINY, assert_same_training, same_models
-from zoo.env_registry import EnvSpec
-from zoo.selector_jobs import seed_groups
-from zoo.selector_settings import make_runner
 
 # Bit-identity across batching, replay and resume: CI runs these under several BLAS kernels too.
 pytestmark = pytest.mark.determinism
@@ -152,7 +152,7 @@ def read(run_dir, name):
 
 
 def test_vectorized_runs_write_the_same_folders_as_separate_runs(library, tmp_path):
-    from zoo.train import main
+    from options_rl.zoo.train import main
 
     common = ["selector", "--skills", str(library), "--seeds", "1-2", "--workers", "1", *TINY]
     alone = main([*common, "-f", str(tmp_path / "alone")])
@@ -170,8 +170,8 @@ def test_vectorized_runs_write_the_same_folders_as_separate_runs(library, tmp_pa
 
 
 def test_a_stopped_vectorized_job_resumes_to_the_same_models(library, tmp_path):
-    from zoo.selector_jobs import seed_batch_job
-    from zoo.selector_settings import SelectorRunHyperparams
+    from options_rl.zoo.training.selector_jobs import seed_batch_job
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
     hp = SelectorRunHyperparams.from_dict(
         {
@@ -189,7 +189,7 @@ def test_a_stopped_vectorized_job_resumes_to_the_same_models(library, tmp_path):
         for d in dirs:
             d.mkdir(parents=True)
         job = seed_batch_job(dirs, str(library), hp, [4, 6])
-        from zoo.jobs import resolve
+        from options_rl.zoo.sweeps.jobs import resolve
 
         target = resolve(job.target)
         if stop_at is None:
@@ -204,8 +204,8 @@ def test_a_stopped_vectorized_job_resumes_to_the_same_models(library, tmp_path):
 
 
 def test_vectorize_makes_one_job_per_worker_where_it_can_and_one_per_seed_elsewhere(library, tmp_path):
-    from zoo.selector_jobs import selector_jobs
-    from zoo.selector_settings import SelectorRunHyperparams
+    from options_rl.zoo.training.selector_jobs import selector_jobs
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
     plain = SelectorRunHyperparams.from_dict({})
     shared = SelectorRunHyperparams.from_dict({"selector": {"parameter_sharing": "full"}})
@@ -236,9 +236,9 @@ def test_ctrl_c_stops_every_vectorized_seed_at_a_checkpoint_and_each_resumes_to_
     import signal
 
     from options_rl.learners.persistence import checkpoint_model_path
+    from options_rl.zoo.runs.exits import RunInterrupted
+    from options_rl.zoo.train import main
     from tests.helpers import signal_at
-    from zoo.cli import RunInterrupted
-    from zoo.train import main
 
     common = ["selector", "--skills", str(library), "--seeds", "1-2", "--workers", "1", "--vectorize", *TINY]
     straight = main([*common, "-f", str(tmp_path / "a")])
@@ -256,7 +256,7 @@ def test_ctrl_c_stops_every_vectorized_seed_at_a_checkpoint_and_each_resumes_to_
 
 
 def test_vectorize_refuses_a_shared_learner_before_any_folder_exists(library, tmp_path):
-    from zoo.train import main
+    from options_rl.zoo.train import main
 
     with pytest.raises(ValueError, match="parameter_sharing='full'"):
         main(
@@ -269,7 +269,7 @@ def test_vectorize_refuses_a_shared_learner_before_any_folder_exists(library, tm
 def _zoo_train(args: list[str], **popen) -> subprocess.Popen:
     repo = Path(__file__).resolve().parents[1]
     return subprocess.Popen(
-        [sys.executable, "-m", "zoo.train", *args],
+        [sys.executable, "-m", "options_rl.zoo.train", *args],
         cwd=repo,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -282,7 +282,7 @@ def _zoo_train(args: list[str], **popen) -> subprocess.Popen:
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
 def test_a_killed_vectorized_group_resumes_by_its_printed_commands_and_seed_by_seed(library, tmp_path, signum):
-    from zoo.train import main
+    from options_rl.zoo.train import main
 
     common = ["selector", "--skills", str(library), "--seeds", "1-2", "--workers", "1", "--vectorize"]
     common += ["--n-episodes", "400", *TINY[2:]]
@@ -302,11 +302,11 @@ def test_a_killed_vectorized_group_resumes_by_its_printed_commands_and_seed_by_s
         assert len(commands) == len(cut), err
     else:
         assert proc.returncode == -signal.SIGKILL
-        commands = [f"python -m zoo.train selector --resume {d} --no-progress" for d in cut]
+        commands = [f"options-rl train selector --resume {d} --no-progress" for d in cut]
     for command in commands:  # each seed continues alone, from the group's checkpoint
         argv = shlex.split(command)
-        assert argv[:3] == ["python", "-m", "zoo.train"], command
-        resumed = _zoo_train([*argv[3:], "--no-progress"] if "--no-progress" not in argv else argv[3:])
+        assert argv[:2] == ["options-rl", "train"], command
+        resumed = _zoo_train([*argv[2:], "--no-progress"] if "--no-progress" not in argv else argv[2:])
         out, err = resumed.communicate(timeout=300)
         assert resumed.returncode == 0, err
     for a, b in zip(straight, cut):

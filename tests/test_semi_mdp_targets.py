@@ -54,8 +54,8 @@ def test_committed_exploration_runs_with_epsilon_zero(library, batched):
     from options_rl.learners import OptionSelectors
     from options_rl.learners.seed_batch import SeedBatch
     from options_rl.options import OptionLibrary
-    from zoo.env_registry import EnvSpec
-    from zoo.selector_settings import make_runner
+    from options_rl.zoo.domains.registry import EnvSpec
+    from options_rl.zoo.training.selector_settings import make_runner
 
     config = SelectorConfig(
         n_parallel_episodes=4,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from zoo import statistics as st
+from options_rl.zoo.reporting import statistics as st
 
 
 def test_iqm_mean_and_median_of_a_known_matrix():

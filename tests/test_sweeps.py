@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
+from options_rl.zoo.sweeps.jobs import JobRunner
+from options_rl.zoo.training.selector_jobs import selector_job
+from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 from tests.helpers import TINY, same_models
-from zoo.jobs import JobRunner
-from zoo.selector_jobs import selector_job
-from zoo.selector_settings import SelectorRunHyperparams
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -77,11 +77,31 @@ LONG = ["--n-episodes", "300", *TINY[2:]]
 @pytest.mark.slow
 def test_a_killed_worker_is_retried_from_its_checkpoint_and_the_sweep_ends_as_an_uninterrupted_one(library, tmp_path):
     straight = _sweep(
-        ["zoo.train", "selector", "--skills", str(library), "-f", str(tmp_path / "a"), "--seeds", "0-1", *LONG]
+        [
+            "options_rl.zoo.train",
+            "selector",
+            "--skills",
+            str(library),
+            "-f",
+            str(tmp_path / "a"),
+            "--seeds",
+            "0-1",
+            *LONG,
+        ]
     )
     assert straight.wait(timeout=300) == 0, straight.communicate()
     proc = _sweep(
-        ["zoo.train", "selector", "--skills", str(library), "-f", str(tmp_path / "b"), "--seeds", "0-1", *LONG]
+        [
+            "options_rl.zoo.train",
+            "selector",
+            "--skills",
+            str(library),
+            "-f",
+            str(tmp_path / "b"),
+            "--seeds",
+            "0-1",
+            *LONG,
+        ]
     )
     pointer = _wait_for("selector/*/checkpoint.json", tmp_path / "b", proc)
     pid = int((pointer.parent / ".lock").read_text().split()[1])
@@ -96,7 +116,7 @@ def test_a_killed_worker_is_retried_from_its_checkpoint_and_the_sweep_ends_as_an
 @pytest.mark.slow
 def test_ctrl_c_then_resume_finishes_a_sweep_with_nothing_lost(library, tmp_path):
     args = [
-        "zoo.ablation",
+        "options_rl.zoo.ablation",
         "--skills",
         str(library),
         "--variants",
@@ -117,7 +137,7 @@ def test_ctrl_c_then_resume_finishes_a_sweep_with_nothing_lost(library, tmp_path
     assert proc.returncode == 130 and "--resume" in err, err
     folder = next((tmp_path / "b" / "ablation").iterdir())
     resumed = subprocess.run(
-        [sys.executable, "-m", "zoo.ablation", "--resume", str(folder)],
+        [sys.executable, "-m", "options_rl.zoo.ablation", "--resume", str(folder)],
         cwd=REPO,
         env=ENV,
         capture_output=True,
@@ -138,11 +158,11 @@ def test_two_processes_share_one_journal_storage(library, tmp_path):
     pytest.importorskip("optuna")
     import optuna
 
-    from zoo.optimize import make_storage
+    from options_rl.zoo.optimize import make_storage
 
     storage = tmp_path / "study.log"
     args = [
-        "zoo.optimize",
+        "options_rl.zoo.optimize",
         "--skills",
         str(library),
         "-f",
@@ -185,7 +205,7 @@ def test_two_processes_share_one_journal_storage(library, tmp_path):
 
 def test_the_median_pruner_stops_a_trial_that_falls_behind():
     optuna = pytest.importorskip("optuna")
-    from zoo.optimize import make_pruner, staged_objective
+    from options_rl.zoo.optimize import make_pruner, staged_objective
 
     def stage(trial, budget: int) -> float:  # trials 0-4 keep improving; trial 5 stalls at 0
         return 0.0 if trial.number == 5 else budget / 1000
@@ -201,7 +221,7 @@ def test_one_trials_parameters_export_as_a_hyperparameter_file(tmp_path):
     optuna = pytest.importorskip("optuna")
     import yaml
 
-    from zoo import optimize
+    from options_rl.zoo import optimize
 
     storage = str(tmp_path / "study.log")
     study = optuna.create_study(study_name="s", storage=optimize.make_storage(storage), direction="maximize")
@@ -226,12 +246,12 @@ def test_one_trials_parameters_export_as_a_hyperparameter_file(tmp_path):
 def test_a_trial_whose_process_died_is_failed_queued_again_and_reported(tmp_path):
     import optuna
 
-    from zoo.optimize import fail_stale_trials, make_storage, write_report
+    from options_rl.zoo.optimize import fail_stale_trials, make_storage, write_report
 
     log = str(tmp_path / "study.log")
     code = (
         "import os, optuna\n"
-        "from zoo.optimize import make_storage, trial_owner\n"
+        "from options_rl.zoo.optimize import make_storage, trial_owner\n"
         f"study = optuna.create_study(study_name='s', storage=make_storage({log!r}), load_if_exists=True)\n"
         "trial = study.ask({'lr': optuna.distributions.FloatDistribution(0.001, 0.1)})\n"
         "trial.set_user_attr('owner', trial_owner())\n"

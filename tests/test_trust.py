@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 from options_rl.common_io import META_KEY, save_npz_with_meta
 from options_rl.options import OptionLibrary, UntrustedCodeError
+from options_rl.zoo.runs.trust import TRUST_VARIABLE
 from tests.tiny_parallel_envs import line_options
-from zoo.trust import TRUST_VARIABLE
 
 OBS = spaces.Box(0.0, 1.0, (2,), np.float32)
 
@@ -101,8 +101,8 @@ def test_any_other_module_a_library_names_is_refused_without_importing_it(tmp_pa
 
 
 def test_a_sweep_file_naming_another_target_is_refused_before_it_runs(tmp_path):
-    from zoo.jobs import Job
-    from zoo.sweep_files import read_sweep
+    from options_rl.zoo.sweeps.jobs import Job
+    from options_rl.zoo.sweeps.sweep_files import read_sweep
 
     marker = tmp_path / "marker"
     folder = tmp_path / "sweep"
@@ -117,7 +117,7 @@ def test_a_sweep_file_naming_another_target_is_refused_before_it_runs(tmp_path):
 
 
 def test_a_run_config_naming_an_untrusted_env_factory_is_refused(tmp_path, library):
-    from zoo.runs import load_run
+    from options_rl.zoo.runs.loading import load_run
 
     marker = tmp_path / "marker"
     run = tmp_path / "run"

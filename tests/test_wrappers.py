@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import parallel_api_test
 from stable_baselines3 import DQN, PPO
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig, SingleRoverEnv, parallel_env
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig, SingleRoverEnv, parallel_env
 from options_rl.options import MLPPolicy, Option, SensorThreshold
 from options_rl.options.mlp import n_params
 from options_rl.wrappers import BatchedOptionRunner, ObservationChanged, OptionWrapper, ParallelOptionWrapper

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import rerun.chunk
 
-from envs.multi_rover import RoverConfig
-from envs.multi_rover.skills import swept_observation
+from options_rl.envs.multi_rover import RoverConfig
+from options_rl.envs.multi_rover.skills import swept_observation
 from options_rl.options import OptionLibrary
+from options_rl.zoo import enjoy, experiment, explain, plot, train
+from options_rl.zoo.runs.exits import RunInterrupted
 from tests.helpers import TINY, same_models, signal_at
-from zoo import enjoy, experiment, explain, plot, train
-from zoo.cli import RunInterrupted
 
 
 @pytest.fixture(scope="module")
@@ -24,8 +24,8 @@ def run_dir(library, tmp_path_factory) -> Path:
 
 
 def test_the_final_test_uses_held_out_starts_that_validation_never_sees(run_dir):
-    from envs.multi_rover import BatchedRoverCore
-    from zoo.selector_settings import EVALUATION_SEED_BASE, MAX_SEED, TEST_STARTS_SEED
+    from options_rl.envs.multi_rover import BatchedRoverCore
+    from options_rl.zoo.training.selector_settings import EVALUATION_SEED_BASE, MAX_SEED, TEST_STARTS_SEED
 
     with np.load(run_dir / "test.npz") as test:  # tested before training and at the end (test_every 1000)
         assert test["timesteps"].tolist() == [0, 100] and test["results"].shape == (2, 40)
@@ -92,7 +92,7 @@ def test_explain_grid_matches_the_q_network_argmax(run_dir, tmp_path):
 
     assert imread(panel).shape[:2] == (440, 500)
     assert imread(grid).shape[:2] == (780, 1620)  # (1.7 rows + 1) x (1.9 cols + 1) inches at 100 dpi
-    from zoo.runs import load_run
+    from options_rl.zoo.runs.loading import load_run
 
     run = load_run(run_dir)
     model = run.model(run.runner(1))
@@ -173,7 +173,7 @@ def test_many_seeds_run_in_parallel_processes_one_folder_each(library, tmp_path)
 def test_seeds_are_values_everywhere_and_a_count_is_n_seeds():
     import argparse
 
-    from zoo.seeds import add_seed_arguments, parse_seeds, resolve_seeds
+    from options_rl.zoo.runs.seeds import add_seed_arguments, parse_seeds, resolve_seeds
 
     assert parse_seeds("0-2,7") == [0, 1, 2, 7] and parse_seeds("0") == [0]
     for bad in ("1,1", "3-1", "x", "-2", ""):
@@ -188,7 +188,7 @@ def test_seeds_are_values_everywhere_and_a_count_is_n_seeds():
 
 @pytest.mark.slow
 def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
-    from zoo import ablation
+    from options_rl.zoo import ablation
 
     args = [
         "--skills",
@@ -206,7 +206,7 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
     second = ablation.main([*args, "--seeds", "1"])
     text = (first / "ablation.md").read_text()
     assert "| thesis (the thesis' settings) | 1 |" in text and "| VDN (termination, team exploration) | 1 |" in text
-    from zoo.run_records import collect
+    from options_rl.zoo.runs.records import collect
 
     runs = collect([first, second])
     assert sorted((r.method, r.seed, r.task) for r in runs) == [
@@ -221,7 +221,7 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
 
 @pytest.mark.slow
 def test_benchmarks_print_their_tables(library, capsys):
-    from zoo import bench
+    from options_rl.zoo import bench
 
     env_rates = bench.main(["env", "--seconds", "0.05"])
     option_rates = bench.main(["options", "--seconds", "0.05", "--library", str(library)])
@@ -239,8 +239,8 @@ def test_benchmarks_print_their_tables(library, capsys):
 
 
 def test_readme_tables_copies_the_generated_tables_and_checks_them(tmp_path):
-    # (the project's own README is checked by .ci/run: python -m zoo.readme_tables --check)
-    from zoo import readme_tables
+    # (the project's own README is checked by .ci/run: options-rl readme-tables --check)
+    from options_rl.zoo import readme_tables
 
     (tmp_path / "docs" / "results").mkdir(parents=True)
     (tmp_path / "docs" / "results" / "t.md").write_text("| a |\n|---|\n| 1 |\n")

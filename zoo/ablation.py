@@ -1,11 +1,11 @@
 """Selector ablations over seeds: tables of the greedy test return at 5k and at the end.
 
-    python -m zoo.ablation --skills LIB --seeds 0-14 [--variants thesis,qmix_term] [--episodes 15000] -f logs
-    python -m zoo.ablation --report logs/ablation/MultiRover-v0_1 logs/ablation/MultiRover-v0_2 ...
+    options-rl ablation --skills LIB --seeds 0-14 [--variants thesis,qmix_term] [--episodes 15000] -f logs
+    options-rl ablation --report logs/ablation/MultiRover-v0_1 logs/ablation/MultiRover-v0_2 ...
 
 Variants are the entries of zoo/hyperparams/ablation.yml (overrides on selector.yml). Writes
 logs/ablation/MultiRover-v0_<n>/: one run folder per variant and seed, ablation.md and
-report/ (zoo.report: IQM with 95% CIs on the held-out test starts, seeds >= 0.9, P(variant >
+report/ (options_rl.zoo.report: IQM with 95% CIs on the held-out test starts, seeds >= 0.9, P(variant >
 thesis), wall seconds per seed, figures, CSV and marl-eval JSON).
 """
 
@@ -16,18 +16,18 @@ import copy
 import sys
 from pathlib import Path
 
-from envs.multi_rover import ENV_ID
 from options_rl.common_io import atomic_write_text
-from zoo.cli import run_cli
-from zoo.env_registry import EnvSpec
-from zoo.hyperparams_io import load_hyperparams
-from zoo.run_arguments import add_run_arguments, add_vectorize_argument, check_device
-from zoo.run_dirs import next_run_dir, write_run_metadata
-from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.selector_jobs import selector_jobs
-from zoo.selector_settings import SelectorRunHyperparams
-from zoo.sweep_files import write_sweep
-from zoo.sweeps import add_runner_arguments, run_sweep
+from options_rl.envs.multi_rover import ENV_ID
+from options_rl.zoo.domains.registry import EnvSpec
+from options_rl.zoo.runs.arguments import add_run_arguments, add_vectorize_argument, check_device
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.folders import next_run_dir, write_run_metadata
+from options_rl.zoo.runs.hyperparams import load_hyperparams
+from options_rl.zoo.runs.seeds import add_seed_arguments, positive_int, resolve_seeds
+from options_rl.zoo.sweeps.backends import add_runner_arguments, run_sweep
+from options_rl.zoo.sweeps.sweep_files import write_sweep
+from options_rl.zoo.training.selector_jobs import selector_jobs
+from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
 
 def merge(base: dict, overrides: dict) -> dict:
@@ -38,13 +38,13 @@ def merge(base: dict, overrides: dict) -> dict:
 
 
 def main(argv: list[str] | None = None) -> Path | None:
-    parser = argparse.ArgumentParser(prog="python -m zoo.ablation", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl ablation", description=__doc__.split("\n")[0])
     parser.add_argument(
         "--report",
         type=Path,
         nargs="+",
         default=None,
-        help="print the tables of finished ablation folders instead of training (zoo.report)",
+        help="print the tables of finished ablation folders instead of training (options_rl.zoo.report)",
     )
     parser.add_argument("--skills", type=Path, default=None)
     add_seed_arguments(parser, default="0-4")
@@ -63,11 +63,11 @@ def main(argv: list[str] | None = None) -> Path | None:
     )
     args = parser.parse_args(argv)
     if args.report is not None:
-        from zoo.report import main as report_main
+        from options_rl.zoo.report import main as report_main
 
         report_main([str(f) for f in args.report])
         return None
-    out, _, meta = run_sweep(args, build_ablation, "ablation runs", "python -m zoo.ablation")
+    out, _, meta = run_sweep(args, build_ablation, "ablation runs", "options-rl ablation")
     text = ablation_report(out, meta["episodes"], meta["variants"])
     print(text)
     print(f"wrote {out / 'ablation.md'} (figures and CSV in {out / 'report'})")
@@ -75,10 +75,10 @@ def main(argv: list[str] | None = None) -> Path | None:
 
 
 def ablation_report(out: Path, episodes: int, variants: list[str]) -> str:
-    """The ablation's tables on the held-out test starts (zoo.report); P(variant > reference) with
+    """The ablation's tables on the held-out test starts (options_rl.zoo.report); P(variant > reference) with
     the thesis variant as the reference where it ran, else the first variant."""
-    from zoo.report import build_report
-    from zoo.run_records import collect
+    from options_rl.zoo.report import build_report
+    from options_rl.zoo.runs.records import collect
 
     budgets = [5000, episodes] if episodes > 5000 else [episodes]
     reference = "thesis" if "thesis" in variants else variants[0]
@@ -129,4 +129,4 @@ def build_ablation(args: argparse.Namespace) -> tuple[Path, list, dict]:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.ablation", main, sys.argv[1:])
+    run_cli("options-rl ablation", main, sys.argv[1:])

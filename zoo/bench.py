@@ -1,4 +1,4 @@
-"""Speed benchmarks that print figures: `python -m zoo.bench env`.
+"""Speed benchmarks that print figures: `options-rl bench env`.
 
 Runs on one core (BLAS and numba threads pinned to 1) so the figures compare with the
 goals in the issues. Numba kernels are compiled (or loaded from cache) before timing.
@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import sys
 
-from zoo.cli import run_cli
+from options_rl.zoo.runs.exits import run_cli
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -20,8 +20,8 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig, parallel_env  # noqa: E402
-from envs.multi_rover.kernels import warm_up  # noqa: E402
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig, parallel_env  # noqa: E402
+from options_rl.envs.multi_rover.kernels import warm_up  # noqa: E402
 from options_rl.options.dense import flat_parameters, mlp_forward  # noqa: E402
 from options_rl.validation import check_int  # noqa: E402
 
@@ -108,7 +108,7 @@ def _library_or_random(path: str | None):
     """The skills in `path`, or four random skill-shaped MLP options when no library is given."""
     from options_rl.options import OptionLibrary
     from options_rl.options.mlp import n_params
-    from zoo.skill_training import SkillHyperparams, layer_sizes, skill_option
+    from options_rl.zoo.training.skill_training import SkillHyperparams, layer_sizes, skill_option
 
     if path is not None:
         return OptionLibrary.load(path), path
@@ -164,8 +164,8 @@ def bench_options(min_seconds: float, library: str | None) -> dict[tuple[str, in
 
 def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> None:
     """Quality of a skill library: reach rates, arrival times, scripted split hand-off."""
-    from envs.multi_rover.skills import training_starts
-    from zoo.skill_eval import mean_arrival_step, reach_rate, run_skill, split_handoff_reward
+    from options_rl.envs.multi_rover.skills import training_starts
+    from options_rl.zoo.training.skill_eval import mean_arrival_step, reach_rate, run_skill, split_handoff_reward
 
     warm_up()
     options, source = _library_or_random(library)
@@ -259,9 +259,9 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
     """One timing row: S seeds (0 .. S-1) of the config `yml`, alone for S = 1, else a SeedBatch."""
     from options_rl.learners import OptionSelectors
     from options_rl.learners.seed_batch import SeedBatch
-    from zoo.env_registry import EnvSpec
-    from zoo.hyperparams_io import load_hyperparams
-    from zoo.selector_settings import SelectorRunHyperparams, make_runner
+    from options_rl.zoo.domains.registry import EnvSpec
+    from options_rl.zoo.runs.hyperparams import load_hyperparams
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, make_runner
 
     hp = SelectorRunHyperparams.from_dict(load_hyperparams(yml, "MultiRover-v0"))
     spec, per_seed = EnvSpec("MultiRover-v0"), hp.selector.parallel_episodes
@@ -297,7 +297,7 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
 def bench_ccea(n_episodes: int = 2000) -> dict[str, float]:
     """Episodes per second of one CCEA run (G and D credit, one core), with its validation
     evaluations and held-out tests at their protocol cadence, and the seconds per 15k seed."""
-    from zoo.ccea_training import METHODS, run_ccea
+    from options_rl.zoo.training.ccea_training import METHODS, run_ccea
 
     warm_up()
     out: dict[str, float] = {}
@@ -312,7 +312,7 @@ def bench_ccea(n_episodes: int = 2000) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(prog="python -m zoo.bench", description=__doc__)
+    parser = argparse.ArgumentParser(prog="options-rl bench", description=__doc__)
     parser.add_argument("what", choices=["env", "options", "skills", "selector", "ccea"], help="which benchmark to run")
     parser.add_argument("--episodes", type=int, default=2000, help="selector, ccea: training episodes timed per seed")
     parser.add_argument(
@@ -335,4 +335,4 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.bench", main, sys.argv[1:])
+    run_cli("options-rl bench", main, sys.argv[1:])

@@ -1,6 +1,6 @@
 """Roll out a trained team greedily, log it to rerun and draw its paths (thesis Fig. 4).
 
-    python -m zoo.enjoy --run logs/selector/MultiRover-v0_<n> [-n EPISODES] [--rrd out.rrd | --spawn]
+    options-rl enjoy --run logs/selector/MultiRover-v0_<n> [-n EPISODES] [--rrd out.rrd | --spawn]
 
 Writes <run>/enjoy/rollout.rrd (open it with `rerun <file>`) and paths_episode_<k>.png.
 """
@@ -15,10 +15,10 @@ import numpy as np
 
 from options_rl.explain import RerunRolloutLogger, Scene2D
 from options_rl.wrappers.recording import StepRecorder
-from zoo.cli import run_cli
-from zoo.plot import save_paths_plot
-from zoo.runs import load_run
-from zoo.trust import add_trust_argument
+from options_rl.zoo.plot import save_paths_plot
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.loading import load_run
+from options_rl.zoo.runs.trust import add_trust_argument
 
 
 def enjoy(
@@ -73,7 +73,7 @@ def enjoy(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m zoo.enjoy", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl enjoy", description=__doc__.split("\n")[0])
     parser.add_argument("--run", type=Path, required=True, help="a selector run folder (logs/selector/...)")
     parser.add_argument("-n", "--n-episodes", type=int, default=1)
     target = parser.add_mutually_exclusive_group()
@@ -89,4 +89,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.enjoy", main, sys.argv[1:])
+    run_cli("options-rl enjoy", main, sys.argv[1:])

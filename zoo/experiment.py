@@ -1,7 +1,7 @@
 """The thesis experiment (Figure 3), reproduced: skills, selectors and CCEA baselines over seeds.
 
-    python -m zoo.experiment thesis -f logs [--seeds 0-14 | --n-seeds 15] [--episodes 15000] [--skills LIB] [--methods ...]
-    python -m zoo.experiment quick -f logs        # the README's main job: a few minutes
+    options-rl experiment thesis -f logs [--seeds 0-14 | --n-seeds 15] [--episodes 15000] [--skills LIB] [--methods ...]
+    options-rl experiment quick -f logs        # the README's main job: a few minutes
 
 writes logs/experiments/<name>_<n>/: results.csv (method, seed, episode, training reward),
 summary.md and report/ (test-set tables with rliable IQM and CIs, figures, CSV, marl-eval JSON),
@@ -20,18 +20,18 @@ import time
 from pathlib import Path
 from typing import Any
 
-from envs.multi_rover import ENV_ID, RoverConfig
 from options_rl.common_io import atomic_write_text
-from zoo.cli import run_cli
-from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import Job, expand_results
-from zoo.plot import plot_reward_curves, read_results
-from zoo.run_arguments import add_run_arguments, add_vectorize_argument, check_device
-from zoo.run_dirs import next_run_dir, write_run_metadata
-from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.sweep_files import write_sweep
-from zoo.sweeps import add_runner_arguments, run_sweep
-from zoo.trust import add_trust_argument
+from options_rl.envs.multi_rover import ENV_ID, RoverConfig
+from options_rl.zoo.plot import plot_reward_curves, read_results
+from options_rl.zoo.runs.arguments import add_run_arguments, add_vectorize_argument, check_device
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.folders import next_run_dir, write_run_metadata
+from options_rl.zoo.runs.hyperparams import load_hyperparams
+from options_rl.zoo.runs.seeds import add_seed_arguments, positive_int, resolve_seeds
+from options_rl.zoo.runs.trust import add_trust_argument
+from options_rl.zoo.sweeps.backends import add_runner_arguments, run_sweep
+from options_rl.zoo.sweeps.jobs import Job, expand_results
+from options_rl.zoo.sweeps.sweep_files import write_sweep
 
 PRESETS: dict[str, dict[str, Any]] = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -56,7 +56,7 @@ METHODS: dict[str, str | None] = {
 
 def method_hyperparams(method: str, variants: dict[str, Any]) -> dict[str, Any]:
     """The hyperparameter mapping of a selector method: its yml, or an ablation variant's overrides."""
-    from zoo.ablation import merge
+    from options_rl.zoo.ablation import merge
 
     name = METHODS.get(method)
     if name is not None:
@@ -75,7 +75,7 @@ def write_results_csv(path: Path, results: list[dict[str, Any]]) -> None:
 
 
 def main(argv: list[str] | None = None) -> Path:
-    parser = argparse.ArgumentParser(prog="python -m zoo.experiment", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl experiment", description=__doc__.split("\n")[0])
     parser.add_argument("name", choices=sorted(PRESETS), help="thesis: the full protocol; quick: a short default")
     parser.add_argument("-f", "--log-folder", default="logs")
     add_seed_arguments(parser, default="0..the preset's count - 1")
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> Path:
     add_trust_argument(parser)
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    resume_command = f"python -m zoo.experiment {args.name}"
+    resume_command = f"options-rl experiment {args.name}"
     run_dir, report, meta = run_sweep(args, build_experiment, "experiment runs", resume_command)
     finish_experiment(run_dir, expand_results(report.results), meta, start)
     return run_dir
@@ -116,10 +116,10 @@ def main(argv: list[str] | None = None) -> Path:
 
 def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[str, Any]]:
     """Validate everything, claim the folder, train the skills if none are given, and list the jobs."""
-    from zoo.env_registry import EnvSpec
-    from zoo.selector_jobs import selector_jobs
-    from zoo.selector_settings import SelectorRunHyperparams
-    from zoo.task_suite import get_task
+    from options_rl.zoo.domains.registry import EnvSpec
+    from options_rl.zoo.task_suite import get_task
+    from options_rl.zoo.training.selector_jobs import selector_jobs
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
     preset = PRESETS[args.name]
     seeds = resolve_seeds(args, list(range(preset["seeds"])))
@@ -184,8 +184,8 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
 def train_experiment_skills(run_dir: Path, preset: dict[str, Any], task: Any, workers: int) -> Path:
     """Algorithm 1's skills for the task (the preset's generations), saved with their fitness
     curves under run_dir/skills; returns the library's path."""
-    from zoo.plot import plot_fitness, write_fitness_csv
-    from zoo.skill_training import SkillHyperparams, train_skills
+    from options_rl.zoo.plot import plot_fitness, write_fitness_csv
+    from options_rl.zoo.training.skill_training import SkillHyperparams, train_skills
 
     hp_dict = load_hyperparams("skills", ENV_ID)
     if preset["skill_generations"] is not None:
@@ -204,7 +204,7 @@ def ccea_jobs(
     method_dir: Path, method: str, seeds: list[int], episodes: int, args: argparse.Namespace, task: Any
 ) -> list[Job]:
     """One CCEA job per seed, each in method_dir/seed_<s> with its config.yml. (CCEA is not
-    batched over seeds: measured with `zoo.bench ccea`, a batch of seeds is no faster per seed.)"""
+    batched over seeds: measured with `options_rl.zoo.bench ccea`, a batch of seeds is no faster per seed.)"""
     jobs = []
     for seed in seeds:
         seed_dir = method_dir / f"seed_{seed}"
@@ -223,15 +223,15 @@ def ccea_jobs(
         )
         kwargs = {"credit": method, "seed": seed, "n_episodes": episodes, "init_sigma": args.ccea_init_sigma}
         kwargs.update(env_kwargs=task.env_kwargs, run_dir=str(seed_dir))
-        jobs.append(Job("zoo.ccea_training:ccea_job", kwargs, label=f"{method} seed {seed}"))
+        jobs.append(Job("options_rl.zoo.training.ccea_training:ccea_job", kwargs, label=f"{method} seed {seed}"))
     return jobs
 
 
 def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[str, Any], start: float) -> None:
     """results.csv, the report (tables and figures on the test starts), Figure 3 and the
     showcase of the best selector run (best on its validation starts)."""
-    from zoo.report import build_report
-    from zoo.run_records import collect
+    from options_rl.zoo.report import build_report
+    from options_rl.zoo.runs.records import collect
 
     episodes = meta["episodes"]
     write_results_csv(run_dir / "results.csv", results)
@@ -246,7 +246,7 @@ def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[s
     artefacts = []
     selectors = [r for r in results if r["method"].startswith("selector")]
     if selectors:
-        from zoo.showcase import showcase
+        from options_rl.zoo.reporting.showcase import showcase
 
         best = max(selectors, key=lambda r: r["final_greedy"])  # the team worth watching
         artefacts = showcase(Path(best["run_dir"]), run_dir)
@@ -260,4 +260,4 @@ def finish_experiment(run_dir: Path, results: list[dict[str, Any]], meta: dict[s
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.experiment", main, sys.argv[1:])
+    run_cli("options-rl experiment", main, sys.argv[1:])

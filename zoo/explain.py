@@ -1,11 +1,11 @@
 """Decision boundaries of a trained team (thesis Figs. 5 and 6).
 
-    python -m zoo.explain --run logs/selector/MultiRover-v0_<n> [--resolution 60]
+    options-rl explain --run logs/selector/MultiRover-v0_<n> [--resolution 60]
 
 Sweeps the distance sensed to the nearest rover (x) and to the nearest POI of the needed
 type (y), both straight ahead, holding the rest of the observation at a reference: the
 mean observation at the team's greedy decision points with that next type needed (see
-envs.multi_rover.skills.swept_observation). Writes <run>/explain/decision_boundary_agent_0.png
+options_rl.envs.multi_rover.skills.swept_observation). Writes <run>/explain/decision_boundary_agent_0.png
 (one agent, next type 0) and decision_boundaries.png (agents x next types).
 """
 
@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.multi_rover.skills import swept_observation
+from options_rl.envs.multi_rover.skills import swept_observation
 from options_rl.explain import decision_grid, plot_grid, plot_panel
-from zoo.cli import run_cli
-from zoo.runs import load_run
-from zoo.trust import add_trust_argument
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.loading import load_run
+from options_rl.zoo.runs.trust import add_trust_argument
 
 XLABEL, YLABEL = "distance to nearest rover", "distance to nearest POI of the next type"
 
@@ -143,7 +143,7 @@ def explain_features(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m zoo.explain", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl explain", description=__doc__.split("\n")[0])
     parser.add_argument("--run", type=Path, required=True, help="a selector run folder (logs/selector/...)")
     parser.add_argument("--resolution", type=int, default=60, help="grid cells per axis")
     parser.add_argument(
@@ -175,4 +175,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.explain", main, sys.argv[1:])
+    run_cli("options-rl explain", main, sys.argv[1:])

@@ -1,11 +1,11 @@
 """Hyperparameter search with Optuna, in rl-baselines3-zoo's manner.
 
-    python -m zoo.optimize --skills LIB [--algo selector_coordinated] -f logs --n-trials 20
+    options-rl optimize --skills LIB [--algo selector_coordinated] -f logs --n-trials 20
         [--sampler tpe|random] [--pruner median|halving|none] [--n-evaluations 5]
         [--storage logs/optimize/study.log | sqlite:///study.db] [--study-name NAME]
         [--n-seeds-per-trial 3] [--n-episodes 5000] [--max-total-trials N] [--n-jobs 1]
         [--backend local|ray] [--workers 2]
-    python -m zoo.optimize --storage ... --study-name NAME --trial-id 7     # export one trial's parameters
+    options-rl optimize --storage ... --study-name NAME --trial-id 7     # export one trial's parameters
 
 Each trial samples the learner's search space (zoo/hyperparams/search_spaces.yml) into its
 preset's yml entry and trains `--n-seeds-per-trial` seeds through the job runner in
@@ -14,8 +14,8 @@ is reported to Optuna, whose pruner may stop the trial; its runs continue from t
 checkpoints otherwise (a staged run ends exactly where an unstaged one would). Several
 processes or machines share a study through `--storage` (a `*.log` path is Optuna's
 JournalStorage file backend, the zero-set-up default). The best parameters are written as a
-hyperparameter yml ready for `zoo.train selector --hyperparams`; calling them better needs
-fresh seeds and the held-out test starts (`zoo.train selector --seeds ...`, test.npz).
+hyperparameter yml ready for `options_rl.zoo.train selector --hyperparams`; calling them better needs
+fresh seeds and the held-out test starts (`options_rl.zoo.train selector --seeds ...`, test.npz).
 """
 
 from __future__ import annotations
@@ -33,13 +33,13 @@ from typing import Any
 import yaml
 
 from options_rl.common_io import atomic_write_text
-from zoo.cli import run_cli
-from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
-from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import JobRunner
-from zoo.seeds import positive_int
-from zoo.sweeps import add_runner_arguments, runner_from_args
-from zoo.trust import TrustedEnv, add_trust_argument
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.hyperparams import apply_overrides, load_hyperparams
+from options_rl.zoo.runs.seeds import positive_int
+from options_rl.zoo.runs.trust import TrustedEnv, add_trust_argument
+from options_rl.zoo.sweeps.backends import add_runner_arguments, runner_from_args
+from options_rl.zoo.sweeps.jobs import JobRunner
 
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "halving", "none")
@@ -190,8 +190,8 @@ class SelectorTrials:
         self.folder, self.n_seeds, self.runner = folder, n_seeds, runner
 
     def __call__(self, trial: Any, budget: int) -> float:
-        from zoo.selector_jobs import selector_job
-        from zoo.selector_settings import SelectorRunHyperparams
+        from options_rl.zoo.training.selector_jobs import selector_job
+        from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
         params = sample(trial, self.space)  # the same values at every stage: Optuna repeats a trial's suggestions
         hp = SelectorRunHyperparams.from_dict(with_params(self.base, params))
@@ -218,7 +218,7 @@ class SelectorTrials:
 
 
 def parse_arguments(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m zoo.optimize", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl optimize", description=__doc__.split("\n")[0])
     parser.add_argument("--algo", default="selector_coordinated", help="the learner preset (a zoo/hyperparams yml)")
     parser.add_argument("--env", default=DEFAULT_ENV_ID, action=TrustedEnv)
     add_trust_argument(parser)
@@ -267,7 +267,7 @@ def main(argv: list[str] | None = None) -> Any:
         )
     if args.skills is None:
         raise ValueError("--skills LIBRARY is required (or --trial-id N to export a trial)")
-    from zoo.selector_settings import SelectorRunHyperparams
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
     hp = SelectorRunHyperparams.from_dict(base)
     EnvSpec(args.env, hp.env_kwargs).load_library(args.skills)  # refuse a bad library before any trial
@@ -386,9 +386,9 @@ def export_trial(study: Any, trial_id: int, base: dict[str, Any], env_id: str, f
         raise ValueError(f"--trial-id {trial_id}: the study has trials {sorted(trials)}")
     path = folder / f"trial_{trial_id}_hyperparams.yml"
     atomic_write_text(path, yaml.safe_dump(best_hyperparams(study, base, env_id, trials[trial_id]), sort_keys=False))
-    print(f"wrote {path} (train it with: python -m zoo.train selector --hyperparams {path} ...)")
+    print(f"wrote {path} (train it with: options-rl train selector --hyperparams {path} ...)")
     return path
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.optimize", main, sys.argv[1:])
+    run_cli("options-rl optimize", main, sys.argv[1:])

@@ -4,7 +4,7 @@ assignment of options, and a flat learner on the primitive actions (SB3 PPO with
 sharing through SuperSuit) at the same number of env steps; every figure on the same
 held-out test starts.
 
-    python -m zoo.particle_study -f logs [--seeds 0-4] [--episodes 3000] [--skills LIB] [--out docs/results]
+    options-rl particle-study -f logs [--seeds 0-4] [--episodes 3000] [--skills LIB] [--out docs/results]
 
 Writes logs/particle_study/<n>/ (skills, one run folder per method and seed, results.csv,
 particle_spread.md) and copies the table to --out (the README includes it).
@@ -23,15 +23,20 @@ from typing import Any
 import numpy as np
 
 from options_rl.common_io import atomic_write_text
-from zoo.cli import EXIT_SIGINT, RunInterrupted, run_cli
-from zoo.env_registry import EnvSpec
-from zoo.hyperparams_io import load_hyperparams
-from zoo.jobs import Job
-from zoo.run_dirs import command_line, next_run_dir, write_run_metadata
-from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.selector_jobs import selector_job
-from zoo.selector_settings import EVALUATION_SEED_BASE, TEST_STARTS_SEED, SelectorRunHyperparams, make_runner
-from zoo.sweeps import add_runner_arguments, runner_from_args
+from options_rl.zoo.domains.registry import EnvSpec
+from options_rl.zoo.runs.exits import EXIT_SIGINT, RunInterrupted, run_cli
+from options_rl.zoo.runs.folders import command_line, next_run_dir, write_run_metadata
+from options_rl.zoo.runs.hyperparams import load_hyperparams
+from options_rl.zoo.runs.seeds import add_seed_arguments, positive_int, resolve_seeds
+from options_rl.zoo.sweeps.backends import add_runner_arguments, runner_from_args
+from options_rl.zoo.sweeps.jobs import Job
+from options_rl.zoo.training.selector_jobs import selector_job
+from options_rl.zoo.training.selector_settings import (
+    EVALUATION_SEED_BASE,
+    TEST_STARTS_SEED,
+    SelectorRunHyperparams,
+    make_runner,
+)
 
 ENV_ID = "mpe2.simple_spread_v3:parallel_env"
 METHODS = {"independent": "selector", "qmix": "selector_coordinated"}
@@ -144,7 +149,7 @@ def table(
 
 
 def main(argv: list[str] | None = None) -> Path:
-    parser = argparse.ArgumentParser(prog="python -m zoo.particle_study", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl particle-study", description=__doc__.split("\n")[0])
     parser.add_argument("-f", "--log-folder", default="logs")
     add_seed_arguments(parser, default="0-4")
     parser.add_argument("--episodes", type=positive_int, default=None, help="selector episodes (default: the yml's)")
@@ -180,7 +185,7 @@ def run_study(args: argparse.Namespace) -> Path:
     start = time.perf_counter()
     library_path = args.skills
     if library_path is None:
-        from zoo.particle_skills import build_skills
+        from options_rl.zoo.domains.particle_skills import build_skills
 
         library, summary = build_skills(spec, seed=0)
         library_path = library.save(out / "skills" / "skills.npz")
@@ -211,7 +216,7 @@ def study_jobs(
                 kwargs = {"seed": seed, "env_kwargs": env_kwargs, "env_steps": env_steps, "n_test": n_test}
                 jobs.append(
                     Job(
-                        "zoo.particle_study:flat_ppo_job",
+                        "options_rl.zoo.particle_study:flat_ppo_job",
                         {**kwargs, "run_dir": str(run_dir)},
                         label=f"{method} seed {seed}",
                     )
@@ -257,4 +262,4 @@ def write_results(
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.particle_study", main, sys.argv[1:])
+    run_cli("options-rl particle-study", main, sys.argv[1:])

@@ -1,9 +1,9 @@
 """Figure 3 of the thesis from saved results, without retraining.
 
-    python -m zoo.plot logs/experiments/thesis_<n> [--window 200]
+    options-rl plot logs/experiments/thesis_<n> [--window 200]
 
 reads results.csv (method, seed, episode, reward) and writes fig3_reward_curves.png. The
-test-set figures of any set of runs come from `python -m zoo.report`.
+test-set figures of any set of runs come from `options-rl report`.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from options_rl.common_io import atomic_write_text, save_figure
-from zoo.cli import run_cli
-from zoo.run_records import label
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.records import label
 
 COLOURS = {"selector": "tab:blue", "selector_coordinated": "tab:green", "ccea": "tab:red", "ccea_d": "tab:orange"}
 
@@ -88,7 +88,7 @@ def plot_reward_curves(results: dict[str, np.ndarray], path: Path, window: int =
 
 def save_paths_plot(config: Any, paths: np.ndarray, reward: float, path: Path) -> Path:
     """The domain's path plot (paths [T+1, N, 2]) saved atomically."""
-    from envs.multi_rover.rendering import paths_figure
+    from options_rl.envs.multi_rover.rendering import paths_figure
 
     return save_figure(paths_figure(config, paths, reward), path, bbox_inches="tight")
 
@@ -128,7 +128,7 @@ def plot_fitness(path: Path, results: list[dict]) -> Path:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m zoo.plot", description="Redraw Figure 3 from results.csv.")
+    parser = argparse.ArgumentParser(prog="options-rl plot", description="Redraw Figure 3 from results.csv.")
     parser.add_argument("experiment", type=Path, help="an experiment folder holding results.csv")
     parser.add_argument("--window", type=int, default=200, help="moving-average window in episodes")
     args = parser.parse_args(argv)
@@ -138,4 +138,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.plot", main, sys.argv[1:])
+    run_cli("options-rl plot", main, sys.argv[1:])

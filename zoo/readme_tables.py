@@ -1,7 +1,7 @@
 """Copy the generated result tables (docs/results/*.md) into README.md verbatim, between the
 markers `<!-- NAME.md -->` and `<!-- /NAME.md -->`; `--check` exits 1 if the README differs.
 
-    python -m zoo.readme_tables [--check] [--root DIR]   (DIR: the project's checkout, default .)
+    options-rl readme-tables [--check] [--root DIR]   (DIR: the project's checkout, default .)
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from options_rl.common_io import atomic_write_text
-from zoo.cli import run_cli
+from options_rl.zoo.runs.exits import run_cli
 
 
 def synced(readme: str, results: Path) -> str:
@@ -29,7 +29,7 @@ def synced(readme: str, results: Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> bool:
-    parser = argparse.ArgumentParser(prog="python -m zoo.readme_tables", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl readme-tables", description=__doc__.split("\n")[0])
     parser.add_argument("--check", action="store_true", help="only check that the README is in sync")
     parser.add_argument("--root", type=Path, default=Path("."), help="the project's checkout (default: here)")
     args = parser.parse_args(argv)
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> bool:
     new = synced(text, args.root / "docs" / "results")
     if args.check:
         if new != text:
-            print("README.md differs from docs/results: run python -m zoo.readme_tables", file=sys.stderr)
+            print("README.md differs from docs/results: run options-rl readme-tables", file=sys.stderr)
             raise SystemExit(1)
         return True
     if new != text:
@@ -50,4 +50,4 @@ def main(argv: list[str] | None = None) -> bool:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.readme_tables", main, sys.argv[1:])
+    run_cli("options-rl readme-tables", main, sys.argv[1:])

@@ -1,9 +1,9 @@
 """Tables and figures from finished runs: every number on the held-out test starts.
 
-    python -m zoo.report RUN_FOLDERS... [--out FOLDER] [--budgets 5000,15000] [--reference selector] [--markdown FILE]
+    options-rl report RUN_FOLDERS... [--out FOLDER] [--budgets 5000,15000] [--reference selector] [--markdown FILE]
 
 reads every run below the folders (selector and CCEA runs of experiments, ablations, sweeps
-or single `zoo.train selector` runs: a folder with config.yml and test.npz) and writes into
+or single `options_rl.zoo.train selector` runs: a folder with config.yml and test.npz) and writes into
 --out (default: the first folder's report/):
 
   report.md, <task>.md      per task: seeds, IQM [95% CI] at each budget, mean, median, seeds
@@ -31,11 +31,11 @@ from pathlib import Path
 from typing import Any
 
 from options_rl.common_io import atomic_write_text
-from zoo.cli import run_cli
-from zoo.report_figures import plot_improvement, plot_profiles, plot_sample_efficiency, plot_training
-from zoo.report_tables import aggregate_over_tasks, default_budgets, task_table
-from zoo.run_records import RunRecord, collect
-from zoo.tables import SOLVED, write_csv_rows
+from options_rl.zoo.reporting.budgets import SOLVED, write_csv_rows
+from options_rl.zoo.reporting.figures import plot_improvement, plot_profiles, plot_sample_efficiency, plot_training
+from options_rl.zoo.reporting.tables import aggregate_over_tasks, default_budgets, task_table
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.records import RunRecord, collect
 
 REFERENCE = "selector"  # the thesis' learner: P(method > it) is reported for every other method
 MARL_EVAL_ENV = "MultiRover"
@@ -132,7 +132,7 @@ def parse_budgets(text: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> Path:
-    parser = argparse.ArgumentParser(prog="python -m zoo.report", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl report", description=__doc__.split("\n")[0])
     parser.add_argument("folders", type=Path, nargs="+", help="run, ablation, experiment or sweep folders")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: FOLDER/report)")
     parser.add_argument(
@@ -155,4 +155,4 @@ def main(argv: list[str] | None = None) -> Path:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.report", main, sys.argv[1:])
+    run_cli("options-rl report", main, sys.argv[1:])

@@ -1,6 +1,6 @@
 """Roll out the scripted 4 + 4 split team on the multi-rover domain and draw it.
 
-    python -m zoo.rollout -f logs [--seed 0]
+    options-rl rollout -f logs [--seed 0]
 
 Writes logs/rollout/MultiRover-v0_<n>/: paths.png (thesis Fig. 4 style), frame.png (the
 env's rgb_array render at the last step), config.yml, command.txt.
@@ -13,14 +13,14 @@ import sys
 
 import numpy as np
 
-from envs.multi_rover import ENV_ID, RoverConfig, parallel_env, scripted
-from zoo.cli import run_cli
-from zoo.plot import save_paths_plot
-from zoo.run_dirs import next_run_dir, write_run_metadata
+from options_rl.envs.multi_rover import ENV_ID, RoverConfig, parallel_env, scripted
+from options_rl.zoo.plot import save_paths_plot
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.folders import next_run_dir, write_run_metadata
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m zoo.rollout", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl rollout", description=__doc__.split("\n")[0])
     parser.add_argument("-f", "--log-folder", default="logs")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
@@ -53,4 +53,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.rollout", main, sys.argv[1:])
+    run_cli("options-rl rollout", main, sys.argv[1:])

@@ -1,6 +1,6 @@
 """The rover task suite (zoo/hyperparams/tasks.yml) and each task's scripted bounds.
 
-    python -m zoo.task_suite --skills LIB [--skills-for TASK=LIB ...] [--out docs/results]
+    options-rl task-suite --skills LIB [--skills-for TASK=LIB ...] [--out docs/results]
 
 prints (and with --out writes tasks.md) per task: the scripted split team driving on the
 true state, the same split running the task's skills (deciding every step), and a team that
@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from envs.multi_rover import ENV_ID, BatchedRoverCore, RoverConfig, scripted
 from options_rl.common_io import atomic_write_text
-from zoo.cli import run_cli
-from zoo.hyperparams_io import load_hyperparams
+from options_rl.envs.multi_rover import ENV_ID, BatchedRoverCore, RoverConfig, scripted
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.hyperparams import load_hyperparams
 
 SKILL_SOURCES = ("shared", "own")
 BOUND_EPISODES = 1000
@@ -80,7 +80,7 @@ def scripted_bounds(
 ) -> dict[str, float]:
     """Mean global reward of the scripted teams: the split on the true state, the split with
     the skills (when given) and all rovers together on the true state."""
-    from zoo.skill_eval import reactive_split_reward
+    from options_rl.zoo.training.skill_eval import reactive_split_reward
 
     out = {
         "split_true_state": _scripted_reward(config, scripted.split_schedule_types, n_episodes, seed),
@@ -94,7 +94,7 @@ def scripted_bounds(
 def bounds_table(bounds: dict[str, dict[str, float]], tasks: dict[str, Task]) -> str:
     lines = [
         f"Scripted teams per task, mean global reward over {BOUND_EPISODES:,} seeded episodes "
-        "(`python -m zoo.task_suite`).",
+        "(`options-rl task-suite`).",
         "",
         "| task | what changes | split, true state | split, the task's skills | all together |",
         "|---|---|---:|---:|---:|",
@@ -119,14 +119,14 @@ def parse_task_paths(items: list[str], what: str) -> dict[str, Path]:
 
 
 def main(argv: list[str] | None = None) -> str:
-    parser = argparse.ArgumentParser(prog="python -m zoo.task_suite", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl task-suite", description=__doc__.split("\n")[0])
     parser.add_argument("--skills", type=Path, default=None, help="the default task's skill library")
     parser.add_argument(
         "--skills-for", nargs="*", default=[], metavar="TASK=LIB", help="the library of a task with skills: own"
     )
     parser.add_argument("--out", type=Path, default=None, help="write tasks.md into this folder")
     args = parser.parse_args(argv)
-    from zoo.env_registry import EnvSpec
+    from options_rl.zoo.domains.registry import EnvSpec
 
     tasks = load_tasks()
     own = parse_task_paths(args.skills_for, "--skills-for")
@@ -146,4 +146,4 @@ def main(argv: list[str] | None = None) -> str:
 
 
 if __name__ == "__main__":
-    run_cli("python -m zoo.task_suite", main, sys.argv[1:])
+    run_cli("options-rl task-suite", main, sys.argv[1:])

@@ -1,11 +1,11 @@
 """Training entry point, in rl-baselines3-zoo's manner.
 
-    python -m zoo.train skills -f logs --seed 0 [--hyperparams FILE] [--generations N]
+    options-rl train skills -f logs --seed 0 [--hyperparams FILE] [--generations N]
         -> logs/skills/MultiRover-v0_<n>/: skills.npz (the OptionLibrary), fitness.csv,
            fitness.png, config.yml, command.txt
-    python -m zoo.train selector --skills LIB -f logs --seed 0 | --seeds 0-14 | --n-seeds 15
+    options-rl train selector --skills LIB -f logs --seed 0 | --seeds 0-14 | --n-seeds 15
                                  [--n-episodes N] [--hyperparams FILE] [--set selector.hysteretic_weight=0.2 ...]
-    python -m zoo.train selector --resume logs/selector/MultiRover-v0_<n> [--n-episodes LONGER]
+    options-rl train selector --resume logs/selector/MultiRover-v0_<n> [--n-episodes LONGER]
         -> one logs/selector/MultiRover-v0_<n>/ per seed: progress.csv, evaluations.npz,
            model.zip, checkpoint.json + its files, config.yml, command.txt
 
@@ -26,35 +26,35 @@ from typing import Any
 
 import yaml
 
-from envs.multi_rover import RoverConfig
 from options_rl.common_io import atomic_write_text
+from options_rl.envs.multi_rover import RoverConfig
 from options_rl.validation import check_int
-from zoo.cli import RunInterrupted, run_cli
-from zoo.env_registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec
-from zoo.hyperparams_io import apply_overrides, load_hyperparams
-from zoo.jobs import resolve
-from zoo.run_arguments import (
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec
+from options_rl.zoo.runs.arguments import (
     add_env_arguments,
     add_run_arguments,
     add_vectorize_argument,
     check_device,
     resolve_env_kwargs,
 )
-from zoo.run_dirs import RunLock, command_line, next_run_dir, write_run_metadata
-from zoo.seeds import add_seed_arguments, positive_int, resolve_seeds
-from zoo.selector_settings import MAX_SEED
-from zoo.sweeps import add_runner_arguments, runner_from_args
-from zoo.train_jobs import interrupted_message, report_results, resume_sweep_command, run_sweep_jobs
+from options_rl.zoo.runs.exits import RunInterrupted, run_cli
+from options_rl.zoo.runs.folders import RunLock, command_line, next_run_dir, write_run_metadata
+from options_rl.zoo.runs.hyperparams import apply_overrides, load_hyperparams
+from options_rl.zoo.runs.seeds import add_seed_arguments, positive_int, resolve_seeds
+from options_rl.zoo.sweeps.backends import add_runner_arguments, runner_from_args
+from options_rl.zoo.sweeps.jobs import resolve
+from options_rl.zoo.training.selector_settings import MAX_SEED
+from options_rl.zoo.training.train_jobs import interrupted_message, report_results, resume_sweep_command, run_sweep_jobs
 
-PROG = "python -m zoo.train"
+PROG = "options-rl train"
 
 
 def train_skills_command(args: argparse.Namespace) -> Path:
     env_id = args.env or DEFAULT_ENV_ID
     if env_id != DEFAULT_ENV_ID:
         return train_domain_skills(args, env_id)
-    from zoo.plot import plot_fitness, write_fitness_csv
-    from zoo.skill_training import SkillHyperparams, train_skills
+    from options_rl.zoo.plot import plot_fitness, write_fitness_csv
+    from options_rl.zoo.training.skill_training import SkillHyperparams, train_skills
 
     hp_dict = load_hyperparams("skills", env_id, args.hyperparams)
     if args.generations is not None:
@@ -104,9 +104,9 @@ def train_domain_skills(args: argparse.Namespace, env_id: str) -> Path:
 
 
 def resume_selector_command(args: argparse.Namespace) -> list[Path]:
-    from zoo.runs import read_run_config
-    from zoo.selector_settings import SelectorRunHyperparams, changed_settings
-    from zoo.selector_training import SelectorRun
+    from options_rl.zoo.runs.loading import read_run_config
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, changed_settings
+    from options_rl.zoo.training.selector_training import SelectorRun
 
     run_dir = Path(args.resume)
     if (run_dir / "sweep.json").is_file():
@@ -171,8 +171,8 @@ def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any
 
 
 def train_selector_command(args: argparse.Namespace) -> list[Path]:
-    from zoo.selector_jobs import selector_job
-    from zoo.selector_settings import SelectorRunHyperparams
+    from options_rl.zoo.training.selector_jobs import selector_job
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
     if args.resume is not None:
         return resume_selector_command(args)
@@ -202,7 +202,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
         run_dir = next_run_dir(args.log_folder, "selector", spec.file_name())
         jobs.append(selector_job(run_dir, skills, hp, seed, **job_options))
     if len(jobs) == 1:
-        from zoo.selector_training import SelectorRun
+        from options_rl.zoo.training.selector_training import SelectorRun
 
         run_dir = Path(jobs[0].kwargs["run_dir"])
         with removed_if_it_fails_to_start([run_dir]):
@@ -235,7 +235,7 @@ def removed_if_it_fails_to_start(run_dirs: list[Path]) -> Iterator[None]:
 def check_horizon(spec: EnvSpec, library: Any, hp: Any) -> None:
     """Refuse, before any folder exists, exploration that needs a horizon the env does not give."""
     from options_rl.learners.selectors import HORIZON_NEEDED
-    from zoo.selector_settings import make_runner
+    from options_rl.zoo.training.selector_settings import make_runner
 
     if hp.selector.needs_horizon:
         probe = make_runner(
@@ -257,9 +257,9 @@ def train_vectorized(
     """--vectorize: the seeds in one group per worker, each group trained as one computation
     (in this process when there is one group); job_options: method, env_id, task,
     tensorboard_log, device."""
-    from zoo.seed_batch_training import train_seed_batch
-    from zoo.selector_jobs import batchable, seed_batch_job, seed_groups
-    from zoo.selector_training import SelectorRun
+    from options_rl.zoo.training.seed_batch_training import train_seed_batch
+    from options_rl.zoo.training.selector_jobs import batchable, seed_batch_job, seed_groups
+    from options_rl.zoo.training.selector_training import SelectorRun
 
     if not batchable(hp):  # refused before any folder exists
         raise ValueError(

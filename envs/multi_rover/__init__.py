@@ -2,15 +2,15 @@
 
 from pettingzoo import parallel_registry, register
 
-from envs.multi_rover.config import RoverConfig
-from envs.multi_rover.core import BatchedRoverCore
-from envs.multi_rover.gym_env import SingleRoverEnv
-from envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv, env, parallel_env, raw_env
+from options_rl.envs.multi_rover.config import RoverConfig
+from options_rl.envs.multi_rover.core import BatchedRoverCore
+from options_rl.envs.multi_rover.gym_env import SingleRoverEnv
+from options_rl.envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv, env, parallel_env, raw_env
 
 ENV_ID = "MultiRover-v0"
 
 if ENV_ID not in parallel_registry:
-    register("parallel", ENV_ID, entry_point="envs.multi_rover.multi_rover_v0:parallel_env")
+    register("parallel", ENV_ID, entry_point="options_rl.envs.multi_rover.multi_rover_v0:parallel_env")
 
 __all__ = [
     "ENV_ID",

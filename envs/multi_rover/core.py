@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from envs.multi_rover import kernels
-from envs.multi_rover.config import RoverConfig
+from options_rl.envs.multi_rover import kernels
+from options_rl.envs.multi_rover.config import RoverConfig
 
 ACTION_DIM = 2
 

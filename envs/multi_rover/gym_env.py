@@ -8,9 +8,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from envs.multi_rover.config import RoverConfig
-from envs.multi_rover.core import ACTION_DIM, BatchedRoverCore
-from envs.multi_rover.multi_rover_v0 import observation_bounds, rover_action
+from options_rl.envs.multi_rover.config import RoverConfig
+from options_rl.envs.multi_rover.core import ACTION_DIM, BatchedRoverCore
+from options_rl.envs.multi_rover.multi_rover_v0 import observation_bounds, rover_action
 
 
 class SingleRoverEnv(gym.Env):
@@ -48,7 +48,7 @@ class SingleRoverEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from envs.multi_rover.rendering import render_rgb
+        from options_rl.envs.multi_rover.rendering import render_rgb
 
         core = self.core
         return render_rgb(self.config, core.positions[0], core.headings[0], int(core.progress[0]), core.t)

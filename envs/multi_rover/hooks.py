@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from envs.multi_rover.config import RoverConfig
-from envs.multi_rover.core import BatchedRoverCore
+from options_rl.envs.multi_rover.config import RoverConfig
+from options_rl.envs.multi_rover.core import BatchedRoverCore
 
 # Env settings the skills never see (they read the quadrant sensors only, not the time): a library trained
 # without them still fits an env that has them.
@@ -36,7 +36,7 @@ class RoverHooks:
         """The static 2-D scene for rerun: bounds, the POIs with their type colours, radii, labels."""
         from matplotlib.colors import to_rgb
 
-        from envs.multi_rover.rendering import type_colour
+        from options_rl.envs.multi_rover.rendering import type_colour
 
         cfg = self.config(spec)
         colours = (np.array([to_rgb(type_colour(k)) for k in cfg.poi_types]) * 255).astype(np.uint8)

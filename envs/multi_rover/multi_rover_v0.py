@@ -1,6 +1,6 @@
 """MultiRover-v0: the PettingZoo face of the multi-rover domain (a thin adapter over the batched core).
 
-    from envs.multi_rover import parallel_env
+    from options_rl.envs.multi_rover import parallel_env
     env = parallel_env(coupling=3, max_cycles=60)
     obs, infos = env.reset(seed=0)
 
@@ -18,8 +18,8 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import wrappers
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from envs.multi_rover.config import N_QUADRANTS, RoverConfig
-from envs.multi_rover.core import ACTION_DIM, BatchedRoverCore, global_state
+from options_rl.envs.multi_rover.config import N_QUADRANTS, RoverConfig
+from options_rl.envs.multi_rover.core import ACTION_DIM, BatchedRoverCore, global_state
 
 
 def observation_bounds(config: RoverConfig) -> np.ndarray:
@@ -122,7 +122,7 @@ class MultiRoverParallelEnv(ParallelEnv):
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
-        from envs.multi_rover.rendering import render_rgb
+        from options_rl.envs.multi_rover.rendering import render_rgb
 
         core = self.core
         return render_rgb(self.config, core.positions[0], core.headings[0], int(core.progress[0]), core.t)

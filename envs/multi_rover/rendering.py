@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.multi_rover.config import RoverConfig
+from options_rl.envs.multi_rover.config import RoverConfig
 
 TYPE_COLOURS = ("tab:orange", "tab:green", "tab:purple", "tab:red", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.multi_rover.config import RoverConfig
+from options_rl.envs.multi_rover.config import RoverConfig
 
 
 def nearest_poi_of_type(config: RoverConfig, positions: np.ndarray, target_types: np.ndarray) -> np.ndarray:

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.multi_rover import kernels
-from envs.multi_rover.config import N_QUADRANTS, RoverConfig
+from options_rl.envs.multi_rover import kernels
+from options_rl.envs.multi_rover.config import N_QUADRANTS, RoverConfig
 
 
 def within_radius_of_type(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:

@@ -9,7 +9,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from envs.particle_spread.controllers import landmark_offset
+from options_rl.envs.particle_spread.controllers import landmark_offset
 
 
 class GoToLandmarkEnv(gym.Env):

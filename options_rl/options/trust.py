@@ -18,7 +18,22 @@ from collections.abc import Iterable
 from typing import Any
 
 # The project's own domains and the library itself: their scripted options load by default.
-DEFAULT_TRUSTED_MODULES = ("options_rl", "envs.multi_rover", "envs.particle_spread")
+DEFAULT_TRUSTED_MODULES = ("options_rl",)
+
+# Module names that files written before the domains moved under options_rl still carry: read
+# as the module that now holds the same code.
+RENAMED_MODULES = {
+    "envs.multi_rover": "options_rl.envs.multi_rover",
+    "envs.particle_spread": "options_rl.envs.particle_spread",
+}
+
+
+def current_module_name(module: str) -> str:
+    """`module` under its present name (see RENAMED_MODULES); other names unchanged."""
+    for old, new in RENAMED_MODULES.items():
+        if module == old or module.startswith(old + "."):
+            return new + module[len(old) :]
+    return module
 
 
 class UntrustedCodeError(ValueError):
@@ -69,6 +84,7 @@ def import_trusted(path: Any, what: str, trusted: Iterable[str], hint: str) -> A
     """
     trusted = tuple(trusted)
     module_name, parts = split_path(path, what)
+    module_name = current_module_name(module_name)
     if not is_trusted(module_name, trusted):
         raise UntrustedCodeError(
             f"{what}: {path!r} names code in module {module_name!r}, which is not trusted; refusing to import it. "

@@ -21,10 +21,10 @@ from options_rl.common_io import remove_stale_temp_files
 from options_rl.learners import NonFiniteTrainingError
 from options_rl.learners.persistence import has_checkpoint
 from options_rl.learners.seed_batch import SeedBatch
-from zoo.jobs import one_core
-from zoo.run_dirs import RunLock
-from zoo.selector_settings import make_runner
-from zoo.selector_training import SelectorRun
+from options_rl.zoo.runs.folders import RunLock
+from options_rl.zoo.sweeps.jobs import one_core
+from options_rl.zoo.training.selector_settings import make_runner
+from options_rl.zoo.training.selector_training import SelectorRun
 
 
 def train_seed_batch(

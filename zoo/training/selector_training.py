@@ -1,5 +1,5 @@
-"""One seed's selector run on disk (the settings and runners are zoo.selector_settings', the
-jobs that run it zoo.selector_jobs').
+"""One seed's selector run on disk (the settings and runners are options_rl.zoo.training.selector_settings', the
+jobs that run it options_rl.zoo.training.selector_jobs').
 
 A run folder holds config.yml, command.txt, progress.csv, evaluations.npz, model.zip and the
 checkpoint (checkpoint.json naming its files). The folder is locked while a process trains in
@@ -26,13 +26,13 @@ from options_rl.learners import NonFiniteTrainingError, OptionSelectors
 from options_rl.learners.persistence import has_checkpoint, read_checkpoint_metadata
 from options_rl.validation import bytes_text, check_int
 from options_rl.wrappers import BatchedOptionRunner
-from zoo.csv_log import AppendingCSVOutputFormat
-from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
-from zoo.evaluation_log import EvaluationLog
-from zoo.jobs import one_core
-from zoo.progress import progress_bar
-from zoo.run_dirs import RunLock
-from zoo.selector_settings import (
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
+from options_rl.zoo.runs.csv_log import AppendingCSVOutputFormat
+from options_rl.zoo.runs.evaluation_log import EvaluationLog
+from options_rl.zoo.runs.folders import RunLock
+from options_rl.zoo.runs.progress import progress_bar
+from options_rl.zoo.sweeps.jobs import one_core
+from options_rl.zoo.training.selector_settings import (
     EVALUATION_SEED_BASE,
     MAX_SEED,
     TEST_STARTS_SEED,

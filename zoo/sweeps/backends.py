@@ -8,13 +8,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from zoo.jobs import BACKENDS, Job, JobRunner, SweepReport
-from zoo.sweep_files import read_sweep
+from options_rl.zoo.sweeps.jobs import BACKENDS, Job, JobRunner, SweepReport
+from options_rl.zoo.sweeps.sweep_files import read_sweep
 
 
 def add_runner_arguments(parser: Any) -> None:
     """--workers, --backend local|ray, --ray-address, --max-retries: how a command runs its jobs."""
-    from zoo.seeds import positive_int
+    from options_rl.zoo.runs.seeds import positive_int
 
     parser.add_argument("--workers", type=positive_int, default=2, help="jobs at a time (local backend; Ray CPUs)")
     parser.add_argument(
@@ -51,7 +51,7 @@ def run_sweep(
     """A sweep command's body: build the sweep (or read it back with `--resume FOLDER`), run
     its jobs, print the retried ones, and stop with exit 130 and the resume command when
     interrupted."""
-    from zoo.cli import EXIT_SIGINT, RunInterrupted
+    from options_rl.zoo.runs.exits import EXIT_SIGINT, RunInterrupted
 
     runner = runner_from_args(args, desc)  # a wrong Ray address fails before any folder exists
     if args.resume is not None:

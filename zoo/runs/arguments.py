@@ -1,13 +1,13 @@
-"""The command-line flags the training commands share (zoo.train, zoo.ablation,
-zoo.experiment): the env and its kwargs or task, TensorBoard and the device, --vectorize."""
+"""The command-line flags the training commands share (options_rl.zoo.train, options_rl.zoo.ablation,
+options_rl.zoo.experiment): the env and its kwargs or task, TensorBoard and the device, --vectorize."""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
 
-from zoo.env_registry import DEFAULT_ENV_ID, parse_env_kwargs
-from zoo.trust import TrustedEnv, add_trust_argument
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, parse_env_kwargs
+from options_rl.zoo.runs.trust import TrustedEnv, add_trust_argument
 
 
 def add_env_arguments(parser: argparse.ArgumentParser) -> None:
@@ -39,7 +39,7 @@ def resolve_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         return kwargs
     if (args.env or DEFAULT_ENV_ID) != DEFAULT_ENV_ID:
         raise ValueError(f"--task {args.task!r}: tasks are layouts of {DEFAULT_ENV_ID}, not of --env {args.env!r}")
-    from zoo.task_suite import get_task
+    from options_rl.zoo.task_suite import get_task
 
     return {**get_task(args.task).env_kwargs, **kwargs}
 

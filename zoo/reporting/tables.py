@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from zoo.run_records import RunRecord, label, ordered_methods
-from zoo.statistics import Estimate, aggregate, probability_of_improvement
-from zoo.tables import SOLVED
+from options_rl.zoo.reporting.budgets import SOLVED
+from options_rl.zoo.reporting.statistics import Estimate, aggregate, probability_of_improvement
+from options_rl.zoo.runs.records import RunRecord, label, ordered_methods
 
 
 @dataclass

@@ -17,17 +17,17 @@ from typing import Any
 
 import numpy as np
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
-from envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv
-from envs.multi_rover.skills import arrival_sensor, training_starts, type_reward
 from options_rl.config_utils import dataclass_from_dict
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv
+from options_rl.envs.multi_rover.skills import arrival_sensor, training_starts, type_reward
 from options_rl.evolution import EvolutionConfig, initial_population, next_generation
 from options_rl.evolution.rollouts import shared_policy_scores
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params
 from options_rl.validation import check_int, check_int_list, check_real
-from zoo.progress import progress_bar
-from zoo.skill_eval import reach_rate
+from options_rl.zoo.runs.progress import progress_bar
+from options_rl.zoo.training.skill_eval import reach_rate
 
 
 @dataclass(frozen=True)

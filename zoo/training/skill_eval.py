@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
-from envs.multi_rover.skills import within_radius_of_type
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover.skills import within_radius_of_type
 from options_rl.options import Option
 
 
@@ -58,8 +58,8 @@ def split_handoff_reward(
 def reactive_split_reward(config: RoverConfig, options: list[Option], n_episodes: int = 1000, seed: int = 0) -> float:
     """Mean global reward of the scripted split team using the skills (option k goes to POI
     type k): every step each rover runs the skill of its group's next type
-    (`envs.multi_rover.scripted.split_schedule_types`), reacting to the sequence's progress."""
-    from envs.multi_rover.scripted import split_schedule_types
+    (`options_rl.envs.multi_rover.scripted.split_schedule_types`), reacting to the sequence's progress."""
+    from options_rl.envs.multi_rover.scripted import split_schedule_types
 
     core = BatchedRoverCore(config, n_envs=n_episodes)
     obs = core.reset(seed=seed)

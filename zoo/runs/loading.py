@@ -12,8 +12,8 @@ from options_rl.learners import OptionSelectors
 from options_rl.learners.persistence import checkpoint_model_path, has_checkpoint
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner
-from zoo.env_registry import DEFAULT_ENV_ID, EnvSpec
-from zoo.selector_settings import SelectorRunHyperparams, make_runner
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
+from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, make_runner
 
 
 @dataclass

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from zoo.evaluation_log import read_evaluations
-from zoo.tables import evaluation_at_budget
+from options_rl.zoo.reporting.budgets import evaluation_at_budget
+from options_rl.zoo.runs.evaluation_log import read_evaluations
 
 LABELS = {
     "selector": "Q-network selection (the thesis' settings)",
@@ -70,7 +70,7 @@ def task_name(env_kwargs: dict[str, Any], env_id: str) -> str:
     """The suite's name of a rover layout (exact env kwargs match), else 'custom' or the env's name."""
     if env_id != "MultiRover-v0":
         return env_id.split(":")[0].split(".")[-1]
-    from zoo.task_suite import load_tasks
+    from options_rl.zoo.task_suite import load_tasks
 
     for name, task in load_tasks().items():
         if task.env_kwargs == env_kwargs:

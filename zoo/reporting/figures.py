@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from options_rl.common_io import save_figure
-from zoo.run_records import RunRecord, label, ordered_methods
-from zoo.statistics import iqm_curve, performance_profile
+from options_rl.zoo.reporting.statistics import iqm_curve, performance_profile
+from options_rl.zoo.runs.records import RunRecord, label, ordered_methods
 
 
 def _figure(width: float = 7, height: float = 4.5):

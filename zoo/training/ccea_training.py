@@ -8,12 +8,12 @@ from typing import Any
 
 import numpy as np
 
-from envs.multi_rover import BatchedRoverCore, RoverConfig
-from envs.multi_rover.skills import difference_rewards
 from options_rl.common_io import atomic_write_text
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover.skills import difference_rewards
 from options_rl.evolution import EvolutionConfig
 from options_rl.evolution.ccea import CCEA
-from zoo.evaluation_log import EvaluationLog
+from options_rl.zoo.runs.evaluation_log import EvaluationLog
 
 METHODS = {"ccea": "CCEA (G)", "ccea_d": "CCEA (D)"}
 
@@ -58,8 +58,8 @@ def run_ccea(
     The team of champions is evaluated on the run's validation starts (as a selector run's) and
     tested on the held-out test starts; with `run_dir`, evaluations.npz, test.npz and
     progress.csv (one row per generation) are written there as for a selector run."""
-    from zoo.selector_settings import EVALUATION_SEED_BASE, TEST_STARTS_SEED
-    from zoo.selector_training import write_summary
+    from options_rl.zoo.training.selector_settings import EVALUATION_SEED_BASE, TEST_STARTS_SEED
+    from options_rl.zoo.training.selector_training import write_summary
 
     ccea = make_ccea(config, credit, seed, evolution=evolution)
     folder = None if run_dir is None else Path(run_dir)
@@ -108,7 +108,7 @@ def ccea_job(
     env_kwargs: dict[str, Any] | None = None,
     run_dir: str | None = None,
 ) -> dict[str, Any]:
-    """A job for zoo.jobs: one CCEA run on a rover task (env_kwargs: RoverConfig overrides;
+    """A job for options_rl.zoo.sweeps.jobs: one CCEA run on a rover task (env_kwargs: RoverConfig overrides;
     init_sigma: the initial weight scale, default EvolutionConfig's, the one tuned for the skills)."""
     evolution = EvolutionConfig() if init_sigma is None else EvolutionConfig(init_sigma=init_sigma)
     config = RoverConfig.from_dict(env_kwargs or {})

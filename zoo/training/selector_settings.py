@@ -15,7 +15,7 @@ from options_rl.options import OptionLibrary
 from options_rl.validation import check_choice, check_int
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DECISION_MODES
-from zoo.env_registry import EnvSpec
+from options_rl.zoo.domains.registry import EnvSpec
 
 EVALUATION_SEED_BASE = 10_000  # validation starts of seed s: the seed stream 10_000 + s
 # Test starts: one fixed seed, the same for every method and training seed, so that runs are

@@ -21,14 +21,14 @@ from options_rl.options import OptionLibrary
 from options_rl.validation import UserCodeError
 from options_rl.wrappers import ObservationChanged, VectorParallelEnv
 from options_rl.wrappers.decision_points import SyncEvent
-from zoo.hyperparams_io import parse_yaml_value
-from zoo.trust import check_env_factory_trusted, extra_trusted
+from options_rl.zoo.runs.hyperparams import parse_yaml_value
+from options_rl.zoo.runs.trust import check_env_factory_trusted, extra_trusted
 
 DEFAULT_ENV_ID = "MultiRover-v0"
 # env id -> the module of its domain hooks (an env not listed gets GenericHooks)
-DOMAIN_HOOKS = {"MultiRover-v0": "envs.multi_rover.hooks"}
-# env id -> the zoo function that builds its skill library (`zoo.train skills --env ID`)
-SKILL_BUILDERS = {"mpe2.simple_spread_v3:parallel_env": "zoo.particle_skills:build_skills"}
+DOMAIN_HOOKS = {"MultiRover-v0": "options_rl.envs.multi_rover.hooks"}
+# env id -> the zoo function that builds its skill library (`options_rl.zoo.train skills --env ID`)
+SKILL_BUILDERS = {"mpe2.simple_spread_v3:parallel_env": "options_rl.zoo.domains.particle_skills:build_skills"}
 
 
 def parse_env_kwargs(items: list[str]) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""How `zoo.train selector` runs its jobs: several seeds as a sweep (its sweep.json first, so
+"""How `options_rl.zoo.train selector` runs its jobs: several seeds as a sweep (its sweep.json first, so
 that `--resume SWEEP` finishes it after any stop), the results one line per seed, and the
 resume hint when a signal stopped them."""
 
@@ -10,12 +10,12 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from zoo.cli import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted
-from zoo.env_registry import EnvSpec
-from zoo.jobs import expand_results
-from zoo.run_dirs import next_run_dir
-from zoo.sweep_files import read_sweep, write_sweep
-from zoo.sweeps import runner_from_args
+from options_rl.zoo.domains.registry import EnvSpec
+from options_rl.zoo.runs.exits import EXIT_SIGINT, EXIT_SIGTERM, RunInterrupted
+from options_rl.zoo.runs.folders import next_run_dir
+from options_rl.zoo.sweeps.backends import runner_from_args
+from options_rl.zoo.sweeps.jobs import expand_results
+from options_rl.zoo.sweeps.sweep_files import read_sweep, write_sweep
 
 
 def interrupted_message(result: dict[str, Any]) -> RunInterrupted:
@@ -23,7 +23,7 @@ def interrupted_message(result: dict[str, Any]) -> RunInterrupted:
     name = signal.Signals(signum).name
     return RunInterrupted(
         f"{name}: seed {result['seed']} stopped at {result['episodes']} episodes, checkpoint saved; "
-        f"continue with: python -m zoo.train selector --resume {result['run_dir']}",
+        f"continue with: options-rl train selector --resume {result['run_dir']}",
         EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM,
     )
 
@@ -33,7 +33,7 @@ def run_sweep_jobs(args: argparse.Namespace, runner: Any, jobs: list, spec: EnvS
     so that `--resume` on that folder finishes the sweep after any stop, the parent's death
     included, starting the seeds that never began and continuing the others."""
     folder = next_run_dir(args.log_folder, "sweeps", f"selector_{spec.file_name()}")
-    write_sweep(folder, jobs, {"command": "zoo.train selector"})
+    write_sweep(folder, jobs, {"command": "options_rl.zoo.train selector"})
     return run_jobs(runner, jobs, not args.no_progress, folder)
 
 
@@ -52,7 +52,7 @@ def run_jobs(runner: Any, jobs: list, progress: bool, sweep: Path | None = None)
             if r.get("interrupted") and r.get("started", True):
                 print(interrupted_message(r), file=sys.stderr)
         raise RunInterrupted(
-            f"interrupted: the sweep continues with: python -m zoo.train selector --resume {sweep}",
+            f"interrupted: the sweep continues with: options-rl train selector --resume {sweep}",
             EXIT_SIGINT if signum == signal.SIGINT else EXIT_SIGTERM,
         )
     return results

@@ -1,4 +1,4 @@
-"""The jobs of selector runs for zoo.jobs: one seed per job, or (`--vectorize`) one group of
+"""The jobs of selector runs for options_rl.zoo.sweeps.jobs: one seed per job, or (`--vectorize`) one group of
 seeds per job trained as one computation. Each job's function takes plain arguments, so that
 it crosses processes and machines; its run folders get config.yml and command.txt first."""
 
@@ -8,12 +8,12 @@ from pathlib import Path
 from typing import Any
 
 from options_rl.learners.persistence import has_checkpoint
-from zoo.env_registry import DEFAULT_ENV_ID
-from zoo.jobs import Job
-from zoo.run_dirs import write_run_metadata
-from zoo.seed_batch_training import train_seed_batch
-from zoo.selector_settings import SelectorRunHyperparams
-from zoo.selector_training import SelectorRun
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID
+from options_rl.zoo.runs.folders import write_run_metadata
+from options_rl.zoo.sweeps.jobs import Job
+from options_rl.zoo.training.seed_batch_training import train_seed_batch
+from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
+from options_rl.zoo.training.selector_training import SelectorRun
 
 
 def write_selector_metadata(
@@ -61,7 +61,7 @@ def selector_job(
     and command.txt, and return the (resumable) job that trains it."""
     write_selector_metadata(run_dir, skills, hp, seed, method, env_id, task)
     return Job(
-        "zoo.selector_jobs:train_selector_job",
+        "options_rl.zoo.training.selector_jobs:train_selector_job",
         {"run_dir": str(run_dir), "seed": seed, **_shared_kwargs(skills, hp, method, env_id, tensorboard_log, device)},
         label=f"{method} seed {seed}",
         resumable=True,
@@ -80,7 +80,7 @@ def train_selector_job(
     tensorboard_log: str | None = None,
     device: str = "cpu",
 ) -> dict[str, Any]:
-    """A job for zoo.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes).
+    """A job for options_rl.zoo.sweeps.jobs: one seed's run in `run_dir` (plain arguments, so it crosses processes).
     With `resume`, it continues from the folder's checkpoint where there is one (a retried or
     resumed job), else starts afresh; with `stop_at`, it checkpoints and stops there (a stage
     of a pruned search) and continues to hp.n_episodes on a later resume."""
@@ -115,7 +115,7 @@ def seed_batch_job(
     for run_dir, seed in zip(run_dirs, seeds):
         write_selector_metadata(run_dir, skills, hp, seed, method, env_id, task, vectorized_with=list(seeds))
     return Job(
-        "zoo.selector_jobs:train_seed_batch_job",
+        "options_rl.zoo.training.selector_jobs:train_seed_batch_job",
         {
             "run_dirs": [str(d) for d in run_dirs],
             "seeds": list(seeds),
@@ -138,8 +138,8 @@ def train_seed_batch_job(
     tensorboard_log: str | None = None,
     device: str = "cpu",
 ) -> dict[str, Any]:
-    """A job for zoo.jobs: the seeds' runs trained together; the result holds each seed's
-    result under "seed_results" (zoo.jobs.expand_results flattens them)."""
+    """A job for options_rl.zoo.sweeps.jobs: the seeds' runs trained together; the result holds each seed's
+    result under "seed_results" (options_rl.zoo.sweeps.jobs.expand_results flattens them)."""
     hp = SelectorRunHyperparams.from_dict(hyperparams)
     runs = [
         SelectorRun(Path(d), Path(library), hp, seed, env_id, tensorboard_log, device)

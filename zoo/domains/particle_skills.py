@@ -1,8 +1,8 @@
 """The skill library of the particle-spread domain (mpe2 simple_spread_v3): one scripted
 "go to landmark k" option per landmark and one option trained with Stable-Baselines3 PPO
-(go to landmark 0, on the single-agent view of envs.particle_spread.single_agent).
+(go to landmark 0, on the single-agent view of options_rl.envs.particle_spread.single_agent).
 
-    python -m zoo.train skills --env mpe2.simple_spread_v3:parallel_env --env-kwargs N:3 max_cycles:25 continuous_actions:false
+    options-rl train skills --env mpe2.simple_spread_v3:parallel_env --env-kwargs N:3 max_cycles:25 continuous_actions:false
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from envs.particle_spread.controllers import AtLandmark, ToLandmark
-from envs.particle_spread.single_agent import GoToLandmarkEnv
+from options_rl.envs.particle_spread.controllers import AtLandmark, ToLandmark
+from options_rl.envs.particle_spread.single_agent import GoToLandmarkEnv
 from options_rl.options import Option, OptionLibrary
 
 OPTION_STEPS = 5  # primitive steps per option: 5 decisions in a 25-step episode

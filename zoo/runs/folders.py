@@ -86,14 +86,16 @@ def write_run_metadata(run_dir: Path, config: dict[str, Any], argv: list[str] | 
 
 
 def command_line(argv: list[str]) -> str:
-    return " ".join(shlex.quote(a) for a in ["python", "-m", *_module_argv(argv)])
+    """The command that `argv` (sys.argv of a zoo command) runs, as `options-rl CMD ...`."""
+    return " ".join(shlex.quote(a) for a in _command_argv(argv))
 
 
-def _module_argv(argv: list[str]) -> list[str]:
-    """Turn sys.argv of `python -m zoo.x ...` (argv[0] is the file path) back into `zoo.x ...`."""
+def _command_argv(argv: list[str]) -> list[str]:
+    """sys.argv of `options-rl train ...` or `python -m zoo.train ...` (argv[0] the file path) as
+    ["options-rl", "train", ...]; any other argv as ["python", "-m", *argv]."""
     if not argv:
         return []
     first = Path(argv[0])
     if first.suffix == ".py" and first.parent.name == "zoo":
-        return [f"zoo.{first.stem}", *argv[1:]]
-    return list(argv)
+        return ["options-rl", first.stem.replace("_", "-"), *argv[1:]]
+    return ["python", "-m", *argv]

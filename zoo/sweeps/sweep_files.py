@@ -9,8 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from options_rl.common_io import atomic_write_text
-from zoo.jobs import Job
-from zoo.result_files import from_json, to_json
+from options_rl.zoo.sweeps.jobs import Job
+from options_rl.zoo.sweeps.result_files import from_json, to_json
 
 
 def write_sweep(folder: Path, jobs: list[Job], meta: dict[str, Any]) -> None:

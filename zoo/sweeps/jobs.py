@@ -26,9 +26,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from zoo.progress import progress_bar
-from zoo.result_files import load_result, save_result
-from zoo.trust import TRUST_VARIABLE
+from options_rl.zoo.runs.progress import progress_bar
+from options_rl.zoo.runs.trust import TRUST_VARIABLE
+from options_rl.zoo.sweeps.result_files import load_result, save_result
 
 BACKENDS = ("local", "ray")
 
@@ -36,13 +36,22 @@ BACKENDS = ("local", "ray")
 # The zoo's own job functions: the only targets a Job (and so a sweep.json) may name.
 JOB_TARGETS = frozenset(
     {
-        "zoo.selector_jobs:train_selector_job",
-        "zoo.selector_jobs:train_seed_batch_job",
-        "zoo.ccea_training:ccea_job",
-        "zoo.particle_study:flat_ppo_job",
-        "zoo.particle_skills:build_skills",
+        "options_rl.zoo.training.selector_jobs:train_selector_job",
+        "options_rl.zoo.training.selector_jobs:train_seed_batch_job",
+        "options_rl.zoo.training.ccea_training:ccea_job",
+        "options_rl.zoo.particle_study:flat_ppo_job",
+        "options_rl.zoo.domains.particle_skills:build_skills",
     }
 )
+
+# The targets that sweep.json files written before the zoo was split into rooms name.
+RENAMED_JOB_TARGETS = {
+    "zoo.selector_jobs:train_selector_job": "options_rl.zoo.training.selector_jobs:train_selector_job",
+    "zoo.selector_jobs:train_seed_batch_job": "options_rl.zoo.training.selector_jobs:train_seed_batch_job",
+    "zoo.ccea_training:ccea_job": "options_rl.zoo.training.ccea_training:ccea_job",
+    "zoo.particle_study:flat_ppo_job": "options_rl.zoo.particle_study:flat_ppo_job",
+    "zoo.particle_skills:build_skills": "options_rl.zoo.domains.particle_skills:build_skills",
+}
 
 
 @dataclass(frozen=True)
@@ -59,6 +68,7 @@ class Job:
     resumable: bool = False
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "target", RENAMED_JOB_TARGETS.get(self.target, self.target))
         if self.target not in JOB_TARGETS:
             raise ValueError(
                 f"job target {self.target!r} is not one of the zoo's jobs {sorted(JOB_TARGETS)}; refusing it"
@@ -75,6 +85,7 @@ class JobFailed(RuntimeError):
 
 def resolve(target: str) -> Callable[..., Any]:
     """The zoo function a job target names; refuses any target outside JOB_TARGETS before import."""
+    target = RENAMED_JOB_TARGETS.get(target, target)
     if target not in JOB_TARGETS:
         raise ValueError(f"job target {target!r} is not one of the zoo's jobs {sorted(JOB_TARGETS)}; refusing it")
     module, _, name = target.partition(":")

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from zoo.enjoy import enjoy
-from zoo.explain import explain
+from options_rl.zoo.enjoy import enjoy
+from options_rl.zoo.explain import explain
 
 
 def showcase(selector_run: Path, out_dir: Path) -> list[Path]:
