@@ -8,9 +8,9 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 from options_rl.learners import OptionSelectors, SelectorConfig, evaluate_selectors
-from options_rl.learners.collector import SemiMDPCollector
-from options_rl.learners.controller import MultiAgentController
-from options_rl.learners.exploration import ExplorationPlan, epsilon_greedy
+from options_rl.learners.acting.controller import MultiAgentController
+from options_rl.learners.acting.exploration import ExplorationPlan, epsilon_greedy
+from options_rl.learners.data.collector import SemiMDPCollector
 from options_rl.wrappers import BatchedOptionRunner, ParallelOptionWrapper, VectorParallelEnv
 from tests.tiny_parallel_envs import RIGHT, LineWorld, line_options
 

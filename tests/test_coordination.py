@@ -6,8 +6,8 @@ import torch
 
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.learners.leniency import LeniencyTable
-from options_rl.learners.mixers import QMixer, VDNMixer, weighted_agent_sum
+from options_rl.learners.algorithms.leniency import LeniencyTable
+from options_rl.learners.networks.mixers import QMixer, VDNMixer, weighted_agent_sum
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_wrappers import rover_skills
 from tests.tiny_envs import MatrixGame, index_options
@@ -124,7 +124,7 @@ def test_team_exploration_holds_one_option_across_a_group():
 
 
 def test_team_exploration_at_joint_decisions_draws_a_group_where_all_agents_decide():
-    from options_rl.learners.exploration import committed_plan, epsilon_greedy
+    from options_rl.learners.acting.exploration import committed_plan, epsilon_greedy
 
     rng = np.random.default_rng(0)
     plan = committed_plan(rng, (300, 8), 4, 60, 0.0, 1.0, "joint_decisions")
@@ -151,7 +151,7 @@ def test_team_exploration_at_joint_decisions_draws_a_group_where_all_agents_deci
 
 
 def test_team_exploration_at_joint_decisions_draws_nothing_at_p_zero():
-    from options_rl.learners.exploration import committed_plan
+    from options_rl.learners.acting.exploration import committed_plan
 
     rng = np.random.default_rng(1)
     plan = committed_plan(rng, (50, 8), 4, 60, 0.5, 0.0, "joint_decisions")
@@ -180,7 +180,7 @@ def test_mixers_refuse_td_targets():
 
 
 def test_building_a_qmix_mixer_leaves_the_global_torch_rng_alone():
-    from options_rl.learners.mixers import QMixer
+    from options_rl.learners.networks.mixers import QMixer
 
     torch.manual_seed(123)
     expected = torch.rand(3)

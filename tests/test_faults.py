@@ -16,7 +16,8 @@ import torch
 
 from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
-from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig, persistence
+from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig
+from options_rl.learners.files import persistence
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.zoo import train
 from options_rl.zoo.runs.folders import RunLock, next_run_dir
@@ -453,7 +454,7 @@ def test_a_full_disk_mid_run_is_one_line_and_the_run_resumes_to_an_uninterrupted
 ):
     import errno
 
-    from options_rl.learners import persistence
+    from options_rl.learners.files import persistence
     from options_rl.zoo.runs.exits import EXIT_OS, run_cli
 
     args = ["selector", "--skills", str(library), "--n-episodes", "200", *TINY[2:]]

@@ -8,10 +8,10 @@ import pytest
 import torch
 
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.learners.collector import SemiMDPCollector
-from options_rl.learners.controller import MultiAgentController
-from options_rl.learners.mixers import QMixer, VDNMixer
-from options_rl.learners.mixing import team_td
+from options_rl.learners.acting.controller import MultiAgentController
+from options_rl.learners.algorithms.mixing import team_td
+from options_rl.learners.data.collector import SemiMDPCollector
+from options_rl.learners.networks.mixers import QMixer, VDNMixer
 from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
 from tests.tiny_parallel_envs import LineWorld, line_options
 

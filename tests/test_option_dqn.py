@@ -8,8 +8,8 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from options_rl.learners.buffers import OptionReplayBuffer
-from options_rl.learners.option_dqn import OptionDQN
+from options_rl.learners.algorithms.option_dqn import OptionDQN
+from options_rl.learners.data.buffers import OptionReplayBuffer
 from options_rl.options import Option
 from options_rl.wrappers import OptionWrapper
 from tests.tiny_envs import StepLine, move_right

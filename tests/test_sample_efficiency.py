@@ -8,8 +8,8 @@ from gymnasium import spaces
 
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.learners.collector import SemiMDPCollector, lambda_return
-from options_rl.learners.networks import SharedQNetwork
+from options_rl.learners.data.collector import SemiMDPCollector, lambda_return
+from options_rl.learners.networks.q_networks import SharedQNetwork
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_learners import FAST, matrix_selectors
 from tests.test_wrappers import rover_skills

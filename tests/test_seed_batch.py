@@ -19,7 +19,7 @@ import torch
 
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.learners.seed_batch import SeedBatch
+from options_rl.learners.seed_batching.seed_batch import SeedBatch
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import VectorParallelEnv
 from options_rl.zoo.domains.registry import EnvSpec
@@ -235,7 +235,7 @@ def test_ctrl_c_stops_every_vectorized_seed_at_a_checkpoint_and_each_resumes_to_
 ):
     import signal
 
-    from options_rl.learners.persistence import checkpoint_model_path
+    from options_rl.learners.files.persistence import checkpoint_model_path
     from options_rl.zoo.runs.exits import RunInterrupted
     from options_rl.zoo.train import main
     from tests.helpers import signal_at

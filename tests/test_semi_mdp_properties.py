@@ -24,9 +24,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from options_rl.learners import SelectorConfig
-from options_rl.learners.collector import SemiMDPCollector
-from options_rl.learners.controller import MultiAgentController
-from options_rl.learners.independent import td_targets
+from options_rl.learners.acting.controller import MultiAgentController
+from options_rl.learners.algorithms.independent import td_targets
+from options_rl.learners.data.collector import SemiMDPCollector
 from options_rl.options import Option, batched
 from options_rl.wrappers import BatchedOptionRunner
 

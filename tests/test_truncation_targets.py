@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.learners.collector import SemiMDPCollector
-from options_rl.learners.controller import MultiAgentController
+from options_rl.learners.acting.controller import MultiAgentController
+from options_rl.learners.data.collector import SemiMDPCollector
 from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
 from tests.tiny_parallel_envs import LineWorld, line_options
 

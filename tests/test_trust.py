@@ -131,7 +131,7 @@ def test_a_run_config_naming_an_untrusted_env_factory_is_refused(tmp_path, libra
 
 @pytest.mark.parametrize("name", ["../../x.zip", "/etc/passwd", "sub/model.zip", ".."])
 def test_a_checkpoint_pointer_naming_a_file_outside_its_folder_is_refused(tmp_path, name):
-    from options_rl.learners.persistence import CHECKPOINT_POINTER, load_checkpoint_unit, save_checkpoint_unit
+    from options_rl.learners.files.persistence import CHECKPOINT_POINTER, load_checkpoint_unit, save_checkpoint_unit
 
     folder = tmp_path / "run"
     folder.mkdir()

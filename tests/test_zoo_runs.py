@@ -51,7 +51,7 @@ def test_selector_run_writes_the_zoo_layout(run_dir):
 
 def test_ctrl_c_saves_and_resume_ends_where_the_uninterrupted_run_ends(library, tmp_path, monkeypatch):
     from options_rl.learners import OptionSelectors
-    from options_rl.learners.persistence import checkpoint_model_path
+    from options_rl.learners.files.persistence import checkpoint_model_path
 
     [straight] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "a"), *TINY])
     signal_at(monkeypatch, 50, signal.SIGINT)

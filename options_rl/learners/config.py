@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from options_rl.config_utils import dataclass_from_dict
-from options_rl.learners.exploration import TEAM_TIMINGS
+from options_rl.learners.acting.exploration import TEAM_TIMINGS
 from options_rl.validation import bytes_text, check_bool, check_choice, check_int, check_int_list, check_real
 
 TARGETS = ("mc", "smdp", "lambda")

@@ -29,11 +29,13 @@ from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import get_device
 
-from options_rl.learners import selector_files
-from options_rl.learners.callbacks import SelectorCallback, as_callback, with_progress_bar
-from options_rl.learners.collector import CollectedBatch, SemiMDPCollector, TeamValueFunction, ValueFunction
+from options_rl.learners.acting.callbacks import SelectorCallback, as_callback, with_progress_bar
+from options_rl.learners.acting.controller import MultiAgentController
+from options_rl.learners.algorithms.independent import IndependentLearner
+from options_rl.learners.algorithms.mixing import MixingLearner
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.controller import MultiAgentController
+from options_rl.learners.data.collector import CollectedBatch, SemiMDPCollector, TeamValueFunction, ValueFunction
+from options_rl.learners.data.replay_log import ReplayLog, observation_digest
 from options_rl.learners.env_setup import (
     DETACHED,
     DetachedRunner,
@@ -42,11 +44,9 @@ from options_rl.learners.env_setup import (
     as_runner,
     with_batch,
 )
-from options_rl.learners.independent import IndependentLearner
-from options_rl.learners.mixing import MixingLearner
-from options_rl.learners.networks import make_q_network
-from options_rl.learners.persistence import MODEL_FORMAT, MODEL_VERSION, read_model
-from options_rl.learners.replay_log import ReplayLog, observation_digest
+from options_rl.learners.files import selector_files
+from options_rl.learners.files.persistence import MODEL_FORMAT, MODEL_VERSION, read_model
+from options_rl.learners.networks.q_networks import make_q_network
 from options_rl.learners.training_schedule import HORIZON_NEEDED, TrainingSchedule
 from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner

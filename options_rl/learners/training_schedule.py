@@ -12,8 +12,8 @@ import numpy as np
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import LinearSchedule
 
+from options_rl.learners.acting.exploration import ExplorationPlan, committed_plan
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.exploration import ExplorationPlan, committed_plan
 
 HORIZON_NEEDED = (
     "committed and team exploration need the env's horizon: give the env `horizon` or "

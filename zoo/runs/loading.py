@@ -9,7 +9,7 @@ from typing import Any
 import yaml
 
 from options_rl.learners import OptionSelectors
-from options_rl.learners.persistence import checkpoint_model_path, has_checkpoint
+from options_rl.learners.files.persistence import checkpoint_model_path, has_checkpoint
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from options_rl.learners.persistence import has_checkpoint
+from options_rl.learners.files.persistence import has_checkpoint
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID
 from options_rl.zoo.runs.folders import write_run_metadata
 from options_rl.zoo.sweeps.jobs import Job

@@ -23,7 +23,7 @@ from stable_baselines3.common.logger import KVWriter, Logger, TensorBoardOutputF
 
 from options_rl.common_io import atomic_write_text, remove_stale_temp_files
 from options_rl.learners import NonFiniteTrainingError, OptionSelectors
-from options_rl.learners.persistence import has_checkpoint, read_checkpoint_metadata
+from options_rl.learners.files.persistence import has_checkpoint, read_checkpoint_metadata
 from options_rl.validation import bytes_text, check_int
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec

@@ -12,8 +12,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from options_rl.learners.config import SelectorConfig
+from options_rl.learners.data.replay_log import ReplayLog, replay_into, replays_as_logged
 from options_rl.learners.env_setup import DetachedRunner, is_batched
-from options_rl.learners.persistence import (
+from options_rl.learners.files.persistence import (
     MODEL_FORMAT,
     MODEL_VERSION,
     load_checkpoint_unit,
@@ -21,7 +22,6 @@ from options_rl.learners.persistence import (
     save_checkpoint_unit,
     write_zip,
 )
-from options_rl.learners.replay_log import ReplayLog, replay_into, replays_as_logged
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 if TYPE_CHECKING:

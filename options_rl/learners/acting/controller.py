@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from options_rl.learners.exploration import ExplorationPlan, epsilon_greedy, masked_argmax
-from options_rl.learners.networks import StackedQNetwork
+from options_rl.learners.acting.exploration import ExplorationPlan, epsilon_greedy, masked_argmax
+from options_rl.learners.networks.q_networks import StackedQNetwork
 
 
 class MultiAgentController:

@@ -16,8 +16,8 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from options_rl.learners.mixers import QMixer, weighted_agent_sum
-from options_rl.learners.networks import StackedQNetwork
+from options_rl.learners.networks.mixers import QMixer, weighted_agent_sum
+from options_rl.learners.networks.q_networks import StackedQNetwork
 
 
 def stack_q_networks(nets: Sequence[StackedQNetwork]) -> StackedQNetwork:

@@ -20,3 +20,14 @@ def elementwise_loss(td: torch.Tensor, kind: str) -> torch.Tensor:
     if kind == "mse":
         return td**2
     raise ValueError(f"loss={kind!r}: must be 'mse' or 'huber'")
+
+
+def mean_weighted_loss(td: torch.Tensor, weight: torch.Tensor, kind: str) -> torch.Tensor:
+    """The mean over the last axis of weight * loss(td): td, weight [..., M] -> [...], one loss per
+    agent (independent learners) or per team (mixers); the one reduction every learner uses."""
+    return (weight * elementwise_loss(td, kind)).mean(dim=-1)
+
+
+def target_copy_due(target: str, updates_done: int, interval: int) -> bool:
+    """Whether the target network is copied after gradient step `updates_done` (never for "mc")."""
+    return target != "mc" and updates_done % interval == 0

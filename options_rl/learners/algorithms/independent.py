@@ -8,14 +8,14 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.utils import LinearSchedule
 
-from options_rl.learners.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer, stacked_rows
+from options_rl.learners.acting.exploration import masked_argmax, masked_max
+from options_rl.learners.algorithms.learner_base import GradientLearner
+from options_rl.learners.algorithms.leniency import LeniencyTable
+from options_rl.learners.algorithms.losses import hysteretic_weights, mean_weighted_loss, target_copy_due
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.exploration import masked_argmax, masked_max
-from options_rl.learners.learner_base import GradientLearner
-from options_rl.learners.leniency import LeniencyTable
-from options_rl.learners.losses import elementwise_loss, hysteretic_weights
-from options_rl.learners.networks import StackedQNetwork
-from options_rl.learners.transitions import AgentTransitions, TeamTransitions
+from options_rl.learners.data.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer, stacked_rows
+from options_rl.learners.data.transitions import AgentTransitions, TeamTransitions
+from options_rl.learners.networks.q_networks import StackedQNetwork
 
 
 def share_storage(buffers: list[OptionReplayBuffer]) -> dict[str, np.ndarray]:
@@ -237,7 +237,7 @@ class IndependentLearner(GradientLearner):
             )
             forgiven = (td.detach().cpu().numpy() < 0) & (self.rng.random(td.shape) < lenient)
             weight = weight * torch.as_tensor(~forgiven, dtype=weight.dtype, device=self.device)
-        return (weight * elementwise_loss(td, self.config.loss)).mean(dim=1).sum(), td.detach()
+        return mean_weighted_loss(td, weight, self.config.loss).sum(), td.detach()
 
     def update(self, batch: dict[str, torch.Tensor], progress_remaining: float) -> float:
         """One gradient step on a sampled batch; the mean per-agent loss."""
@@ -253,7 +253,8 @@ class IndependentLearner(GradientLearner):
         for a, buffer in enumerate(self.buffers):
             if isinstance(buffer, PrioritizedOptionReplayBuffer):
                 buffer.update_priorities(batch["indices"][a].numpy(), td[a].cpu().numpy())
-        if copy_target and self.config.target != "mc" and self.updates_done % self.config.target_update_interval == 0:
+        cfg = self.config
+        if copy_target and target_copy_due(cfg.target, self.updates_done, cfg.target_update_interval):
             self.q_target.load_state_dict(self.q_net.state_dict())
         return loss_value / self.n_agents
 

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from options_rl.learners.collector import CollectedBatch, SemiMDPCollector
+from options_rl.learners.data.collector import CollectedBatch, SemiMDPCollector
 
 PREFIX = "replay_log/"
 DIGEST_BYTES = 8

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from options_rl.learners.controller import MultiAgentController
-from options_rl.learners.exploration import ExplorationPlan
-from options_rl.learners.transitions import AgentTransitions, TeamTransitions
+from options_rl.learners.acting.controller import MultiAgentController
+from options_rl.learners.acting.exploration import ExplorationPlan
+from options_rl.learners.data.transitions import AgentTransitions, TeamTransitions
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DecisionPoint
 

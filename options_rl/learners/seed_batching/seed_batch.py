@@ -26,17 +26,22 @@ import numpy as np
 import torch
 from stable_baselines3.common.logger import Logger
 
-from options_rl.learners.buffers import JointReplayBuffer, stacked_rows
-from options_rl.learners.callbacks import SelectorCallback, as_callback
-from options_rl.learners.collector import BatchRecord
-from options_rl.learners.exploration import epsilon_greedy
-from options_rl.learners.independent import IndependentLearner, gather_rows, weighted_td
-from options_rl.learners.learner_base import check_finite_loss
-from options_rl.learners.losses import elementwise_loss
-from options_rl.learners.mixers import QMixer, VDNMixer
-from options_rl.learners.mixing import MixingLearner, team_losses, team_td
-from options_rl.learners.networks import StackedQNetwork
-from options_rl.learners.seed_stacking import ParameterStack, SeedSlicedAdam, StackedQMixer, stack_q_networks
+from options_rl.learners.acting.callbacks import SelectorCallback, as_callback
+from options_rl.learners.acting.exploration import epsilon_greedy
+from options_rl.learners.algorithms.independent import IndependentLearner, gather_rows, weighted_td
+from options_rl.learners.algorithms.learner_base import check_finite_loss
+from options_rl.learners.algorithms.losses import mean_weighted_loss, target_copy_due
+from options_rl.learners.algorithms.mixing import MixingLearner, team_losses, team_td
+from options_rl.learners.data.buffers import JointReplayBuffer, stacked_rows
+from options_rl.learners.data.collector import BatchRecord
+from options_rl.learners.networks.mixers import QMixer, VDNMixer
+from options_rl.learners.networks.q_networks import StackedQNetwork
+from options_rl.learners.seed_batching.seed_stacking import (
+    ParameterStack,
+    SeedSlicedAdam,
+    StackedQMixer,
+    stack_q_networks,
+)
 from options_rl.learners.selectors import OptionSelectors
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
@@ -290,7 +295,7 @@ class SeedBatch:
             else:
                 out.append(value)
         cfg = self.config
-        if cfg.target != "mc" and self.models[0].learner.updates_done % cfg.target_update_interval == 0:
+        if target_copy_due(cfg.target, self.models[0].learner.updates_done, cfg.target_update_interval):
             self.q_target.load_state_dict(self.q_net.state_dict())
         return out
 
@@ -304,7 +309,7 @@ class SeedBatch:
         assert isinstance(first, IndependentLearner)
         hysteresis = first.hysteresis_schedule(progress_remaining)
         td, weight = weighted_td(self.q_net, self.q_target, batch, cfg, hysteresis, first.mask_fn)
-        per_agent = (weight * elementwise_loss(td, cfg.loss)).mean(dim=1)
+        per_agent = mean_weighted_loss(td, weight, cfg.loss)
         return per_agent.view(self.n_seeds, -1).sum(dim=1), td.detach()
 
     def _team_batch(self, indices: list[np.ndarray]) -> dict[str, torch.Tensor]:

@@ -8,14 +8,14 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from options_rl.learners.buffers import JointReplayBuffer
+from options_rl.learners.acting.exploration import masked_max
+from options_rl.learners.algorithms.learner_base import GradientLearner
+from options_rl.learners.algorithms.losses import hysteretic_weights, mean_weighted_loss
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.exploration import masked_max
-from options_rl.learners.learner_base import GradientLearner
-from options_rl.learners.losses import elementwise_loss, hysteretic_weights
-from options_rl.learners.mixers import QMixer, VDNMixer
-from options_rl.learners.networks import StackedQNetwork
-from options_rl.learners.transitions import AgentTransitions, TeamTransitions
+from options_rl.learners.data.buffers import JointReplayBuffer
+from options_rl.learners.data.transitions import AgentTransitions, TeamTransitions
+from options_rl.learners.networks.mixers import QMixer, VDNMixer
+from options_rl.learners.networks.q_networks import StackedQNetwork
 
 # agent Q-values [..., M, N], states [..., M, S] -> team values [..., M]
 Mix = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
@@ -40,7 +40,7 @@ def team_td(
 def team_losses(td: torch.Tensor, hysteresis: float, loss: str) -> torch.Tensor:
     """The mean hysteretic loss over the last axis of td [..., M] -> [...] (one per batch)."""
     weight = hysteretic_weights(td.detach(), hysteresis)
-    return (weight * elementwise_loss(td, loss)).mean(dim=-1)
+    return mean_weighted_loss(td, weight, loss)
 
 
 class MixingLearner(GradientLearner):
