@@ -5,13 +5,13 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-slow test-kernels lint bench install clean
+.PHONY: run test test-slow test-kernels lint docs bench install clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[zoo,dev,ray]'
+	$(PY) -m pip install --quiet -e '.[zoo,dev,docs,ray]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -43,6 +43,12 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy options_rl
+
+# The docs site into site/: the generated tables first checked against docs/results, then
+# mkdocs in strict mode (a broken link or a docstring that does not parse fails it).
+docs: $(STAMP)
+	$(VENV)/bin/options-rl readme-tables --check
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
 
 bench: $(STAMP)
 	$(PY) -m options_rl.zoo.bench env

@@ -1,5 +1,7 @@
-"""Copy the generated result tables (docs/results/*.md) into README.md verbatim, between the
-markers `<!-- NAME.md -->` and `<!-- /NAME.md -->`; `--check` exits 1 if the README differs.
+"""Copy the generated result tables (docs/results/*.md) verbatim into README.md and the docs
+pages (docs/**/*.md outside docs/results), between the markers `<!-- NAME.md -->` and
+`<!-- /NAME.md -->`, and the docs site's front page (docs/index.md) from the README; `--check`
+exits 1 if any of them differs.
 
     options-rl readme-tables [--check] [--root DIR]   (DIR: the project's checkout, default .)
 """
@@ -15,38 +17,62 @@ from options_rl.common_io import atomic_write_text
 from options_rl.zoo.runs.exits import run_cli
 
 
-def synced(readme: str, results: Path) -> str:
-    """The README text with every marked block replaced by its docs/results file."""
+def synced(text: str, results: Path, page: str = "README.md") -> str:
+    """`text` (of `page`) with every marked block replaced by its docs/results file."""
 
     def block(match: re.Match) -> str:
         name = match.group(1)
         path = results / name
         if not path.is_file():
-            raise FileNotFoundError(f"README.md marks {name}, but {path} does not exist")
+            raise FileNotFoundError(f"{page} marks {name}, but {path} does not exist")
         return f"<!-- {name} -->\n{path.read_text().rstrip()}\n<!-- /{name} -->"
 
-    return re.sub(r"<!-- ([\w.-]+\.md) -->.*?<!-- /\1 -->", block, readme, flags=re.S)
+    return re.sub(r"<!-- ([\w.-]+\.md) -->.*?<!-- /\1 -->", block, text, flags=re.S)
+
+
+def site_index(readme: str) -> str:
+    """docs/index.md: the README with its links into docs/ made relative to the docs site."""
+    header = "<!-- generated from README.md by options-rl readme-tables: edit the README -->\n"
+    return header + re.sub(r"\]\(docs/", "](", readme)
+
+
+def pages(root: Path) -> list[Path]:
+    """README.md and every docs page that may hold marked tables (not the generated files)."""
+    results = root / "docs" / "results"
+    index = root / "docs" / "index.md"
+    docs = sorted(p for p in (root / "docs").rglob("*.md") if results not in p.parents and p != index)
+    return [root / "README.md", *docs]
 
 
 def main(argv: list[str] | None = None) -> bool:
     parser = argparse.ArgumentParser(prog="options-rl readme-tables", description=__doc__.split("\n")[0])
-    parser.add_argument("--check", action="store_true", help="only check that the README is in sync")
+    parser.add_argument("--check", action="store_true", help="only check that the pages are in sync")
     parser.add_argument("--root", type=Path, default=Path("."), help="the project's checkout (default: here)")
     args = parser.parse_args(argv)
-    readme = args.root / "README.md"
-    if not readme.is_file() or not (args.root / "docs" / "results").is_dir():
+    if not (args.root / "README.md").is_file() or not (args.root / "docs" / "results").is_dir():
         raise ValueError(f"--root {args.root}: no README.md and docs/results/ there (run it in the project's checkout)")
-    text = readme.read_text()
-    new = synced(text, args.root / "docs" / "results")
-    if args.check:
-        if new != text:
-            print("README.md differs from docs/results: run options-rl readme-tables", file=sys.stderr)
-            raise SystemExit(1)
-        return True
-    if new != text:
-        atomic_write_text(readme, new)
-        print("README.md updated from docs/results")
-    return new != text
+    stale = []
+    for page in pages(args.root):
+        text = page.read_text()
+        new = synced(text, args.root / "docs" / "results", page.name)
+        if new == text:
+            continue
+        stale.append(page.relative_to(args.root))
+        if not args.check:
+            atomic_write_text(page, new)
+            print(f"{page.relative_to(args.root)} updated from docs/results")
+    index = args.root / "docs" / "index.md"
+    wanted = site_index((args.root / "README.md").read_text())
+    if not index.is_file() or index.read_text() != wanted:
+        stale.append(index.relative_to(args.root))
+        if not args.check:
+            atomic_write_text(index, wanted)
+            print("docs/index.md updated from README.md")
+    if args.check and stale:
+        names = ", ".join(str(s) for s in stale)
+        print(f"{names} differ from docs/results: run options-rl readme-tables", file=sys.stderr)
+        raise SystemExit(1)
+    return bool(stale)
 
 
 if __name__ == "__main__":

@@ -77,8 +77,13 @@ class OptionSelectors(TrainingSchedule):
         options: the K options (a list of Option or an OptionLibrary), unless `env` is a runner.
         config: every hyperparameter (SelectorConfig; thesis defaults).
         seed: all randomness (networks, exploration, replay sampling) derives from it.
-        decision_mode, period, sync_event, termination_trigger: how the options run on an env
-            built here (BatchedOptionRunner; defaults in decision_points.py).
+        decision_mode: when agents choose on an env built here: "termination" (when their
+            option ends) or "fixed" (every `period` steps); default in decision_points.py.
+        period: the steps between decisions in "fixed" mode.
+        sync_event: an event that ends every agent's option at once (for instance a POI type
+            observed), or None.
+        termination_trigger: when an option's termination is tested ("enter": on arriving in
+            its termination set; see decision_points.py).
         observation_space: one agent's observation space, for the replay buffers (default:
             an unbounded Box [D]).
         option_names: the names the model files record (default: the options' names).

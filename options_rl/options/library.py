@@ -116,7 +116,9 @@ class OptionLibrary(Sequence[Option]):
 
         Args:
             path: the .npz file.
-            observation_space, action_space, env_config: what the options are to be used with.
+            observation_space: the space the options' policies will observe, checked if given.
+            action_space: the space their actions must lie in, checked if given.
+            env_config: the env's config the library must have been made for, checked if given.
             trusted_modules: modules (and their submodules) whose scripted policies and
                 predicates the file may name, besides the project's own domains
                 (options.trust.DEFAULT_TRUSTED_MODULES). Anything else is refused before import.
