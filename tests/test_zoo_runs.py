@@ -244,12 +244,21 @@ def test_readme_tables_copies_the_generated_tables_and_checks_them(tmp_path):
 
     (tmp_path / "docs" / "results").mkdir(parents=True)
     (tmp_path / "docs" / "results" / "t.md").write_text("| a |\n|---|\n| 1 |\n")
-    (tmp_path / "README.md").write_text("intro\n<!-- t.md -->\nold\n<!-- /t.md -->\nend\n")
+    (tmp_path / "README.md").write_text("intro, [a page](docs/guides/p.md)\n<!-- t.md -->\nold\n<!-- /t.md -->\nend\n")
+    (tmp_path / "docs" / "guides").mkdir()
+    (tmp_path / "docs" / "guides" / "p.md").write_text("# p\n<!-- t.md -->\n<!-- /t.md -->\n")
     with pytest.raises(SystemExit) as stopped:
         readme_tables.main(["--check", "--root", str(tmp_path)])
     assert stopped.value.code == 1
     assert readme_tables.main(["--root", str(tmp_path)]) is True
-    assert "<!-- t.md -->\n| a |\n|---|\n| 1 |\n<!-- /t.md -->" in (tmp_path / "README.md").read_text()
+    block = "<!-- t.md -->\n| a |\n|---|\n| 1 |\n<!-- /t.md -->"
+    assert block in (tmp_path / "README.md").read_text() and block in (tmp_path / "docs/guides/p.md").read_text()
+    index = (tmp_path / "docs" / "index.md").read_text()  # the site's front page: the README, links made relative
+    assert "[a page](guides/p.md)" in index and block in index
+    (tmp_path / "docs" / "index.md").write_text(index + "edited by hand\n")
+    with pytest.raises(SystemExit):
+        readme_tables.main(["--check", "--root", str(tmp_path)])
+    assert readme_tables.main(["--root", str(tmp_path)]) is True
     assert readme_tables.main(["--check", "--root", str(tmp_path)])
     with pytest.raises(ValueError, match="no README.md and docs/results/"):
         readme_tables.main(["--root", str(tmp_path / "elsewhere")])

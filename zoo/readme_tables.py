@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> bool:
         names = ", ".join(str(s) for s in stale)
         print(f"{names} differ from docs/results: run options-rl readme-tables", file=sys.stderr)
         raise SystemExit(1)
-    return bool(stale)
+    return True if args.check else bool(stale)
 
 
 if __name__ == "__main__":
