@@ -17,9 +17,20 @@ def population_forward(
     activation: str = "tanh",
     output_activation: str = "tanh",
 ) -> np.ndarray:
-    """params [P, n_params], obs [P, M, in] -> out [P, M, out]: individual p acts on obs[p],
-    through the same fixed-order kernel as MLPPolicy (options.dense), so an evolved skill acts
-    in evolution exactly as it does once frozen into an option."""
+    """Individual p acts on obs[p], through the same fixed-order kernel as MLPPolicy
+    (options.dense), so an evolved skill acts in evolution exactly as it does once frozen
+    into an option.
+
+    Args:
+        params: [P, n_params] flat parameters.
+        obs: [P, M, in] observations.
+        layer_sizes: [in, hidden..., out].
+        activation: of the hidden layers.
+        output_activation: of the last layer.
+
+    Returns:
+        [P, M, out].
+    """
     if params.shape[-1] != n_params(layer_sizes):
         raise ValueError(f"{params.shape[-1]} parameters for layer sizes {list(layer_sizes)}")
     return mlp_forward(obs, params, np.asarray(layer_sizes, dtype=np.int64), activation, output_activation)
@@ -68,5 +79,16 @@ def per_agent_forward(
     activation: str = "tanh",
     output_activation: str = "tanh",
 ) -> np.ndarray:
-    """params [B, N, n_params], obs [B, N, in] -> out [B, N, out]: a different net per (env, agent)."""
+    """A different net per (env, agent), through the kernel MLPPolicy uses.
+
+    Args:
+        params: [B, N, n_params] flat parameters.
+        obs: [B, N, in] observations.
+        layer_sizes: [in, hidden..., out].
+        activation: of the hidden layers ("tanh", "relu", ...).
+        output_activation: of the last layer.
+
+    Returns:
+        [B, N, out].
+    """
     return PerAgentMLPs(params, layer_sizes, activation, output_activation)(obs)

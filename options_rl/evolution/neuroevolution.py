@@ -39,35 +39,83 @@ class EvolutionConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EvolutionConfig:
+        """The config of a dict, each value checked; unknown keys are refused by name."""
         return dataclass_from_dict(cls, data)
 
 
 def initial_population(n_params: int, config: EvolutionConfig, rng: np.random.Generator) -> np.ndarray:
+    """The first generation: every parameter drawn from N(0, config.init_sigma).
+
+    Args:
+        n_params: parameters per individual.
+        config: population_size and init_sigma.
+        rng: the generator to draw with.
+
+    Returns:
+        [population_size, n_params].
+    """
     return rng.normal(0.0, config.init_sigma, size=(config.population_size, n_params))
 
 
 def mutate(params: np.ndarray, prob: float, sigma: float, rng: np.random.Generator) -> np.ndarray:
-    """A copy of params where each entry, with probability `prob`, gets N(0, sigma) added."""
+    """A copy of params where each entry, with probability `prob`, gets N(0, sigma) added.
+
+    Args:
+        params: [..., n_params] one or more individuals.
+        prob: the chance that an entry mutates (the thesis: 0.1).
+        sigma: the mutation's standard deviation (the thesis: 0.2).
+        rng: the generator to draw with.
+
+    Returns:
+        The mutated copy, of params' shape.
+    """
     mask = rng.random(params.shape) < prob
     return params + mask * rng.normal(0.0, sigma, size=params.shape)
 
 
 def tournament_select(fitness: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices of n parents, each the fitter of a uniformly random pair (ties: the first)."""
+    """Indices of n parents, each the fitter of a uniformly random pair (ties: the first).
+
+    Args:
+        fitness: [P] one value per individual.
+        n: how many parents.
+        rng: the generator to draw with.
+
+    Returns:
+        [n] indices into the population.
+    """
     pairs = rng.integers(0, len(fitness), size=(n, 2))
     first_wins = fitness[pairs[:, 0]] >= fitness[pairs[:, 1]]
     return np.where(first_wins, pairs[:, 0], pairs[:, 1])
 
 
 def elite_indices(fitness: np.ndarray, n_elite: int) -> np.ndarray:
-    """The n_elite fittest, best first (stable for ties)."""
+    """The n_elite fittest, best first (stable for ties).
+
+    Args:
+        fitness: [P] one value per individual.
+        n_elite: how many to keep.
+
+    Returns:
+        [n_elite] indices into the population.
+    """
     return np.argsort(-fitness, kind="stable")[:n_elite]
 
 
 def next_generation(
     population: np.ndarray, fitness: np.ndarray, config: EvolutionConfig, rng: np.random.Generator
 ) -> np.ndarray:
-    """Elite unchanged in the first rows, then mutated tournament winners."""
+    """The elite unchanged in the first rows, then mutated tournament winners.
+
+    Args:
+        population: [P, n_params].
+        fitness: [P] its fitness.
+        config: the elite size, mutation rate and sigma.
+        rng: the generator to draw with.
+
+    Returns:
+        [P, n_params], the next generation.
+    """
     if fitness.shape != (len(population),):
         raise ValueError(f"fitness has shape {fitness.shape}, expected ({len(population)},)")
     if not np.isfinite(fitness).all():

@@ -22,8 +22,18 @@ def decision_grid(
     xs: np.ndarray,
     ys: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Sweep x over columns and y over rows. Returns (choices [N, len(ys), len(xs)], the
-    observations [len(ys) * len(xs), D] that were scored, row-major over (y, x))."""
+    """The options chosen over a 2-D sweep of two observation features.
+
+    Args:
+        q_fn: the observations make_obs gives -> Q-values [M, N, K].
+        make_obs: (x [M], y [M]) -> M observations with the two features set.
+        xs: [len(xs)] values of the first feature (columns).
+        ys: [len(ys)] values of the second (rows).
+
+    Returns:
+        (choices [N, len(ys), len(xs)], the M = len(ys) * len(xs) observations that were
+        scored, row-major over (y, x)).
+    """
     gx, gy = np.meshgrid(xs, ys)
     obs = make_obs(gx.ravel(), gy.ravel())
     q = np.asarray(q_fn(obs))  # [M, N, K]
@@ -65,7 +75,21 @@ def plot_panel(
     xlabel: str,
     ylabel: str,
 ) -> Path:
-    """Figure 5: one agent's chosen option over the grid."""
+    """Figure 5: one agent's chosen option over the grid.
+
+    Args:
+        path: the PNG to write.
+        choices: [len(ys), len(xs)] option indices.
+        xs: the first feature's values.
+        ys: the second feature's values.
+        option_names: the K options' names (the legend).
+        title: the panel's title.
+        xlabel: the first feature's name.
+        ylabel: the second feature's name.
+
+    Returns:
+        path.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -90,7 +114,22 @@ def plot_grid(
     xlabel: str,
     ylabel: str,
 ) -> Path:
-    """Figure 6: grids [rows, cols, len(ys), len(xs)] (e.g. next type x agent)."""
+    """Figure 6: a grid of panels, for instance next type x agent.
+
+    Args:
+        path: the PNG to write.
+        grids: [rows, cols, len(ys), len(xs)] option indices.
+        xs: the first feature's values.
+        ys: the second feature's values.
+        option_names: the K options' names (the legend).
+        row_labels: one per row.
+        col_labels: one per column.
+        xlabel: the first feature's name.
+        ylabel: the second feature's name.
+
+    Returns:
+        path.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 

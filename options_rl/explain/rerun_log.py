@@ -84,6 +84,7 @@ class RerunRolloutLogger:
         self.step = 0
 
     def log_scene(self, scene: Scene2D) -> None:
+        """Log the static scene: the world's bounds, the landmarks and their radii."""
         xmin, xmax, ymin, ymax = scene.bounds
         self.rec.log(
             "world/bounds",
@@ -104,6 +105,7 @@ class RerunRolloutLogger:
         )
 
     def start_episode(self, episode: int) -> None:
+        """Start episode `episode` on rerun's episode timeline (trails restart)."""
         self._trails = [[] for _ in self.agent_names]
         self._last_option = [None] * len(self.agent_names)
         self.rec.set_time("episode", sequence=episode)
@@ -115,9 +117,15 @@ class RerunRolloutLogger:
         q_values: np.ndarray | None = None,
         scalars: dict[str, float] | None = None,
     ) -> None:
-        """positions [N, 2] (None for an env without positions: then each agent's option is a
-        time series `options/<agent>`); options [N] running now; q_values [N, K] where agents
-        just decided (NaN rows for the others)."""
+        """Log one step.
+
+        Args:
+            positions: [N, 2] agents' positions, or None for an env without positions (then each
+                agent's option is a time series `options/<agent>`).
+            options: [N] the options running now.
+            q_values: [N, K] where agents just decided (NaN rows for the others), or None.
+            scalars: other time series by name (a team reward, for instance).
+        """
         rec = self.rec
         rec.set_time("step", sequence=self.step)
         if positions is not None:

@@ -177,9 +177,11 @@ class SelectorConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SelectorConfig:
+        """The config of a dict (a run's config.yml, a model file), each value checked; unknown keys are refused by name."""
         return dataclass_from_dict(cls, data)
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field as plain JSON data (hidden_sizes as a list)."""
         out = dataclasses.asdict(self)
         out["hidden_sizes"] = list(self.hidden_sizes)
         return out

@@ -176,30 +176,41 @@ class OptionSelectors(TrainingSchedule):
     # ------------------------------------------------------------------ parts, for inspection
     @property
     def mixer(self) -> torch.nn.Module | None:
+        """The mixing learner's mixer (VDN or QMIX), or None for independent learners."""
         return self.learner.mixer if isinstance(self.learner, MixingLearner) else None
 
     @property
     def joint_buffer(self):
+        """The mixers' joint replay buffer (one row per joint decision), or None."""
         return self.learner.joint_buffer if isinstance(self.learner, MixingLearner) else None
 
     @property
     def buffers(self) -> list:
+        """The independent learners' replay buffers, one per agent (empty for mixers)."""
         return self.learner.buffers if isinstance(self.learner, IndependentLearner) else []
 
     @property
     def leniency(self):
+        """The lenient learners' temperature table, or None."""
         return self.learner.leniency if isinstance(self.learner, IndependentLearner) else None
 
     @property
     def optimizer(self) -> torch.optim.Optimizer:
+        """The learner's Adam optimiser."""
         return self.learner.optimizer
 
     @property
     def updates_done(self) -> int:
+        """Gradient steps taken so far."""
         return self.learner.updates_done
 
     def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0):
-        """The learner's loss on a batch (see IndependentLearner.loss / MixingLearner.loss)."""
+        """The learner's loss on a batch (IndependentLearner.loss, MixingLearner.loss).
+
+        Args:
+            batch: a sampled batch of tensors by field (see the learner's `batch_at`).
+            progress_remaining: 1 at the start of training, 0 at its end (for the schedules).
+        """
         return self.learner.loss(batch, progress_remaining)
 
     # ------------------------------------------------------------------ acting
@@ -249,8 +260,15 @@ class OptionSelectors(TrainingSchedule):
         return int(np.random.SeedSequence([self.seed, batch]).generate_state(1)[0])
 
     def collect(self, epsilon: float, progress_remaining: float = 1.0) -> np.ndarray:
-        """Run one batch of episodes with exploring choices and store the transitions;
-        returns each episode's undiscounted team return [B]."""
+        """Run one batch of B episodes with exploring choices and store their transitions.
+
+        Args:
+            epsilon: the exploration rate of this batch.
+            progress_remaining: 1 at the start of training, 0 at its end.
+
+        Returns:
+            [B] each episode's undiscounted team return.
+        """
         shape = (self.runner.n_envs, self.n_agents)
         plan = self.exploration_plan(shape, progress_remaining)  # also with epsilon 0
         batch = self.collector.collect(
@@ -300,6 +318,7 @@ class OptionSelectors(TrainingSchedule):
         return values
 
     def train_step(self, progress_remaining: float) -> float | None:
+        """The gradient steps due after a batch (progress_remaining 1 -> 0); the last loss, or None before learning starts."""
         return self.learner.train_step(progress_remaining)
 
     def learn(
@@ -352,8 +371,15 @@ class OptionSelectors(TrainingSchedule):
 
     @torch.no_grad()
     def evaluate(self, runner: BatchedOptionRunner | None = None, seed: int = 10_000) -> np.ndarray:
-        """Greedy episodes on `runner` (default: the model's; one batch of runner.n_envs);
-        returns their team returns [B]. See `evaluate_selectors` for n episodes."""
+        """Greedy episodes, one batch of runner.n_envs (see `evaluate_selectors` for n episodes).
+
+        Args:
+            runner: where to play (default: the model's own runner).
+            seed: the reset seed of the batch (the same seed gives the same start states).
+
+        Returns:
+            [B] the episodes' team returns.
+        """
         runner = self.runner if runner is None else runner
         point = runner.reset(seed=seed)
         while not point.done.all():
@@ -388,10 +414,16 @@ class OptionSelectors(TrainingSchedule):
         return selector_files.load_model(cls, path, env, options, **kwargs)
 
     def save_checkpoint(self, folder: str | Path, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one
-        consistent unit, with the caller's JSON `metadata`; returns the checkpoint pointer (file
-        names, sha256 and sizes in bytes). Where the replay log covers the buffers, it stands in
-        for their observations (replay_log.py)."""
+        """Everything needed to resume, as one consistent unit (files/persistence.py): networks,
+        optimiser, buffers (or the replay log that rebuilds them), counters and RNG state.
+
+        Args:
+            folder: the run folder; older checkpoints there go once the new one is complete.
+            metadata: the caller's JSON data, returned by `load_checkpoint`.
+
+        Returns:
+            The checkpoint pointer (file names, sha256 and sizes in bytes).
+        """
         return selector_files.save_checkpoint(self, folder, metadata)
 
     def load_checkpoint(self, folder: str | Path) -> dict[str, Any]:

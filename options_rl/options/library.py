@@ -71,6 +71,7 @@ class OptionLibrary(Sequence[Option]):
 
     @property
     def names(self) -> list[str]:
+        """The options' names, in order."""
         return [o.name for o in self.options]
 
     # ------------------------------------------------------------------ save / load
@@ -182,8 +183,17 @@ class OptionLibrary(Sequence[Option]):
         env_config: dict[str, Any] | None = None,
         source: str = "option library",
     ) -> None:
-        """ValueError naming the first mismatch with the env the options are to be used in: the
-        observation and action spaces, and (for a domain that provides one) its own config."""
+        """Refuse a library made for another env, naming the first mismatch.
+
+        Args:
+            observation_space: the space the options' policies will observe, checked if given.
+            action_space: the space their actions must lie in, checked if given.
+            env_config: the env's own config (for a domain that provides one), checked if given.
+            source: what the library is called in the messages (its file, for instance).
+
+        Raises:
+            ValueError: the first mismatch, with both values.
+        """
         if observation_space is not None and observation_space.shape != self.observation_space.shape:
             raise ValueError(
                 f"{source}: made for observations of shape {self.observation_space.shape}, "

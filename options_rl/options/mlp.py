@@ -68,6 +68,7 @@ class MLPPolicy:
 
     @property
     def layer_sizes(self) -> list[int]:
+        """[inputs, hidden..., outputs]: the width of each layer."""
         return [self.weights[0].shape[0]] + [w.shape[1] for w in self.weights]
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -95,7 +96,16 @@ class MLPPolicy:
 
     @classmethod
     def from_flat(cls, params: np.ndarray, layer_sizes: Sequence[int], **kwargs) -> MLPPolicy:
-        """Build from a flat parameter vector laid out as [W0, b0, W1, b1, ...] (row-major)."""
+        """Build from a flat parameter vector laid out as [W0, b0, W1, b1, ...] (row-major).
+
+        Args:
+            params: the flat vector [n_params] (an evolved individual).
+            layer_sizes: [inputs, hidden..., outputs]; n_params must match it.
+            **kwargs: MLPPolicy's other arguments (activations, input_indices).
+
+        Returns:
+            The policy.
+        """
         weights, biases = unflatten(np.asarray(params), layer_sizes)
         return cls(weights, biases, **kwargs)
 

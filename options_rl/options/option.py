@@ -34,6 +34,7 @@ class SensorThreshold:
         return bool(out) if out.ndim == 0 else out
 
     def to_spec(self) -> dict[str, Any]:
+        """The JSON spec an OptionLibrary stores for this predicate (no code named)."""
         return {"type": "sensor_threshold", "indices": self.indices.tolist(), "threshold": self.threshold}
 
 
@@ -106,25 +107,31 @@ class Option:
 
     # ------------------------------------------------------------------ single observation
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """The policy's action for one observation [obs_dim]."""
         return np.asarray(self.policy(obs))
 
     def terminates(self, obs: np.ndarray) -> bool:
+        """Whether the option ends at this observation [obs_dim] (never, without a termination)."""
         return False if self.termination is None else bool(self.termination(obs))
 
     def can_start(self, obs: np.ndarray) -> bool:
+        """Whether the option may start at this observation [obs_dim] (always, without an initiation set)."""
         return True if self.initiation is None else bool(self.initiation(obs))
 
     # ------------------------------------------------------------------ batches [..., obs_dim]
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Actions for observations [..., obs_dim] -> [..., *action shape], one call where the policy is `batched`."""
         return _batched(self.policy, obs, lambda x: np.asarray(self.policy(x)))
 
     def terminates_batch(self, obs: np.ndarray) -> np.ndarray:
+        """[...] bool: the termination at each of observations [..., obs_dim]."""
         if self.termination is None:
             return np.zeros(np.shape(obs)[:-1], dtype=bool)
         termination = self.termination
         return np.asarray(_batched(termination, obs, lambda x: bool(termination(x))), dtype=bool)
 
     def can_start_batch(self, obs: np.ndarray) -> np.ndarray:
+        """[...] bool: the initiation set at each of observations [..., obs_dim]."""
         if self.initiation is None:
             return np.ones(np.shape(obs)[:-1], dtype=bool)
         initiation = self.initiation
@@ -141,7 +148,18 @@ class Option:
         termination: Predicate | None = None,
         initiation: Predicate | None = None,
     ) -> Option:
-        """Wrap a trained Stable-Baselines3 model: its deterministic `predict` is the policy."""
+        """Wrap a trained Stable-Baselines3 model: its deterministic `predict` is the policy.
+
+        Args:
+            model: an SB3 algorithm or policy with `predict(obs, deterministic=True)`.
+            name: the option's name.
+            max_steps: the most primitive steps it runs.
+            termination: obs [obs_dim] -> bool, where it ends early (None: only max_steps).
+            initiation: obs [obs_dim] -> bool, where it may start (None: everywhere).
+
+        Returns:
+            The option (saved by OptionLibrary with the policy's weights, never pickled).
+        """
         if not hasattr(model, "predict"):
             raise TypeError(f"Option.from_sb3: {type(model).__name__} has no predict()")
         return cls(SB3Policy(model), name=name, max_steps=max_steps, termination=termination, initiation=initiation)

@@ -113,14 +113,17 @@ class BatchedOptionRunner:
 
     @property
     def n_options(self) -> int:
+        """K, the number of options every agent chooses from."""
         return len(self.options)
 
     @property
     def n_envs(self) -> int:
+        """B, the envs stepped together."""
         return int(self.env.n_envs)
 
     @property
     def n_agents(self) -> int:
+        """N, the agents of each env."""
         return int(self.env.n_agents)
 
     @property
@@ -151,6 +154,7 @@ class BatchedOptionRunner:
 
     @property
     def has_state(self) -> bool:
+        """Whether the env gives a global state (for QMIX's mixer)."""
         return callable(getattr(self.env, "state", None))
 
     def state(self) -> np.ndarray:
@@ -174,9 +178,11 @@ class BatchedOptionRunner:
 
     @property
     def has_initiation_sets(self) -> bool:
+        """Whether any option has an initiation set (else every option may always start)."""
         return any(o.initiation is not None for o in self.options)
 
     def reset(self, **reset_kwargs: Any) -> DecisionPoint:
+        """Reset every env (reset_kwargs go to the env's reset, such as seed); the first DecisionPoint, where every agent chooses."""
         self._obs = np.asarray(self.env.reset(**reset_kwargs))
         self._env_has_alive = getattr(self.env, "alive", None) is not None
         self.current[...] = -1
@@ -328,8 +334,16 @@ class BatchedOptionRunner:
         )
 
     def primitive_actions(self, obs: np.ndarray, everyone: bool | None = None) -> np.ndarray:
-        """[B, N, *action shape]: each agent's running option applied to its observation, in the
-        env's action space and dtype (where it declares one)."""
+        """Each agent's running option applied to its observation.
+
+        Args:
+            obs: [B, N, D] observations.
+            everyone: True to act for every agent, False for the live ones only (None: the runner's
+                own choice for its env).
+
+        Returns:
+            [B, N, *action shape] actions, in the env's action space and dtype (where it declares one).
+        """
         actions: np.ndarray | None = None
         if everyone is None:
             everyone = bool(self.alive.all()) and not self.done.any()

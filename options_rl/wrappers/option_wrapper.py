@@ -99,12 +99,24 @@ class OptionWrapper(gym.Wrapper):
         return np.array([o.can_start(obs) for o in self.options], dtype=np.int8)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Gymnasium's reset.
+
+        Args:
+            seed: the env's reset seed.
+            options: the env's reset options.
+
+        Returns:
+            (the first observation, info).
+        """
         point = self.runner.reset(seed=seed, options=options)
         self._started = True
         obs = point.obs[0, 0]
         return obs, {**self._batched.last_info, "action_mask": self.action_mask(obs)}
 
     def step(self, action):
+        """Run option `action` until it ends: (observation, the option's discounted reward, terminated,
+        truncated, info with `option_duration` k and `option_gamma`).
+        """
         if not self._started:
             raise RuntimeError("step() called before reset()")
         k = option_index(action, len(self.options), "the agent")

@@ -66,12 +66,23 @@ class ParallelOptionWrapper(ParallelEnv):
             self.state_space = env.state_space
 
     def observation_space(self, agent: str) -> spaces.Space:
+        """The env's observation space of `agent`."""
         return self.env.observation_space(agent)
 
     def action_space(self, agent: str) -> spaces.Discrete:
+        """Discrete(K): an agent's action is the index of an option."""
         return self._action_space
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        """PettingZoo's reset.
+
+        Args:
+            seed: the env's reset seed.
+            options: the env's reset options.
+
+        Returns:
+            (observations, infos) by agent.
+        """
         point = self.runner.reset(seed=seed, options=options)
         self.agents = [a for i, a in enumerate(self.possible_agents) if point.alive[0, i]]
         mask = self.runner.action_mask()
@@ -87,6 +98,9 @@ class ParallelOptionWrapper(ParallelEnv):
         return self._per_agent(point.obs, self.agents), infos
 
     def step(self, actions: dict[str, Any]):
+        """The chosen options (by agent, for the agents that decide now) run until the next decision
+        point: PettingZoo's (observations, rewards, terminations, truncations, infos) by agent.
+        """
         if not self.agents:
             raise RuntimeError("step() called before reset() or after the episode ended")
         if not isinstance(actions, dict):
@@ -127,12 +141,15 @@ class ParallelOptionWrapper(ParallelEnv):
         return self._per_agent(point.obs, agents), rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
+        """The env's global state [S] (for QMIX's mixer)."""
         return self.env.state()
 
     def render(self):
+        """The env's render."""
         return self.env.render()
 
     def close(self) -> None:
+        """Close the env."""
         self.env.close()
 
     def _per_agent(self, obs: np.ndarray, agents: list[str]) -> dict[str, np.ndarray]:

@@ -33,9 +33,27 @@ class BatchedMultiAgentEnv(Protocol):
     n_envs: int
     n_agents: int
 
-    def reset(self, seed: int | None = None, **kwargs: Any) -> np.ndarray: ...
+    def reset(self, seed: int | None = None, **kwargs: Any) -> np.ndarray:
+        """Reset every env.
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]: ...
+        Args:
+            seed: one seed (env b gets seed + b), or K seeds: K equal blocks of envs, each reset as
+                a B/K-env batch with its seed; None: unseeded.
+            **kwargs: the env's own reset options.
+
+        Returns:
+            Observations [B, N, D].
+        """
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One primitive step of every env.
+
+        Args:
+            actions: [B, N, *action shape], every agent's action.
+
+        Returns:
+            (observations [B, N, D], rewards [B, N], terminations [B, N], truncations [B, N], info).
+        """
 
 
 def primitive_action_template(

@@ -79,8 +79,16 @@ class VectorParallelEnv:
 
     # ------------------------------------------------------------------ the batched protocol
     def reset(self, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None) -> np.ndarray:
-        """Reset every env (env b with seed + b, as SyncVectorEnv does); obs [B, N, D]. A sequence
-        of K seeds resets K equal blocks of envs, block k's env j with seeds[k] + j."""
+        """Reset every env.
+
+        Args:
+            seed: env b resets with seed + b (as SyncVectorEnv does); a sequence of K seeds resets
+                K equal blocks of envs, block k's env j with seeds[k] + j; None: unseeded.
+            options: passed to every env's reset.
+
+        Returns:
+            Observations [B, N, D].
+        """
         obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
         env_seeds = block_env_seeds(seed, self.n_envs)
         for b in range(self.n_envs):
@@ -88,6 +96,10 @@ class VectorParallelEnv:
         return obs
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One step of every env; an env whose episode ended is reset (its last state in
+        `info["final_state"]`). Returns (obs [B, N, D], rewards [B, N], terminations [B, N],
+        truncations [B, N], info).
+        """
         actions = np.asarray(actions)
         if actions.shape[:2] != (self.n_envs, self.n_agents):
             raise ValueError(f"actions: expected shape ({self.n_envs}, {self.n_agents}, ...), got {actions.shape}")
@@ -140,6 +152,7 @@ class VectorParallelEnv:
         return np.stack([np.asarray(env.state(), dtype=np.float32).reshape(-1) for env in self.envs])
 
     def close(self) -> None:
+        """Close every env."""
         for env in self.envs:
             env.close()
 

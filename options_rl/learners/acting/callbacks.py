@@ -17,12 +17,14 @@ class SelectorCallback:
     model: OptionSelectors
 
     def init_callback(self, model: OptionSelectors) -> None:
+        """Bind the callback to the model it watches (called by `learn`)."""
         self.model = model
 
     def on_training_start(self) -> None:
         """Before the first batch."""
 
     def on_batch_end(self) -> bool:
+        """After each batch of episodes; return False to stop training."""
         return True
 
     def on_training_end(self) -> None:
@@ -75,6 +77,7 @@ class ProgressBarCallback(SelectorCallback):
     """A tqdm bar over the episodes of one `learn` (SB3's ProgressBarCallback, without rich)."""
 
     def on_training_start(self) -> None:
+        """Open the bar over the episodes this `learn` will run."""
         try:
             from tqdm.auto import tqdm
         except ImportError as err:  # tqdm comes with the zoo extra and with SB3's
@@ -84,10 +87,12 @@ class ProgressBarCallback(SelectorCallback):
         self.bar = tqdm(total=model.total_episodes - model.episodes_done, unit="episode")
 
     def on_batch_end(self) -> bool:
+        """Advance the bar to the episodes done; never stops training."""
         self.bar.update(self.model.episodes_done - self._start - self.bar.n)
         return True
 
     def on_training_end(self) -> None:
+        """Close the bar."""
         self.bar.close()
 
 

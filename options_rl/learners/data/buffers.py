@@ -68,10 +68,21 @@ class OptionReplayBuffer(ReplayBuffer):
         infos: list[dict[str, Any]],
         duration: int | np.ndarray | list[int] | None = None,
     ) -> None:
-        """SB3's add for one step of its n_envs envs; each option's duration k is `duration`, else
-        `info["option_duration"]` (what OptionWrapper reports), else 1 (a primitive action). An
-        option's reward discounted with another gamma than this buffer's (OptionWrapper's
-        `info["option_gamma"]`) is refused: its target would mix two discounts."""
+        """SB3's add for one step of its n_envs envs (what DQN.learn calls on an OptionWrapper).
+
+        An option's reward discounted with another gamma than this buffer's (OptionWrapper's
+        `info["option_gamma"]`) is refused: its target would mix two discounts.
+
+        Args:
+            obs: [n_envs, D] observations where the options started.
+            next_obs: [n_envs, D] observations where they ended.
+            action: [n_envs] (or [n_envs, 1]) the options chosen.
+            reward: [n_envs] each option's discounted reward sum_j gamma^j r_j.
+            done: [n_envs] episode ends.
+            infos: SB3's per-env infos.
+            duration: each option's duration k; else `info["option_duration"]` (what OptionWrapper
+                reports), else 1 (a primitive action).
+        """
         for info in infos:
             wrapped = info.get("option_gamma")
             if wrapped is not None and not np.isclose(float(wrapped), self.gamma, rtol=0, atol=1e-12):
@@ -94,7 +105,19 @@ class OptionReplayBuffer(ReplayBuffer):
         dones: np.ndarray,
         durations: np.ndarray,
     ) -> np.ndarray:
-        """Append M transitions (obs [M, D], actions [M], ...); returns the slots written."""
+        """Append M transitions at once (the selectors' collector).
+
+        Args:
+            obs: [M, D] where the options started.
+            actions: [M] the options chosen.
+            rewards: [M] discounted option rewards (or Monte Carlo returns).
+            next_obs: [M, D] where they ended.
+            dones: [M] whether no bootstrap follows (the agent's episode ended).
+            durations: [M] each option's duration k (the target discounts by gamma^k).
+
+        Returns:
+            [M] the slots written.
+        """
         m = len(actions)
         if m == 0:
             return np.zeros(0, dtype=np.int64)
@@ -115,8 +138,15 @@ class OptionReplayBuffer(ReplayBuffer):
     REBUILT = ("observations", "next_observations")  # what a replay log rebuilds (replay_log.py)
 
     def arrays(self, inds: np.ndarray, bootstrap: bool = True) -> dict[str, np.ndarray]:
-        """The transitions at slots `inds` as numpy arrays (for stacking across agents);
-        without `bootstrap`, only what a Monte Carlo target needs (obs, actions, rewards)."""
+        """The transitions at some slots, as numpy arrays (for stacking across agents).
+
+        Args:
+            inds: [M] slots.
+            bootstrap: False for a Monte Carlo target: only obs, actions and rewards.
+
+        Returns:
+            Arrays by field, each [M, ...].
+        """
         out = {
             "observations": self.observations[inds, 0],
             "actions": self.actions[inds, 0, 0].astype(np.int64),
@@ -143,14 +173,25 @@ class OptionReplayBuffer(ReplayBuffer):
         )
 
     def state(self, bootstrap: bool = True, rebuilt: bool = False) -> dict[str, np.ndarray]:
-        """Everything needed to restore the buffer (for checkpoints): the filled rows only;
-        without `bootstrap` (Monte Carlo targets) no next observations, which nothing reads;
-        with `rebuilt`, none of the REBUILT fields (a replay log rebuilds them)."""
+        """Everything needed to restore the buffer (for checkpoints): the filled rows only.
+
+        Args:
+            bootstrap: False for Monte Carlo targets: no next observations, which nothing reads.
+            rebuilt: leave out the REBUILT fields (a replay log rebuilds them).
+
+        Returns:
+            Arrays by field.
+        """
         skip = set(self.REBUILT if rebuilt else ()) | (set() if bootstrap else {"next_observations"})
         return ring_state(self, tuple(k for k in self.ARRAYS if k not in skip), self.size())
 
     def restore(self, state: dict[str, np.ndarray], rebuilt: bool = False) -> None:
-        """Inverse of `state` (the REBUILT fields, with `rebuilt`, are left as they are)."""
+        """Inverse of `state`.
+
+        Args:
+            state: what `state` returned.
+            rebuilt: the REBUILT fields were left out (and are left as they are).
+        """
         optional = {"next_observations"} | set(self.REBUILT if rebuilt else ())
         keys = tuple(k for k in self.ARRAYS if k in state or k not in optional)
         ring_restore(self, keys, state, self.buffer_size, "replay buffer")
@@ -219,16 +260,35 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         self.max_priority = 1.0
 
     def extend(self, *args: Any, **kwargs: Any) -> np.ndarray:  # type: ignore[override]
+        """OptionReplayBuffer.extend, each new slot at the highest priority seen so far.
+
+        Args:
+            *args: OptionReplayBuffer.extend's arguments (obs, actions, rewards, next_obs, dones, durations).
+            **kwargs: the same, by name.
+
+        Returns:
+            [M] the slots written.
+        """
         slots = super().extend(*args, **kwargs)
         if len(slots):
             self.tree.update(slots, np.full(len(slots), self.max_priority**self.alpha))
         return slots
 
     def probabilities(self, inds: np.ndarray) -> np.ndarray:
+        """[M] the sampling probability of slots inds [M] (priority^alpha over the total)."""
         return self.tree.leaves(inds) / self.tree.total
 
     def sample_indices(self, batch_size: int, beta: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Stratified proportional sampling; returns (slots, importance weights)."""
+        """Stratified proportional sampling (Schaul et al. 2016).
+
+        Args:
+            batch_size: M, the slots drawn (one per equal segment of the priority mass).
+            beta: the importance-sampling exponent.
+            rng: the generator to draw with.
+
+        Returns:
+            (slots [M], importance weights [M] float32, normalised to a maximum of 1).
+        """
         n = self.size()
         segment = self.tree.total / batch_size
         mass = (np.arange(batch_size) + rng.random(batch_size)) * segment
@@ -242,11 +302,26 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         return inds, (weights / weights.max()).astype(np.float32)
 
     def update_priorities(self, inds: np.ndarray, td_errors: np.ndarray) -> None:
+        """Set the priorities of sampled slots from their TD errors.
+
+        Args:
+            inds: [M] slots.
+            td_errors: [M] their TD errors; priority |td| + eps.
+        """
         priorities = np.abs(td_errors) + self.eps
         self.max_priority = max(self.max_priority, float(priorities.max()))
         self.tree.update(inds, priorities**self.alpha)
 
     def state(self, bootstrap: bool = True, rebuilt: bool = False) -> dict[str, np.ndarray]:
+        """OptionReplayBuffer.state plus the sum tree and the highest priority.
+
+        Args:
+            bootstrap: False for Monte Carlo targets (no next observations).
+            rebuilt: leave out the REBUILT fields.
+
+        Returns:
+            Arrays by field.
+        """
         return {
             **super().state(bootstrap, rebuilt),
             "tree": self.tree.tree.copy(),
@@ -254,6 +329,12 @@ class PrioritizedOptionReplayBuffer(OptionReplayBuffer):
         }
 
     def restore(self, state: dict[str, np.ndarray], rebuilt: bool = False) -> None:
+        """Inverse of `state`.
+
+        Args:
+            state: what `state` returned.
+            rebuilt: the REBUILT fields were left out.
+        """
         super().restore(state, rebuilt)
         self.tree.tree[...] = state["tree"]
         self.max_priority = float(state["max_priority"][0])

@@ -167,12 +167,20 @@ class SeedBatch:
 
     # ------------------------------------------------------------------ collection
     def collect(self, epsilon: float, progress_remaining: float) -> list[np.ndarray]:
-        """One batch for every seed (its B envs, its exploration draws, its start seed); stores
-        each seed's transitions in its learner and returns each seed's episode returns [B].
+        """One batch for every seed (its B envs, its exploration draws, its start seed); stores each
+        seed's transitions in its learner.
 
         Seed s makes its draws at the decision points of its own envs: those where one of its
         agents' options ended, as when it runs alone; the team return between two of its points
-        is the sum of the shorter segments that other seeds' points cut it into."""
+        is the sum of the shorter segments that other seeds' points cut it into.
+
+        Args:
+            epsilon: the exploration rate of this batch (the same for every seed).
+            progress_remaining: 1 at the start of training, 0 at its end.
+
+        Returns:
+            Per seed, [B] its episodes' returns.
+        """
         runner, models = self.runner, self.models
         shape = (self.block, models[0].n_agents)
         plans = [m.exploration_plan(shape, progress_remaining) for m in models]  # also with epsilon 0
@@ -345,10 +353,20 @@ class SeedBatch:
         loggers: Sequence[Logger | None] | None = None,
         reset_num_episodes: bool = True,
     ) -> SeedBatch:
-        """Train every seed on `total_episodes` more episodes, as each model's
-        `learn(total_episodes, callbacks[s], loggers[s], reset_num_episodes=...)` would. A
-        callback that returns False stops every seed at that batch's end (the seeds stay in
-        lockstep)."""
+        """Train every seed on `total_episodes` more episodes, as each model's own `learn` would.
+
+        A callback that returns False stops every seed at that batch's end (the seeds stay in
+        lockstep).
+
+        Args:
+            total_episodes: episodes per seed.
+            callbacks: per seed, a SelectorCallback, a function of the model, or None.
+            loggers: per seed, an SB3 Logger or None.
+            reset_num_episodes: as SB3's reset_num_timesteps (False: go on counting, for a resume).
+
+        Returns:
+            This batch.
+        """
         n_seeds = self.n_seeds
         hooks = [as_callback(c) for c in (callbacks or [None] * n_seeds)]
         logs = list(loggers or [None] * n_seeds)

@@ -1,0 +1,56 @@
+"""The API reference is built from docstrings: every public name of the library's packages
+(their `__all__`, and the public methods and properties of its classes) has one, and every
+function of two or more arguments documents them in an Args: section."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+
+import pytest
+
+PACKAGES = [
+    "options_rl.options",
+    "options_rl.wrappers",
+    "options_rl.learners",
+    "options_rl.evolution",
+    "options_rl.explain",
+]
+
+
+def public_items() -> list[tuple[str, object]]:
+    items: list[tuple[str, object]] = []
+    for package in PACKAGES:
+        module = importlib.import_module(package)
+        for name in module.__all__:
+            obj = getattr(module, name)
+            items.append((f"{package}.{name}", obj))
+            if not inspect.isclass(obj):
+                continue
+            for attr, value in vars(obj).items():
+                if attr.startswith("_"):
+                    continue
+                if isinstance(value, (classmethod, staticmethod)):
+                    value = value.__func__
+                elif isinstance(value, property):
+                    value = value.fget
+                if inspect.isfunction(value):
+                    items.append((f"{package}.{name}.{attr}", value))
+    return items
+
+
+def test_the_packages_export_only_documented_public_names():
+    items = public_items()
+    assert len(items) > 100
+    undocumented = [name for name, obj in items if not (obj.__doc__ or "").strip()]
+    assert not undocumented, undocumented
+
+
+@pytest.mark.parametrize("name, function", [(n, f) for n, f in public_items() if inspect.isfunction(f)])
+def test_functions_of_several_arguments_document_them(name, function):
+    params = [p for p in inspect.signature(function).parameters if p not in ("self", "cls")]
+    if len(params) >= 2:
+        doc = inspect.getdoc(function) or ""
+        assert "Args:" in doc, f"{name}({', '.join(params)}) has no Args: section"
+        missing = [p for p in params if not any(line.strip().lstrip("*").startswith(p) for line in doc.splitlines())]
+        assert not missing, f"{name}: Args: does not name {missing}"
