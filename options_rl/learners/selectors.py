@@ -45,7 +45,8 @@ from options_rl.learners.env_setup import (
     with_batch,
 )
 from options_rl.learners.files import selector_files
-from options_rl.learners.files.persistence import MODEL_FORMAT, MODEL_VERSION, read_model
+from options_rl.learners.files.formats import MODEL_FORMAT, MODEL_VERSION
+from options_rl.learners.files.persistence import read_model
 from options_rl.learners.networks.q_networks import make_q_network
 from options_rl.learners.training_schedule import HORIZON_NEEDED, TrainingSchedule
 from options_rl.options import Option

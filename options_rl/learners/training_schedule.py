@@ -14,6 +14,7 @@ from stable_baselines3.common.utils import LinearSchedule
 
 from options_rl.learners.acting.exploration import ExplorationPlan, committed_plan
 from options_rl.learners.config import SelectorConfig
+from options_rl.learners.files.formats import TrainingState
 
 HORIZON_NEEDED = (
     "committed and team exploration need the env's horizon: give the env `horizon` or "
@@ -49,6 +50,24 @@ class TrainingSchedule:
         self.total_episodes = 0
         self.last_loss = float("nan")
         self.episode_rewards: list[float] = []
+
+    def training_state(self) -> TrainingState:
+        """The counters, rewards and RNG state a checkpoint keeps."""
+        return TrainingState(
+            batches_done=int(self.batches_done),
+            updates_done=int(self.learner.updates_done),
+            total_episodes=int(self.total_episodes),
+            last_loss=float(self.last_loss),
+            episode_rewards=list(self.episode_rewards),
+            rng_state=dict(self.rng.bit_generator.state),
+        )
+
+    def restore_training_state(self, state: TrainingState, episodes_done: int) -> None:
+        """Go on from a checkpoint's state, `episodes_done` episodes into training."""
+        self.episodes_done, self.batches_done = int(episodes_done), state.batches_done
+        self.learner.updates_done, self.total_episodes = state.updates_done, state.total_episodes
+        self.last_loss, self.episode_rewards = state.last_loss, list(state.episode_rewards)
+        self.rng.bit_generator.state = state.rng_state
 
     def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float]:
         """(committed, team) exploration probabilities at this point of training (1: the start),

@@ -28,9 +28,8 @@ from options_rl.common_io import (
     load_npz_with_meta,
     save_npz_with_meta,
 )
+from options_rl.learners.files.formats import MODEL_FORMAT, MODEL_VERSION
 
-MODEL_FORMAT = "options-rl/option-selectors"
-MODEL_VERSION = 1
 CHECKPOINT_POINTER = "checkpoint.json"
 CHECKPOINT_FORMAT = "options-rl/selector-checkpoint"
 

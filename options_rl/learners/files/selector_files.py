@@ -11,38 +11,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.replay_log import ReplayLog, replay_into, replays_as_logged
 from options_rl.learners.env_setup import DetachedRunner, is_batched
-from options_rl.learners.files.persistence import (
-    MODEL_FORMAT,
-    MODEL_VERSION,
-    load_checkpoint_unit,
-    read_model,
-    save_checkpoint_unit,
-    write_zip,
-)
+from options_rl.learners.files.formats import ModelHeader, TrainingState
+from options_rl.learners.files.persistence import load_checkpoint_unit, read_model, save_checkpoint_unit, write_zip
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 if TYPE_CHECKING:
     from options_rl.learners.selectors import OptionSelectors
-
-
-def model_data(model: OptionSelectors) -> dict[str, Any]:
-    """The JSON data every selector file starts with: format, config, sizes, names, seed, episodes."""
-    return {
-        "format": MODEL_FORMAT,
-        "version": MODEL_VERSION,
-        "config": model.config.to_dict(),
-        "n_agents": model.n_agents,
-        "n_options": model.n_options,
-        "obs_dim": model.obs_dim,
-        "option_names": model.option_names,
-        "agent_names": model.agent_names,
-        "state_dim": model.state_dim,
-        "seed": model.seed,
-        "episodes_done": model.episodes_done,
-    }
 
 
 def save_model(model: OptionSelectors, path: str | Path) -> Path:
@@ -52,7 +28,7 @@ def save_model(model: OptionSelectors, path: str | Path) -> Path:
     if model.config.parameter_sharing != "none":
         params["shared_q_net"] = model.q_net.state_dict()
     params.update({name: module.state_dict() for name, module in model.learner.modules().items()})
-    return write_zip(path, model_data(model), params)
+    return write_zip(path, ModelHeader.of(model).to_json(), params)
 
 
 def load_model(
@@ -61,34 +37,32 @@ def load_model(
     """A model saved by `save`, over `env` (anything OptionSelectors takes), or detached (env
     None: it acts on observations, with the initiation sets of `options` where given)."""
     data, params = read_model(path)
-    config = SelectorConfig.from_dict(data["config"])
+    header = ModelHeader.from_json(data, str(path))
+    config = header.config
     if env is None:
         env = DetachedRunner(
             int(config.n_parallel_episodes or 1),
-            int(data["n_agents"]),
-            int(data["obs_dim"]),
-            list(data["option_names"]),
+            header.n_agents,
+            header.obs_dim,
+            header.option_names,
             config.gamma,
-            int(data.get("state_dim") or 1),
+            header.state_dim or 1,
             None if options is None else list(options),
-            data.get("agent_names"),
+            header.agent_names,
         )
         options = None
     elif is_batched(env) or isinstance(env, BatchedOptionRunner):  # the env's batch, whatever it was
         config = dataclasses.replace(config, n_parallel_episodes=None)
-    model = cls(env, options, config, seed=data["seed"], **kwargs)
-    made, here = (
-        (data["n_agents"], data["n_options"], data["obs_dim"]),
-        (model.n_agents, model.n_options, model.obs_dim),
-    )
+    model = cls(env, options, config, seed=header.seed, **kwargs)
+    made, here = ((header.n_agents, header.n_options, header.obs_dim), (model.n_agents, model.n_options, model.obs_dim))
     if made != here:
         raise ValueError(
             f"{path}: made for {made[0]!r} agents x {made[1]!r} options with {made[2]!r} observation features, "
             f"the env has {here[0]} agents x {here[1]} options with {here[2]}"
         )
     names = [o.name for o in model.runner.options]
-    if data["option_names"] != names:
-        raise ValueError(f"{path}: trained with options {data['option_names']}, the runner has {names}")
+    if header.option_names != names:
+        raise ValueError(f"{path}: trained with options {header.option_names}, the runner has {names}")
     if model.config.parameter_sharing != "none":
         if "shared_q_net" not in params:
             raise ValueError(f"{path}: the shared Q-network's parameters are missing")
@@ -103,7 +77,7 @@ def load_model(
         if name not in params:
             raise ValueError(f"{path}: parameters of the {name} are missing")
         module.load_state_dict(params[name])
-    model.episodes_done = data["episodes_done"]
+    model.episodes_done = header.episodes_done
     return model
 
 
@@ -121,14 +95,9 @@ def save_checkpoint(
     if log is not None and compact:
         arrays.update(log.arrays())
     data = {
-        **model_data(model),
+        **ModelHeader.of(model).to_json(),
         "metadata": metadata or {},
-        "batches_done": model.batches_done,
-        "updates_done": model.updates_done,
-        "total_episodes": model.total_episodes,
-        "last_loss": model.last_loss,
-        "rng_state": model.rng.bit_generator.state,
-        "episode_rewards": model.episode_rewards,
+        **model.training_state().to_json(),
         "replay_log": compact,
     }
     params = {
@@ -166,21 +135,21 @@ def load_checkpoint(model: OptionSelectors, folder: str | Path) -> dict[str, Any
     """Restore the folder's newest complete checkpoint; refuses one of another config or seed.
     Returns the metadata saved with it."""
     data, params, arrays = load_checkpoint_unit(folder)
-    if data["config"] != model.config.to_dict():
-        changed = sorted(k for k in model.config.to_dict() if data["config"].get(k) != model.config.to_dict()[k])
+    header = ModelHeader.from_json(data, str(folder))
+    state = TrainingState.from_json(data, str(folder))
+    if header.config.to_dict() != model.config.to_dict():
+        saved, here = header.config.to_dict(), model.config.to_dict()
+        changed = sorted(k for k in here if saved.get(k) != here[k])
         raise ValueError(f"{folder}: the checkpoint was made with another selector config (differs in {changed})")
-    if data["seed"] != model.seed:
-        raise ValueError(f"{folder}: the checkpoint is of seed {data['seed']}, this run has seed {model.seed}")
+    if header.seed != model.seed:
+        raise ValueError(f"{folder}: the checkpoint is of seed {header.seed}, this run has seed {model.seed}")
     model.q_net.load_state_dict(params["q_net"])
     model.q_target.load_state_dict(params["q_target"])
     model.optimizer.load_state_dict(params["optimizer"])
     for name, module in model.learner.modules().items():
         module.load_state_dict(params[name])
     restore_buffers(model, arrays, compact=bool(data.get("replay_log", False)))
-    model.episodes_done, model.batches_done = data["episodes_done"], data["batches_done"]
-    model.learner.updates_done, model.total_episodes = data["updates_done"], data["total_episodes"]
-    model.last_loss, model.episode_rewards = data["last_loss"], list(data["episode_rewards"])
-    model.rng.bit_generator.state = data["rng_state"]
+    model.restore_training_state(state, header.episodes_done)
     return dict(data.get("metadata", {}))
 
 
