@@ -158,7 +158,7 @@ def test_two_processes_share_one_journal_storage(library, tmp_path):
     pytest.importorskip("optuna")
     import optuna
 
-    from options_rl.zoo.optimize import make_storage
+    from options_rl.zoo.studies.optuna_search import make_storage
 
     storage = tmp_path / "study.log"
     args = [
@@ -205,7 +205,7 @@ def test_two_processes_share_one_journal_storage(library, tmp_path):
 
 def test_the_median_pruner_stops_a_trial_that_falls_behind():
     optuna = pytest.importorskip("optuna")
-    from options_rl.zoo.optimize import make_pruner, staged_objective
+    from options_rl.zoo.studies.optuna_search import make_pruner, staged_objective
 
     def stage(trial, budget: int) -> float:  # trials 0-4 keep improving; trial 5 stalls at 0
         return 0.0 if trial.number == 5 else budget / 1000
@@ -222,9 +222,10 @@ def test_one_trials_parameters_export_as_a_hyperparameter_file(tmp_path):
     import yaml
 
     from options_rl.zoo import optimize
+    from options_rl.zoo.studies import optuna_search
 
     storage = str(tmp_path / "study.log")
-    study = optuna.create_study(study_name="s", storage=optimize.make_storage(storage), direction="maximize")
+    study = optuna.create_study(study_name="s", storage=optuna_search.make_storage(storage), direction="maximize")
     study.add_trial(
         optuna.trial.create_trial(
             params={"selector.learning_rate": 0.002, "decision_mode": "fixed"},
@@ -251,7 +252,7 @@ def test_a_trial_whose_process_died_is_failed_queued_again_and_reported(tmp_path
     log = str(tmp_path / "study.log")
     code = (
         "import os, optuna\n"
-        "from options_rl.zoo.optimize import make_storage, trial_owner\n"
+        "from options_rl.zoo.studies.optuna_search import make_storage, trial_owner\n"
         f"study = optuna.create_study(study_name='s', storage=make_storage({log!r}), load_if_exists=True)\n"
         "trial = study.ask({'lr': optuna.distributions.FloatDistribution(0.001, 0.1)})\n"
         "trial.set_user_attr('owner', trial_owner())\n"

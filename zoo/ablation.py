@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> Path | None:
         type=Path,
         nargs="+",
         default=None,
-        help="print the tables of finished ablation folders instead of training (options_rl.zoo.report)",
+        help="print the tables of finished ablation folders instead of training (options-rl report)",
     )
     parser.add_argument("--skills", type=Path, default=None)
     add_seed_arguments(parser, default="0-4")
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> Path | None:
 
 
 def ablation_report(out: Path, episodes: int, variants: list[str]) -> str:
-    """The ablation's tables on the held-out test starts (options_rl.zoo.report); P(variant > reference) with
+    """The ablation's tables on the held-out test starts (options-rl report); P(variant > reference) with
     the thesis variant as the reference where it ran, else the first variant."""
     from options_rl.zoo.report import build_report
     from options_rl.zoo.runs.records import collect

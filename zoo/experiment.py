@@ -204,7 +204,7 @@ def ccea_jobs(
     method_dir: Path, method: str, seeds: list[int], episodes: int, args: argparse.Namespace, task: Any
 ) -> list[Job]:
     """One CCEA job per seed, each in method_dir/seed_<s> with its config.yml. (CCEA is not
-    batched over seeds: measured with `options_rl.zoo.bench ccea`, a batch of seeds is no faster per seed.)"""
+    batched over seeds: measured with `options-rl bench ccea`, a batch of seeds is no faster per seed.)"""
     jobs = []
     for seed in seeds:
         seed_dir = method_dir / f"seed_{seed}"

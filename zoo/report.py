@@ -3,7 +3,7 @@
     options-rl report RUN_FOLDERS... [--out FOLDER] [--budgets 5000,15000] [--reference selector] [--markdown FILE]
 
 reads every run below the folders (selector and CCEA runs of experiments, ablations, sweeps
-or single `options_rl.zoo.train selector` runs: a folder with config.yml and test.npz) and writes into
+or single `options-rl train selector` runs: a folder with config.yml and test.npz) and writes into
 --out (default: the first folder's report/):
 
   report.md, <task>.md      per task: seeds, IQM [95% CI] at each budget, mean, median, seeds

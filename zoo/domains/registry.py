@@ -27,7 +27,7 @@ from options_rl.zoo.runs.trust import check_env_factory_trusted, extra_trusted
 DEFAULT_ENV_ID = "MultiRover-v0"
 # env id -> the module of its domain hooks (an env not listed gets GenericHooks)
 DOMAIN_HOOKS = {"MultiRover-v0": "options_rl.envs.multi_rover.hooks"}
-# env id -> the zoo function that builds its skill library (`options_rl.zoo.train skills --env ID`)
+# env id -> the zoo function that builds its skill library (`options-rl train skills --env ID`)
 SKILL_BUILDERS = {"mpe2.simple_spread_v3:parallel_env": "options_rl.zoo.domains.particle_skills:build_skills"}
 
 

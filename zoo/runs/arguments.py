@@ -1,5 +1,5 @@
-"""The command-line flags the training commands share (options_rl.zoo.train, options_rl.zoo.ablation,
-options_rl.zoo.experiment): the env and its kwargs or task, TensorBoard and the device, --vectorize."""
+"""The command-line flags the training commands share (options-rl train, options-rl ablation,
+options-rl experiment): the env and its kwargs or task, TensorBoard and the device, --vectorize."""
 
 from __future__ import annotations
 

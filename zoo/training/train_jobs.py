@@ -1,4 +1,4 @@
-"""How `options_rl.zoo.train selector` runs its jobs: several seeds as a sweep (its sweep.json first, so
+"""How `options-rl train selector` runs its jobs: several seeds as a sweep (its sweep.json first, so
 that `--resume SWEEP` finishes it after any stop), the results one line per seed, and the
 resume hint when a signal stopped them."""
 
@@ -33,7 +33,7 @@ def run_sweep_jobs(args: argparse.Namespace, runner: Any, jobs: list, spec: EnvS
     so that `--resume` on that folder finishes the sweep after any stop, the parent's death
     included, starting the seeds that never began and continuing the others."""
     folder = next_run_dir(args.log_folder, "sweeps", f"selector_{spec.file_name()}")
-    write_sweep(folder, jobs, {"command": "options_rl.zoo.train selector"})
+    write_sweep(folder, jobs, {"command": "options-rl train selector"})
     return run_jobs(runner, jobs, not args.no_progress, folder)
 
 
