@@ -77,7 +77,14 @@ def test_the_readme_example_and_the_console_script_run_beside_a_users_own_envs_p
         "import options_rl, envs\n"
         "assert envs.MINE and 'site-packages' in options_rl.__file__, options_rl.__file__\n"
         "from options_rl.zoo.domains.registry import EnvSpec\n"
-        "EnvSpec('MultiRover-v0').make_parallel()\n" + readme_example() + "print('episodes', model.episodes_done)\n"
+        "EnvSpec('MultiRover-v0').make_parallel()\n"
+        "from options_rl.zoo.runs.hyperparams import load_hyperparams\n"
+        "from options_rl.zoo.studies.optuna_search import load_search_space\n"
+        "from options_rl.zoo.task_suite import load_tasks\n"
+        "assert load_hyperparams('selector_coordinated', 'MultiRover-v0')['selector']\n"
+        "assert 'default' in load_tasks() and load_search_space('selector_coordinated')\n"
+        + readme_example()
+        + "print('episodes', model.episodes_done)\n"
     )
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     run = subprocess.run(

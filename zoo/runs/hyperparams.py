@@ -12,7 +12,7 @@ import yaml
 def load_hyperparams(name: str, env_id: str, path: str | Path | None = None) -> dict[str, Any]:
     """The mapping under `env_id` in zoo/hyperparams/<name>.yml (or in `path`)."""
     if path is None:
-        text = resources.files("zoo").joinpath("hyperparams", f"{name}.yml").read_text()
+        text = resources.files("options_rl.zoo").joinpath("hyperparams", f"{name}.yml").read_text()
         source = f"zoo/hyperparams/{name}.yml"
     else:
         if not Path(path).is_file():

@@ -26,7 +26,7 @@ def load_search_space(algo: str, path: Path | None = None) -> dict[str, dict[str
     text = (
         Path(path).read_text()
         if path is not None
-        else resources.files("zoo").joinpath("hyperparams", "search_spaces.yml").read_text()
+        else resources.files("options_rl.zoo").joinpath("hyperparams", "search_spaces.yml").read_text()
     )
     spaces = yaml.safe_load(text) or {}
     if algo not in spaces:
