@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("report", "tables and figures from finished runs, on the held-out test starts"),
     "optimize": ("optimize", "hyperparameter search with Optuna"),
     "bench": ("bench", "speed benchmarks that print figures"),
+    "baselines": ("baselines", "random choice, fixed assignments and scripted teams, as run folders for the report"),
     "ablation": ("ablation", "selector ablations over seeds"),
     "plot": ("plot", "Figure 3 of the thesis from saved results"),
     "rollout": ("rollout", "roll out and draw the scripted split team"),

@@ -31,9 +31,9 @@ from pathlib import Path
 from typing import Any
 
 from options_rl.common_io import atomic_write_text
-from options_rl.zoo.reporting.budgets import SOLVED, write_csv_rows
+from options_rl.zoo.reporting.budgets import write_csv_rows
 from options_rl.zoo.reporting.figures import plot_improvement, plot_profiles, plot_sample_efficiency, plot_training
-from options_rl.zoo.reporting.tables import aggregate_over_tasks, default_budgets, task_table
+from options_rl.zoo.reporting.tables import aggregate_over_tasks, choose_reference, default_budgets, task_table
 from options_rl.zoo.runs.exits import run_cli
 from options_rl.zoo.runs.records import RunRecord, collect
 
@@ -69,17 +69,27 @@ def build_report(
         by_task[r.task].append(r)
     files: list[Path] = []
     sections, csv_rows, finals = [], [], {}
+    normalisers: dict[str, Any] = {}
     for task in sorted(by_task, key=lambda t: (t != "default", t)):
         task_runs = by_task[task]
         task_budgets = budgets or default_budgets(task_runs)
         finals[task] = task_budgets[-1]
-        table = task_table(task, task_runs, task_budgets, reference)
+        task_reference = choose_reference(task_runs, reference)
+        table = task_table(task, task_runs, task_budgets, task_reference)
+        normalisers[task] = table.normaliser
         csv_rows += table.rows
+        solved = (
+            f"solved = seeds >= {table.solved_at:g}"
+            if table.solved_at is not None
+            else "no solved threshold (give solved_at in the yml)"
+        )
+        scale = f"; {table.normaliser.text()}" if table.normaliser is not None else ""
         text = (
             f"## {task}\n\nGreedy test return on the held-out test starts "
             f"({len(next(iter(task_runs[0].tests.values()))):,} episodes per test); IQM over training seeds with "
-            f"95% stratified-bootstrap CIs (rliable); solved = seeds >= {SOLVED}; a run that stopped before a budget "
-            "is left out of that column and counted as short.\n\n" + table.markdown
+            f"95% stratified-bootstrap CIs (rliable); {solved}{scale}; a baseline's one test stands for every "
+            "budget; a run that stopped before a budget is left out of that column and counted as short.\n\n"
+            + table.markdown
         )
         files.append(atomic_write_text(out / f"{task}.md", text))
         sections.append(text)
@@ -87,13 +97,13 @@ def build_report(
             plot_sample_efficiency(task, task_runs, out / f"{task}_sample_efficiency.png"),
             plot_profiles(task, task_runs, task_budgets[-1], out / f"{task}_performance_profile.png"),
             plot_improvement(
-                task, table.rows, task_budgets[-1], reference, out / f"{task}_probability_of_improvement.png"
+                task, table.rows, task_budgets[-1], task_reference, out / f"{task}_probability_of_improvement.png"
             ),
             plot_training(task, task_runs, out / f"{task}_training_curves.png"),
         )
         files += [path for path in drawn if path is not None]
     if len(by_task) > 1:
-        agg_text, agg_rows = aggregate_over_tasks(by_task, finals)
+        agg_text, agg_rows = aggregate_over_tasks(by_task, finals, normalisers)
         if agg_text:
             sections.append("## All tasks\n\n" + agg_text)
             write_csv_rows(out / "aggregate.csv", agg_rows)

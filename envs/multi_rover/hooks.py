@@ -51,5 +51,23 @@ class RoverHooks:
     def agent_names(self, spec: Any) -> list[str]:
         return [f"rover_{i}" for i in range(self.config(spec).n_rovers)]
 
+    def scripted_teams(self, spec: Any, library: Any) -> dict[str, tuple[str, Any]]:
+        """The scripted split team on the library's skills: at each decision, every rover takes
+        the skill of its group's next type (scripted.split_schedule_types), where the library has
+        one skill per type named to_type_<k>."""
+        from options_rl.envs.multi_rover.scripted import split_schedule_types
+
+        config = self.config(spec)
+        names = list(library.names)
+        wanted = [f"to_type_{k}" for k in range(config.n_poi_types)]
+        if not set(wanted) <= set(names):
+            return {}
+        index_of_type = np.array([names.index(n) for n in wanted])
+
+        def choose(point: Any, runner: Any) -> np.ndarray:
+            return index_of_type[split_schedule_types(config, runner.env.progress)]
+
+        return {"scripted_split": ("scripted split team (each group heads for its next type)", choose)}
+
 
 HOOKS = RoverHooks()

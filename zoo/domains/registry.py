@@ -3,9 +3,12 @@
 hooks (a native batched core, a sync event, a library check, a scene, skill training) with
 generic fallbacks for any env.
 
-Domain hooks live in the domain packages (envs/<domain>/hooks.py) and are found through
-`DOMAIN_HOOKS`; an env without hooks runs through VectorParallelEnv with no sync event,
-a library checked by its spaces, and time-series logging.
+Domain hooks are found, in this order: those given to `register_domain(env_id, hooks)` in this
+process; the project's own (`DOMAIN_HOOKS`, envs/<domain>/hooks.py); those an installed package
+declares under the entry-point group `options_rl.domains` (name: the env id, value:
+"module:HOOKS"), which every worker process finds too. An env without hooks runs through
+VectorParallelEnv with no sync event, a library checked by its spaces, no scripted teams, and
+time-series logging; hooks that define only some methods get the generic ones for the rest.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ from options_rl.zoo.runs.trust import check_env_factory_trusted, extra_trusted
 DEFAULT_ENV_ID = "MultiRover-v0"
 # env id -> the module of its domain hooks (an env not listed gets GenericHooks)
 DOMAIN_HOOKS = {"MultiRover-v0": "options_rl.envs.multi_rover.hooks"}
+ENTRY_POINT_GROUP = "options_rl.domains"
+_REGISTERED: dict[str, Any] = {}
 # env id -> the zoo function that builds its skill library (`options-rl train skills --env ID`)
 SKILL_BUILDERS = {"mpe2.simple_spread_v3:parallel_env": "options_rl.zoo.domains.particle_skills:build_skills"}
 
@@ -61,6 +66,54 @@ class GenericHooks:
     def agent_names(self, spec: EnvSpec) -> list[str]:
         return list(spec.make_parallel().possible_agents)
 
+    def scripted_teams(self, spec: EnvSpec, library: OptionLibrary) -> dict[str, tuple[str, Any]]:
+        """name -> (description, chooser(point, runner) -> choices [B, N]): the domain's own teams
+        of option choices, for `options-rl baselines` (none for a generic env)."""
+        return {}
+
+
+class _WithGenericFallbacks:
+    """A domain's hooks, with GenericHooks' methods for those it does not define."""
+
+    def __init__(self, hooks: Any) -> None:
+        self._hooks, self._generic = hooks, GenericHooks()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._hooks, name) if hasattr(self._hooks, name) else getattr(self._generic, name)
+
+
+def register_domain(env_id: str, hooks: Any) -> None:
+    """Give the zoo an env's domain hooks without editing it (for this process; a package's
+    entry point in the group `options_rl.domains` reaches worker processes too).
+
+    Args:
+        env_id: the id or "module:factory" path the commands' --env names.
+        hooks: an object with any of GenericHooks' methods (make_batched, sync_indices,
+            check_library, agent_names, scripted_teams, scene); the others stay generic.
+    """
+    if not isinstance(env_id, str) or not env_id:
+        raise ValueError(f"register_domain: env_id={env_id!r} must be a non-empty string")
+    _REGISTERED[env_id] = _WithGenericFallbacks(hooks)
+
+
+def domain_hooks(env_id: str) -> Any:
+    """The hooks of `env_id` (see the module docstring for the order), GenericHooks if none."""
+    if env_id in _REGISTERED:
+        return _REGISTERED[env_id]
+    if env_id in DOMAIN_HOOKS:
+        return importlib.import_module(DOMAIN_HOOKS[env_id]).HOOKS
+    from importlib.metadata import entry_points
+
+    for point in entry_points(group=ENTRY_POINT_GROUP):
+        if point.name == env_id:
+            try:
+                hooks = point.load()
+            except Exception as err:  # inside an installed package's code: keep its traceback
+                raise UserCodeError(f"domain hooks of {env_id!r} ({point.value}) failed to load: {err}") from err
+            register_domain(env_id, hooks)
+            return _REGISTERED[env_id]
+    return GenericHooks()
+
 
 @dataclass
 class EnvSpec:
@@ -74,8 +127,7 @@ class EnvSpec:
             raise ValueError(f"--env {self.env_id!r}: expected a PettingZoo registry id or a 'module:factory' path")
         if not isinstance(self.env_kwargs, dict):
             raise ValueError(f"env_kwargs={self.env_kwargs!r}: must be a mapping")
-        module = DOMAIN_HOOKS.get(self.env_id)
-        self.hooks: Any = importlib.import_module(module).HOOKS if module else GenericHooks()
+        self.hooks: Any = domain_hooks(self.env_id)
 
     @property
     def is_native(self) -> bool:
@@ -128,6 +180,10 @@ class EnvSpec:
 
     def agent_names(self) -> list[str]:
         return self.hooks.agent_names(self)
+
+    def scripted_teams(self, library: OptionLibrary) -> dict[str, tuple[str, Any]]:
+        """The domain's own teams of option choices (see GenericHooks.scripted_teams)."""
+        return self.hooks.scripted_teams(self, library)
 
     def file_name(self) -> str:
         """The env id as a run-folder name (module paths lose their ':')."""

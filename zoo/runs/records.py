@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from options_rl.zoo.reporting.budgets import evaluation_at_budget
+from options_rl.zoo.reporting.budgets import SOLVED, evaluation_at_budget
 from options_rl.zoo.runs.evaluation_log import read_evaluations
 
 LABELS = {
@@ -55,9 +55,14 @@ class RunRecord:
     seconds: float | None = None
     training: tuple[np.ndarray, np.ndarray] | None = None  # (episodes [K], batch mean training reward [K])
     env_id: str = "MultiRover-v0"
+    baseline: bool = False  # options-rl baselines: one test, standing for every budget
+    solved_at: float | None = None  # the return that solves the task (the run's yml), None where unknown
 
     def score_at(self, budget: int) -> float | None:
-        """The mean test return at `budget` episodes, None if the run stopped before it."""
+        """The mean test return at `budget` episodes, None if the run stopped before it (a
+        baseline's one test stands for every budget)."""
+        if self.baseline:
+            return float(next(iter(self.tests.values())).mean())
         at = evaluation_at_budget(self.tests, budget, self.batch)
         return None if at is None else float(self.tests[at].mean())
 
@@ -114,7 +119,17 @@ def read_run(folder: Path) -> RunRecord:
         seconds=summary.get("seconds"),
         training=read_training(folder / "progress.csv"),
         env_id=env_id,
+        baseline=bool(meta.get("baseline", False)),
+        solved_at=solved_threshold(hyper, env_id),
     )
+
+
+def solved_threshold(hyperparams: dict[str, Any], env_id: str) -> float | None:
+    """The yml's `solved_at`, else the rovers' SOLVED (0.9 of the sequence), else None."""
+    value = hyperparams.get("solved_at")
+    if value is not None:
+        return float(value)
+    return SOLVED if env_id == "MultiRover-v0" else None
 
 
 def read_tests(path: Path) -> dict[int, np.ndarray]:

@@ -12,7 +12,7 @@ import numpy as np
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.options import OptionLibrary
-from options_rl.validation import check_choice, check_int
+from options_rl.validation import check_choice, check_int, check_real
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DECISION_MODES
 from options_rl.zoo.domains.registry import EnvSpec
@@ -40,6 +40,7 @@ class SelectorRunHyperparams:
     test_every: int = 1000  # episodes between tests (for sample-efficiency curves); the last one is the final test
     checkpoint_every: int = 2500
     horizon: int | None = None  # primitive steps per episode, where the env does not say (max_cycles)
+    solved_at: float | None = None  # a run solves the task at this test return (report; rovers: 0.9)
     selector: SelectorConfig = SelectorConfig()
 
     def __post_init__(self) -> None:
@@ -66,6 +67,8 @@ class SelectorRunHyperparams:
             MAX_EVAL_EPISODES,
             " (the validation episodes run as one batch of envs, whose memory grows with it)",
         )
+        if self.solved_at is not None:
+            object.__setattr__(self, "solved_at", check_real(label("solved_at"), self.solved_at))
         if not isinstance(self.env_kwargs, dict):
             raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of the env's kwargs")
 

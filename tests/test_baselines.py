@@ -1,0 +1,104 @@
+"""options-rl baselines against hand-enumerated values, and the report on any return scale:
+scores normalised between random choice and the best baseline, a per-env solved threshold, a
+reference chosen where the default is absent."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yaml
+from gymnasium import spaces
+
+from options_rl.options import OptionLibrary
+from options_rl.zoo import baselines, report, train
+from options_rl.zoo.runs.records import collect
+from options_rl.zoo.training.baselines import best_fixed_assignment
+from tests.test_library_kinds import OBS
+from tests.tiny_parallel_envs import line_options
+
+ENV = "tests.tiny_parallel_envs:line_world"  # 2 agents on 0..5, +1 each on reaching 5, 8 steps
+
+
+def test_the_assignment_search_is_exhaustive_within_the_budget_and_coordinate_beyond_it():
+    values = {a: float(a.count(0)) - 0.1 * a[1] for a in np.ndindex(3, 3)}  # (0, 0) is best
+
+    def value(a):
+        return values[tuple(a)]
+
+    assert best_fixed_assignment(value, 2, 3, 9) == ((0, 0), 2.0, "exhaustive", 9)
+    best, score, how, evaluated = best_fixed_assignment(value, 2, 3, 4)
+    assert how == "coordinate search" and evaluated <= 4 and best == (0, 0) and score == 2.0
+    with pytest.raises(ValueError, match="--budget 2: must be at least the number of options"):
+        best_fixed_assignment(value, 2, 3, 2)
+
+
+@pytest.fixture()
+def line_setup(tmp_path):
+    library = OptionLibrary(line_options(), observation_space=OBS, action_space=spaces.Discrete(3))
+    lib = library.save(tmp_path / "l.npz")
+    hp = {"decision_mode": "termination", "n_episodes": 8, "eval_every": 4, "n_eval_episodes": 4}
+    hp.update(n_test_episodes=50, test_every=8, solved_at=0.75)
+    selector = {"n_parallel_episodes": 4, "learning_starts": 4, "batch_size": 8}
+    path = tmp_path / "hp.yml"
+    path.write_text(yaml.safe_dump({ENV: {**hp, "selector": selector}}))
+    return lib, path
+
+
+def test_baselines_on_a_tiny_env_match_hand_enumerated_values(line_setup, tmp_path):
+    lib, hp = line_setup
+    folder = baselines.main(["--env", ENV, "--skills", str(lib), "--hyperparams", str(hp), "-f", str(tmp_path)])
+    runs = {r.method: r for r in collect([folder])}
+    assert set(runs) == {"random_choice", "everyone_right", "everyone_stay", "everyone_left", "best_fixed_assignment"}
+    assert all(r.baseline and r.solved_at == 0.75 for r in runs.values())
+    # going right, every agent reaches 5 within 8 steps from any start: team return (1 + 1) / 2
+    assert runs["everyone_right"].score_at(15_000) == 1.0
+    assert runs["everyone_stay"].score_at(0) == 0.0
+    assert runs["everyone_left"].score_at(0) == 0.0  # left, or right where left may not start: never 5
+    assert runs["best_fixed_assignment"].score_at(0) == 1.0
+    config = yaml.safe_load((folder / "best_fixed_assignment" / "config.yml").read_text())
+    assert config["assignment"] == ["right", "right"] and "exhaustive over 9" in config["description"]
+    assert 0.0 < runs["random_choice"].score_at(0) < 1.0
+    assert "| everyone_right | every agent runs right | 1.000 +- 0.000 |" in (folder / "baselines.md").read_text()
+
+
+def test_the_report_normalises_between_random_choice_and_the_best_baseline(line_setup, tmp_path):
+    lib, hp = line_setup
+    folder = baselines.main(["--env", ENV, "--skills", str(lib), "--hyperparams", str(hp), "-f", str(tmp_path)])
+    args = ["selector", "--env", ENV, "--skills", str(lib), "--hyperparams", str(hp), "--seeds", "0-1"]
+    train.main([*args, "-f", str(tmp_path), "--no-progress"])
+    runs = collect([folder, tmp_path / "selector"])
+    random = next(r for r in runs if r.method == "random_choice").score_at(0)
+    text, _ = report.build_report(runs, tmp_path / "report")
+    assert f"normalised: random_choice {random:.3f} = 0, best_fixed_assignment 1.000 = 1" in text
+    assert "solved = seeds >= 0.75" in text and "P(> best_fixed_assignment)" in text  # no `selector` runs here
+    assert "IQM at 8 [95% CI] | normalised IQM at 8 [95% CI]" in text  # the budget of the trained runs
+    methods = [
+        line.split(" | ")[0].strip("| ") for line in text.splitlines() if line.startswith("| ") and "---" not in line
+    ]
+    assert methods[1:] == [
+        "hp",
+        "best_fixed_assignment",
+        "everyone_left",
+        "everyone_right",
+        "everyone_stay",
+        "random_choice",
+    ]
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    learned = [r for r in runs if r.method == "hp"]
+    scores = np.array([r.score_at(8) for r in learned])
+    from options_rl.zoo.reporting.statistics import aggregate
+
+    normalised = aggregate((scores - random) / (1.0 - random))["iqm"]
+    assert f"{normalised.value:.3f}" in rows["hp"].split(" | ")[3]
+    assert rows["random_choice"].split(" | ")[3].startswith("0.000") and rows["everyone_right"].split(" | ")[
+        3
+    ].startswith("1.000")
+    assert f"{int((scores >= 0.75).sum())}/2" in rows["hp"]
+
+
+def test_rover_runs_keep_their_solved_threshold_and_other_envs_have_none_unless_given(tmp_path):
+    from options_rl.zoo.runs.records import solved_threshold
+
+    assert solved_threshold({}, "MultiRover-v0") == 0.9
+    assert solved_threshold({}, ENV) is None
+    assert solved_threshold({"solved_at": 3}, ENV) == 3.0
