@@ -4,6 +4,8 @@ reference chosen where the default is absent."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
@@ -102,3 +104,59 @@ def test_rover_runs_keep_their_solved_threshold_and_other_envs_have_none_unless_
     assert solved_threshold({}, "MultiRover-v0") == 0.9
     assert solved_threshold({}, ENV) is None
     assert solved_threshold({"solved_at": 3}, ENV) == 3.0
+
+
+class LineHooks:
+    """Hooks that define only scripted_teams: the rest stay generic."""
+
+    def scripted_teams(self, spec, library):
+        right = library.names.index("right")
+
+        def choose(point, runner):
+            return np.full(point.needs_decision.shape, right)
+
+        return {"scripted_all_right": ("every agent goes right", choose)}
+
+
+def test_a_registered_domain_adds_its_scripted_team_and_keeps_the_generic_hooks(line_setup, tmp_path):
+    from options_rl.zoo.domains import registry
+
+    registry.register_domain(ENV, LineHooks())
+    try:
+        lib, hp = line_setup
+        folder = baselines.main(["--env", ENV, "--skills", str(lib), "--hyperparams", str(hp), "-f", str(tmp_path)])
+        runs = {r.method: r for r in collect([folder])}
+        assert runs["scripted_all_right"].score_at(0) == 1.0
+        assert registry.EnvSpec(ENV, {}).agent_names() == ["agent_0", "agent_1"]  # generic
+    finally:
+        registry._REGISTERED.pop(ENV)
+    with pytest.raises(ValueError, match="env_id=''"):
+        registry.register_domain("", LineHooks())
+
+
+def test_an_installed_package_declares_its_domain_hooks_by_entry_point(tmp_path):
+    import subprocess
+    import sys
+
+    site = tmp_path / "site"
+    (site / "line_domain").mkdir(parents=True)
+    (site / "line_domain" / "__init__.py").write_text(
+        "class Hooks:\n    def sync_indices(self, spec):\n        return [1]\nHOOKS = Hooks()\n"
+    )
+    info = site / "line_domain-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: line-domain\nVersion: 1.0\n")
+    (info / "entry_points.txt").write_text(f"[options_rl.domains]\n{ENV} = line_domain:HOOKS\n")
+    code = (
+        "from options_rl.zoo.domains.registry import EnvSpec\n"
+        f"spec = EnvSpec({ENV!r})\n"
+        "print(spec.sync_event().indices, spec.agent_names())\n"
+    )
+    env = {
+        "PYTHONPATH": f"{site}:{Path(__file__).resolve().parents[1]}",
+        "PATH": "/usr/bin:/bin",
+        "OPTIONS_RL_TRUST_MODULES": "tests.tiny_parallel_envs",  # as --env on a command line does
+    }
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.startswith("[1] ") and "agent_0" in run.stdout, run.stdout
