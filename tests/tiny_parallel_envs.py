@@ -164,3 +164,33 @@ def broken_policy(obs: np.ndarray) -> np.ndarray:
 
 
 broken_policy.batched = True  # type: ignore[attr-defined]
+
+
+class DiesOnStep(LineWorld):
+    """A LineWorld whose process exits at its `at`-th step (a worker that dies)."""
+
+    def __init__(self, at: int = 2) -> None:
+        super().__init__()
+        self.at, self.steps = at, 0
+
+    def step(self, actions: dict[str, Any]):
+        self.steps += 1
+        if self.steps >= self.at:
+            import os
+
+            os._exit(3)
+        return super().step(actions)
+
+
+def dies_on_step() -> LineWorld:
+    return DiesOnStep()
+
+
+def raises_on_step() -> LineWorld:
+    env = LineWorld()
+
+    def step(actions):
+        raise RuntimeError("a bug in the env")
+
+    env.step = step  # type: ignore[method-assign]
+    return env

@@ -313,7 +313,9 @@ def bench_ccea(n_episodes: int = 2000) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="options-rl bench", description=__doc__)
-    parser.add_argument("what", choices=["env", "options", "skills", "selector", "ccea"], help="which benchmark to run")
+    parser.add_argument(
+        "what", choices=["env", "options", "skills", "selector", "ccea", "env-workers"], help="which benchmark to run"
+    )
     parser.add_argument("--episodes", type=int, default=2000, help="selector, ccea: training episodes timed per seed")
     parser.add_argument(
         "--seed-counts", default="1,15", help="selector: the numbers of seeds S trained together, comma-separated"
@@ -325,6 +327,10 @@ def main(argv: list[str] | None = None) -> dict:
         return bench_env(args.seconds)
     if args.what == "options":
         return bench_options(args.seconds, args.library)
+    if args.what == "env-workers":
+        from options_rl.zoo.benchmarks.env_workers import bench_env_workers
+
+        return bench_env_workers(args.seconds)
     counts = tuple(check_int("--seed-counts", int(c), 1, 1000) for c in args.seed_counts.split(",") if c.strip())
     if args.what == "selector":
         return bench_selector(args.library, args.episodes, counts)

@@ -141,6 +141,8 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
             )
         overrides.append({"n_episodes": args.n_episodes, "command": command_line(sys.argv)})
         hp_dict["n_episodes"] = args.n_episodes
+    if args.env_workers is not None:  # how the copies are stepped, not what they compute: any count resumes
+        hp_dict["env_workers"] = args.env_workers
     hp = SelectorRunHyperparams.from_dict(hp_dict)
     run = SelectorRun(
         run_dir, Path(saved["skills"]), hp, saved["seed"], env_id, args.tensorboard_log, check_device(args.device)
@@ -165,6 +167,8 @@ def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any
         hp_dict["n_episodes"] = args.n_episodes
     if args.horizon is not None:
         hp_dict["horizon"] = args.horizon
+    if args.env_workers is not None:
+        hp_dict["env_workers"] = args.env_workers
     if args.env_kwargs:
         hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **args.env_kwargs}
     return hp_dict
@@ -307,6 +311,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=positive_int,
         default=None,
         help="primitive steps per episode, for an env that does not say (no max_cycles); the yml's `horizon`",
+    )
+    selector.add_argument(
+        "--env-workers",
+        type=positive_int,
+        default=None,
+        help="subprocesses that step a PettingZoo env's copies (same results; the yml's `env_workers`)",
     )
     selector.add_argument(
         "--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/selector.yml)"

@@ -1,6 +1,7 @@
 """Option wrappers: Gymnasium (single agent), PettingZoo (parallel), B copies of any
-PettingZoo env as one batched env, and batched semi-MDP rollouts."""
+PettingZoo env as one batched env (in this process or in subprocess workers), and batched semi-MDP rollouts."""
 
+from options_rl.wrappers.async_vector_parallel_env import AsyncVectorParallelEnv, EnvWorkerError
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DecisionPoint, ObservationChanged
 from options_rl.wrappers.option_wrapper import OptionWrapper
@@ -9,9 +10,11 @@ from options_rl.wrappers.protocol import BatchedMultiAgentEnv
 from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 __all__ = [
+    "AsyncVectorParallelEnv",
     "BatchedMultiAgentEnv",
     "BatchedOptionRunner",
     "DecisionPoint",
+    "EnvWorkerError",
     "ObservationChanged",
     "OptionWrapper",
     "ParallelOptionWrapper",

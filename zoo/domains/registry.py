@@ -22,7 +22,7 @@ from pettingzoo import ParallelEnv
 
 from options_rl.options import OptionLibrary
 from options_rl.validation import UserCodeError
-from options_rl.wrappers import ObservationChanged, VectorParallelEnv
+from options_rl.wrappers import AsyncVectorParallelEnv, ObservationChanged, VectorParallelEnv
 from options_rl.wrappers.decision_points import SyncEvent
 from options_rl.zoo.runs.hyperparams import parse_yaml_value
 from options_rl.zoo.runs.trust import check_env_factory_trusted, extra_trusted
@@ -79,6 +79,8 @@ class _WithGenericFallbacks:
         self._hooks, self._generic = hooks, GenericHooks()
 
     def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):  # during unpickling (a worker process), before __init__'s fields exist
+            raise AttributeError(name)
         return getattr(self._hooks, name) if hasattr(self._hooks, name) else getattr(self._generic, name)
 
 
@@ -162,8 +164,17 @@ class EnvSpec:
                 f"({type(err).__name__}: {err})"
             ) from None
 
-    def make_batched(self, n_envs: int) -> Any:
-        return self.hooks.make_batched(self, n_envs)
+    def make_batched(self, n_envs: int, workers: int = 1) -> Any:
+        """n_envs copies as one batched env: the domain's own batched form, or (workers > 1, for
+        a PettingZoo env stepped copy by copy) an AsyncVectorParallelEnv over that many subprocesses."""
+        if workers <= 1:
+            return self.hooks.make_batched(self, n_envs)
+        if self.is_native:
+            raise ValueError(
+                f"env_workers={workers}: {self.env_id} steps its copies in one native batched core; "
+                "env workers are for PettingZoo envs stepped one by one"
+            )
+        return AsyncVectorParallelEnv([self.make_parallel] * n_envs, n_workers=min(workers, n_envs))
 
     def sync_event(self) -> SyncEvent | None:
         """In termination mode, every agent of an env chooses again when these observation entries change."""

@@ -80,6 +80,7 @@ def _train_group(runs: list[SelectorRun], sessions: list[Any]) -> None:
         hp.decision_period,
         hp.selector.gamma,
         hp.horizon,
+        hp.env_workers,
     )
     batch = SeedBatch([r.model for r in runs], runner)
     try:

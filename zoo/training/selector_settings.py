@@ -41,12 +41,14 @@ class SelectorRunHyperparams:
     checkpoint_every: int = 2500
     horizon: int | None = None  # primitive steps per episode, where the env does not say (max_cycles)
     solved_at: float | None = None  # a run solves the task at this test return (report; rovers: 0.9)
+    env_workers: int = 1  # subprocesses stepping a PettingZoo env's copies (AsyncVectorParallelEnv); same results
     selector: SelectorConfig = SelectorConfig()
 
     def __post_init__(self) -> None:
         def label(name: str) -> str:
             return f"selector hyperparameter {name}"
 
+        object.__setattr__(self, "env_workers", check_int(label("env_workers"), self.env_workers, 1, 1024))
         for name in ("decision_period", "horizon"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
@@ -95,11 +97,13 @@ def make_runner(
     period: int | None = None,
     gamma: float = 1.0,
     horizon: int | None = None,
+    env_workers: int = 1,
 ) -> BatchedOptionRunner:
-    """The env's batched form running the library's options; in termination mode the domain's
-    sync event (for the rovers: the sequence advanced) makes every agent of an env choose again."""
+    """The env's batched form running the library's options (its copies stepped by `env_workers`
+    subprocesses where more than 1); in termination mode the domain's sync event (for the
+    rovers: the sequence advanced) makes every agent of an env choose again."""
     return BatchedOptionRunner(
-        spec.make_batched(n_envs),
+        spec.make_batched(n_envs, env_workers),
         list(library),
         decision_mode=decision_mode,
         period=period,
@@ -127,7 +131,9 @@ def make_test_runners(
     """Runners for the hp.n_test_episodes test episodes, in batches of `chunk` envs."""
     sizes = [min(chunk, hp.n_test_episodes - lo) for lo in range(0, hp.n_test_episodes, chunk)]
     return [
-        make_runner(spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma, horizon=hp.horizon)
+        make_runner(
+            spec, library, hp.decision_mode, n, hp.decision_period, hp.selector.gamma, hp.horizon, hp.env_workers
+        )
         for n in sizes
     ]
 

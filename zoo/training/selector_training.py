@@ -73,9 +73,17 @@ class SelectorRun:
             hp.decision_period,
             gamma,
             hp.horizon,
+            hp.env_workers,
         )
         self.eval_runner = make_runner(
-            self.spec, self.library, hp.decision_mode, hp.n_eval_episodes, hp.decision_period, gamma, hp.horizon
+            self.spec,
+            self.library,
+            hp.decision_mode,
+            hp.n_eval_episodes,
+            hp.decision_period,
+            gamma,
+            hp.horizon,
+            hp.env_workers,
         )
         self.model = OptionSelectors(runner, config=hp.selector, seed=self.seed, device=device)
         self.validation = EvaluationLog(self.run_dir / "evaluations.npz")

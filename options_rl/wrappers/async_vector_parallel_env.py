@@ -1,0 +1,250 @@
+"""AsyncVectorParallelEnv: VectorParallelEnv's B envs stepped by K subprocess workers, in the
+manner of gymnasium's AsyncVectorEnv (factories sent with cloudpickle, observations and rewards
+written into shared memory, the rest through a pipe).
+
+    env = AsyncVectorParallelEnv([make_env] * 64, n_workers=2)
+    obs = env.reset(seed=0)                                        # [B, N, D]
+    obs, reward, terminated, truncated, info = env.step(actions)   # as VectorParallelEnv's
+
+Worker k runs a VectorParallelEnv over a contiguous block of the envs, so stepping, resets,
+auto-resets and seeds are VectorParallelEnv's own code: for the same factories and seeds both
+give the same observations, rewards and ends. A worker that dies is reported by its number
+and its envs; an error inside an env is raised here with the worker's traceback.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import traceback
+from collections.abc import Callable, Sequence
+from multiprocessing import shared_memory
+from typing import Any
+
+import cloudpickle
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from options_rl.wrappers.vector_parallel_env import VectorParallelEnv, block_env_seeds
+
+# name -> (dtype, trailing shape after [B, N]) of the arrays the workers write into shared memory
+SHARED = {"obs": (np.float32, True), "final_obs": (np.float32, True), "reward": (np.float64, False)}
+SHARED_FLAGS = ("terminations", "truncations", "alive")
+
+
+def _arrays(buffers: dict[str, shared_memory.SharedMemory], shape: tuple[int, int], obs_dim: int) -> dict[str, Any]:
+    out = {}
+    for name, (dtype, with_obs) in SHARED.items():
+        out[name] = np.ndarray(shape + ((obs_dim,) if with_obs else ()), dtype=dtype, buffer=buffers[name].buf)
+    for name in SHARED_FLAGS:
+        out[name] = np.ndarray(shape, dtype=bool, buffer=buffers[name].buf)
+    return out
+
+
+def _worker(payload: bytes, block: tuple[int, int], conn: Any) -> None:
+    """Worker loop: builds its envs, sends their spaces, then answers reset / step / state / close."""
+    lo, hi = block
+    try:
+        env_fns, horizon = cloudpickle.loads(payload)
+        envs = VectorParallelEnv(env_fns, horizon=horizon)
+        meta = {k: getattr(envs, k, None) for k in ("observation_space", "action_space", "obs_dim", "horizon")}
+        meta.update(agents=envs.agents, state_space=getattr(envs, "state_space", None))
+        conn.send(("ready", meta))
+        names, shape = conn.recv()
+        buffers = {name: shared_memory.SharedMemory(name=n) for name, n in names.items()}
+        views = _arrays(buffers, shape, envs.obs_dim)
+    except Exception as err:  # noqa: BLE001 - everything goes back to the parent, named
+        conn.send(("error", f"{type(err).__name__}: {err}", traceback.format_exc()))
+        return
+    while True:
+        command, data = conn.recv()
+        try:
+            if command == "reset":
+                views["obs"][lo:hi] = envs.reset_each(data[0], data[1])
+                views["alive"][lo:hi] = envs.alive
+                conn.send(("ok", list(envs.last_infos)))
+            elif command == "step":
+                obs, reward, terminated, truncated, info = envs.step(data)
+                for name, value in (("obs", obs), ("reward", reward), ("final_obs", info["final_obs"])):
+                    views[name][lo:hi] = value
+                for name in SHARED_FLAGS:
+                    views[name][lo:hi] = info[name] if name != "alive" else envs.alive
+                final_states = {lo + b: s for b, s in info.get("final_state", {}).items()}
+                conn.send(("ok", (terminated, truncated, final_states, info["agent_infos"])))
+            elif command == "state":
+                conn.send(("ok", envs.state()))
+            elif command == "close":
+                envs.close()
+                conn.send(("ok", None))
+                break
+        except Exception as err:  # noqa: BLE001
+            conn.send(("error", f"{type(err).__name__}: {err}", traceback.format_exc()))
+    for buffer in buffers.values():
+        buffer.close()
+
+
+class EnvWorkerError(RuntimeError):
+    """A worker of an AsyncVectorParallelEnv died, or an env inside it raised."""
+
+
+class AsyncVectorParallelEnv:
+    """B PettingZoo ParallelEnvs over `n_workers` subprocesses; VectorParallelEnv's protocol."""
+
+    def __init__(
+        self,
+        env_fns: Sequence[Callable[[], ParallelEnv]],
+        n_workers: int = 2,
+        *,
+        horizon: int | None = None,
+        context: str = "spawn",
+    ) -> None:
+        if len(env_fns) == 0:
+            raise ValueError("AsyncVectorParallelEnv needs at least one env factory")
+        if isinstance(n_workers, bool) or not isinstance(n_workers, int) or not 1 <= n_workers <= len(env_fns):
+            raise ValueError(
+                f"n_workers={n_workers!r}: must be an integer in [1, {len(env_fns)}] (one env per worker at least)"
+            )
+        self.n_envs = len(env_fns)
+        bounds = np.linspace(0, self.n_envs, n_workers + 1).round().astype(int)
+        self.blocks = [(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+        ctx: Any = mp.get_context(context)
+        self._conns, self._processes = [], []
+        for block in self.blocks:
+            parent, child = ctx.Pipe()
+            payload = cloudpickle.dumps((list(env_fns[block[0] : block[1]]), horizon))
+            process = ctx.Process(target=_worker, args=(payload, block, child), daemon=True)
+            process.start()
+            child.close()
+            self._conns.append(parent)
+            self._processes.append(process)
+        try:
+            metas = [self._receive(k, expect="ready") for k in range(len(self.blocks))]
+        except EnvWorkerError:
+            self._stop()
+            raise
+        meta = metas[0]
+        for k, other in enumerate(metas[1:], start=1):
+            for key in ("agents", "observation_space", "action_space"):
+                if other[key] != meta[key]:
+                    self._stop()
+                    raise ValueError(f"env worker {k}'s envs have {key} {other[key]}, worker 0's have {meta[key]}")
+        self.agents = list(meta["agents"])
+        self.n_agents = len(self.agents)
+        self.observation_space, self.action_space = meta["observation_space"], meta["action_space"]
+        self.obs_dim, self.horizon = int(meta["obs_dim"]), meta["horizon"]
+        if meta["state_space"] is not None:
+            self.state_space = meta["state_space"]
+        self._shape = (self.n_envs, self.n_agents)
+        self._buffers = {}
+        for name, (dtype, with_obs) in SHARED.items():
+            size = int(np.prod(self._shape)) * (self.obs_dim if with_obs else 1) * np.dtype(dtype).itemsize
+            self._buffers[name] = shared_memory.SharedMemory(create=True, size=max(size, 1))
+        for name in SHARED_FLAGS:
+            self._buffers[name] = shared_memory.SharedMemory(create=True, size=max(int(np.prod(self._shape)), 1))
+        self._views = _arrays(self._buffers, self._shape, self.obs_dim)
+        for conn in self._conns:
+            conn.send(({name: b.name for name, b in self._buffers.items()}, self._shape))
+        self.alive = np.zeros(self._shape, dtype=bool)
+        self.last_infos: list[dict[str, Any]] = [{} for _ in range(self.n_envs)]
+        self.closed = False
+
+    # ------------------------------------------------------------------ the batched protocol
+    def reset(self, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None) -> np.ndarray:
+        """Reset every env, as VectorParallelEnv.reset (the same seeds for the same envs).
+
+        Args:
+            seed: env b resets with seed + b; K seeds reset K equal blocks (block_env_seeds).
+            options: passed to every env's reset.
+
+        Returns:
+            Observations [B, N, D].
+        """
+        env_seeds = block_env_seeds(seed, self.n_envs)
+        for conn, (lo, hi) in zip(self._conns, self.blocks):
+            conn.send(("reset", (env_seeds[lo:hi], options)))
+        for k, (lo, hi) in enumerate(self.blocks):
+            self.last_infos[lo:hi] = self._receive(k)
+        self.alive = self._views["alive"].copy()
+        return self._views["obs"].copy()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One step of every env, as VectorParallelEnv.step: (obs [B, N, D], rewards [B, N],
+        terminated [B], truncated [B], info)."""
+        actions = np.asarray(actions)
+        if actions.shape[:2] != self._shape:
+            raise ValueError(f"actions: expected shape ({self.n_envs}, {self.n_agents}, ...), got {actions.shape}")
+        for conn, (lo, hi) in zip(self._conns, self.blocks):
+            conn.send(("step", actions[lo:hi]))
+        terminated, truncated = np.zeros(self.n_envs, dtype=bool), np.zeros(self.n_envs, dtype=bool)
+        final_states: dict[int, np.ndarray] = {}
+        for k, (lo, hi) in enumerate(self.blocks):
+            te, tr, states, infos = self._receive(k)
+            terminated[lo:hi], truncated[lo:hi] = te, tr
+            final_states.update(states)
+            self.last_infos[lo:hi] = infos
+        self.alive = self._views["alive"].copy()
+        info: dict[str, Any] = {
+            "alive": self.alive.copy(),
+            "terminations": self._views["terminations"].copy(),
+            "truncations": self._views["truncations"].copy(),
+            "final_obs": self._views["final_obs"].copy(),
+            "agent_infos": list(self.last_infos),
+        }
+        if final_states:
+            info["final_state"] = final_states
+        return self._views["obs"].copy(), self._views["reward"].copy(), terminated, truncated, info
+
+    def state(self) -> np.ndarray:
+        """The envs' global states [B, S]."""
+        for conn in self._conns:
+            conn.send(("state", None))
+        return np.concatenate([self._receive(k) for k in range(len(self.blocks))])
+
+    def close(self) -> None:
+        """Stop the workers and free the shared memory (also on a dead worker)."""
+        if getattr(self, "closed", True):
+            return
+        self.closed = True
+        for k, conn in enumerate(self._conns):
+            try:
+                if self._processes[k].is_alive():
+                    conn.send(("close", None))
+                    self._receive(k)
+            except (EnvWorkerError, OSError, EOFError):
+                pass
+        for process in self._processes:
+            process.join(timeout=5)
+            if process.is_alive():
+                process.terminate()
+        for buffer in self._buffers.values():
+            buffer.close()
+            buffer.unlink()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+    # ------------------------------------------------------------------ internals
+    def _stop(self) -> None:
+        """End the workers of a construction that failed (no shared memory exists yet)."""
+        for process in self._processes:
+            process.terminate()
+            process.join(timeout=5)
+
+    def _receive(self, k: int, expect: str = "ok") -> Any:
+        """Worker k's answer; EnvWorkerError naming the worker where it died or its env raised."""
+        conn, process = self._conns[k], self._processes[k]
+        lo, hi = self.blocks[k]
+        try:
+            message = conn.recv()
+        except (EOFError, ConnectionResetError):  # the worker ended, closing its end: its exit code says how
+            process.join(timeout=5)
+            raise EnvWorkerError(
+                f"env worker {k} (envs {lo}-{hi - 1}) died with exit code {process.exitcode}"
+            ) from None
+        if message[0] == "error":
+            raise EnvWorkerError(f"env worker {k} (envs {lo}-{hi - 1}): {message[1]}\n{message[2]}")
+        if message[0] != expect:
+            raise EnvWorkerError(f"env worker {k}: expected {expect!r}, got {message[0]!r}")
+        return message[1]
