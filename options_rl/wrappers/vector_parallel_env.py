@@ -92,8 +92,16 @@ class VectorParallelEnv:
         return self.reset_each(block_env_seeds(seed, self.n_envs), options)
 
     def reset_each(self, env_seeds: Sequence[int | None], options: dict[str, Any] | None = None) -> np.ndarray:
-        """Reset env b with env_seeds[b] (what `reset` does after block_env_seeds; the async
-        workers reset their envs with it too); observations [B, N, D]."""
+        """Reset each env with its own seed (`reset` after block_env_seeds; the async workers reset
+        their block of envs with it too).
+
+        Args:
+            env_seeds: [B] env b's reset seed, or None.
+            options: passed to every env's reset.
+
+        Returns:
+            Observations [B, N, D].
+        """
         obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
         for b in range(self.n_envs):
             obs[b] = self._reset_one(b, env_seeds[b], options)
