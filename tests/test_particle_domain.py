@@ -118,3 +118,23 @@ def test_env_errors_name_the_env(tmp_path, spread_library):
     with pytest.raises(ValueError, match="no entry for env id 'Nope-v0'"):
         train.main(["selector", "--env", "Nope-v0", "--skills", str(spread_library), "-f", str(tmp_path)])
     assert not (tmp_path / "selector").exists() or not any((tmp_path / "selector").iterdir())
+
+
+def test_the_particle_study_reports_normalised_scores_beside_its_baselines(tmp_path):
+    from gymnasium import spaces
+
+    from options_rl.envs.particle_spread.controllers import ToLandmark
+    from options_rl.options import Option, OptionLibrary
+    from options_rl.zoo import particle_study
+    from options_rl.zoo.runs.records import collect
+
+    options = [Option(ToLandmark(k), name=f"to_landmark_{k}", max_steps=5) for k in range(3)]
+    obs = spaces.Box(-np.inf, np.inf, (18,), np.float32)
+    lib = OptionLibrary(options, observation_space=obs, action_space=spaces.Discrete(5)).save(tmp_path / "l.npz")
+    args = ["--seeds", "0", "--episodes", "64", "--methods", "independent", "--n-test", "16", "--n-validation", "4"]
+    out = particle_study.main([*args, "--skills", str(lib), "-f", str(tmp_path)])
+    text = (out / "particle_spread.md").read_text()
+    random = next(r for r in collect([out / "baselines"]) if r.method == "random_choice").score_at(0)
+    assert f"| random option choice | - | 0 | {random:.2f} | 0.00 | - |" in text
+    assert "| best fixed assignment (" in text and "| independent selectors" in text
+    assert {r.method for r in collect([out / "baselines"])} >= {"best_fixed_assignment", "everyone_to_landmark_0"}

@@ -1,19 +1,19 @@
 """The particle-spread study: option selectors on an env from another package (mpe2's
-cooperative navigation, simple_spread_v3) against random option choice, the best scripted
-assignment of options, and a flat learner on the primitive actions (SB3 PPO with parameter
-sharing through SuperSuit) at the same number of env steps; every figure on the same
-held-out test starts.
+cooperative navigation, simple_spread_v3) against options-rl baselines' random option choice
+and best fixed assignment of options (every score normalised between them, as the report
+normalises), and a flat learner on the primitive actions (SB3 PPO with parameter sharing
+through SuperSuit) at the same number of env steps; every figure on the same held-out test
+starts.
 
     options-rl particle-study -f logs [--seeds 0-4] [--episodes 3000] [--skills LIB] [--out docs/results]
 
-Writes logs/particle_study/<n>/ (skills, one run folder per method and seed, results.csv,
-particle_spread.md) and copies the table to --out (the README includes it).
+Writes logs/particle_study/<n>/ (skills, one run folder per method and seed, the baselines'
+run folders, results.csv, particle_spread.md) and copies the table to --out (the docs include it).
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import shutil
 import sys
 import time
@@ -42,36 +42,28 @@ ENV_ID = "mpe2.simple_spread_v3:parallel_env"
 METHODS = {"independent": "selector", "qmix": "selector_coordinated"}
 
 
-def option_policy_returns(spec: EnvSpec, library: Any, choose, n_episodes: int, seed: int) -> np.ndarray:
-    """Team returns [n] of a fixed option-choosing rule `choose(point, rng) -> [B, N]`."""
-    runner = make_runner(spec, library, "fixed", n_episodes)
-    point = runner.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    while not point.done.all():
-        point = runner.step(choose(point, rng))
-    return point.episode_return
+def study_baselines(
+    spec: EnvSpec, library: Any, hp: SelectorRunHyperparams, out: Path, n_validation: int = 200
+) -> dict[str, Any]:
+    """options-rl baselines' baselines in the selectors' semi-MDP (random choice, each option
+    for everyone, the best fixed assignment of the 4^3 chosen on validation starts), written as
+    run folders under out/baselines/ for options-rl report; the random and best test returns."""
+    from options_rl.zoo.baselines import write_baseline_run
+    from options_rl.zoo.training.baselines import RANDOM_CHOICE, compute_baselines
 
+    def make_runners(n: int) -> list[Any]:
+        sizes = [min(1000, n - lo) for lo in range(0, n, 1000)]
+        return [make_runner(spec, library, hp.decision_mode, s, hp.decision_period, hp.selector.gamma) for s in sizes]
 
-def scripted_baselines(spec: EnvSpec, library: Any, n_test: int) -> dict[str, Any]:
-    """Random option choice, and the best fixed assignment agent i -> scripted to_landmark_perm[i]
-    (chosen on validation starts, reported on the test starts)."""
-    n_agents = len(spec.make_parallel().possible_agents)
-    scripted = [k for k, name in enumerate(library.names) if name.startswith("to_landmark_")]
-    random = option_policy_returns(
-        spec, library, lambda p, rng: rng.integers(0, len(library), p.needs_decision.shape), n_test, TEST_STARTS_SEED
+    results = compute_baselines(
+        spec, library, make_runners, hp.n_test_episodes, n_validation, 256, (TEST_STARTS_SEED, EVALUATION_SEED_BASE)
     )
-    best, best_val = np.zeros(0, dtype=np.int64), -np.inf
-    for perm in itertools.permutations(scripted, n_agents):
-        fixed = np.array(perm)
-        val = option_policy_returns(
-            spec, library, lambda p, rng, f=fixed: np.tile(f, (p.obs.shape[0], 1)), 200, EVALUATION_SEED_BASE
-        ).mean()
-        if val > best_val:
-            best, best_val = fixed, val
-    assignment = option_policy_returns(
-        spec, library, lambda p, rng: np.tile(best, (p.obs.shape[0], 1)), n_test, TEST_STARTS_SEED
-    )
-    return {"random": random, "assignment": assignment, "perm": [library.names[k] for k in best]}
+    meta = {"env_id": ENV_ID, "env_kwargs": hp.env_kwargs, "task": None, "hyperparams": hp.to_dict()}
+    for result in results:
+        write_baseline_run(out / "baselines" / result.name, result, meta)
+    by_name = {r.name: r for r in results}
+    best = by_name["best_fixed_assignment"]
+    return {"random": by_name[RANDOM_CHOICE].test_returns, "assignment": best.test_returns, "perm": best.assignment}
 
 
 def flat_ppo_job(seed: int, env_kwargs: dict[str, Any], env_steps: int, n_test: int, run_dir: str) -> dict[str, Any]:
@@ -122,12 +114,12 @@ def table(
     lines = [
         f"Team return per episode (sum over {max_cycles} steps of the mean agent reward; higher is better), "
         f"greedy, on {n_test} held-out test starts; mean +- standard deviation (ddof 0) over training seeds. "
-        f"Gap closed = (method - random) / (best scripted - random).",
+        f"Normalised score = (method - random) / (best fixed assignment - random), as options-rl report's.",
         "",
-        "| method | seeds | env steps | test return | gap closed | wall s / seed |",
+        "| method | seeds | env steps | test return | normalised score | wall s / seed |",
         "|---|---:|---:|---:|---:|---:|",
-        f"| random option choice | - | 0 | {random:.2f} | 0% | - |",
-        f"| best scripted assignment ({', '.join(perm)}) | - | 0 | {best:.2f} | 100% | - |",
+        f"| random option choice | - | 0 | {random:.2f} | 0.00 | - |",
+        f"| best fixed assignment ({', '.join(perm)}) | - | 0 | {best:.2f} | 1.00 | - |",
     ]
     labels = {
         "independent": "independent selectors (MC, per-agent Q-nets)",
@@ -142,7 +134,7 @@ def table(
         closed = (scores - random) / gap
         lines.append(
             f"| {labels[method]} | {len(runs)} | {episodes * max_cycles:,} | {scores.mean():.2f} +- "
-            f"{scores.std():.2f} | {100 * closed.mean():.0f}% (min {100 * closed.min():.0f}%) | "
+            f"{scores.std():.2f} | {closed.mean():.2f} (min {closed.min():.2f}) | "
             f"{np.mean([r['seconds'] for r in runs]):.0f} |"
         )
     return "\n".join(lines) + "\n"
@@ -156,6 +148,7 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--skills", type=Path, default=None, help="reuse this library instead of building one")
     parser.add_argument("--methods", default="independent,qmix,flat_ppo")
     parser.add_argument("--n-test", type=positive_int, default=1000)
+    parser.add_argument("--n-validation", type=positive_int, default=200, help="validation episodes per assignment")
     add_runner_arguments(parser)
     parser.add_argument("--out", type=Path, default=None, help="also copy the table here (e.g. docs/results)")
     return run_study(parser.parse_args(argv))
@@ -191,7 +184,7 @@ def run_study(args: argparse.Namespace) -> Path:
         library_path = library.save(out / "skills" / "skills.npz")
         print(f"skills: {summary}")
     library = spec.load_library(library_path)
-    baselines = scripted_baselines(spec, library, args.n_test)
+    baselines = study_baselines(spec, library, hps["independent"], out, args.n_validation)
     episodes = hps["independent"].n_episodes
     max_cycles = int(env_kwargs.get("max_cycles", 25))
     jobs = study_jobs(out, methods, seeds, hps, str(Path(library_path).resolve()), episodes * max_cycles, args.n_test)
@@ -241,7 +234,7 @@ def write_results(
     ]
     csv_rows += [
         f"random,-,{baselines['random'].mean():.4f},0",
-        f"best_scripted,-,{baselines['assignment'].mean():.4f},0",
+        f"best_fixed_assignment,-,{baselines['assignment'].mean():.4f},0",
     ]
     atomic_write_text(out / "results.csv", "\n".join(csv_rows) + "\n")
     text = table(
