@@ -66,7 +66,19 @@ def test_baselines_on_a_tiny_env_match_hand_enumerated_values(line_setup, tmp_pa
 def test_the_report_normalises_between_random_choice_and_the_best_baseline(line_setup, tmp_path):
     lib, hp = line_setup
     folder = baselines.main(["--env", ENV, "--skills", str(lib), "--hyperparams", str(hp), "-f", str(tmp_path)])
-    args = ["selector", "--env", ENV, "--skills", str(lib), "--hyperparams", str(hp), "--seeds", "0-1"]
+    args = [
+        "selector",
+        "--env",
+        ENV,
+        "--skills",
+        str(lib),
+        "--hyperparams",
+        str(hp),
+        "--seeds",
+        "0-1",
+        "--method",
+        "vdn",
+    ]
     train.main([*args, "-f", str(tmp_path), "--no-progress"])
     runs = collect([folder, tmp_path / "selector"])
     random = next(r for r in runs if r.method == "random_choice").score_at(0)
@@ -86,16 +98,16 @@ def test_the_report_normalises_between_random_choice_and_the_best_baseline(line_
         "random_choice",
     ]
     rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
-    learned = [r for r in runs if r.method == "hp"]
+    learned = [r for r in runs if r.method == "vdn"]
     scores = np.array([r.score_at(8) for r in learned])
     from options_rl.zoo.reporting.statistics import aggregate
 
     normalised = aggregate((scores - random) / (1.0 - random))["iqm"]
-    assert f"{normalised.value:.3f}" in rows["hp"].split(" | ")[3]
+    assert f"{normalised.value:.3f}" in rows["vdn"].split(" | ")[3]
     assert rows["random_choice"].split(" | ")[3].startswith("0.000") and rows["everyone_right"].split(" | ")[
         3
     ].startswith("1.000")
-    assert f"{int((scores >= 0.75).sum())}/2" in rows["hp"]
+    assert f"{int((scores >= 0.75).sum())}/2" in rows["vdn"]
 
 
 def test_rover_runs_keep_their_solved_threshold_and_other_envs_have_none_unless_given(tmp_path):

@@ -21,13 +21,16 @@ def always_right(monkeypatch):
     monkeypatch.setattr(MultiAgentController, "explore", lambda self, obs, *a, **k: np.zeros(obs.shape[:2], int))
 
 
-def _collector(n_agents: int, team: bool, max_cycles: int = 3, length: int = 30):
+def _collector(n_agents: int, team: bool, max_cycles: int = 3, length: int = 30, bootstrap_truncation: bool = True):
     fns = [
         lambda: LineWorld(n_agents=n_agents, length=length, starts=[0] * n_agents, max_cycles=max_cycles, step_cost=0.1)
     ]
     runner = BatchedOptionRunner(VectorParallelEnv(fns), line_options(max_steps=2), gamma=G, decision_mode="fixed")
     model = OptionSelectors(runner, config=SelectorConfig(gamma=G, mixer="vdn" if team else "none"), seed=0)
-    return SemiMDPCollector(runner, G, "mc", team=team, team_state=False), model
+    collector = SemiMDPCollector(
+        runner, G, "mc", team=team, team_state=False, bootstrap_truncation=bootstrap_truncation
+    )
+    return collector, model
 
 
 def test_a_truncated_mc_return_ends_in_the_agents_value(always_right):
@@ -109,3 +112,27 @@ def test_training_with_a_time_limit_learns_finite_values():
         config = SelectorConfig(gamma=G, mixer=mixer, n_parallel_episodes=4, learning_starts=4, batch_size=8)
         model = OptionSelectors(runner, config=config, seed=0).learn(24)
         assert np.isfinite(model.last_loss), mixer
+
+
+def test_where_the_time_limit_is_the_task_a_truncation_ends_every_return(always_right):
+    def refuse(*args):
+        raise AssertionError("bootstrap_truncation=False bootstraps from nothing")
+
+    collector, model = _collector(1, team=False, bootstrap_truncation=False)
+    batch = collector.collect(model.controller, 0.0, np.random.default_rng(0), 0, None, refuse)
+    np.testing.assert_allclose(batch.agents.returns, [-0.1, -0.1 - G * 0.1 + G**2 * -0.1])  # the plain sums
+    collector, model = _collector(2, team=True, bootstrap_truncation=False)
+    batch = collector.collect(model.controller, 0.0, np.random.default_rng(0), 0, None, None, refuse)
+    assert batch.team is not None
+    np.testing.assert_allclose(batch.team.returns, [-0.1 - G * 0.1 + G**2 * -0.1, -0.1])
+    smdp = SemiMDPCollector(collector.runner, G, "smdp", team=False, team_state=False, bootstrap_truncation=False)
+    rows = smdp.collect(model.controller, 0.0, np.random.default_rng(0), 0, None).agents
+    assert rows.terminal.tolist().count(True) == 2  # both agents' last options: no bootstrap at the time limit
+
+
+def test_selectors_take_the_setting_from_their_config():
+    runner = BatchedOptionRunner(VectorParallelEnv([LineWorld]), line_options(), gamma=1.0, decision_mode="fixed")
+    model = OptionSelectors(runner, config=SelectorConfig(bootstrap_truncation=False), seed=0)
+    assert model.collector.bootstrap_truncation is False
+    with pytest.raises(ValueError, match="bootstrap_truncation"):
+        SelectorConfig(bootstrap_truncation="no")

@@ -189,7 +189,9 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     check_horizon(spec, library, hp)
     seeds = [check_int("seed", s, 0, MAX_SEED - 1) for s in resolve_seeds(args, [args.seed])]  # before any folder
     skills = str(Path(args.skills).resolve())
-    method = Path(args.hyperparams).stem if args.hyperparams is not None else "selector"
+    method = args.method or (Path(args.hyperparams).stem if args.hyperparams is not None else "selector")
+    if not method.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"--method {method!r}: a name of letters, digits, '_' and '-' (it names the runs in reports)")
     device = check_device(args.device)
     runner = runner_from_args(args, "selector seeds") if len(seeds) > 1 else None  # joins Ray before any folder
     job_options = {  # what every job of this command gets beside its folders and seeds
@@ -320,6 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     selector.add_argument(
         "--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/selector.yml)"
+    )
+    selector.add_argument(
+        "--method", default=None, help="the runs' name in reports (default: the yml's file name, or selector)"
     )
     selector.add_argument(
         "--set",

@@ -69,6 +69,10 @@ class SelectorConfig:
     team_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
     team_exploration_timing: str = "window"  # window (a random window) or joint_decisions (see ExplorationPlan)
     td_lambda: float = 0.8  # target "lambda": lambda-returns over option decisions (1 = MC)
+    # Gymnasium's truncation: a time limit outside the task, so every target bootstraps through it.
+    # False where the time limit is the task (a fixed horizon the observation does not show, as
+    # mpe2's max_cycles with gamma 1): a truncated episode then ends every return, as termination.
+    bootstrap_truncation: bool = True
 
     def __post_init__(self) -> None:
         self._check_choices()
@@ -95,7 +99,7 @@ class SelectorConfig:
             ("team_exploration_timing", TEAM_TIMINGS),
         ):
             check_choice(self._label(name), getattr(self, name), choices)
-        for name in ("double_q", "lenient"):
+        for name in ("double_q", "lenient", "bootstrap_truncation"):
             self._set(name, check_bool(self._label(name), getattr(self, name)))
 
     def _check_sizes(self) -> None:

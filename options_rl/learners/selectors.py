@@ -168,6 +168,7 @@ class OptionSelectors(TrainingSchedule):
             team=cfg.mixer != "none",
             team_state=cfg.mixer == "qmix",
             td_lambda=cfg.td_lambda,
+            bootstrap_truncation=cfg.bootstrap_truncation,
         )
         self.init_schedules(cfg)
         # Where the env's episodes can be replayed, checkpoints store the choices, not the observations.

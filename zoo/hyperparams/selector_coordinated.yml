@@ -50,6 +50,7 @@ mpe2.simple_spread_v3:parallel_env:
     batch_size: 64
     gamma: 1.0
     target: mc
+    bootstrap_truncation: false   # the 25 steps are the task (no time in the obs, gamma 1): a cut episode ends it
     exploration_initial_eps: 0.3
     exploration_final_eps: 0.02
     exploration_fraction: 0.5

@@ -63,8 +63,11 @@ class BatchRecord:
     joint obs, joint options, states), the team return [B] and primitive steps of the
     segment between two decision points, and the choices made at each point (`chosen`)."""
 
-    def __init__(self, shape: tuple[int, int], obs_dim: int, gamma: float, team: bool) -> None:
+    def __init__(
+        self, shape: tuple[int, int], obs_dim: int, gamma: float, team: bool, bootstrap_truncation: bool = True
+    ) -> None:
         self.shape, self.gamma, self.team = shape, gamma, team
+        self.bootstrap_truncation = bootstrap_truncation
         self.pending_obs = np.zeros((*shape, obs_dim), dtype=np.float32)
         self.pending_act = np.zeros(shape, dtype=np.int64)
         self.decisions: list[tuple[np.ndarray, ...]] = []
@@ -113,11 +116,15 @@ class BatchRecord:
         # (the envs can also end after all their agents have left: the segment closes there)
         self.segments.append(self._open)
         self._open = None
-        if self.team:
+        if self.team and self.bootstrap_truncation:
             self._note_truncations(point, block, ended, final_states)
         if not ended.any():
             return False
         b, i = np.nonzero(ended)
+        terminal = point.agent_terminal[block][b, i]
+        if not self.bootstrap_truncation:  # an agent that leaves here, by either end, bootstraps from nothing
+            leaving = ~np.asarray(point.alive[block]) | np.asarray(point.done[block])[:, None]
+            terminal = terminal | leaving[b, i]
         self.decisions.append(
             (
                 b,
@@ -127,7 +134,7 @@ class BatchRecord:
                 point.option_return[block][b, i],
                 point.option_duration[block][b, i],
                 point.next_obs[block][b, i],
-                point.agent_terminal[block][b, i],
+                terminal,
             )
         )
         return True
@@ -154,7 +161,8 @@ class SemiMDPCollector:
     (lambda-returns over the agent's decisions, bootstrapped with `value_fn` at collection
     time) returns, and the team's Monte Carlo returns for the mixers.
 
-    Truncation is bootstrapped through for every target: "smdp" rows keep terminal False;
+    Truncation is bootstrapped through for every target (unless `bootstrap_truncation` is False:
+    then a truncated episode ends every return, as termination does): "smdp" rows keep terminal False;
     "mc" and "lambda" returns end in `value_fn` at a truncated agent's last decision; the team's
     return of a truncated episode ends in `team_value_fn` (the mixer of the agents' best
     options at the final state). Termination ends every return with nothing added.
@@ -168,9 +176,11 @@ class SemiMDPCollector:
         team: bool,
         team_state: bool,
         td_lambda: float = 1.0,
+        bootstrap_truncation: bool = True,
     ) -> None:
         self.runner, self.gamma, self.target = runner, float(gamma), target
         self.team, self.team_state, self.td_lambda = team, team_state, float(td_lambda)
+        self.bootstrap_truncation = bool(bootstrap_truncation)
 
     def collect(
         self,
@@ -233,7 +243,9 @@ class SemiMDPCollector:
             raise ValueError("lambda targets need a value function to bootstrap from")
         runner = self.runner
         point = runner.reset(seed=seed)
-        record = BatchRecord(point.needs_decision.shape, point.obs.shape[-1], self.gamma, self.team)
+        record = BatchRecord(
+            point.needs_decision.shape, point.obs.shape[-1], self.gamma, self.team, self.bootstrap_truncation
+        )
         t = 0
         while True:
             choices = choose(point, t)

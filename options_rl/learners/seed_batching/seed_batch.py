@@ -186,7 +186,7 @@ class SeedBatch:
         plans = [m.exploration_plan(shape, progress_remaining) for m in models]  # also with epsilon 0
         point = runner.reset(seed=[m.batch_seed(m.batches_done) for m in models])
         collectors = [m.collector for m in models]
-        records = [BatchRecord(shape, point.obs.shape[-1], c.gamma, c.team) for c in collectors]
+        records = [BatchRecord(shape, point.obs.shape[-1], c.gamma, c.team, c.bootstrap_truncation) for c in collectors]
         deciding = [True] * self.n_seeds  # at a decision point of the seed's own run
         t = 0
         while True:
