@@ -172,3 +172,10 @@ def test_an_installed_package_declares_its_domain_hooks_by_entry_point(tmp_path)
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert run.returncode == 0, run.stderr
     assert run.stdout.startswith("[1] ") and "agent_0" in run.stdout, run.stdout
+
+
+def test_the_rover_presets_descriptions_label_rover_runs_only():
+    from options_rl.zoo.runs.records import label
+
+    assert label("selector") == "Q-network selection (the thesis' settings)"
+    assert label("selector", "mpe2.simple_spread_v3:parallel_env") == "selector"

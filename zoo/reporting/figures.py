@@ -65,7 +65,12 @@ def plot_sample_efficiency(task: str, runs: list[RunRecord], path: Path) -> Path
         scores = np.array([[r.tests[p].mean() for p in points] for r in method_runs])  # [runs, points]
         curve = iqm_curve(scores)
         x = np.array(points)
-        ax.plot(x, [e.value for e in curve], marker=".", label=f"{label(method)} ({len(method_runs)})")
+        ax.plot(
+            x,
+            [e.value for e in curve],
+            marker=".",
+            label=f"{label(method, method_runs[0].env_id)} ({len(method_runs)})",
+        )
         ax.fill_between(x, [e.low for e in curve], [e.high for e in curve], alpha=0.2, linewidth=0)
         shown += [v for e in curve for v in (e.low, e.high)]
         drawn = True
@@ -90,7 +95,7 @@ def plot_profiles(task: str, runs: list[RunRecord], budget: int, path: Path) -> 
     fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
     for method, profile in profiles.items():
-        ax.plot(taus, profile, label=label(method))
+        ax.plot(taus, profile, label=label(method, runs[0].env_id))
         ax.fill_between(taus, cis[method][0], cis[method][1], alpha=0.2, linewidth=0)
     title = f"{task}: performance profile at {budget:,} episodes, 95% CIs"
     return _finish(
@@ -110,7 +115,7 @@ def plot_improvement(task: str, table_rows: list[dict], budget: int, reference: 
     err = np.array([[r["poi"] - r["poi_low"] for r in rows], [r["poi_high"] - r["poi"] for r in rows]])
     ax.barh(y, values, xerr=err, color="tab:blue", alpha=0.7, capsize=3)
     ax.axvline(0.5, color="grey", linestyle="--", linewidth=1)
-    ax.set_yticks(y, [label(r["method"]) for r in rows], fontsize=7)
+    ax.set_yticks(y, [label(r["method"], r.get("env_id", "MultiRover-v0")) for r in rows], fontsize=7)
     ax.set(xlim=(0, 1), xlabel=f"P(method > {reference}) at {budget:,} episodes, 95% CI")
     ax.set_title(f"{task}: probability of improvement over {reference}", fontsize=9)
     fig.tight_layout()
@@ -135,7 +140,7 @@ def plot_training(task: str, runs: list[RunRecord], path: Path, window: int = 20
         )  # [runs, points]
         mean = smooth.mean(axis=0)
         half = 1.96 * smooth.std(axis=0, ddof=1) / np.sqrt(len(curves)) if len(curves) > 1 else 0 * mean
-        ax.plot(grid, mean, label=f"{label(method)} ({len(curves)} seeds)", linewidth=1.4)
+        ax.plot(grid, mean, label=f"{label(method, runs[0].env_id)} ({len(curves)} seeds)", linewidth=1.4)
         ax.fill_between(grid, mean - half, mean + half, alpha=0.2, linewidth=0)
         shown += [*(mean - half).tolist(), *(mean + half).tolist()]
         drawn = True

@@ -74,7 +74,12 @@ def task_table(task: str, runs: list[RunRecord], budgets: list[int], reference: 
         ref_scores = np.array([s for r in by_method[reference] if (s := r.score_at(final)) is not None])
     for method in methods_in_table_order(runs):
         method_runs = sorted(by_method[method], key=lambda r: r.seed)
-        row: dict[str, Any] = {"task": task, "method": method, "seeds": len(method_runs)}
+        row: dict[str, Any] = {
+            "task": task,
+            "method": method,
+            "seeds": len(method_runs),
+            "env_id": method_runs[0].env_id,
+        }
         for budget in budgets:
             scores = np.array([s for r in method_runs if (s := r.score_at(budget)) is not None])
             short = len(method_runs) - len(scores)
@@ -140,7 +145,7 @@ def task_markdown(table: TaskTable, reference: str) -> str:
                 else "-"
             )
         lines.append(
-            f"| {label(row['method'])} | {row['seeds']} | "
+            f"| {label(row['method'], row['env_id'])} | {row['seeds']} | "
             + " | ".join(_cell(row, b) for b in table.budgets)
             + f"{normalised} | {mean} | {median} | {solved} | {poi} | {secs} |"
         )
@@ -171,7 +176,7 @@ def aggregate_over_tasks(
         est = aggregate(matrix)
         rows.append({"method": method, "tasks": len(tasks), "seeds_per_task": n, **_flat(est)})
         lines.append(
-            f"| {label(method)} | {len(tasks)} | {n} | {est['iqm'].text()} | {est['mean'].text()} | "
+            f"| {label(method, tables[tasks[0]][0].env_id)} | {len(tasks)} | {n} | {est['iqm'].text()} | {est['mean'].text()} | "
             f"{est['median'].text()} |"
         )
     if not lines:

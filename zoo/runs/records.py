@@ -31,9 +31,10 @@ LABELS = {
 }
 
 
-def label(method: str) -> str:
-    """A method's name in tables and legends (its own name where LABELS has none)."""
-    return LABELS.get(method, method)
+def label(method: str, env_id: str = "MultiRover-v0") -> str:
+    """A method's name in tables and legends: LABELS describe the rover presets, so another
+    env's runs keep their own names."""
+    return LABELS.get(method, method) if env_id == "MultiRover-v0" else method
 
 
 def ordered_methods(names: list[str]) -> list[str]:
