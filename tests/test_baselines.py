@@ -90,7 +90,7 @@ def test_the_report_normalises_between_random_choice_and_the_best_baseline(line_
         line.split(" | ")[0].strip("| ") for line in text.splitlines() if line.startswith("| ") and "---" not in line
     ]
     assert methods[1:] == [
-        "hp",
+        "vdn",
         "best_fixed_assignment",
         "everyone_left",
         "everyone_right",
