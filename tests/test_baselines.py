@@ -27,11 +27,14 @@ def test_the_assignment_search_is_exhaustive_within_the_budget_and_coordinate_be
     def value(a):
         return values[tuple(a)]
 
-    assert best_fixed_assignment(value, 2, 3, 9) == ((0, 0), 2.0, "exhaustive", 9)
-    best, score, how, evaluated = best_fixed_assignment(value, 2, 3, 4)
+    every = [[0, 1, 2], [0, 1, 2]]
+    assert best_fixed_assignment(value, every, 9) == ((0, 0), 2.0, "exhaustive", 9)
+    best, score, how, evaluated = best_fixed_assignment(value, every, 4)
     assert how == "coordinate search" and evaluated <= 4 and best == (0, 0) and score == 2.0
     with pytest.raises(ValueError, match="--budget 2: must be at least the number of options"):
-        best_fixed_assignment(value, 2, 3, 2)
+        best_fixed_assignment(value, every, 2)
+    # agents of two groups: only their own options are tried (1 x 2 assignments, not 3 x 3)
+    assert best_fixed_assignment(value, [[2], [0, 1]], 9) == ((2, 0), 1.0, "exhaustive", 2)
 
 
 @pytest.fixture()

@@ -194,3 +194,102 @@ def raises_on_step() -> LineWorld:
 
     env.step = step  # type: ignore[method-assign]
     return env
+
+
+class SignalWorld(ParallelEnv):
+    """Two roles with different spaces, for the agent-group tests. The signaller sees which side
+    is the goal ([2], one-hot) and says a word (Discrete(2)); the mover on [-1, 1] sees [position,
+    the word heard (2, one-hot; zeros before the first)] and moves by 0.5 x its Box(-1, 1, (1,))
+    action. After `max_cycles` steps both are paid 1 where the mover ends on the goal's side
+    (x >= 0.5 for side 1, x <= -0.5 for side 0), else 0. state(): [goal one-hot, position]."""
+
+    metadata = {"name": "signal_world_v0", "render_modes": []}
+
+    def __init__(self, max_cycles: int = 6) -> None:
+        self.possible_agents = ["signaller_0", "mover_0"]
+        self.max_cycles = max_cycles
+        self.agents: list[str] = []
+        self.state_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self._spaces = {
+            "signaller_0": (spaces.Box(0.0, 1.0, (2,), np.float32), spaces.Discrete(2)),
+            "mover_0": (spaces.Box(-1.0, 1.0, (3,), np.float32), spaces.Box(-1.0, 1.0, (1,), np.float32)),
+        }
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._spaces[agent][0]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._spaces[agent][1]
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        if seed is not None or not hasattr(self, "_rng"):
+            self._rng = np.random.default_rng(seed)
+        self.goal, self.x, self.word, self.t = int(self._rng.integers(2)), 0.0, -1, 0
+        self.agents = list(self.possible_agents)
+        return self._observations(), {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        said, move = actions["signaller_0"], actions["mover_0"]
+        assert isinstance(said, int) and said in (0, 1), f"signaller_0: {said!r}"
+        assert isinstance(move, np.ndarray) and move.shape == (1,) and move.dtype == np.float32, f"mover_0: {move!r}"
+        self.t += 1
+        self.x = float(np.clip(self.x + 0.5 * float(move[0]), -1.0, 1.0))
+        self.word = said
+        end = self.t >= self.max_cycles
+        won = end and (self.x >= 0.5 if self.goal == 1 else self.x <= -0.5)
+        obs = self._observations()
+        rewards = {a: float(won) for a in self.agents}
+        terms = {a: False for a in self.agents}
+        truncs = {a: end for a in self.agents}
+        if end:
+            self.agents = []
+        return obs, rewards, terms, truncs, {a: {} for a in obs}
+
+    def state(self) -> np.ndarray:
+        return np.array([self.goal == 0, self.goal == 1, self.x], dtype=np.float32)
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        heard = np.zeros(2, np.float32)
+        if self.word >= 0:
+            heard[self.word] = 1.0
+        goal = np.zeros(2, np.float32)
+        goal[self.goal] = 1.0
+        return {"signaller_0": goal, "mover_0": np.concatenate([[self.x], heard]).astype(np.float32)}
+
+
+def signal_world(max_cycles: int = 6) -> SignalWorld:
+    return SignalWorld(max_cycles=max_cycles)
+
+
+def say_0(obs: np.ndarray) -> np.ndarray:
+    return np.zeros(np.shape(obs)[:-1], dtype=np.int64)
+
+
+def say_1(obs: np.ndarray) -> np.ndarray:
+    return np.ones(np.shape(obs)[:-1], dtype=np.int64)
+
+
+def move_left(obs: np.ndarray) -> np.ndarray:
+    return np.full(np.shape(obs)[:-1] + (1,), -1.0, dtype=np.float32)
+
+
+def move_right(obs: np.ndarray) -> np.ndarray:
+    return np.full(np.shape(obs)[:-1] + (1,), 1.0, dtype=np.float32)
+
+
+for _fn in (say_0, say_1, move_left, move_right):
+    _fn.batched = True  # type: ignore[attr-defined]
+
+
+def signal_libraries(max_steps: int = 2) -> dict[str, list[Option]]:
+    """One list of scripted options per role of SignalWorld."""
+    return {
+        "signaller": [
+            Option(say_0, name="say_0", max_steps=max_steps),
+            Option(say_1, name="say_1", max_steps=max_steps),
+        ],
+        "mover": [
+            Option(move_left, name="left", max_steps=max_steps),
+            Option(move_right, name="right", max_steps=max_steps),
+        ],
+    }

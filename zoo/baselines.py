@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from options_rl.common_io import atomic_write_text
-from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec, resolve_skills
 from options_rl.zoo.runs.arguments import add_env_arguments, resolve_env_kwargs
 from options_rl.zoo.runs.evaluation_log import EvaluationLog
 from options_rl.zoo.runs.exits import run_cli
@@ -82,12 +82,7 @@ def main(argv: list[str] | None = None) -> Path:
         (TEST_STARTS_SEED, EVALUATION_SEED_BASE),
     )
     folder = next_run_dir(args.log_folder, "baselines", spec.file_name())
-    base = {
-        "env_id": env_id,
-        "env_kwargs": hp.env_kwargs,
-        "task": args.task,
-        "skills": str(Path(args.skills).resolve()),
-    }
+    base = {"env_id": env_id, "env_kwargs": hp.env_kwargs, "task": args.task, "skills": resolve_skills(args.skills)}
     for result in results:
         write_baseline_run(folder / result.name, result, {**base, "hyperparams": hp.to_dict()})
     text = baselines_markdown(results, env_id)

@@ -28,7 +28,7 @@ from typing import Any
 import yaml
 
 from options_rl.common_io import atomic_write_text
-from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec, resolve_skills
 from options_rl.zoo.runs.exits import run_cli
 from options_rl.zoo.runs.hyperparams import apply_overrides, load_hyperparams
 from options_rl.zoo.runs.seeds import positive_int
@@ -112,9 +112,7 @@ def main(argv: list[str] | None = None) -> Any:
     study = open_study(args, study_name, storage)
     runner = runner_from_args(args, "trial seeds")
     runner.reuse_pool, runner.progress = True, False
-    trials = SelectorTrials(
-        base, space, str(Path(args.skills).resolve()), args.env, folder, args.n_seeds_per_trial, runner
-    )
+    trials = SelectorTrials(base, space, resolve_skills(args.skills), args.env, folder, args.n_seeds_per_trial, runner)
     try:
         study.optimize(
             staged_objective(trials, budgets),

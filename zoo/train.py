@@ -29,7 +29,7 @@ import yaml
 from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import RoverConfig
 from options_rl.validation import check_int
-from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec
+from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec, resolve_skills
 from options_rl.zoo.runs.arguments import (
     add_env_arguments,
     add_run_arguments,
@@ -98,6 +98,11 @@ def train_domain_skills(args: argparse.Namespace, env_id: str) -> Path:
     except BaseException:
         shutil.rmtree(run_dir, ignore_errors=True)
         raise
+    if isinstance(library, dict):  # one library per agent group
+        paths = {name: lib.save(run_dir / f"{name}.npz") for name, lib in library.items()}
+        source = ",".join(f"{name}={path.resolve()}" for name, path in paths.items())
+        print(f"skills: {summary}; wrote one library per group: --skills {source}")
+        return run_dir
     library.save(run_dir / "skills.npz")
     print(f"skills: {summary}; wrote {run_dir / 'skills.npz'}")
     return run_dir
@@ -188,7 +193,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     library = spec.load_library(args.skills)  # refuse a bad env or library before any folder exists
     check_horizon(spec, library, hp)
     seeds = [check_int("seed", s, 0, MAX_SEED - 1) for s in resolve_seeds(args, [args.seed])]  # before any folder
-    skills = str(Path(args.skills).resolve())
+    skills = resolve_skills(args.skills)
     method = args.method or (Path(args.hyperparams).stem if args.hyperparams is not None else "selector")
     if not method.replace("_", "").replace("-", "").isalnum():
         raise ValueError(f"--method {method!r}: a name of letters, digits, '_' and '-' (it names the runs in reports)")

@@ -222,7 +222,7 @@ def _batched(fn: Callable, obs: np.ndarray, one: Callable[[np.ndarray], Any]) ->
         flat = obs.reshape(-1, obs.shape[-1])
         out = np.stack([np.asarray(one(x)) for x in flat])
     except Exception as err:
-        if isinstance(fn, LIBRARY_CALLABLES):
+        if isinstance(fn, LIBRARY_CALLABLES) or isinstance(err, UserCodeError):  # named already
             raise
         raise UserCodeError(f"scripted {fn!r} raised {type(err).__name__}: {err}") from err
     return out.reshape(obs.shape[:-1] + out.shape[1:])

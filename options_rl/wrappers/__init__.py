@@ -1,6 +1,7 @@
 """Option wrappers: Gymnasium (single agent), PettingZoo (parallel), B copies of any
 PettingZoo env as one batched env (in this process or in subprocess workers), and batched semi-MDP rollouts."""
 
+from options_rl.wrappers.agent_groups import AgentGroups, group_options
 from options_rl.wrappers.async_vector_parallel_env import AsyncVectorParallelEnv, EnvWorkerError
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DecisionPoint, ObservationChanged
@@ -10,6 +11,7 @@ from options_rl.wrappers.protocol import BatchedMultiAgentEnv
 from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 __all__ = [
+    "AgentGroups",
     "AsyncVectorParallelEnv",
     "BatchedMultiAgentEnv",
     "BatchedOptionRunner",
@@ -19,4 +21,5 @@ __all__ = [
     "OptionWrapper",
     "ParallelOptionWrapper",
     "VectorParallelEnv",
+    "group_options",
 ]

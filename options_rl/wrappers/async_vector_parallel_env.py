@@ -44,9 +44,11 @@ def _worker(payload: bytes, block: tuple[int, int], conn: Any) -> None:
     """Worker loop: builds its envs, sends their spaces, then answers reset / step / state / close."""
     lo, hi = block
     try:
-        env_fns, horizon = cloudpickle.loads(payload)
-        envs = VectorParallelEnv(env_fns, horizon=horizon)
-        meta = {k: getattr(envs, k, None) for k in ("observation_space", "action_space", "obs_dim", "horizon")}
+        env_fns, horizon, group_map = cloudpickle.loads(payload)
+        envs = VectorParallelEnv(env_fns, horizon=horizon, group_map=group_map)
+        meta = {
+            k: getattr(envs, k, None) for k in ("observation_space", "action_space", "obs_dim", "horizon", "groups")
+        }
         meta.update(agents=envs.agents, state_space=getattr(envs, "state_space", None))
         conn.send(("ready", meta))
         names, shape = conn.recv()
@@ -96,6 +98,7 @@ class AsyncVectorParallelEnv:
         *,
         horizon: int | None = None,
         context: str = "spawn",
+        group_map: dict[str, list[str]] | None = None,
     ) -> None:
         if len(env_fns) == 0:
             raise ValueError("AsyncVectorParallelEnv needs at least one env factory")
@@ -110,7 +113,7 @@ class AsyncVectorParallelEnv:
         self._conns, self._processes = [], []
         for block in self.blocks:
             parent, child = ctx.Pipe()
-            payload = cloudpickle.dumps((list(env_fns[block[0] : block[1]]), horizon))
+            payload = cloudpickle.dumps((list(env_fns[block[0] : block[1]]), horizon, group_map))
             process = ctx.Process(target=_worker, args=(payload, block, child), daemon=True)
             process.start()
             child.close()
@@ -130,7 +133,7 @@ class AsyncVectorParallelEnv:
         self.agents = list(meta["agents"])
         self.n_agents = len(self.agents)
         self.observation_space, self.action_space = meta["observation_space"], meta["action_space"]
-        self.obs_dim, self.horizon = int(meta["obs_dim"]), meta["horizon"]
+        self.obs_dim, self.horizon, self.groups = int(meta["obs_dim"]), meta["horizon"], meta["groups"]
         if meta["state_space"] is not None:
             self.state_space = meta["state_space"]
         self._shape = (self.n_envs, self.n_agents)

@@ -32,6 +32,7 @@ from gymnasium import spaces
 
 from options_rl.options import Option
 from options_rl.options.option import ThresholdTable
+from options_rl.wrappers.agent_groups import check_group_options
 from options_rl.wrappers.decision_points import (
     DECISION_MODES,
     DEFAULT_DECISION_MODE,
@@ -76,6 +77,7 @@ class BatchedOptionRunner:
         self.termination_trigger = termination_trigger
         self.env = env
         self.options = list(options)
+        check_group_options(self.options, getattr(env, "groups", None))
         self.gamma = float(gamma)
         self.decision_mode = decision_mode
         self.max_steps = np.array([o.max_steps for o in self.options], dtype=np.int64)

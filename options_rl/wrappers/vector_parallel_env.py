@@ -5,7 +5,9 @@ protocol of options_rl.wrappers.protocol), in the manner of gymnasium's SyncVect
     obs = env.reset(seed=0)                       # [B, N, D]
     obs, reward, terminated, truncated, info = env.step(actions)   # actions [B, N, ...]
 
-Agents must be homogeneous (same observation and action spaces). An agent that is absent or
+Agents with different spaces form groups (`groups`, agent_groups.py): each agent's row is then
+its own observation padded to the largest and a one-hot of its group, and each agent's action
+is cast to its own space. An agent that is absent or
 has finished has zeros as its observation and False in `alive` [B, N]; its actions are not
 passed on. When an env's episode ends it is reset at once (with `autoreset`): `obs[b]` is
 the new episode's first observation and info["final_obs"][b] the last one of the ended
@@ -19,9 +21,9 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from options_rl.wrappers.agent_groups import AgentGroups
 from options_rl.wrappers.protocol import find_horizon
 
 
@@ -43,8 +45,16 @@ class VectorParallelEnv:
     """B PettingZoo ParallelEnvs stepped together; obs [B, N, D] (observations flattened to D)."""
 
     def __init__(
-        self, env_fns: Sequence[Callable[[], ParallelEnv]], *, horizon: int | None = None, autoreset: bool = True
+        self,
+        env_fns: Sequence[Callable[[], ParallelEnv]],
+        *,
+        horizon: int | None = None,
+        autoreset: bool = True,
+        group_map: dict[str, list[str]] | None = None,
     ) -> None:
+        """env_fns: B factories of the same env; horizon: primitive steps per episode where the env
+        does not say; autoreset: reset an env as its episode ends; group_map: group name -> its
+        agents (default: agents with equal spaces together, AgentGroups.of_env)."""
         if len(env_fns) == 0:
             raise ValueError("VectorParallelEnv needs at least one env factory")
         self.envs = [fn() for fn in env_fns]
@@ -56,19 +66,10 @@ class VectorParallelEnv:
                 raise ValueError(f"env_fns[{k}] has agents {env.possible_agents}, env 0 has {first.possible_agents}")
         self.agents = list(first.possible_agents)
         self.n_envs, self.n_agents = len(self.envs), len(self.agents)
-        self.observation_space = first.observation_space(self.agents[0])
-        self.action_space = first.action_space(self.agents[0])
-        for agent in self.agents[1:]:
-            for what, mine in (("observation", first.observation_space(agent)), ("action", first.action_space(agent))):
-                reference = self.observation_space if what == "observation" else self.action_space
-                if mine != reference:
-                    raise ValueError(
-                        f"agent {agent!r} has {what} space {mine}, agent {self.agents[0]!r} has "
-                        f"{reference}: option selectors need homogeneous agents"
-                    )
-        if not isinstance(self.observation_space, spaces.Box):
-            raise ValueError(f"observations must be a Box space, got {self.observation_space}")
-        self.obs_dim = int(np.prod(self.observation_space.shape))
+        self.groups = AgentGroups.of_env(first, group_map)
+        self.observation_space = self.groups.observation_space
+        self.action_space = self.groups.action_space
+        self.obs_dim = self.groups.obs_dim
         self.horizon = horizon if horizon is not None else find_horizon(first)
         if callable(getattr(first, "state", None)) and getattr(first, "state_space", None) is not None:
             self.state_space = first.state_space
@@ -126,11 +127,11 @@ class VectorParallelEnv:
             if not env.agents:
                 raise RuntimeError(f"env {b}'s episode is over: call reset() (or use autoreset=True)")
             step_obs, rewards, terms, truncs, infos = env.step(
-                {a: self._cast(actions[b, self._index[a]], a) for a in env.agents}
+                {a: self.groups.cast_action(self._index[a], actions[b, self._index[a]]) for a in env.agents}
             )
             self.last_infos[b] = infos
             for a, o in step_obs.items():
-                obs[b, self._index[a]] = np.asarray(o, dtype=np.float32).reshape(-1)
+                obs[b, self._index[a]] = self.groups.pack(self._index[a], o)
             for a, r in rewards.items():
                 reward[b, self._index[a]] = float(r)
             for a in terms:
@@ -174,18 +175,6 @@ class VectorParallelEnv:
         self.last_infos[b] = infos
         out = np.zeros((self.n_agents, self.obs_dim), dtype=np.float32)
         for a, o in env_obs.items():
-            out[self._index[a]] = np.asarray(o, dtype=np.float32).reshape(-1)
+            out[self._index[a]] = self.groups.pack(self._index[a], o)
         self.alive[b] = [a in self.envs[b].agents for a in self.agents]
         return out
-
-    def _cast(self, action: np.ndarray, agent: str) -> Any:
-        """One agent's action in the env's own space and dtype."""
-        space = self.action_space
-        if isinstance(space, spaces.Discrete):
-            value = np.asarray(action).reshape(-1)
-            if value.size != 1 or value[0] != np.round(value[0]):
-                raise ValueError(f"action of {agent}: {action!r} is not one integer for {space}")
-            return int(value[0])
-        if isinstance(space, (spaces.Box, spaces.MultiDiscrete, spaces.MultiBinary)):
-            return np.asarray(action, dtype=space.dtype).reshape(space.shape)
-        return action

@@ -16,24 +16,38 @@ from __future__ import annotations
 import importlib
 import inspect
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from pettingzoo import ParallelEnv
 
 from options_rl.options import OptionLibrary
 from options_rl.validation import UserCodeError
-from options_rl.wrappers import AsyncVectorParallelEnv, ObservationChanged, VectorParallelEnv
+from options_rl.wrappers import (
+    AgentGroups,
+    AsyncVectorParallelEnv,
+    ObservationChanged,
+    VectorParallelEnv,
+    group_options,
+)
 from options_rl.wrappers.decision_points import SyncEvent
 from options_rl.zoo.runs.hyperparams import parse_yaml_value
 from options_rl.zoo.runs.trust import check_env_factory_trusted, extra_trusted
 
 DEFAULT_ENV_ID = "MultiRover-v0"
 # env id -> the module of its domain hooks (an env not listed gets GenericHooks)
-DOMAIN_HOOKS = {"MultiRover-v0": "options_rl.envs.multi_rover.hooks"}
+DOMAIN_HOOKS = {
+    "MultiRover-v0": "options_rl.envs.multi_rover.hooks",
+    "mpe2.simple_speaker_listener_v4:parallel_env": "options_rl.envs.speaker_listener.hooks",
+}
+NATIVE_CORES = {"MultiRover-v0"}  # env ids whose hooks step all copies in one batched core
 ENTRY_POINT_GROUP = "options_rl.domains"
 _REGISTERED: dict[str, Any] = {}
 # env id -> the zoo function that builds its skill library (`options-rl train skills --env ID`)
-SKILL_BUILDERS = {"mpe2.simple_spread_v3:parallel_env": "options_rl.zoo.domains.particle_skills:build_skills"}
+SKILL_BUILDERS = {
+    "mpe2.simple_spread_v3:parallel_env": "options_rl.zoo.domains.particle_skills:build_skills",
+    "mpe2.simple_speaker_listener_v4:parallel_env": "options_rl.zoo.domains.speaker_listener_skills:build_skills",
+}
 
 
 def parse_env_kwargs(items: list[str]) -> dict[str, Any]:
@@ -47,6 +61,31 @@ def parse_env_kwargs(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def parse_skills(source: Any) -> dict[str, str] | None:
+    """group -> library path of a `--skills` value "group=path,group=path" (one library per agent
+    group); None where the value is one library's path."""
+    text = str(source)
+    if "=" not in text:
+        return None
+    out: dict[str, str] = {}
+    for item in text.split(","):
+        name, sep, path = item.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise ValueError(f"--skills {text!r}: expected group=path[,group=path ...], got the item {item!r}")
+        if name.strip() in out:
+            raise ValueError(f"--skills {text!r}: group {name.strip()!r} is given twice")
+        out[name.strip()] = path.strip()
+    return out
+
+
+def resolve_skills(source: Any) -> str:
+    """A `--skills` value with every library path made absolute (what run folders record)."""
+    per_group = parse_skills(source)
+    if per_group is None:
+        return str(Path(source).resolve())
+    return ",".join(f"{name}={Path(path).resolve()}" for name, path in per_group.items())
+
+
 class GenericHooks:
     """What the zoo uses for an env whose domain provides no hooks."""
 
@@ -58,6 +97,13 @@ class GenericHooks:
 
     def check_library(self, spec: EnvSpec, library: OptionLibrary, source: str) -> None:
         env = spec.make_parallel()
+        groups = AgentGroups.of_env(env)
+        if not groups.homogeneous:
+            raise ValueError(
+                f"--skills {source}: the agents of {spec.env_id} form groups with different spaces, "
+                f"{groups.describe()}: give one library per group, --skills "
+                + ",".join(f"{name}=PATH" for name in groups.names)
+            )
         agent = env.possible_agents[0]
         library.check_compatible(
             observation_space=env.observation_space(agent), action_space=env.action_space(agent), source=source
@@ -103,7 +149,7 @@ def domain_hooks(env_id: str) -> Any:
     if env_id in _REGISTERED:
         return _REGISTERED[env_id]
     if env_id in DOMAIN_HOOKS:
-        return importlib.import_module(DOMAIN_HOOKS[env_id]).HOOKS
+        return _WithGenericFallbacks(importlib.import_module(DOMAIN_HOOKS[env_id]).HOOKS)
     from importlib.metadata import entry_points
 
     for point in entry_points(group=ENTRY_POINT_GROUP):
@@ -133,7 +179,7 @@ class EnvSpec:
 
     @property
     def is_native(self) -> bool:
-        return self.env_id in DOMAIN_HOOKS
+        return self.env_id in NATIVE_CORES
 
     def make_parallel(self) -> ParallelEnv:
         """One PettingZoo ParallelEnv with the kwargs; ValueError naming the id if it cannot be made."""
@@ -184,10 +230,33 @@ class EnvSpec:
     def check_library(self, library: OptionLibrary, source: str) -> None:
         self.hooks.check_library(self, library, source)
 
-    def load_library(self, path: Any) -> OptionLibrary:
-        library = OptionLibrary.load(path, trusted_modules=extra_trusted())
-        self.check_library(library, str(path))
-        return library
+    def load_library(self, source: Any) -> OptionLibrary:
+        """The library of `--skills`: one library's path, or "group=path,group=path" with one
+        library per agent group (joined by group_options); each checked against its agents."""
+        per_group = parse_skills(source)
+        if per_group is None:
+            library = OptionLibrary.load(source, trusted_modules=extra_trusted())
+            self.check_library(library, str(source))
+            return library
+        groups = AgentGroups.of_env(self.make_parallel())
+        unknown = [name for name in per_group if name not in groups.names]
+        missing = [name for name in groups.names if name not in per_group]
+        if unknown or missing:
+            raise ValueError(
+                f"--skills {source}: the groups of {self.env_id} are {groups.describe()}"
+                + (f"; no group {unknown}" if unknown else "")
+                + (f"; no library for {missing}" if missing else "")
+            )
+        libraries = {}
+        for g, name in enumerate(groups.names):
+            library = OptionLibrary.load(per_group[name], trusted_modules=extra_trusted())
+            library.check_compatible(
+                observation_space=groups.observation_spaces[g],
+                action_space=groups.action_spaces[g],
+                source=f"--skills {name}={per_group[name]}",
+            )
+            libraries[name] = library
+        return group_options(libraries, groups)
 
     def agent_names(self) -> list[str]:
         return self.hooks.agent_names(self)

@@ -47,3 +47,29 @@ mpe2.simple_spread_v3:parallel_env:
     n_parallel_episodes: 50
     updates_per_episode: 1
     learning_starts: 100
+
+# The speaker-listener domain (mpe2's simple_speaker_listener_v4): two roles with different
+# spaces, one library each (`train skills --env mpe2.simple_speaker_listener_v4:parallel_env`
+# writes both; --skills speaker=PATH,listener=PATH), independent per-agent selectors. The
+# settings are the particle-spread preset's, not tuned here.
+mpe2.simple_speaker_listener_v4:parallel_env:
+  env_kwargs: {max_cycles: 25, continuous_actions: false}
+  n_episodes: 3000
+  decision_mode: fixed
+  eval_every: 250
+  n_eval_episodes: 200
+  checkpoint_every: 1000
+  selector:
+    hidden_sizes: [64]
+    learning_rate: 0.0003
+    buffer_size: 50000
+    batch_size: 64
+    gamma: 1.0
+    target: mc
+    bootstrap_truncation: false   # the 25 steps are the task (no time in the obs, gamma 1)
+    exploration_initial_eps: 0.3
+    exploration_final_eps: 0.02
+    exploration_fraction: 0.5
+    n_parallel_episodes: 50
+    updates_per_episode: 1
+    learning_starts: 100

@@ -58,3 +58,28 @@ mpe2.simple_spread_v3:parallel_env:
     updates_per_episode: 2
     learning_starts: 100
     mixer: qmix
+
+# The speaker-listener domain: QMIX over mpe2's global state (both roles' observations), one
+# library per role; the particle-spread preset's settings, not tuned here.
+mpe2.simple_speaker_listener_v4:parallel_env:
+  env_kwargs: {max_cycles: 25, continuous_actions: false}
+  n_episodes: 3000
+  decision_mode: fixed
+  eval_every: 250
+  n_eval_episodes: 200
+  checkpoint_every: 1000
+  selector:
+    hidden_sizes: [64]
+    learning_rate: 0.0003
+    buffer_size: 50000
+    batch_size: 64
+    gamma: 1.0
+    target: mc
+    bootstrap_truncation: false   # the 25 steps are the task (no time in the obs, gamma 1)
+    exploration_initial_eps: 0.3
+    exploration_final_eps: 0.02
+    exploration_fraction: 0.5
+    n_parallel_episodes: 50
+    updates_per_episode: 2
+    learning_starts: 100
+    mixer: qmix

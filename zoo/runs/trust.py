@@ -18,8 +18,8 @@ from typing import Any
 from options_rl.options.trust import DEFAULT_TRUSTED_MODULES, is_trusted, trusted_modules
 
 TRUST_VARIABLE = "OPTIONS_RL_TRUST_MODULES"
-# The env factories of the project's own domains (the particle study's env id).
-DEFAULT_TRUSTED_ENV_MODULES = ("mpe2.simple_spread_v3",)
+# The env factories of the project's own domains (the particle domains' env ids).
+DEFAULT_TRUSTED_ENV_MODULES = ("mpe2.simple_spread_v3", "mpe2.simple_speaker_listener_v4")
 
 
 class TrustModule(argparse.Action):

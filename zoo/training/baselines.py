@@ -92,21 +92,21 @@ def play(runners: Sequence[BatchedOptionRunner], choose: Chooser, seed: int) -> 
 
 
 def best_fixed_assignment(
-    value: Callable[[tuple[int, ...]], float], n_agents: int, n_options: int, budget: int
+    value: Callable[[tuple[int, ...]], float], candidates: Sequence[Sequence[int]], budget: int
 ) -> tuple[tuple[int, ...], float, str, int]:
     """The assignment (option per agent) of the highest value.
 
     Args:
         value: assignment -> its mean return on the validation starts.
-        n_agents: N.
-        n_options: K.
+        candidates: [N] the options each agent may be assigned (all K, or its group's).
         budget: the most assignments to evaluate.
 
     Returns:
         (assignment, its value, "exhaustive" or "coordinate search", assignments evaluated).
     """
-    if budget < n_options:
-        raise ValueError(f"--budget {budget}: must be at least the number of options ({n_options})")
+    widest = max(len(c) for c in candidates)
+    if budget < widest:
+        raise ValueError(f"--budget {budget}: must be at least the number of options ({widest})")
     seen: dict[tuple[int, ...], float] = {}
 
     def score(assignment: tuple[int, ...]) -> float:
@@ -114,21 +114,35 @@ def best_fixed_assignment(
             seen[assignment] = value(assignment)
         return seen[assignment]
 
-    if n_options**n_agents <= budget:
-        best = max(itertools.product(range(n_options), repeat=n_agents), key=score)
+    if int(np.prod([len(c) for c in candidates])) <= budget:
+        best = max(itertools.product(*candidates), key=score)
         return best, seen[best], "exhaustive", len(seen)
-    best = max(((k,) * n_agents for k in range(n_options)), key=score)
+    # start from "everyone runs their j-th option", the best j
+    best = max((tuple(c[min(j, len(c) - 1)] for c in candidates) for j in range(widest)), key=score)
     improved = True
     while improved and len(seen) < budget:
         improved = False
-        for agent in range(n_agents):
-            for k in range(n_options):
+        for agent, options in enumerate(candidates):
+            for k in options:
                 if len(seen) >= budget:
                     break
                 candidate = best[:agent] + (k,) + best[agent + 1 :]
                 if score(candidate) > score(best):
                     best, improved = candidate, True
     return best, seen[best], "coordinate search", len(seen)
+
+
+def assignable_options(runners: Sequence[BatchedOptionRunner], seed: int) -> list[list[int]]:
+    """[N] the options each agent may start at the first decision of some start (every option
+    where none has an initiation set; an agent group's own options where agents form groups)."""
+    runner = runners[0]
+    if not runner.has_initiation_sets:
+        return [list(range(runner.n_options)) for _ in range(runner.n_agents)]
+    allowed = np.zeros((runner.n_agents, runner.n_options), dtype=bool)
+    for c, each in enumerate(runners):
+        point = each.reset(seed=seed + c)
+        allowed |= np.asarray(each.initiation_mask(point.obs)).any(axis=0)
+    return [np.flatnonzero(row).tolist() or [0] for row in allowed]
 
 
 def compute_baselines(
@@ -157,8 +171,9 @@ def compute_baselines(
     """
     test_seed, validation_seed = seeds
     names = list(library.names)
-    n_agents, n_options = len(spec.agent_names()), len(names)
+    grouped = any(getattr(o, "group", None) is not None for o in library)
     test_runners, validation_runners = make_runners(n_test), make_runners(n_validation)
+    candidates = assignable_options(validation_runners, validation_seed)
     results = [
         BaselineResult(
             RANDOM_CHOICE,
@@ -167,19 +182,20 @@ def compute_baselines(
         )
     ]
     for k, name in enumerate(names):
+        assignment = [k if k in c else c[0] for c in candidates]  # in its group, else the first of its own
         results.append(
             BaselineResult(
                 f"everyone_{name}",
-                f"every agent runs {name}",
-                play(test_runners, fixed_chooser([k] * n_agents), test_seed),
-                [name] * n_agents,
+                f"every agent runs {name}" + (" (where it may start; else its first option)" if grouped else ""),
+                play(test_runners, fixed_chooser(assignment), test_seed),
+                [names[j] for j in assignment],
             )
         )
 
     def validation_value(assignment: tuple[int, ...]) -> float:
         return float(play(validation_runners, fixed_chooser(assignment), validation_seed).mean())
 
-    best, value, how, evaluated = best_fixed_assignment(validation_value, n_agents, n_options, budget)
+    best, value, how, evaluated = best_fixed_assignment(validation_value, candidates, budget)
     results.append(
         BaselineResult(
             "best_fixed_assignment",
