@@ -13,6 +13,8 @@ from gymnasium import spaces
 
 from options_rl.options import OptionLibrary
 from options_rl.zoo import baselines, report, train
+from options_rl.zoo.reporting.figures import profile_scores
+from options_rl.zoo.reporting.normalised import task_normaliser
 from options_rl.zoo.runs.records import collect
 from options_rl.zoo.training.baselines import best_fixed_assignment
 from tests.test_library_kinds import OBS
@@ -111,6 +113,11 @@ def test_the_report_normalises_between_random_choice_and_the_best_baseline(line_
         3
     ].startswith("1.000")
     assert f"{int((scores >= 0.75).sum())}/2" in rows["vdn"]
+    # the performance profile is of the normalised scores: random choice 0, the best baseline 1
+    profile, taus, xlabel = profile_scores(runs, 8, task_normaliser(runs))
+    assert profile["random_choice"].tolist() == [[0.0]] and profile["everyone_right"].tolist() == [[1.0]]
+    np.testing.assert_allclose(profile["vdn"][:, 0], (scores - random) / (1.0 - random))
+    assert taus[0] <= 0.0 and taus[-1] >= 1.0 and "best_fixed_assignment = 1" in xlabel
 
 
 def test_rover_runs_keep_their_solved_threshold_and_other_envs_have_none_unless_given(tmp_path):

@@ -94,8 +94,8 @@ def build_report(
         files.append(atomic_write_text(out / f"{task}.md", text))
         sections.append(text)
         drawn = (
-            plot_sample_efficiency(task, task_runs, out / f"{task}_sample_efficiency.png"),
-            plot_profiles(task, task_runs, task_budgets[-1], out / f"{task}_performance_profile.png"),
+            plot_sample_efficiency(task, task_runs, out / f"{task}_sample_efficiency.png", table.normaliser),
+            plot_profiles(task, task_runs, task_budgets[-1], out / f"{task}_performance_profile.png", table.normaliser),
             plot_improvement(
                 task, table.rows, task_budgets[-1], task_reference, out / f"{task}_probability_of_improvement.png"
             ),

@@ -164,31 +164,43 @@ class AgentGroups:
     def pack(self, agent_index: int, obs: Any) -> np.ndarray:
         """One agent's observation as its batched row [obs_dim] (float32)."""
         flat = np.asarray(obs, dtype=np.float32).reshape(-1)
-        if self.homogeneous:
+        if len(self.names) == 1:
             return flat
+        width, group_index = self._pad_columns
         row = np.zeros(self.obs_dim, np.float32)
         row[: flat.size] = flat
-        row[max(self.obs_dims) + int(self.group_index[agent_index])] = 1.0
+        row[width + group_index[agent_index]] = 1.0
         return row
 
     def cast_action(self, agent_index: int, action: Any) -> Any:
         """An agent's action from its batched entry to its own space and dtype; ValueError naming
         the agent where it does not fit."""
-        agent = self.agents[agent_index]
-        space = self.action_spaces[int(self.group_index[agent_index])]
+        space = self._agent_action_spaces[agent_index]
         value = np.asarray(action)
         if isinstance(space, spaces.Discrete):
             flat = value.reshape(-1)
-            if isinstance(self.action_space, spaces.Box):  # a padded row: the integer comes first
+            if self._padded_actions:  # a padded row: the integer comes first
                 flat = flat[:1]
             if flat.size != 1 or flat[0] != np.round(flat[0]):
-                raise ValueError(f"action of {agent}: {action!r} is not one integer for {space}")
+                raise ValueError(f"action of {self.agents[agent_index]}: {action!r} is not one integer for {space}")
             return int(flat[0])
         if isinstance(space, (spaces.Box, spaces.MultiDiscrete, spaces.MultiBinary)):
-            if not self.homogeneous:  # a padded row: the group's own entries come first
+            if self._padded_actions:  # a padded row: the group's own entries come first
                 value = value.reshape(-1)[: int(np.prod(space.shape))]
             return np.asarray(value, dtype=space.dtype).reshape(space.shape)
         return action
+
+    @cached_property
+    def _agent_action_spaces(self) -> tuple[spaces.Space, ...]:
+        return tuple(self.action_spaces[g] for g in self.group_index)
+
+    @cached_property
+    def _padded_actions(self) -> bool:
+        return not self.homogeneous and isinstance(self.action_space, spaces.Box)
+
+    @cached_property
+    def _pad_columns(self) -> tuple[int, np.ndarray]:
+        return max(self.obs_dims), self.group_index
 
     # ------------------------------------------------------------------ checks
     def _check_spaces(self) -> None:

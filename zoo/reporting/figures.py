@@ -4,10 +4,12 @@ probability of improvement and Figure 3's training curves, each with its 95% int
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from options_rl.common_io import save_figure
+from options_rl.zoo.reporting.normalised import Normaliser
 from options_rl.zoo.reporting.statistics import iqm_curve, performance_profile
 from options_rl.zoo.runs.records import RunRecord, label, ordered_methods
 
@@ -52,7 +54,19 @@ def _finish(
     return save_figure(fig, path)
 
 
-def plot_sample_efficiency(task: str, runs: list[RunRecord], path: Path) -> Path | None:
+def normalised_axis(ax: Any, normaliser: Normaliser | None) -> None:
+    """A right-hand axis of normalised scores (random choice 0, the best baseline 1) beside a
+    raw-return axis, where the task has baselines."""
+    if normaliser is None:
+        return
+    scale, offset = normaliser.best - normaliser.random, normaliser.random
+    axis = ax.secondary_yaxis("right", functions=(lambda x: (x - offset) / scale, lambda y: y * scale + offset))
+    axis.set_ylabel(f"normalised ({normaliser.best_name} = 1, random choice = 0)", fontsize=8)
+
+
+def plot_sample_efficiency(
+    task: str, runs: list[RunRecord], path: Path, normaliser: Normaliser | None = None
+) -> Path | None:
     fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
     drawn = False
@@ -77,20 +91,42 @@ def plot_sample_efficiency(task: str, runs: list[RunRecord], path: Path) -> Path
     if not drawn:
         return None
     title = f"{task}: IQM of the greedy test return over seeds, 95% stratified-bootstrap CI"
+    normalised_axis(ax, normaliser)
     return _finish(fig, ax, path, title, "training episodes", "IQM test return", ylim=return_axis(shown))
 
 
-def plot_profiles(task: str, runs: list[RunRecord], budget: int, path: Path) -> Path | None:
+def profile_scores(
+    runs: list[RunRecord], budget: int, normaliser: Normaliser | None = None
+) -> tuple[dict[str, np.ndarray], np.ndarray, str]:
+    """What a performance profile plots: (method -> scores [seeds, 1], taus [41], the x label).
+    Normalised scores where the task has baselines (taus over [0, 1] and any score beyond), so
+    the axis reads the same on every task; else raw returns over the rovers' [0, 1] or the
+    returns' own range."""
     scores = {}
     for method in ordered_methods(sorted({r.method for r in runs})):
         s = [x for r in runs if r.method == method and (x := r.score_at(budget)) is not None]
         if s:
-            scores[method] = np.array(s)[:, None]
+            scores[method] = np.array(s)[:, None] if normaliser is None else normaliser(np.array(s))[:, None]
+    if not scores:
+        return {}, np.zeros(0), ""
+    all_scores = np.concatenate([v.ravel() for v in scores.values()])
+    if normaliser is not None:
+        low, high = min(float(all_scores.min()), 0.0), max(float(all_scores.max()), 1.0)
+        xlabel = rf"normalised score $\tau$ ({normaliser.best_name} = 1, random choice = 0)"
+    else:
+        rover = return_axis(all_scores) == (-0.02, 1.02)
+        low, high = (0.0, 1.0) if rover else (float(all_scores.min()), float(all_scores.max()))
+        xlabel = r"test return $\tau$"
+    return scores, np.linspace(low, high, 41), xlabel
+
+
+def plot_profiles(
+    task: str, runs: list[RunRecord], budget: int, path: Path, normaliser: Normaliser | None = None
+) -> Path | None:
+    """Performance profiles at `budget` (see profile_scores), with 95% CIs."""
+    scores, taus, xlabel = profile_scores(runs, budget, normaliser)
     if not scores:
         return None
-    all_scores = np.concatenate([v.ravel() for v in scores.values()])
-    low, high = (0.0, 1.0) if return_axis(all_scores) == (-0.02, 1.02) else (all_scores.min(), all_scores.max())
-    taus = np.linspace(low, high, 41)  # the rovers' [0, 1], else the returns' own range
     profiles, cis = performance_profile(scores, taus)
     fig = _figure()
     ax = fig.add_subplot(1, 1, 1)
@@ -99,7 +135,7 @@ def plot_profiles(task: str, runs: list[RunRecord], budget: int, path: Path) -> 
         ax.fill_between(taus, cis[method][0], cis[method][1], alpha=0.2, linewidth=0)
     title = f"{task}: performance profile at {budget:,} episodes, 95% CIs"
     return _finish(
-        fig, ax, path, title, r"test return $\tau$", r"fraction of seeds with return > $\tau$", legend="lower left"
+        fig, ax, path, title, xlabel, r"fraction of seeds with score > $\tau$", legend="lower left", ylim=(-0.02, 1.02)
     )
 
 
