@@ -168,7 +168,9 @@ def plot_training(task: str, runs: list[RunRecord], path: Path, window: int = 20
         if not curves:
             continue
         shortest = int(min(c[0][-1] for c in curves))
-        window = min(window, max(1, shortest // 4))  # short runs get a shorter window
+        logged_every = int(min(np.diff(c[0]).min() if len(c[0]) > 1 else 1 for c in curves))
+        # short runs get a shorter window, but never one that can miss every logged batch
+        window = max(min(window, max(1, shortest // 4)), logged_every)
         grid = np.arange(window, shortest + 1, max(1, window // 4))
         # per run: the mean batch reward over the last `window` episodes at each grid point
         smooth = np.array(
