@@ -162,7 +162,15 @@ class AgentGroups:
         return spaces.Box(-np.inf, np.inf, (self.action_width,), np.float64)
 
     def pack(self, agent_index: int, obs: Any) -> np.ndarray:
-        """One agent's observation as its batched row [obs_dim] (float32)."""
+        """One agent's observation as its batched row.
+
+        Args:
+            agent_index: the agent's position in `agents`.
+            obs: its observation, in its group's space.
+
+        Returns:
+            [obs_dim] float32: flattened, and where groups differ zero-padded with the group's one-hot.
+        """
         flat = np.asarray(obs, dtype=np.float32).reshape(-1)
         if len(self.names) == 1:
             return flat
@@ -173,8 +181,18 @@ class AgentGroups:
         return row
 
     def cast_action(self, agent_index: int, action: Any) -> Any:
-        """An agent's action from its batched entry to its own space and dtype; ValueError naming
-        the agent where it does not fit."""
+        """An agent's action from its batched entry to its own space and dtype.
+
+        Args:
+            agent_index: the agent's position in `agents`.
+            action: its entry of the batched actions (a scalar, or a padded row where a group acts in a Box).
+
+        Returns:
+            The action as the env takes it (an int for Discrete, an array of the space's dtype and shape).
+
+        Raises:
+            ValueError: naming the agent, where a Discrete action is not one integer.
+        """
         space = self._agent_action_spaces[agent_index]
         value = np.asarray(action)
         if isinstance(space, spaces.Discrete):
