@@ -16,10 +16,12 @@ from tests.tiny_parallel_envs import LineWorld, dies_on_step, line_options, rais
 FACTORY = partial(LineWorld, n_agents=3, length=4, max_cycles=6)
 
 
-def test_async_steps_equal_sync_steps_with_auto_resets_and_states():
+@pytest.mark.parametrize("parent_block", [False, True])
+def test_async_steps_equal_sync_steps_with_auto_resets_and_states(parent_block):
     sync = VectorParallelEnv([FACTORY] * 5)
-    async_env = AsyncVectorParallelEnv([FACTORY] * 5, n_workers=2)
+    async_env = AsyncVectorParallelEnv([FACTORY] * 5, n_workers=2, parent_block=parent_block)
     try:
+        assert len(async_env._processes) == (1 if parent_block else 2)  # block 0 in this process, or not
         assert async_env.blocks == [(0, 2), (2, 5)] and async_env.horizon == sync.horizon == 6
         np.testing.assert_array_equal(async_env.reset(seed=7), sync.reset(seed=7))
         np.testing.assert_array_equal(async_env.reset(seed=[1, 1, 1, 1, 1]), sync.reset(seed=[1, 1, 1, 1, 1]))

@@ -40,17 +40,40 @@ def _arrays(buffers: dict[str, shared_memory.SharedMemory], shape: tuple[int, in
     return out
 
 
+def _meta(envs: VectorParallelEnv) -> dict[str, Any]:
+    """What the parent learns of a block's envs (checked equal across blocks)."""
+    meta = {k: getattr(envs, k, None) for k in ("observation_space", "action_space", "obs_dim", "horizon", "groups")}
+    meta.update(agents=envs.agents, state_space=getattr(envs, "state_space", None))
+    return meta
+
+
+def _reset_block(envs: VectorParallelEnv, views: dict[str, Any], block: tuple[int, int], data: Any) -> list:
+    """Reset a block's envs into the shared arrays; returns their infos."""
+    lo, hi = block
+    views["obs"][lo:hi] = envs.reset_each(data[0], data[1])
+    views["alive"][lo:hi] = envs.alive
+    return list(envs.last_infos)
+
+
+def _step_block(envs: VectorParallelEnv, views: dict[str, Any], block: tuple[int, int], actions: np.ndarray) -> tuple:
+    """Step a block's envs into the shared arrays; returns (terminated, truncated, final states by
+    env index, infos) for the pipe."""
+    lo, hi = block
+    obs, reward, terminated, truncated, info = envs.step(actions)
+    for name, value in (("obs", obs), ("reward", reward), ("final_obs", info["final_obs"])):
+        views[name][lo:hi] = value
+    for name in SHARED_FLAGS:
+        views[name][lo:hi] = info[name] if name != "alive" else envs.alive
+    final_states = {lo + b: s for b, s in info.get("final_state", {}).items()}
+    return terminated, truncated, final_states, info["agent_infos"]
+
+
 def _worker(payload: bytes, block: tuple[int, int], conn: Any) -> None:
     """Worker loop: builds its envs, sends their spaces, then answers reset / step / state / close."""
-    lo, hi = block
     try:
         env_fns, horizon, group_map = cloudpickle.loads(payload)
         envs = VectorParallelEnv(env_fns, horizon=horizon, group_map=group_map)
-        meta = {
-            k: getattr(envs, k, None) for k in ("observation_space", "action_space", "obs_dim", "horizon", "groups")
-        }
-        meta.update(agents=envs.agents, state_space=getattr(envs, "state_space", None))
-        conn.send(("ready", meta))
+        conn.send(("ready", _meta(envs)))
         names, shape = conn.recv()
         buffers = {name: shared_memory.SharedMemory(name=n) for name, n in names.items()}
         views = _arrays(buffers, shape, envs.obs_dim)
@@ -61,17 +84,9 @@ def _worker(payload: bytes, block: tuple[int, int], conn: Any) -> None:
         command, data = conn.recv()
         try:
             if command == "reset":
-                views["obs"][lo:hi] = envs.reset_each(data[0], data[1])
-                views["alive"][lo:hi] = envs.alive
-                conn.send(("ok", list(envs.last_infos)))
+                conn.send(("ok", _reset_block(envs, views, block, data)))
             elif command == "step":
-                obs, reward, terminated, truncated, info = envs.step(data)
-                for name, value in (("obs", obs), ("reward", reward), ("final_obs", info["final_obs"])):
-                    views[name][lo:hi] = value
-                for name in SHARED_FLAGS:
-                    views[name][lo:hi] = info[name] if name != "alive" else envs.alive
-                final_states = {lo + b: s for b, s in info.get("final_state", {}).items()}
-                conn.send(("ok", (terminated, truncated, final_states, info["agent_infos"])))
+                conn.send(("ok", _step_block(envs, views, block, data)))
             elif command == "state":
                 conn.send(("ok", envs.state()))
             elif command == "close":
@@ -89,7 +104,12 @@ class EnvWorkerError(RuntimeError):
 
 
 class AsyncVectorParallelEnv:
-    """B PettingZoo ParallelEnvs over `n_workers` subprocesses; VectorParallelEnv's protocol."""
+    """B PettingZoo ParallelEnvs over `n_workers` blocks stepped at once; VectorParallelEnv's protocol.
+
+    Every block runs in a subprocess, or (`parent_block=True`) block 0 runs in this process while
+    the other n_workers - 1 run in subprocesses: the parent's core steps envs instead of waiting
+    for the workers, and half as much goes through the pipes on 2 workers.
+    """
 
     def __init__(
         self,
@@ -99,7 +119,11 @@ class AsyncVectorParallelEnv:
         horizon: int | None = None,
         context: str = "spawn",
         group_map: dict[str, list[str]] | None = None,
+        parent_block: bool = False,
     ) -> None:
+        """env_fns: B factories of the same env; n_workers: the blocks stepped at once; horizon and
+        group_map: as VectorParallelEnv's; context: the multiprocessing start method; parent_block:
+        step block 0 in this process."""
         if len(env_fns) == 0:
             raise ValueError("AsyncVectorParallelEnv needs at least one env factory")
         if isinstance(n_workers, bool) or not isinstance(n_workers, int) or not 1 <= n_workers <= len(env_fns):
@@ -109,21 +133,31 @@ class AsyncVectorParallelEnv:
         self.n_envs = len(env_fns)
         bounds = np.linspace(0, self.n_envs, n_workers + 1).round().astype(int)
         self.blocks = [(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+        self.closed = True  # until the shared memory exists
+        self._local: VectorParallelEnv | None = None
+        if parent_block:
+            lo, hi = self.blocks[0]
+            self._local = VectorParallelEnv(list(env_fns[lo:hi]), horizon=horizon, group_map=group_map)
         ctx: Any = mp.get_context(context)
-        self._conns, self._processes = [], []
-        for block in self.blocks:
+        self._conns: dict[int, Any] = {}
+        self._processes: dict[int, Any] = {}
+        for k, block in enumerate(self.blocks):
+            if k == 0 and self._local is not None:
+                continue
             parent, child = ctx.Pipe()
             payload = cloudpickle.dumps((list(env_fns[block[0] : block[1]]), horizon, group_map))
             process = ctx.Process(target=_worker, args=(payload, block, child), daemon=True)
             process.start()
             child.close()
-            self._conns.append(parent)
-            self._processes.append(process)
+            self._conns[k] = parent
+            self._processes[k] = process
         try:
-            metas = [self._receive(k, expect="ready") for k in range(len(self.blocks))]
+            metas = [self._receive(k, expect="ready") for k in self._conns]
         except EnvWorkerError:
             self._stop()
             raise
+        if self._local is not None:
+            metas.insert(0, _meta(self._local))
         meta = metas[0]
         for k, other in enumerate(metas[1:], start=1):
             for key in ("agents", "observation_space", "action_space"):
@@ -144,7 +178,7 @@ class AsyncVectorParallelEnv:
         for name in SHARED_FLAGS:
             self._buffers[name] = shared_memory.SharedMemory(create=True, size=max(int(np.prod(self._shape)), 1))
         self._views = _arrays(self._buffers, self._shape, self.obs_dim)
-        for conn in self._conns:
+        for conn in self._conns.values():
             conn.send(({name: b.name for name, b in self._buffers.items()}, self._shape))
         self.alive = np.zeros(self._shape, dtype=bool)
         self.last_infos: list[dict[str, Any]] = [{} for _ in range(self.n_envs)]
@@ -162,9 +196,14 @@ class AsyncVectorParallelEnv:
             Observations [B, N, D].
         """
         env_seeds = block_env_seeds(seed, self.n_envs)
-        for conn, (lo, hi) in zip(self._conns, self.blocks):
+        for k, conn in self._conns.items():
+            lo, hi = self.blocks[k]
             conn.send(("reset", (env_seeds[lo:hi], options)))
-        for k, (lo, hi) in enumerate(self.blocks):
+        if self._local is not None:
+            lo, hi = self.blocks[0]
+            self.last_infos[lo:hi] = _reset_block(self._local, self._views, self.blocks[0], (env_seeds[lo:hi], options))
+        for k in self._conns:
+            lo, hi = self.blocks[k]
             self.last_infos[lo:hi] = self._receive(k)
         self.alive = self._views["alive"].copy()
         return self._views["obs"].copy()
@@ -175,12 +214,18 @@ class AsyncVectorParallelEnv:
         actions = np.asarray(actions)
         if actions.shape[:2] != self._shape:
             raise ValueError(f"actions: expected shape ({self.n_envs}, {self.n_agents}, ...), got {actions.shape}")
-        for conn, (lo, hi) in zip(self._conns, self.blocks):
+        for k, conn in self._conns.items():
+            lo, hi = self.blocks[k]
             conn.send(("step", actions[lo:hi]))
         terminated, truncated = np.zeros(self.n_envs, dtype=bool), np.zeros(self.n_envs, dtype=bool)
         final_states: dict[int, np.ndarray] = {}
+        answers = {}
+        if self._local is not None:  # while the workers step theirs
+            lo, hi = self.blocks[0]
+            answers[0] = _step_block(self._local, self._views, self.blocks[0], actions[lo:hi])
+        answers.update({k: self._receive(k) for k in self._conns})
         for k, (lo, hi) in enumerate(self.blocks):
-            te, tr, states, infos = self._receive(k)
+            te, tr, states, infos = answers[k]
             terminated[lo:hi], truncated[lo:hi] = te, tr
             final_states.update(states)
             self.last_infos[lo:hi] = infos
@@ -198,23 +243,28 @@ class AsyncVectorParallelEnv:
 
     def state(self) -> np.ndarray:
         """The envs' global states [B, S]."""
-        for conn in self._conns:
+        for conn in self._conns.values():
             conn.send(("state", None))
-        return np.concatenate([self._receive(k) for k in range(len(self.blocks))])
+        parts = {k: self._receive(k) for k in self._conns}
+        if self._local is not None:
+            parts[0] = self._local.state()
+        return np.concatenate([parts[k] for k in range(len(self.blocks))])
 
     def close(self) -> None:
         """Stop the workers and free the shared memory (also on a dead worker)."""
         if getattr(self, "closed", True):
             return
         self.closed = True
-        for k, conn in enumerate(self._conns):
+        for k, conn in self._conns.items():
             try:
                 if self._processes[k].is_alive():
                     conn.send(("close", None))
                     self._receive(k)
             except (EnvWorkerError, OSError, EOFError):
                 pass
-        for process in self._processes:
+        if self._local is not None:
+            self._local.close()
+        for process in self._processes.values():
             process.join(timeout=5)
             if process.is_alive():
                 process.terminate()
@@ -231,9 +281,11 @@ class AsyncVectorParallelEnv:
     # ------------------------------------------------------------------ internals
     def _stop(self) -> None:
         """End the workers of a construction that failed (no shared memory exists yet)."""
-        for process in self._processes:
+        for process in self._processes.values():
             process.terminate()
             process.join(timeout=5)
+        if self._local is not None:
+            self._local.close()
 
     def _receive(self, k: int, expect: str = "ok") -> Any:
         """Worker k's answer; EnvWorkerError naming the worker where it died or its env raised."""

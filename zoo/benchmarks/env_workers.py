@@ -36,7 +36,8 @@ def env_steps_per_second(env: Any, n_actions: int, min_seconds: float, seed: int
 def bench_env_workers(
     min_seconds: float, n_envs: int = 50, make_env: Callable[[], Any] = particle_env, rounds: int = 3
 ) -> dict[str, float]:
-    """Rows: in this process, then 1, 2 and every core's workers, measured in turn `rounds` times
+    """Rows: in this process, then 1, 2 and every core's workers, and 2 and every core's blocks with
+    one stepped in this process (parent_block), measured in turn `rounds` times
     (each row's median is printed: a shared machine's load moves between rounds); env-steps/s
     and the speed-up over this process."""
     from options_rl.wrappers import AsyncVectorParallelEnv, VectorParallelEnv
@@ -45,6 +46,8 @@ def bench_env_workers(
     envs: dict[str, Any] = {"in this process": VectorParallelEnv([make_env] * n_envs)}
     for k in sorted({1, 2, cores}):
         envs[f"{k} worker{'s' if k > 1 else ''}"] = AsyncVectorParallelEnv([make_env] * n_envs, n_workers=k)
+    for k in sorted({2, cores} - {1}):  # block 0 stepped by this process, the rest by k - 1 workers
+        envs[f"{k} blocks, 1 here"] = AsyncVectorParallelEnv([make_env] * n_envs, n_workers=k, parent_block=True)
     n_actions = int(envs["in this process"].action_space.n)
     try:
         samples: dict[str, list[float]] = {name: [] for name in envs}
@@ -60,8 +63,8 @@ def bench_env_workers(
         f"{n_envs} copies of the env, random actions; {cores} cores; one step of one copy: {1e3 / base:.3f} ms; "
         f"median of {rounds} rounds"
     )
-    print(f"{'stepped by':<18s} {'env-steps/s':>12s} {'vs in-process':>14s}   (each round)")
+    print(f"{'stepped by':<20s} {'env-steps/s':>12s} {'vs in-process':>14s}   (each round)")
     for name, rate in rates.items():
         each = ", ".join(f"{v:,.0f}" for v in samples[name])
-        print(f"{name:<18s} {rate:>12,.0f} {rate / base:>13.2f}x   ({each})")
+        print(f"{name:<20s} {rate:>12,.0f} {rate / base:>13.2f}x   ({each})")
     return rates
