@@ -50,15 +50,20 @@ def test_vector_env_matches_a_plain_loop_over_the_same_seeded_envs():
     assert vec.state().shape == (3, 2) and vec.horizon == 4
 
 
-def test_heterogeneous_agents_are_refused_naming_the_agent():
+def test_agents_with_other_spaces_form_groups_and_options_of_no_group_are_refused():
     class Mixed(LineWorld):
         def action_space(self, agent):
             from gymnasium import spaces
 
             return spaces.Discrete(4) if agent == "agent_1" else super().action_space(agent)
 
-    with pytest.raises(ValueError, match="agent 'agent_1' has action space"):
-        VectorParallelEnv([Mixed])
+    vec = VectorParallelEnv([Mixed])
+    # both stems are "agent": the groups are told apart by their index
+    assert vec.groups.names == ("agent_0", "agent_1") and vec.action_space.n == 4
+    with pytest.raises(
+        ValueError, match=r"belong to no group of this env, whose agents form groups agent_0 \(agent_0\)"
+    ):
+        BatchedOptionRunner(vec, line_options())
 
 
 def test_episodes_end_on_their_own_and_finished_agents_decide_no_more():
