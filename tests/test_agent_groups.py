@@ -163,3 +163,18 @@ def test_two_roles_train_and_meet_their_baselines_through_the_zoo(signal_skills,
     returns = loaded.model(runner).evaluate(runner, seed=123)
     again = load_run(run)
     np.testing.assert_array_equal(again.model(again.runner(16)).evaluate(seed=123), returns)
+
+
+def test_the_pettingzoo_face_of_a_grouped_env_passes_the_api_test_with_each_agent_its_own_observation():
+    from pettingzoo.test import parallel_api_test
+
+    from options_rl.wrappers import ParallelOptionWrapper
+
+    env = SignalWorld()
+    wrapped = ParallelOptionWrapper(
+        env, group_options(signal_libraries(), AgentGroups.of_env(env)), decision_mode="fixed", period=2
+    )
+    parallel_api_test(wrapped, num_cycles=20)
+    obs, infos = wrapped.reset(seed=1)
+    assert obs["signaller_0"].shape == (2,) and obs["mover_0"].shape == (3,)
+    assert infos["mover_0"]["action_mask"].tolist() == [0, 0, 1, 1]

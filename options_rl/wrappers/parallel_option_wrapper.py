@@ -153,5 +153,10 @@ class ParallelOptionWrapper(ParallelEnv):
         self.env.close()
 
     def _per_agent(self, obs: np.ndarray, agents: list[str]) -> dict[str, np.ndarray]:
-        shape = self.env.observation_space(agents[0]).shape if agents else None
-        return {a: obs[0, self.possible_agents.index(a)].reshape(shape) for a in agents}
+        """Each agent's observation in its own space (where agents form groups, its own part of the
+        padded row)."""
+        out = {}
+        for a in agents:
+            row, shape = obs[0, self.possible_agents.index(a)], self.env.observation_space(a).shape
+            out[a] = (row if self._batched.groups.homogeneous else row[: int(np.prod(shape))]).reshape(shape)
+        return out
