@@ -60,10 +60,11 @@ mpe2.simple_spread_v3:parallel_env:
     mixer: qmix
 
 # The speaker-listener domain: QMIX over mpe2's global state (both roles' observations), one
-# library per role; the particle-spread preset's settings, not tuned here.
+# library per role; the particle-spread preset's settings but 9,000 episodes (on training seeds
+# 0-1 and their validation starts it went on improving from 3,000 to 9,000).
 mpe2.simple_speaker_listener_v4:parallel_env:
   env_kwargs: {max_cycles: 25, continuous_actions: false}
-  n_episodes: 3000
+  n_episodes: 9000
   decision_mode: fixed
   eval_every: 250
   n_eval_episodes: 200
