@@ -17,7 +17,7 @@ from options_rl.wrappers import (
     VectorParallelEnv,
     group_options,
 )
-from options_rl.zoo import baselines, train
+from options_rl.zoo import baselines, explain, train
 from options_rl.zoo.domains.registry import EnvSpec, parse_skills
 from options_rl.zoo.runs.loading import load_run
 from options_rl.zoo.runs.records import collect
@@ -163,6 +163,9 @@ def test_two_roles_train_and_meet_their_baselines_through_the_zoo(signal_skills,
     returns = loaded.model(runner).evaluate(runner, seed=123)
     again = load_run(run)
     np.testing.assert_array_equal(again.model(again.runner(16)).evaluate(seed=123), returns)
+    # explain: each agent's panel chooses among its own group's options
+    _, grids, _, _ = explain.explain_features(run, (0, 1), resolution=6, out_dir=tmp_path / "explain")
+    assert set(np.unique(grids[0, 0])) <= {0, 1} and set(np.unique(grids[0, 1])) <= {2, 3}
 
 
 def test_the_pettingzoo_face_of_a_grouped_env_passes_the_api_test_with_each_agent_its_own_observation():

@@ -81,15 +81,22 @@ def explain(run_dir: Path, resolution: int = 60, out_dir: Path | None = None, ma
     return panel, grid, grids, xs, ys
 
 
-def decision_observations(run, model, n_episodes: int = 20, seed: int = 30_000) -> np.ndarray:
-    """The observations [M, D] at the team's greedy decision points."""
+def decision_observations(run, model, n_episodes: int = 20, seed: int = 30_000) -> tuple[np.ndarray, np.ndarray]:
+    """(observations [M, D], the agent of each [M]) at the team's greedy decision points."""
     runner = run.runner(n_episodes)
     point = runner.reset(seed=seed)
     seen: list[np.ndarray] = []
+    agents: list[np.ndarray] = []
     while not point.done.all():
         seen.append(point.obs[point.needs_decision])
+        agents.append(np.nonzero(point.needs_decision)[1])
         point = runner.step(model.predict(point.obs, runner.initiation_mask(point.obs)))
-    return np.concatenate(seen)
+    return np.concatenate(seen), np.concatenate(agents)
+
+
+def _sweep_range(values: np.ndarray) -> tuple[float, float]:
+    lo, hi = float(values.min()), float(values.max())
+    return (lo, hi) if hi > lo else (lo - 0.5, hi + 0.5)
 
 
 def explain_features(
@@ -99,31 +106,38 @@ def explain_features(
     out_dir: Path | None = None,
     ranges: tuple[float, float, float, float] | None = None,
 ):
-    """Any env: sweep observation features i (x) and j (y), the rest at the mean decision-point
-    observation; one panel per agent. Returns (grid path, grids [1, N, ys, xs], xs, ys)."""
+    """Any env: sweep observation features i (x) and j (y), each agent's other features at the
+    mean of its own decision-point observations; one panel per agent, each choosing among the
+    options it may start there (its group's, where agents form groups). Returns (grid path,
+    grids [1, N, ys, xs], xs, ys)."""
     run = load_run(run_dir)
     out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "explain"
-    model = run.model(run.runner(1))
-    obs = decision_observations(run, model)
+    runner = run.runner(1)
+    model = run.model(runner)
+    obs, who = decision_observations(run, model)
     i, j = features
     dim = obs.shape[1]
     for k in (i, j):
         if not 0 <= k < dim:
             raise ValueError(f"--features {i} {j}: feature {k} is outside the {dim}-dim observation")
-    reference = obs.mean(axis=0)
-    if ranges is None:
-        ranges = (float(obs[:, i].min()), float(obs[:, i].max()), float(obs[:, j].min()), float(obs[:, j].max()))
+    n_agents = model.n_agents
+    overall = obs.mean(axis=0)
+    references = np.stack([obs[who == a].mean(axis=0) if (who == a).any() else overall for a in range(n_agents)])
+    if ranges is None:  # the values seen at decisions; a feature that never changed: +-0.5 around it
+        (x0, x1), (y0, y1) = [_sweep_range(obs[:, k]) for k in (i, j)]
+        ranges = (x0, x1, y0, y1)
     xs = np.linspace(ranges[0], ranges[1], resolution)
     ys = np.linspace(ranges[2], ranges[3], resolution)
-    n_agents = model.n_agents
 
-    def make_obs(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        out = np.repeat(reference[None], len(x), axis=0).astype(np.float32)
-        out[:, i], out[:, j] = x, y
+    def make_obs(x: np.ndarray, y: np.ndarray) -> np.ndarray:  # [M, N, D]: every agent its own reference
+        out = np.repeat(references[None], len(x), axis=0).astype(np.float32)
+        out[:, :, i], out[:, :, j] = x[:, None], y[:, None]
         return out
 
     def q_fn(o: np.ndarray) -> np.ndarray:
-        return model.q_values(np.repeat(o[:, None], n_agents, axis=1))
+        q = np.asarray(model.q_values(o))
+        mask = runner.initiation_mask(o)
+        return q if mask is None else np.where(mask, q, -np.inf)
 
     choices, _ = decision_grid(q_fn, make_obs, xs, ys)
     grids = choices[None]

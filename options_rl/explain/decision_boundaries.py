@@ -58,11 +58,15 @@ def draw_panel(ax, choices: np.ndarray, xs: np.ndarray, ys: np.ndarray, option_n
     )
 
 
-def _legend(fig, option_names: Sequence[str]) -> None:
+LEGEND_COLUMNS = 4
+
+
+def _legend(fig, option_names: Sequence[str], ncol: int | None = None) -> None:
     from matplotlib.patches import Patch
 
     handles = [Patch(color=OPTION_COLOURS[i], label=name) for i, name in enumerate(option_names)]
-    fig.legend(handles=handles, loc="lower center", ncol=len(option_names), fontsize=8, frameon=False)
+    ncol = len(option_names) if ncol is None else ncol
+    fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
 
 
 def plot_panel(
@@ -134,7 +138,11 @@ def plot_grid(
     from matplotlib.figure import Figure
 
     rows, cols = grids.shape[:2]
-    fig = Figure(figsize=(1.9 * cols + 1, 1.7 * rows + 1), dpi=100)
+    ncol = min(len(option_names), LEGEND_COLUMNS)
+    legend_rows = -(-len(option_names) // ncol)
+    width = max(1.9 * cols + 1, 0.2 + ncol * max(0.6 + 0.07 * max(len(n) for n in option_names), 1.2))
+    height = 1.7 * rows + 0.75 + 0.25 * legend_rows
+    fig = Figure(figsize=(width, height), dpi=100)
     FigureCanvasAgg(fig)
     axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
     for r in range(rows):
@@ -148,8 +156,9 @@ def plot_grid(
             if r == rows - 1:
                 ax.set_xlabel(xlabel, fontsize=8)
             ax.tick_params(labelsize=7)
-    _legend(fig, option_names)
-    fig.subplots_adjust(bottom=0.12, left=0.08, right=0.98, top=0.93, hspace=0.25, wspace=0.1)
+    _legend(fig, option_names, ncol)
+    bottom = (0.45 + 0.25 * legend_rows) / height  # the x labels and the legend's rows, in inches
+    fig.subplots_adjust(bottom=bottom, left=0.08, right=0.98, top=1 - 0.3 / height, hspace=0.25, wspace=0.1)
     return _save(fig, path)
 
 
