@@ -189,3 +189,15 @@ def test_the_rover_presets_descriptions_label_rover_runs_only():
 
     assert label("selector") == "Q-network selection (the thesis' settings)"
     assert label("selector", "mpe2.simple_spread_v3:parallel_env") == "selector"
+
+
+def test_the_default_budget_is_one_some_run_ended_at():
+    from options_rl.zoo.reporting.tables import default_budgets
+    from options_rl.zoo.runs.records import RunRecord
+
+    def run(last, baseline=False):
+        return RunRecord(Path("."), "m", "t", 0, {last: np.zeros(1)}, baseline=baseline)
+
+    # half the runs end at 3,000 and half at 9,000: the median would be 6,000, a budget none reached
+    assert default_budgets([run(3000)] * 5 + [run(9000)] * 5 + [run(0, baseline=True)]) == [5000, 9000]
+    assert default_budgets([run(3000)] * 3 + [run(9000)] * 2) == [3000]

@@ -26,9 +26,11 @@ class TaskTable:
 
 def default_budgets(runs: list[RunRecord]) -> list[int]:
     """5,000 episodes (when the runs go further) and the longest budget most trained runs
-    reached (baselines, which train nothing, do not count)."""
+    reached (the upper median of their last tests, so a budget some run ended at; baselines,
+    which train nothing, do not count)."""
     trained = [r for r in runs if not r.baseline] or runs
-    last = int(np.median([r.last_episodes for r in trained]))
+    lasts = sorted(r.last_episodes for r in trained)
+    last = int(lasts[len(lasts) // 2])
     return [5000, last] if last > 5000 else [last]
 
 
