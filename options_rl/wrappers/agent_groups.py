@@ -20,7 +20,7 @@ spaces there is one group and nothing is padded: the observations and options ar
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -125,22 +125,26 @@ class AgentGroups:
         return tuple(int(np.prod(s.shape or ())) for s in self.observation_spaces)
 
     @cached_property
+    def one_hot_start(self) -> int:
+        """The column where a padded row's group one-hot begins: the largest D_g."""
+        return max(self.obs_dims)
+
+    @cached_property
     def obs_dim(self) -> int:
         """D of a batched row: D_g for one group, else max D_g + G (the padding and the one-hot)."""
-        return self.obs_dims[0] if self.homogeneous else max(self.obs_dims) + len(self.names)
+        return self.obs_dims[0] if self.homogeneous else self.one_hot_start + len(self.names)
 
     @cached_property
     def observation_space(self) -> spaces.Space:
         """One row's space: the group's own for one group, else a Box of the padded rows."""
         if self.homogeneous:
             return self.observation_spaces[0]
-        width = max(self.obs_dims)
         low, high = np.zeros(self.obs_dim, np.float32), np.zeros(self.obs_dim, np.float32)
         for space, d in zip(self.observation_spaces, self.obs_dims):
             assert isinstance(space, spaces.Box)  # (_check_spaces)
             low[:d] = np.minimum(low[:d], np.asarray(space.low, np.float32).reshape(-1))
             high[:d] = np.maximum(high[:d], np.asarray(space.high, np.float32).reshape(-1))
-        high[width:] = 1.0
+        high[self.one_hot_start :] = 1.0
         return spaces.Box(low, high, dtype=np.float32)
 
     @cached_property
@@ -172,12 +176,11 @@ class AgentGroups:
             [obs_dim] float32: flattened, and where groups differ zero-padded with the group's one-hot.
         """
         flat = np.asarray(obs, dtype=np.float32).reshape(-1)
-        if len(self.names) == 1:
+        if self.homogeneous:
             return flat
-        width, group_index = self._pad_columns
         row = np.zeros(self.obs_dim, np.float32)
         row[: flat.size] = flat
-        row[width + group_index[agent_index]] = 1.0
+        row[self.one_hot_start + self.group_index[agent_index]] = 1.0
         return row
 
     def cast_action(self, agent_index: int, action: Any) -> Any:
@@ -197,13 +200,13 @@ class AgentGroups:
         value = np.asarray(action)
         if isinstance(space, spaces.Discrete):
             flat = value.reshape(-1)
-            if self._padded_actions:  # a padded row: the integer comes first
+            if self.pads_actions:  # a padded row: the integer comes first
                 flat = flat[:1]
             if flat.size != 1 or flat[0] != np.round(flat[0]):
                 raise ValueError(f"action of {self.agents[agent_index]}: {action!r} is not one integer for {space}")
             return int(flat[0])
         if isinstance(space, (spaces.Box, spaces.MultiDiscrete, spaces.MultiBinary)):
-            if self._padded_actions:  # a padded row: the group's own entries come first
+            if self.pads_actions:  # a padded row: the group's own entries come first
                 value = value.reshape(-1)[: int(np.prod(space.shape))]
             return np.asarray(value, dtype=space.dtype).reshape(space.shape)
         return action
@@ -213,12 +216,9 @@ class AgentGroups:
         return tuple(self.action_spaces[g] for g in self.group_index)
 
     @cached_property
-    def _padded_actions(self) -> bool:
+    def pads_actions(self) -> bool:
+        """Whether an action is a padded row (groups differ and one acts in a Box), not one integer."""
         return not self.homogeneous and isinstance(self.action_space, spaces.Box)
-
-    @cached_property
-    def _pad_columns(self) -> tuple[int, np.ndarray]:
-        return max(self.obs_dims), self.group_index
 
     # ------------------------------------------------------------------ checks
     def _check_spaces(self) -> None:
@@ -323,18 +323,9 @@ def group_options(libraries: Mapping[str, Sequence[Option]], groups: AgentGroups
         An OptionLibrary of K = sum of K_g options over the batched rows (it runs and trains; it is
         not saved: save each group's library).
     """
-    missing = [n for n in groups.names if n not in libraries]
-    extra = [n for n in libraries if n not in groups.names]
-    if missing or extra:
-        raise ValueError(
-            f"libraries for groups {sorted(libraries)}: the env's groups are {groups.describe()}"
-            + (f"; no library for {missing}" if missing else "")
-            + (f"; no group {extra}" if extra else "")
-        )
+    check_group_names(libraries, groups, f"libraries for groups {sorted(libraries)}")
     if groups.homogeneous:
         return _as_library(libraries[groups.names[0]], groups)
-    boxed = not isinstance(groups.action_space, spaces.Discrete)
-    width = max(groups.obs_dims)
     options = []
     for g, name in enumerate(groups.names):
         d = groups.obs_dims[g]
@@ -345,11 +336,11 @@ def group_options(libraries: Mapping[str, Sequence[Option]], groups: AgentGroups
             if termination is not None and not isinstance(termination, SensorThreshold):
                 termination = OnOwnObservation(option, d)
             grouped = Option(
-                GroupPolicy(option, d, groups.action_width if boxed else None),
+                GroupPolicy(option, d, groups.action_width if groups.pads_actions else None),
                 name=f"{name}.{option.name}",
                 max_steps=option.max_steps,
                 termination=termination,
-                initiation=InGroup(option, d, width + g),
+                initiation=InGroup(option, d, groups.one_hot_start + g),
             )
             grouped.group = name  # type: ignore[attr-defined]
             options.append(grouped)
@@ -366,6 +357,20 @@ def _as_library(options: Sequence[Option], groups: AgentGroups) -> OptionLibrary
     if isinstance(options, OptionLibrary):
         return options
     return OptionLibrary(list(options), observation_space=groups.observation_space, action_space=groups.action_space)
+
+
+def check_group_names(given: Iterable[str], groups: AgentGroups, context: str) -> None:
+    """Refuse a set of group names that is not the env's (ValueError starting with `context`,
+    naming the groups that have no library and the names that are no group)."""
+    given = list(given)
+    missing = [n for n in groups.names if n not in given]
+    extra = [n for n in given if n not in groups.names]
+    if missing or extra:
+        raise ValueError(
+            f"{context}: the env's groups are {groups.describe()}"
+            + (f"; no library for {missing}" if missing else "")
+            + (f"; no group {extra}" if extra else "")
+        )
 
 
 def check_group_options(options: Sequence[Any], groups: AgentGroups | None) -> None:

@@ -30,6 +30,7 @@ from options_rl.wrappers import (
     VectorParallelEnv,
     group_options,
 )
+from options_rl.wrappers.agent_groups import check_group_names
 from options_rl.wrappers.decision_points import SyncEvent
 from options_rl.zoo.runs.hyperparams import parse_yaml_value
 from options_rl.zoo.runs.trust import check_env_factory_trusted, extra_trusted
@@ -239,14 +240,7 @@ class EnvSpec:
             self.check_library(library, str(source))
             return library
         groups = AgentGroups.of_env(self.make_parallel())
-        unknown = [name for name in per_group if name not in groups.names]
-        missing = [name for name in groups.names if name not in per_group]
-        if unknown or missing:
-            raise ValueError(
-                f"--skills {source}: the groups of {self.env_id} are {groups.describe()}"
-                + (f"; no group {unknown}" if unknown else "")
-                + (f"; no library for {missing}" if missing else "")
-            )
+        check_group_names(per_group, groups, f"--skills {source} ({self.env_id})")  # before any file is read
         libraries = {}
         for g, name in enumerate(groups.names):
             library = OptionLibrary.load(per_group[name], trusted_modules=extra_trusted())

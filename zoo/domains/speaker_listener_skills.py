@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from gymnasium import spaces
+
 from options_rl.envs.speaker_listener.controllers import N_LANDMARKS, N_WORDS, GoTo, Say
 from options_rl.options import Option, OptionLibrary
 from options_rl.wrappers import AgentGroups
@@ -21,7 +23,7 @@ def build_skills(spec: Any, seed: int = 0, progress: bool = True) -> tuple[dict[
     """({"speaker": library, "listener": library}, summary line); seed and progress are unused
     (the options are scripted)."""
     groups = AgentGroups.of_env(spec.make_parallel())
-    if groups.names != ("speaker", "listener") or groups.action_spaces[1].__class__.__name__ != "Discrete":
+    if groups.names != ("speaker", "listener") or not isinstance(groups.action_spaces[1], spaces.Discrete):
         raise ValueError(
             f"the speaker-listener skills need the discrete speaker and listener roles, got {groups.describe()} "
             f"acting in {groups.action_spaces} (give --env-kwargs continuous_actions:false)"
