@@ -59,8 +59,7 @@ def normalised_axis(ax: Any, normaliser: Normaliser | None) -> None:
     raw-return axis, where the task has baselines."""
     if normaliser is None:
         return
-    scale, offset = normaliser.best - normaliser.random, normaliser.random
-    axis = ax.secondary_yaxis("right", functions=(lambda x: (x - offset) / scale, lambda y: y * scale + offset))
+    axis = ax.secondary_yaxis("right", functions=(normaliser, normaliser.inverse))
     axis.set_ylabel(f"normalised ({normaliser.best_name} = 1, random choice = 0)", fontsize=8)
 
 

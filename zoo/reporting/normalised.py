@@ -29,6 +29,10 @@ class Normaliser:
     def __call__(self, scores: np.ndarray) -> np.ndarray:
         return (np.asarray(scores, dtype=np.float64) - self.random) / (self.best - self.random)
 
+    def inverse(self, normalised: np.ndarray) -> np.ndarray:
+        """normalised score -> the return it stands for (the inverse of calling it)."""
+        return np.asarray(normalised, dtype=np.float64) * (self.best - self.random) + self.random
+
     def text(self) -> str:
         """How the scores were normalised, for the table's caption."""
         return f"normalised: {RANDOM_CHOICE} {self.random:.3f} = 0, {self.best_name} {self.best:.3f} = 1"
