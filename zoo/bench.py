@@ -114,7 +114,7 @@ def _library_or_random(path: str | None):
         return OptionLibrary.load(path), path
     cfg, hp = RoverConfig(), SkillHyperparams()
     rng = np.random.default_rng(0)
-    options = [skill_option(cfg, k, rng.normal(0, 1, n_params(layer_sizes(cfg, hp))), hp) for k in range(4)]
+    options = [skill_option(cfg, k, rng.normal(0, 1, n_params(layer_sizes(cfg, k, hp))), hp) for k in range(4)]
     return options, "random MLPs (no --library given)"
 
 
@@ -165,40 +165,42 @@ def bench_options(min_seconds: float, library: str | None) -> dict[tuple[str, in
 def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> None:
     """Quality of a skill library: reach rates, arrival times, scripted split hand-off."""
     from options_rl.envs.multi_rover.skills import training_starts
-    from options_rl.zoo.training.skill_eval import mean_arrival_step, reach_rate, run_skill, split_handoff_reward
+    from options_rl.zoo.training.skill_eval import mean_arrival_step, reach_rate, reachable_rovers, split_handoff_reward
 
     warm_up()
     options, source = _library_or_random(library)
     cfg = RoverConfig()
     rng = np.random.default_rng(seed)
-    hw, hh = cfg.world_width / 2, cfg.world_height / 2
     poi = np.asarray(cfg.poi_positions)
     types = np.asarray(cfg.poi_types)
     print(f"skills: {source}; {n_starts} start states x 8 rovers per row; T = {cfg.max_cycles}")
-    header = f"{'skill':<10s} {'start area':>10s} {'world':>7s} {'world*':>7s} {'crowded':>8s} {'arrival':>8s} {'optimum':>8s}"
+    header = (
+        f"{'skill':<10s} {'start area':>10s} {'world':>7s} {'world*':>7s} {'crowded':>8s} {'crowded*':>8s} "
+        f"{'arrival':>8s} {'optimum':>8s}"
+    )
     print(header)
+    reachable_share = []
     for kind, option in enumerate(options):
         area_pos = rng.uniform(-cfg.start_half_extent, cfg.start_half_extent, (n_starts, 8, 2))
         area_head = rng.uniform(-np.pi, np.pi, (n_starts, 8))
-        world_pos = rng.uniform([-hw, -hh], [hw, hh], (n_starts, 8, 2))
-        world_head = rng.uniform(-np.pi, np.pi, (n_starts, 8))
-        # world*: whole-world starts from which a straight drive (plus a half turn) arrives in time.
-        dist = np.linalg.norm(world_pos[..., None, :] - poi[types == kind], axis=-1).min(axis=-1)
-        budget = cfg.max_speed * (cfg.max_cycles - np.pi / cfg.max_turn) + cfg.obs_radius
-        reachable = dist <= budget  # [starts, rovers]
+        world_pos, world_head = training_starts(cfg, kind, n_starts, rng, crowded_fraction=0.0)
         crowd_pos, crowd_head = training_starts(cfg, kind, n_starts, rng, crowded_fraction=1.0)
+        world_ok = reachable_rovers(cfg, kind, world_pos, world_head)
+        crowd_ok = reachable_rovers(cfg, kind, crowd_pos, crowd_head)
+        reachable_share.append(world_ok.mean())
         area_dist = np.linalg.norm(area_pos[..., None, :] - poi[types == kind], axis=-1).min(axis=-1)
         optimum = float(np.maximum(np.ceil((area_dist - cfg.obs_radius) / cfg.max_speed), 1).mean())
-        world_inside = run_skill(cfg, option, kind, world_pos, world_head)[-1]
         print(
             f"{option.name:<10s} {reach_rate(cfg, option, kind, area_pos, area_head):>10.3f} "
-            f"{world_inside.mean():>7.3f} {world_inside[reachable].mean():>7.3f} "
+            f"{reach_rate(cfg, option, kind, world_pos, world_head):>7.3f} "
+            f"{reach_rate(cfg, option, kind, world_pos, world_head, world_ok):>7.3f} "
             f"{reach_rate(cfg, option, kind, crowd_pos, crowd_head):>8.3f} "
+            f"{reach_rate(cfg, option, kind, crowd_pos, crowd_head, crowd_ok):>8.3f} "
             f"{mean_arrival_step(cfg, option, kind, area_pos, area_head):>8.1f} {optimum:>8.1f}"
         )
     print(
-        "world* = the rovers of whole-world starts that can arrive in time "
-        f"({reachable.mean():.0%} of them); optimum = straight-line steps, no turning"
+        "* = of the rovers that steering straight for the POI brings inside in time "
+        f"({np.mean(reachable_share):.0%} of whole-world starts); optimum = straight-line steps, no turning"
     )
     print(
         f"scripted 4 + 4 split with these skills (switch at step 30), 500 episodes: "

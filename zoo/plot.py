@@ -121,7 +121,9 @@ def plot_fitness(path: Path, results: list[dict]) -> Path:
         ]
         ax_val.plot(*zip(*val), marker=".", label=f"type {r['kind']}")
     ax_fit.set(xlabel="generation", ylabel="best fitness (eq. 8, per step)", title="training fitness")
-    ax_val.set(xlabel="generation", ylabel="reach rate at T", title="validation of the elite", ylim=(0, 1))
+    ax_val.set(
+        xlabel="generation", ylabel="reach at T, of the reachable rovers", title="validation of the elite", ylim=(0, 1)
+    )
     ax_val.legend(fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path)

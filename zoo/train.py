@@ -54,11 +54,13 @@ def train_skills_command(args: argparse.Namespace) -> Path:
     if env_id != DEFAULT_ENV_ID:
         return train_domain_skills(args, env_id)
     from options_rl.zoo.plot import plot_fitness, write_fitness_csv
-    from options_rl.zoo.training.skill_training import SkillHyperparams, train_skills
+    from options_rl.zoo.training.skill_training import SkillHyperparams, skills_summary, train_skills
 
     hp_dict = load_hyperparams("skills", env_id, args.hyperparams)
-    if args.generations is not None:
-        hp_dict["generations"] = args.generations
+    if args.generations is not None:  # a fixed count: the quality gate evolves on only to --max-generations
+        hp_dict["generations"] = hp_dict["max_generations"] = args.generations
+    if args.max_generations is not None:
+        hp_dict["max_generations"] = args.max_generations
     if args.env_kwargs:
         hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **args.env_kwargs}
     hp = SkillHyperparams.from_dict(hp_dict)
@@ -75,9 +77,7 @@ def train_skills_command(args: argparse.Namespace) -> Path:
     library.save(run_dir / "skills.npz")
     write_fitness_csv(run_dir / "fitness.csv", results)
     plot_fitness(run_dir / "fitness.png", results)
-    reach = ", ".join(f"{r['validation_reach']:.3f}" for r in results)
-    secs = max(r["seconds"] for r in results)
-    print(f"skills: validation reach per type [{reach}], slowest skill {secs:.1f} s; wrote {run_dir / 'skills.npz'}")
+    print(skills_summary(results, hp) + f"; wrote {run_dir / 'skills.npz'}")
     return run_dir
 
 
@@ -300,7 +300,18 @@ def build_parser() -> argparse.ArgumentParser:
     skills.add_argument("-f", "--log-folder", default="logs")
     skills.add_argument("--seed", type=int, default=0)
     skills.add_argument("--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/skills.yml)")
-    skills.add_argument("--generations", type=positive_int, default=None, help="override the yaml's generations")
+    skills.add_argument(
+        "--generations",
+        type=positive_int,
+        default=None,
+        help="evolve each skill this many generations (the yaml's generations and max_generations)",
+    )
+    skills.add_argument(
+        "--max-generations",
+        type=positive_int,
+        default=None,
+        help="the quality gate's cap: a skill under the yaml's reach_goal evolves on up to this",
+    )
     skills.add_argument("--workers", type=positive_int, default=2, help="processes (the 4 skills are independent)")
     skills.add_argument("--no-progress", action="store_true")
     skills.set_defaults(run=train_skills_command)

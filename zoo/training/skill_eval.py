@@ -1,10 +1,11 @@
-"""Measures of evolved rover skills: reach rate, arrival time, and the scripted split hand-off."""
+"""Measures of evolved rover skills: reach rate (of all rovers, or of the rovers that can arrive
+in time), arrival time, and the scripted split hand-off."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig, scripted
 from options_rl.envs.multi_rover.skills import within_radius_of_type
 from options_rl.options import Option
 
@@ -23,9 +24,44 @@ def run_skill(
     return np.stack(inside)
 
 
-def reach_rate(config: RoverConfig, option: Option, kind: int, positions: np.ndarray, headings: np.ndarray) -> float:
-    """Fraction of rovers within the radius of a POI of type `kind` at the last step."""
-    return float(run_skill(config, option, kind, positions, headings)[-1].mean())
+def reachable_rovers(config: RoverConfig, kind: int, positions: np.ndarray, headings: np.ndarray) -> np.ndarray:
+    """[E, N] bool: the rovers that the true-state controller (steer straight for the nearest POI of
+    `kind`, `scripted.drive_to`) has within its radius at the last step, from starts [E, N, 2], [E, N].
+    A rover too far to arrive in `max_cycles` steps is no skill's failure: reach goals count these."""
+    core = BatchedRoverCore(config, n_envs=len(positions))
+    core.reset(positions=positions, headings=headings)
+    kinds = np.full(core.positions.shape[:2], kind)
+    info: dict = {}
+    for _ in range(config.max_cycles):
+        targets = scripted.nearest_poi_of_type(config, core.positions, kinds)
+        *_, info = core.step(scripted.drive_to(config, core.positions, core.headings, targets))
+    return within_radius_of_type(config, info["positions"], kind)
+
+
+def reach_rate(
+    config: RoverConfig,
+    option: Option,
+    kind: int,
+    positions: np.ndarray,
+    headings: np.ndarray,
+    among: np.ndarray | None = None,
+) -> float:
+    """Fraction of rovers within the radius of a POI of type `kind` at the last step.
+
+    Args:
+        config: the layout.
+        option: the skill every rover runs.
+        kind: its POI type.
+        positions: starts [E, N, 2].
+        headings: [E, N].
+        among: [E, N] bool, count only these rovers (e.g. `reachable_rovers`); all when None.
+    """
+    inside = run_skill(config, option, kind, positions, headings)[-1]
+    if among is None:
+        return float(inside.mean())
+    if not among.any():
+        raise ValueError("reach_rate: `among` selects no rover")
+    return float(inside[among].mean())
 
 
 def mean_arrival_step(
@@ -59,13 +95,11 @@ def reactive_split_reward(config: RoverConfig, options: list[Option], n_episodes
     """Mean global reward of the scripted split team using the skills (option k goes to POI
     type k): every step each rover runs the skill of its group's next type
     (`options_rl.envs.multi_rover.scripted.split_schedule_types`), reacting to the sequence's progress."""
-    from options_rl.envs.multi_rover.scripted import split_schedule_types
-
     core = BatchedRoverCore(config, n_envs=n_episodes)
     obs = core.reset(seed=seed)
     reward = np.zeros(n_episodes)
     for _ in range(config.max_cycles):
-        types = split_schedule_types(config, core.progress)  # [B, N]
+        types = scripted.split_schedule_types(config, core.progress)  # [B, N]
         every = np.stack([option.act_batch(obs) for option in options])  # [K, B, N, 2]
         actions = np.take_along_axis(every, types[None, :, :, None], axis=0)[0]
         obs, reward, *_ = core.step(actions)

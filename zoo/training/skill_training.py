@@ -4,6 +4,11 @@ One skill per POI type: every rover of the team runs the same candidate MLP, the
 is the thesis' eq. 8 (fraction of rovers within the radius of that type, averaged over
 steps), starts are random over the world or crowded at POIs of other types. The elite is
 validated every few generations on fixed starts; the best validated one becomes the skill.
+
+The quality gate: reach is counted among the rovers that can arrive in time
+(`skill_eval.reachable_rovers`); a skill whose best validated reach is under `reach_goal`
+after `generations` keeps evolving, up to `max_generations`. Each skill's reach is then
+measured on test starts that played no part in choosing it.
 """
 
 from __future__ import annotations
@@ -27,7 +32,9 @@ from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params
 from options_rl.validation import check_int, check_int_list, check_real
 from options_rl.zoo.runs.progress import progress_bar
-from options_rl.zoo.training.skill_eval import reach_rate
+from options_rl.zoo.training.skill_eval import reach_rate, reachable_rovers, run_skill
+
+SKILL_INPUTS = ("all_sensors", "own_type")
 
 
 @dataclass(frozen=True)
@@ -40,6 +47,10 @@ class SkillHyperparams:
     option_max_steps: int = 10
     validate_every: int = 10
     n_validation_envs: int = 128
+    reach_goal: float = 0.0
+    max_generations: int | None = None
+    n_test_envs: int = 1000
+    inputs: str = "all_sensors"
     evolution: EvolutionConfig = EvolutionConfig()
 
     def __post_init__(self) -> None:
@@ -52,14 +63,28 @@ class SkillHyperparams:
             ("option_max_steps", 1_000_000),
             ("validate_every", 1_000_000),
             ("n_validation_envs", 1_000_000),
+            ("n_test_envs", 1_000_000),
         ):
             object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, high))
+        if self.inputs not in SKILL_INPUTS:
+            raise ValueError(f"{label('inputs')}={self.inputs!r}: must be one of {SKILL_INPUTS}")
+        object.__setattr__(self, "reach_goal", check_real(label("reach_goal"), self.reach_goal, 0, 1))
+        cap = self.generations if self.max_generations is None else self.max_generations
+        cap = check_int(label("max_generations"), cap, 1, 10_000_000)
+        if cap < self.generations:
+            raise ValueError(f"{label('max_generations')}={cap}: must be >= generations ({self.generations})")
+        object.__setattr__(self, "max_generations", cap)
         object.__setattr__(self, "crowded_fraction", check_real(label("crowded_fraction"), self.crowded_fraction, 0, 1))
         object.__setattr__(self, "hidden_sizes", check_int_list(label("hidden_sizes"), self.hidden_sizes, 1, 4096))
         if not isinstance(self.env_kwargs, dict):
             raise ValueError(f"{label('env_kwargs')}={self.env_kwargs!r}: must be a mapping of RoverConfig fields")
         if not isinstance(self.evolution, EvolutionConfig):
             raise ValueError(f"{label('evolution')}={self.evolution!r}: must be a mapping of EvolutionConfig fields")
+
+    @property
+    def generation_cap(self) -> int:
+        """max_generations, set (to generations when not given) by the checks."""
+        return int(self.max_generations or self.generations)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SkillHyperparams:
@@ -74,13 +99,21 @@ class SkillHyperparams:
         return out
 
 
-def layer_sizes(config: RoverConfig, hp: SkillHyperparams) -> list[int]:
-    return [config.n_sensors, *hp.hidden_sizes, 2]
+def skill_inputs(config: RoverConfig, kind: int, hp: SkillHyperparams) -> list[int]:
+    """The observation indices the skill of `kind` reads: every sensor, or ("own_type") only
+    the four quadrant sensors of its own POI type."""
+    if hp.inputs == "own_type":
+        return arrival_sensor(config, kind)[0]
+    return list(range(config.n_sensors))
+
+
+def layer_sizes(config: RoverConfig, kind: int, hp: SkillHyperparams) -> list[int]:
+    return [len(skill_inputs(config, kind, hp)), *hp.hidden_sizes, 2]
 
 
 def skill_option(config: RoverConfig, kind: int, params: np.ndarray, hp: SkillHyperparams) -> Option:
     """Freeze evolved parameters into an Option that ends on arrival at a POI of `kind`."""
-    policy = MLPPolicy.from_flat(params, layer_sizes(config, hp), input_indices=range(config.n_sensors))
+    policy = MLPPolicy.from_flat(params, layer_sizes(config, kind, hp), input_indices=skill_inputs(config, kind, hp))
     indices, threshold = arrival_sensor(config, kind)
     return Option(
         policy, name=f"to_type_{kind}", max_steps=hp.option_max_steps, termination=SensorThreshold(indices, threshold)
@@ -88,25 +121,32 @@ def skill_option(config: RoverConfig, kind: int, params: np.ndarray, hp: SkillHy
 
 
 def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int, ticks: Any = None) -> dict[str, Any]:
-    """Evolve the skill for POI type `kind`. Returns its parameters and per-generation history."""
+    """Evolve the skill for POI type `kind`: `hp.generations`, then on while the best validated
+    reach (of the reachable rovers) is under `hp.reach_goal`, up to `hp.max_generations`.
+    Returns its parameters, validation and test reach, and per-generation history."""
     rng = np.random.default_rng([seed, kind])
     evo = hp.evolution
-    sizes = layer_sizes(config, hp)
+    sizes = layer_sizes(config, kind, hp)
     pop_size, per = evo.population_size, hp.envs_per_individual
     core = BatchedRoverCore(config, n_envs=pop_size * per)
     population = initial_population(n_params(sizes), evo, rng)
     val_pos, val_head = training_starts(
         config, kind, hp.n_validation_envs, np.random.default_rng([seed, kind, 1]), hp.crowded_fraction
     )
-    inputs = list(range(config.n_sensors))
+    val_reachable = reachable_rovers(config, kind, val_pos, val_head)
+    inputs = skill_inputs(config, kind, hp)
 
     def score(obs, reward, info):
         return type_reward(config, info["positions"], kind)
 
+    def validated(generation: int) -> bool:
+        return generation % hp.validate_every == 0 or generation + 1 in (hp.generations, hp.generation_cap)
+
     history: list[dict[str, float]] = []
     best = {"params": population[0].copy(), "validation": -1.0, "generation": -1}
     start = time.perf_counter()
-    for generation in range(hp.generations):
+    generation = 0
+    while generation < hp.generations or (best["validation"] < hp.reach_goal and generation < hp.generation_cap):
         pos, head = training_starts(config, kind, per, rng, hp.crowded_fraction)
         reset = {"positions": np.tile(pos, (pop_size, 1, 1)), "headings": np.tile(head, (pop_size, 1))}
         fitness = shared_policy_scores(core, population, sizes, score, input_indices=inputs, reset_kwargs=reset).mean(
@@ -119,14 +159,15 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
             "validation_reach": float("nan"),
             "seconds": time.perf_counter() - start,
         }
-        if generation % hp.validate_every == 0 or generation == hp.generations - 1:
+        if validated(generation):
             elite = population[int(np.argmax(fitness))]
-            reach = reach_rate(config, skill_option(config, kind, elite, hp), kind, val_pos, val_head)
+            reach = reach_rate(config, skill_option(config, kind, elite, hp), kind, val_pos, val_head, val_reachable)
             row["validation_reach"] = reach
             if reach > best["validation"]:
                 best = {"params": elite.copy(), "validation": reach, "generation": generation}
         history.append(row)
         population = next_generation(population, fitness, evo, rng)
+        generation += 1
         if ticks is not None:
             ticks.put(1)
     return {
@@ -134,9 +175,42 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         "params": best["params"],
         "validation_reach": best["validation"],
         "best_generation": best["generation"],
+        "generations": generation,
+        "test_reach": test_reach(config, skill_option(config, kind, best["params"], hp), kind, hp, seed),
         "history": history,
         "seconds": time.perf_counter() - start,
     }
+
+
+def test_reach(config: RoverConfig, option: Option, kind: int, hp: SkillHyperparams, seed: int) -> dict[str, float]:
+    """Reach of the skill on `hp.n_test_envs` starts from a stream no generation or validation
+    drew from: of all rovers and of the reachable ones (NaN if none is), from whole-world and from
+    crowded starts."""
+    rng = np.random.default_rng([seed, kind, 2])
+    out = {}
+    for label, crowded in (("world", 0.0), ("crowded", 1.0)):
+        pos, head = training_starts(config, kind, hp.n_test_envs, rng, crowded)
+        reachable = reachable_rovers(config, kind, pos, head)
+        inside = run_skill(config, option, kind, pos, head)[-1]
+        out[label] = float(inside.mean())
+        out[f"{label}_of_reachable"] = float(inside[reachable].mean()) if reachable.any() else float("nan")
+    return out
+
+
+def skills_summary(results: list[dict[str, Any]], hp: SkillHyperparams) -> str:
+    """One line: each skill's test reach of the reachable rovers (whole-world / crowded starts),
+    its generations, and the skills whose validated reach stayed under the goal."""
+    reach = ", ".join(
+        f"{r['test_reach']['world_of_reachable']:.3f}/{r['test_reach']['crowded_of_reachable']:.3f}" for r in results
+    )
+    line = (
+        f"skills: test reach of the reachable rovers per type (world/crowded) [{reach}], "
+        f"generations {[r['generations'] for r in results]}, slowest skill {max(r['seconds'] for r in results):.1f} s"
+    )
+    if hp.reach_goal > 0:
+        short = [f"to_type_{r['kind']}" for r in results if r["validation_reach"] < hp.reach_goal]
+        line += f"; under the validation goal {hp.reach_goal:g} at {hp.generation_cap}: {', '.join(short) or 'none'}"
+    return line
 
 
 def _evolve_worker(args: tuple) -> dict[str, Any]:
@@ -161,6 +235,8 @@ def train_skills(
                 try:
                     ticks.get(timeout=0.2)
                     bar.update(1)
+                    if bar.total is not None and bar.n > bar.total:  # the gate evolves a skill on
+                        bar.total = hp.generation_cap * len(kinds)
                 except queue.Empty:  # the manager's proxy re-raises the queue's own Empty
                     pass
         results = sorted(pending.get(), key=lambda r: r["kind"])
@@ -171,6 +247,9 @@ def train_skills(
         "seed": seed,
         "hyperparams": hp.to_dict(),
         "validation_reach": [r["validation_reach"] for r in results],
+        "test_reach": [r["test_reach"] for r in results],
+        "reach_goal": hp.reach_goal,
+        "generations": [r["generations"] for r in results],
         "best_generation": [r["best_generation"] for r in results],
         "seconds": [r["seconds"] for r in results],
     }

@@ -1,0 +1,81 @@
+"""Skill quality: reach counted among the rovers that can arrive in time, and the gate that
+evolves a skill on while it is under the reach goal."""
+
+import numpy as np
+import pytest
+
+from options_rl.envs.multi_rover import RoverConfig
+from options_rl.evolution import EvolutionConfig
+from options_rl.options import Option
+from options_rl.zoo.training import skill_training
+from options_rl.zoo.training.skill_eval import reach_rate, reachable_rovers
+from options_rl.zoo.training.skill_training import SkillHyperparams, evolve_skill
+
+# One rover, two POIs: type 0 at (4, 0), type 1 at (-4, 0); 10 steps of at most 0.5.
+TINY = RoverConfig(
+    n_rovers=1,
+    coupling=1,
+    max_cycles=10,
+    world_width=40,
+    world_height=8,
+    poi_positions=((4.0, 0.0), (-4.0, 0.0)),
+    poi_types=(0, 1),
+    n_poi_types=2,
+    sequence=(0, 1),
+)
+
+
+def starts(*xs: float) -> tuple[np.ndarray, np.ndarray]:
+    """One env per x: the rover at (x, 0) facing +x."""
+    return np.array([[[x, 0.0]] for x in xs]), np.zeros((len(xs), 1))
+
+
+def test_reachable_rovers_are_those_within_a_straight_drive_of_the_type():
+    # radius 2 and 10 steps of 0.5: from x = 4 - 2 - 5 = -3 the drive just arrives; from -6 it cannot
+    pos, head = starts(4.0, 0.0, -2.5, -6.0, 19.0)
+    assert reachable_rovers(TINY, 0, pos, head)[:, 0].tolist() == [True, True, True, False, False]
+
+
+def test_reach_counts_only_the_rovers_given():
+    standing = Option(lambda obs: np.zeros(2), name="stand")
+    pos, head = starts(4.0, 5.0, 0.0, -6.0)  # inside, inside, reachable but standing outside, unreachable
+    assert reach_rate(TINY, standing, 0, pos, head) == pytest.approx(2 / 4)
+    among = reachable_rovers(TINY, 0, pos, head)
+    assert reach_rate(TINY, standing, 0, pos, head, among) == pytest.approx(2 / 3)
+    with pytest.raises(ValueError, match="selects no rover"):
+        reach_rate(TINY, standing, 0, pos, head, np.zeros_like(among))
+
+
+GATE = dict(
+    envs_per_individual=2,
+    hidden_sizes=(4,),
+    validate_every=2,
+    n_validation_envs=8,
+    n_test_envs=8,
+    evolution=EvolutionConfig(population_size=4),
+)
+
+
+def test_the_gate_evolves_on_until_the_goal_or_the_cap(monkeypatch):
+    no_gate = evolve_skill(TINY, 0, SkillHyperparams(generations=3, **GATE), seed=0)
+    assert no_gate["generations"] == 3 and len(no_gate["history"]) == 3
+
+    capped = evolve_skill(TINY, 0, SkillHyperparams(generations=3, max_generations=7, reach_goal=1.0, **GATE), seed=0)
+    if capped["validation_reach"] < 1.0:  # a random 4-unit MLP that reaches every rover is not impossible
+        assert capped["generations"] == 7
+    validated = [row["generation"] for row in capped["history"] if not np.isnan(row["validation_reach"])]
+    assert validated[-1] == capped["generations"] - 1  # the last generation is always validated
+
+    reaches = iter([0.5, 0.5, 0.97, 0.2, 0.2])  # validations at generations 0, 2, 4, 6, ...
+    monkeypatch.setattr(skill_training, "reach_rate", lambda *args: next(reaches))
+    met = evolve_skill(TINY, 0, SkillHyperparams(generations=3, max_generations=20, reach_goal=0.95, **GATE), seed=0)
+    assert met["generations"] == 5 and met["best_generation"] == 4 and met["validation_reach"] == 0.97
+    assert set(met["test_reach"]) == {"world", "world_of_reachable", "crowded", "crowded_of_reachable"}
+
+
+def test_a_cap_under_the_generations_is_named():
+    with pytest.raises(ValueError, match=r"max_generations=5: must be >= generations \(10\)"):
+        SkillHyperparams(generations=10, max_generations=5)
+    with pytest.raises(ValueError, match="reach_goal"):
+        SkillHyperparams(reach_goal=1.5)
+    assert SkillHyperparams(generations=10).max_generations == 10
