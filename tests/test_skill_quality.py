@@ -67,7 +67,7 @@ def test_the_gate_evolves_on_until_the_goal_or_the_cap(monkeypatch):
     assert validated[-1] == capped["generations"] - 1  # the last generation is always validated
 
     reaches = iter([0.5, 0.5, 0.97, 0.2, 0.2])  # validations at generations 0, 2, 4, 6, ...
-    monkeypatch.setattr(skill_training, "reach_rate", lambda *args: next(reaches))
+    monkeypatch.setattr(skill_training, "worst_part_reach", lambda *args: next(reaches))
     met = evolve_skill(TINY, 0, SkillHyperparams(generations=3, max_generations=20, reach_goal=0.95, **GATE), seed=0)
     assert met["generations"] == 5 and met["best_generation"] == 4 and met["validation_reach"] == 0.97
     assert set(met["test_reach"]) == {"world", "world_of_reachable", "crowded", "crowded_of_reachable"}
@@ -79,3 +79,39 @@ def test_a_cap_under_the_generations_is_named():
     with pytest.raises(ValueError, match="reach_goal"):
         SkillHyperparams(reach_goal=1.5)
     assert SkillHyperparams(generations=10).max_generations == 10
+
+
+def test_an_own_type_skill_reads_only_its_types_sensors():
+    from options_rl.envs.multi_rover import MultiRoverParallelEnv
+    from options_rl.options.mlp import n_params
+    from options_rl.zoo.training.skill_training import layer_sizes, skill_option
+
+    config = RoverConfig()
+    hp = SkillHyperparams(inputs="own_type")
+    assert layer_sizes(config, 2, hp) == [4, 16, 2]
+    option = skill_option(config, 2, np.random.default_rng(0).normal(0, 2, n_params(layer_sizes(config, 2, hp))), hp)
+    obs = np.random.default_rng(1).uniform(0, 1, (5, MultiRoverParallelEnv(config).observation_space("rover_0").shape[0]))
+    changed = obs.copy()
+    changed[:, :8] = 0.0  # types 0 and 1
+    changed[:, 12:] = 0.0  # type 3, the rovers and the progress one-hot
+    np.testing.assert_array_equal(option.act_batch(obs), option.act_batch(changed))
+    changed[:, 9] += 0.5  # one of type 2's own
+    assert not np.allclose(option.act_batch(obs), option.act_batch(changed))
+    with pytest.raises(ValueError, match="inputs='every'"):
+        SkillHyperparams(inputs="every")
+
+
+def test_the_gate_asks_every_part_of_the_starts_to_meet_the_goal():
+    from options_rl.zoo.training.skill_training import worst_part_reach
+
+    standing = Option(lambda obs: np.zeros(2), name="stand")
+    pos, head = starts(4.0, 5.0, 4.5, 0.0, -1.0)  # part one: 3 of 3 inside; part two: 0 of 2
+    reachable = reachable_rovers(TINY, 0, pos, head)
+    assert worst_part_reach(TINY, standing, 0, pos, head, reachable, [slice(0, 3)]) == 1.0
+    assert worst_part_reach(TINY, standing, 0, pos, head, reachable, [slice(0, 3), slice(3, None)]) == 0.0
+
+
+def test_a_type_no_rover_can_reach_in_time_is_named():
+    far = RoverConfig(**{**TINY.to_dict(), "max_cycles": 1, "world_width": 400})
+    with pytest.raises(ValueError, match="to_type_1: from none of the 8 validation starts"):
+        evolve_skill(far, 1, SkillHyperparams(generations=1, **GATE), seed=0)

@@ -5,10 +5,13 @@ MultiRover-v0:
   generations: 1000
   envs_per_individual: 8          # start states per individual per generation (shared by all)
   crowded_fraction: 0.25          # share of starts with the team crowded at a POI of another type
+  inputs: own_type                # each skill reads its own type's four sensors (all_sensors: every sensor)
   hidden_sizes: [16]
   option_max_steps: 10            # the selector's decision period
   validate_every: 10              # generations between validations of the elite
   n_validation_envs: 128
+  reach_goal: 0.95                # quality gate: reach of the reachable rovers, whole-world and crowded starts each
+  max_generations: 3000           # a skill under the goal after `generations` evolves on up to this
   evolution:                      # options_rl.evolution.EvolutionConfig
     population_size: 50
     mutation_prob: 0.1

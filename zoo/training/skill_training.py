@@ -32,7 +32,7 @@ from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params
 from options_rl.validation import check_int, check_int_list, check_real
 from options_rl.zoo.runs.progress import progress_bar
-from options_rl.zoo.training.skill_eval import reach_rate, reachable_rovers, run_skill
+from options_rl.zoo.training.skill_eval import reachable_rovers, run_skill
 
 SKILL_INPUTS = ("all_sensors", "own_type")
 
@@ -134,6 +134,14 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         config, kind, hp.n_validation_envs, np.random.default_rng([seed, kind, 1]), hp.crowded_fraction
     )
     val_reachable = reachable_rovers(config, kind, val_pos, val_head)
+    if not val_reachable.any():
+        raise ValueError(
+            f"skill to_type_{kind}: from none of the {hp.n_validation_envs} validation starts can a rover "
+            f"arrive within max_cycles={config.max_cycles} steps"
+        )
+    n_crowded = int(round(hp.crowded_fraction * hp.n_validation_envs))  # training_starts puts them last
+    n_world = hp.n_validation_envs - n_crowded
+    val_parts = [part for part, size in ((slice(0, n_world), n_world), (slice(n_world, None), n_crowded)) if size]
     inputs = skill_inputs(config, kind, hp)
 
     def score(obs, reward, info):
@@ -161,7 +169,8 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         }
         if validated(generation):
             elite = population[int(np.argmax(fitness))]
-            reach = reach_rate(config, skill_option(config, kind, elite, hp), kind, val_pos, val_head, val_reachable)
+            option = skill_option(config, kind, elite, hp)
+            reach = worst_part_reach(config, option, kind, val_pos, val_head, val_reachable, val_parts)
             row["validation_reach"] = reach
             if reach > best["validation"]:
                 best = {"params": elite.copy(), "validation": reach, "generation": generation}
@@ -180,6 +189,21 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         "history": history,
         "seconds": time.perf_counter() - start,
     }
+
+
+def worst_part_reach(
+    config: RoverConfig,
+    option: Option,
+    kind: int,
+    positions: np.ndarray,
+    headings: np.ndarray,
+    reachable: np.ndarray,
+    parts: list[slice],
+) -> float:
+    """The lowest reach, among the reachable rovers, over the parts (env slices) of the starts
+    [E, N, 2]: whole-world and crowded starts must each meet the goal, not only their mix."""
+    inside = run_skill(config, option, kind, positions, headings)[-1]
+    return min(float(inside[part][reachable[part]].mean()) for part in parts if reachable[part].any())
 
 
 def test_reach(config: RoverConfig, option: Option, kind: int, hp: SkillHyperparams, seed: int) -> dict[str, float]:
