@@ -90,7 +90,9 @@ def test_an_own_type_skill_reads_only_its_types_sensors():
     hp = SkillHyperparams(inputs="own_type")
     assert layer_sizes(config, 2, hp) == [4, 16, 2]
     option = skill_option(config, 2, np.random.default_rng(0).normal(0, 2, n_params(layer_sizes(config, 2, hp))), hp)
-    obs = np.random.default_rng(1).uniform(0, 1, (5, MultiRoverParallelEnv(config).observation_space("rover_0").shape[0]))
+    obs = np.random.default_rng(1).uniform(
+        0, 1, (5, MultiRoverParallelEnv(config).observation_space("rover_0").shape[0])
+    )
     changed = obs.copy()
     changed[:, :8] = 0.0  # types 0 and 1
     changed[:, 12:] = 0.0  # type 3, the rovers and the progress one-hot
