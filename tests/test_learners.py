@@ -8,7 +8,7 @@ from gymnasium import spaces
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, PrioritizedOptionReplayBuffer, SelectorConfig
 from options_rl.learners.algorithms.losses import hysteretic_weights
-from options_rl.learners.data.buffers import SumTree
+from options_rl.learners.data.prioritized import SumTree
 from options_rl.learners.networks.q_networks import StackedQNetwork
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_wrappers import rover_skills

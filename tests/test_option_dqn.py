@@ -9,7 +9,7 @@ import torch
 from gymnasium import spaces
 
 from options_rl.learners.algorithms.option_dqn import OptionDQN
-from options_rl.learners.data.buffers import OptionReplayBuffer
+from options_rl.learners.data.option_buffer import OptionReplayBuffer
 from options_rl.options import Option
 from options_rl.wrappers import OptionWrapper
 from tests.tiny_envs import StepLine, move_right

@@ -13,7 +13,8 @@ from options_rl.learners.acting.evaluation import evaluate_selectors
 from options_rl.learners.algorithms.learner_base import NonFiniteTrainingError
 from options_rl.learners.algorithms.option_dqn import OptionDQN
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.data.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer
+from options_rl.learners.data.option_buffer import OptionReplayBuffer
+from options_rl.learners.data.prioritized import PrioritizedOptionReplayBuffer
 from options_rl.learners.seed_batching.seed_batch import SeedBatch
 from options_rl.learners.selectors import OptionSelectors
 

@@ -13,7 +13,9 @@ from options_rl.learners.algorithms.learner_base import GradientLearner
 from options_rl.learners.algorithms.leniency import LeniencyTable
 from options_rl.learners.algorithms.losses import hysteretic_weights, mean_weighted_loss, target_copy_due
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.data.buffers import OptionReplayBuffer, PrioritizedOptionReplayBuffer, stacked_rows
+from options_rl.learners.data.option_buffer import OptionReplayBuffer
+from options_rl.learners.data.prioritized import PrioritizedOptionReplayBuffer
+from options_rl.learners.data.ring import stacked_rows
 from options_rl.learners.data.transitions import AgentTransitions, TeamTransitions
 from options_rl.learners.networks.q_networks import StackedQNetwork
 

@@ -12,7 +12,7 @@ from options_rl.learners.acting.exploration import masked_max
 from options_rl.learners.algorithms.learner_base import GradientLearner
 from options_rl.learners.algorithms.losses import hysteretic_weights, mean_weighted_loss
 from options_rl.learners.config import SelectorConfig
-from options_rl.learners.data.buffers import JointReplayBuffer
+from options_rl.learners.data.joint_buffer import JointReplayBuffer
 from options_rl.learners.data.transitions import AgentTransitions, TeamTransitions
 from options_rl.learners.networks.mixers import QMixer, VDNMixer
 from options_rl.learners.networks.q_networks import StackedQNetwork

@@ -14,7 +14,7 @@ from typing import Any
 
 from stable_baselines3 import DQN
 
-from options_rl.learners.data.buffers import OptionReplayBuffer
+from options_rl.learners.data.option_buffer import OptionReplayBuffer
 
 
 class OptionDQN(DQN):

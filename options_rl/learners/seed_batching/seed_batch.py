@@ -32,8 +32,9 @@ from options_rl.learners.algorithms.independent import IndependentLearner, gathe
 from options_rl.learners.algorithms.learner_base import check_finite_loss
 from options_rl.learners.algorithms.losses import mean_weighted_loss, target_copy_due
 from options_rl.learners.algorithms.mixing import MixingLearner, team_losses, team_td
-from options_rl.learners.data.buffers import JointReplayBuffer, stacked_rows
 from options_rl.learners.data.collector import BatchRecord
+from options_rl.learners.data.joint_buffer import JointReplayBuffer
+from options_rl.learners.data.ring import stacked_rows
 from options_rl.learners.networks.mixers import QMixer, VDNMixer
 from options_rl.learners.networks.q_networks import StackedQNetwork
 from options_rl.learners.seed_batching.seed_stacking import (

@@ -1,0 +1,83 @@
+"""The joint buffer of team samples for value mixers (VDN, QMIX)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from options_rl.learners.data.ring import ring_restore, ring_state
+
+
+class JointReplayBuffer:
+    """Team samples for value mixers: every agent's (observation at its last decision, running
+    option) at a decision point, which agents were still in the episode, the global state then,
+    and the team's return from there on."""
+
+    def __init__(self, capacity: int, n_agents: int, obs_dim: int, state_dim: int) -> None:
+        self.capacity = capacity
+        self.observations = np.zeros((capacity, n_agents, obs_dim), dtype=np.float32)
+        self.actions = np.zeros((capacity, n_agents), dtype=np.int64)
+        self.states = np.zeros((capacity, state_dim), dtype=np.float32)
+        self.returns = np.zeros(capacity, dtype=np.float32)
+        self.alive = np.ones((capacity, n_agents), dtype=bool)
+        self.pos, self.full = 0, False
+
+    def size(self) -> int:
+        return self.capacity if self.full else self.pos
+
+    @property
+    def buffer_size(self) -> int:
+        """The capacity, under the name SB3's buffers give it."""
+        return self.capacity
+
+    ARRAYS = ("observations", "actions", "states", "returns", "alive")
+    REBUILT = ("observations", "states")  # what a replay log rebuilds (replay_log.py)
+
+    def extend(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        states: np.ndarray,
+        returns: np.ndarray,
+        alive: np.ndarray | None = None,
+    ) -> None:
+        """Append M samples (obs [M, N, D], actions [M, N], states [M, S], returns [M], alive
+        [M, N] bool, None: everyone); more than the capacity go in as consecutive chunks (the
+        ring keeps the newest)."""
+        m = len(returns)
+        if alive is None:
+            alive = np.ones(actions.shape, dtype=bool)
+        if m > self.capacity:
+            for lo in range(0, m, self.capacity):
+                hi = lo + self.capacity
+                self.extend(obs[lo:hi], actions[lo:hi], states[lo:hi], returns[lo:hi], alive[lo:hi])
+            return
+        slots = (self.pos + np.arange(m)) % self.capacity
+        self.observations[slots], self.actions[slots] = obs, actions
+        self.states[slots], self.returns[slots] = states, returns
+        self.alive[slots] = alive
+        self.full = self.full or self.pos + m >= self.capacity
+        self.pos = int((self.pos + m) % self.capacity)
+
+    def arrays(self, inds: np.ndarray) -> dict[str, np.ndarray]:
+        """The samples at slots inds [M]: observations [M, N, D], actions [M, N], states [M, S],
+        returns [M], alive [M, N]."""
+        return {key: getattr(self, key)[inds] for key in self.ARRAYS}
+
+    def adopt(self, arrays: dict[str, np.ndarray]) -> None:
+        """Hold the buffer in `arrays` (one per ARRAYS name, views of a larger array, e.g. every
+        seed's), which must already hold its contents."""
+        for key in self.ARRAYS:
+            setattr(self, key, arrays[key])
+
+    def state(self, rebuilt: bool = False) -> dict[str, np.ndarray]:
+        """The filled rows (with `rebuilt`, none of the REBUILT fields) and the ring position."""
+        skip = self.REBUILT if rebuilt else ()
+        return ring_state(self, tuple(k for k in self.ARRAYS if k not in skip), self.size())
+
+    def restore(self, state: dict[str, np.ndarray], rebuilt: bool = False) -> None:
+        """Inverse of `state` (the REBUILT fields, with `rebuilt`, are left as they are). A
+        checkpoint from before the alive mask was kept restores as everyone alive, as it trained."""
+        skip = self.REBUILT if rebuilt else ()
+        if "alive" not in state and "returns" in state:
+            state = {**state, "alive": np.ones((len(state["returns"]), self.alive.shape[1]), dtype=bool)}
+        ring_restore(self, tuple(k for k in self.ARRAYS if k not in skip), state, self.capacity, "joint buffer")
