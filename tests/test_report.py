@@ -165,3 +165,15 @@ def test_a_bad_task_is_refused_by_name():
         get_task("no_such_task")
     with pytest.raises(ValueError, match="coupling"):
         Task("bad", "", "own", {"coupling": 99})
+
+
+def test_the_suite_bounds_name_the_weakest_skill():
+    from options_rl.envs.multi_rover import RoverConfig
+    from options_rl.options import Option
+    from options_rl.zoo.task_suite import scripted_bounds
+
+    standing = [Option(lambda obs: np.zeros(2), name=f"stand_{k}") for k in range(4)]
+    bounds = scripted_bounds(RoverConfig(), standing, n_episodes=50)
+    assert bounds["split_skills"] == 0.0
+    assert bounds["weakest_crowded_reach"] == 0.0  # a crowd at another type never stands inside this one
+    assert 0.0 < bounds["weakest_world_reach"] < 0.1  # only the rovers that start inside

@@ -79,8 +79,10 @@ def scripted_bounds(
     config: RoverConfig, options: list | None = None, n_episodes: int = BOUND_EPISODES, seed: int = BOUND_SEED
 ) -> dict[str, float]:
     """Mean global reward of the scripted teams: the split on the true state, the split with
-    the skills (when given) and all rovers together on the true state."""
-    from options_rl.zoo.training.skill_eval import reactive_split_reward
+    the skills (when given; option k goes to POI type k) and all rovers together on the true
+    state; and the weakest skill's reach of the rovers that can arrive in time, from
+    whole-world and from crowded starts (n_episodes of each per skill)."""
+    from options_rl.zoo.training.skill_eval import reach_by_start_kind, reactive_split_reward
 
     out = {
         "split_true_state": _scripted_reward(config, scripted.split_schedule_types, n_episodes, seed),
@@ -88,6 +90,12 @@ def scripted_bounds(
     }
     if options is not None:
         out["split_skills"] = reactive_split_reward(config, options, n_episodes, seed)
+        reach = [
+            reach_by_start_kind(config, options[kind], kind, n_episodes, np.random.default_rng([seed, kind]))
+            for kind in range(config.n_poi_types)
+        ]
+        out["weakest_world_reach"] = float(np.nanmin([r["world_of_reachable"] for r in reach]))
+        out["weakest_crowded_reach"] = float(np.nanmin([r["crowded_of_reachable"] for r in reach]))
     return out
 
 
@@ -96,14 +104,19 @@ def bounds_table(bounds: dict[str, dict[str, float]], tasks: dict[str, Task]) ->
         f"Scripted teams per task, mean global reward over {BOUND_EPISODES:,} seeded episodes "
         "(`options-rl task-suite`).",
         "",
-        "| task | what changes | split, true state | split, the task's skills | all together |",
-        "|---|---|---:|---:|---:|",
+        "The weakest skill's reach counts the rovers that steering straight for the nearest POI of its "
+        "type brings inside in time, from whole-world and from crowded starts.",
+        "",
+        "| task | what changes | split, true state | split, the task's skills | all together "
+        "| weakest skill's reach, world / crowded |",
+        "|---|---|---:|---:|---:|---:|",
     ]
     for name, b in bounds.items():
         skills = f"{b['split_skills']:.3f}" if "split_skills" in b else "-"
+        reach = f"{b['weakest_world_reach']:.3f} / {b['weakest_crowded_reach']:.3f}" if "split_skills" in b else "-"
         lines.append(
             f"| {name} | {tasks[name].description} | {b['split_true_state']:.3f} | {skills} | "
-            f"{b['together_true_state']:.3f} |"
+            f"{b['together_true_state']:.3f} | {reach} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig, scripted
-from options_rl.envs.multi_rover.skills import within_radius_of_type
+from options_rl.envs.multi_rover.skills import training_starts, within_radius_of_type
 from options_rl.options import Option
 
 
@@ -62,6 +62,22 @@ def reach_rate(
     if not among.any():
         raise ValueError("reach_rate: `among` selects no rover")
     return float(inside[among].mean())
+
+
+def reach_by_start_kind(
+    config: RoverConfig, option: Option, kind: int, n_envs: int, rng: np.random.Generator
+) -> dict[str, float]:
+    """Reach of the skill of `kind` on n_envs whole-world and n_envs crowded starts drawn from
+    `rng` (`training_starts`): {"world", "crowded"} of all rovers and {"world_of_reachable",
+    "crowded_of_reachable"} of the rovers that can arrive in time (NaN where none can)."""
+    out = {}
+    for label, crowded in (("world", 0.0), ("crowded", 1.0)):
+        positions, headings = training_starts(config, kind, n_envs, rng, crowded)
+        reachable = reachable_rovers(config, kind, positions, headings)
+        inside = run_skill(config, option, kind, positions, headings)[-1]
+        out[label] = float(inside.mean())
+        out[f"{label}_of_reachable"] = float(inside[reachable].mean()) if reachable.any() else float("nan")
+    return out
 
 
 def mean_arrival_step(

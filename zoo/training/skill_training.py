@@ -32,7 +32,7 @@ from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params
 from options_rl.validation import check_int, check_int_list, check_real
 from options_rl.zoo.runs.progress import progress_bar
-from options_rl.zoo.training.skill_eval import reachable_rovers, run_skill
+from options_rl.zoo.training.skill_eval import reach_by_start_kind, reachable_rovers, run_skill
 
 SKILL_INPUTS = ("all_sensors", "own_type")
 
@@ -185,7 +185,13 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         "validation_reach": best["validation"],
         "best_generation": best["generation"],
         "generations": generation,
-        "test_reach": test_reach(config, skill_option(config, kind, best["params"], hp), kind, hp, seed),
+        "test_reach": reach_by_start_kind(  # a stream no generation or validation drew from
+            config,
+            skill_option(config, kind, best["params"], hp),
+            kind,
+            hp.n_test_envs,
+            np.random.default_rng([seed, kind, 2]),
+        ),
         "history": history,
         "seconds": time.perf_counter() - start,
     }
@@ -204,21 +210,6 @@ def worst_part_reach(
     [E, N, 2]: whole-world and crowded starts must each meet the goal, not only their mix."""
     inside = run_skill(config, option, kind, positions, headings)[-1]
     return min(float(inside[part][reachable[part]].mean()) for part in parts if reachable[part].any())
-
-
-def test_reach(config: RoverConfig, option: Option, kind: int, hp: SkillHyperparams, seed: int) -> dict[str, float]:
-    """Reach of the skill on `hp.n_test_envs` starts from a stream no generation or validation
-    drew from: of all rovers and of the reachable ones (NaN if none is), from whole-world and from
-    crowded starts."""
-    rng = np.random.default_rng([seed, kind, 2])
-    out = {}
-    for label, crowded in (("world", 0.0), ("crowded", 1.0)):
-        pos, head = training_starts(config, kind, hp.n_test_envs, rng, crowded)
-        reachable = reachable_rovers(config, kind, pos, head)
-        inside = run_skill(config, option, kind, pos, head)[-1]
-        out[label] = float(inside.mean())
-        out[f"{label}_of_reachable"] = float(inside[reachable].mean()) if reachable.any() else float("nan")
-    return out
 
 
 def skills_summary(results: list[dict[str, Any]], hp: SkillHyperparams) -> str:
