@@ -99,6 +99,10 @@ def test_an_own_type_skill_reads_only_its_types_sensors():
     np.testing.assert_array_equal(option.act_batch(obs), option.act_batch(changed))
     changed[:, 9] += 0.5  # one of type 2's own
     assert not np.allclose(option.act_batch(obs), option.act_batch(changed))
+    from options_rl.zoo.training.skill_training import skill_inputs
+
+    assert skill_inputs(config, 2, SkillHyperparams(inputs="own_type_and_rovers")) == [8, 9, 10, 11, 16, 17, 18, 19]
+    assert skill_inputs(config, 2, SkillHyperparams(inputs="all_sensors")) == list(range(20))
     with pytest.raises(ValueError, match="inputs='every'"):
         SkillHyperparams(inputs="every")
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
+from options_rl.envs.multi_rover.config import N_QUADRANTS
 from options_rl.envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv
 from options_rl.envs.multi_rover.skills import arrival_sensor, training_starts, type_reward
 from options_rl.evolution import EvolutionConfig, initial_population, next_generation
@@ -34,7 +35,7 @@ from options_rl.validation import check_int, check_int_list, check_real
 from options_rl.zoo.runs.progress import progress_bar
 from options_rl.zoo.training.skill_eval import reach_by_start_kind, reachable_rovers, run_skill
 
-SKILL_INPUTS = ("all_sensors", "own_type")
+SKILL_INPUTS = ("all_sensors", "own_type", "own_type_and_rovers")
 
 
 @dataclass(frozen=True)
@@ -100,11 +101,12 @@ class SkillHyperparams:
 
 
 def skill_inputs(config: RoverConfig, kind: int, hp: SkillHyperparams) -> list[int]:
-    """The observation indices the skill of `kind` reads: every sensor, or ("own_type") only
-    the four quadrant sensors of its own POI type."""
-    if hp.inputs == "own_type":
-        return arrival_sensor(config, kind)[0]
-    return list(range(config.n_sensors))
+    """The observation indices the skill of `kind` reads: every sensor, only the four quadrant
+    sensors of its own POI type ("own_type"), or those and the four rover sensors."""
+    if hp.inputs == "all_sensors":
+        return list(range(config.n_sensors))
+    rovers = list(range(N_QUADRANTS * config.n_poi_types, config.n_sensors))
+    return arrival_sensor(config, kind)[0] + (rovers if hp.inputs == "own_type_and_rovers" else [])
 
 
 def layer_sizes(config: RoverConfig, kind: int, hp: SkillHyperparams) -> list[int]:
