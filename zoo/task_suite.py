@@ -68,10 +68,7 @@ def get_task(name: str, env_id: str = ENV_ID) -> Task:
 def _scripted_reward(config: RoverConfig, schedule: Any, n_episodes: int, seed: int) -> float:
     core = BatchedRoverCore(config, n_envs=n_episodes)
     core.reset(seed=seed)
-    reward = np.zeros(n_episodes)
-    for _ in range(config.max_cycles):
-        targets = scripted.nearest_poi_of_type(config, core.positions, schedule(config, core.progress))
-        _, reward, *_ = core.step(scripted.drive_to(config, core.positions, core.headings, targets))
+    reward, _ = scripted.drive_episode(config, core, schedule)
     return float(reward.mean())
 
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
 from options_rl.envs.multi_rover.config import RoverConfig
@@ -33,6 +36,17 @@ def drive_to(
     speed = np.clip(np.cos(bearing), 0.0, 1.0) * np.clip(distance / config.max_speed, 0.0, 1.0)
     speed = np.where(distance <= stop_within, 0.0, speed)
     return np.stack([speed, turn], axis=-1)
+
+
+def drive_episode(config: RoverConfig, core: Any, schedule: Callable[[RoverConfig, np.ndarray], np.ndarray]) -> tuple:
+    """Step a reset BatchedRoverCore for `max_cycles` steps, every rover driving (`drive_to`) to
+    the nearest POI of the type schedule(config, progress [B]) -> [B, N] names; returns the last
+    step's (reward [B], info)."""
+    reward, info = np.zeros(core.n_envs), {}
+    for _ in range(config.max_cycles):
+        targets = nearest_poi_of_type(config, core.positions, schedule(config, core.progress))
+        _, reward, *_, info = core.step(drive_to(config, core.positions, core.headings, targets))
+    return reward, info
 
 
 def split_groups(config: RoverConfig) -> np.ndarray:

@@ -24,6 +24,11 @@ def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.nda
     return within_radius_of_type(config, positions, kind).mean(axis=-1)
 
 
+def n_crowded_starts(n_envs: int, crowded_fraction: float) -> int:
+    """How many of `training_starts`' n_envs starts are crowded (they come last)."""
+    return int(round(crowded_fraction * n_envs))
+
+
 def training_starts(
     config: RoverConfig,
     kind: int,
@@ -41,7 +46,7 @@ def training_starts(
     n = config.n_rovers
     hw, hh = config.world_width / 2, config.world_height / 2
     positions = rng.uniform([-hw, -hh], [hw, hh], size=(n_envs, n, 2))
-    n_crowded = int(round(crowded_fraction * n_envs))
+    n_crowded = n_crowded_starts(n_envs, crowded_fraction)
     poi = np.asarray(config.poi_positions)
     others = np.flatnonzero(np.asarray(config.poi_types) != kind)
     if n_crowded and len(others):

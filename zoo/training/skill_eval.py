@@ -30,11 +30,8 @@ def reachable_rovers(config: RoverConfig, kind: int, positions: np.ndarray, head
     A rover too far to arrive in `max_cycles` steps is no skill's failure: reach goals count these."""
     core = BatchedRoverCore(config, n_envs=len(positions))
     core.reset(positions=positions, headings=headings)
-    kinds = np.full(core.positions.shape[:2], kind)
-    info: dict = {}
-    for _ in range(config.max_cycles):
-        targets = scripted.nearest_poi_of_type(config, core.positions, kinds)
-        *_, info = core.step(scripted.drive_to(config, core.positions, core.headings, targets))
+    kinds = np.full(positions.shape[:2], kind)
+    _, info = scripted.drive_episode(config, core, lambda config, progress: kinds)
     return within_radius_of_type(config, info["positions"], kind)
 
 

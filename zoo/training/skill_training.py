@@ -26,7 +26,7 @@ from options_rl.config_utils import dataclass_from_dict
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.envs.multi_rover.config import N_QUADRANTS
 from options_rl.envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv
-from options_rl.envs.multi_rover.skills import arrival_sensor, training_starts, type_reward
+from options_rl.envs.multi_rover.skills import arrival_sensor, n_crowded_starts, training_starts, type_reward
 from options_rl.evolution import EvolutionConfig, initial_population, next_generation
 from options_rl.evolution.rollouts import shared_policy_scores
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
@@ -141,7 +141,7 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
             f"skill to_type_{kind}: from none of the {hp.n_validation_envs} validation starts can a rover "
             f"arrive within max_cycles={config.max_cycles} steps"
         )
-    n_crowded = int(round(hp.crowded_fraction * hp.n_validation_envs))  # training_starts puts them last
+    n_crowded = n_crowded_starts(hp.n_validation_envs, hp.crowded_fraction)
     n_world = hp.n_validation_envs - n_crowded
     val_parts = [part for part, size in ((slice(0, n_world), n_world), (slice(n_world, None), n_crowded)) if size]
     inputs = skill_inputs(config, kind, hp)
