@@ -9,7 +9,7 @@ MultiRover-v0:
   hidden_sizes: [16]
   option_max_steps: 10            # the selector's decision period
   validate_every: 10              # generations between validations of the elite
-  n_validation_envs: 128
+  n_validation_envs: 512          # 128 of them crowded: the gate measures a 0.95 reach on enough starts to see 0.94
   reach_goal: 0.95                # quality gate: reach of the reachable rovers, whole-world and crowded starts each
   max_generations: 3000           # a skill under the goal after `generations` evolves on up to this
   evolution:                      # options_rl.evolution.EvolutionConfig
