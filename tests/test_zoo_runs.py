@@ -225,13 +225,19 @@ def test_ablation_runs_variants_and_reports_across_folders(library, tmp_path):
 
 
 @pytest.mark.slow
-def test_benchmarks_print_their_tables(library, capsys):
+def test_benchmarks_print_their_tables(library, capsys, tmp_path):
     from options_rl.zoo import bench
 
     env_rates = bench.main(["env", "--seconds", "0.05"])
     option_rates = bench.main(["options", "--seconds", "0.05", "--library", str(library)])
-    bench.main(["skills", "--library", str(library)])
+    bench.main(["skills", "--library", str(library), "--markdown", str(tmp_path / "skills.md")])
     out = capsys.readouterr().out
+    table = (tmp_path / "skills.md").read_text().splitlines()
+    assert table[0] == "| skill | start area | world | world* | crowded | crowded* | arrival | optimum |"
+    skill_rows = [line for line in table if line.startswith("| to_type_")]
+    assert len(skill_rows) == 4 and all(row.split("|")[1].strip() in out for row in skill_rows)
+    for row in skill_rows:  # the markdown's figures are the printed ones
+        assert " ".join(cell.strip() for cell in row.split("|")[1:-1]) in " ".join(out.split())
     assert len(env_rates) == 7 and all(np.isfinite(r) and r > 0 for r in env_rates.values())
     assert sorted(option_rates) == sorted((m, b) for m in ("fixed", "termination") for b in (1, 64, 256))
     assert all(np.isfinite(r) and r > 0 for r in option_rates.values())

@@ -20,6 +20,7 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from options_rl.common_io import atomic_write_text  # noqa: E402
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig, parallel_env  # noqa: E402
 from options_rl.envs.multi_rover.kernels import warm_up  # noqa: E402
 from options_rl.options.dense import flat_parameters, mlp_forward  # noqa: E402
@@ -162,8 +163,9 @@ def bench_options(min_seconds: float, library: str | None) -> dict[tuple[str, in
     return rates
 
 
-def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> None:
-    """Quality of a skill library: reach rates, arrival times, scripted split hand-off."""
+def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123, markdown: str | None = None) -> list[dict]:
+    """Quality of a skill library: reach rates, arrival times, scripted split hand-off; with
+    `markdown`, the same table written there (the skills guide embeds it)."""
     from options_rl.envs.multi_rover.skills import training_starts
     from options_rl.zoo.training.skill_eval import mean_arrival_step, reach_rate, reachable_rovers, split_handoff_reward
 
@@ -174,12 +176,9 @@ def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> 
     poi = np.asarray(cfg.poi_positions)
     types = np.asarray(cfg.poi_types)
     print(f"skills: {source}; {n_starts} start states x 8 rovers per row; T = {cfg.max_cycles}")
-    header = (
-        f"{'skill':<10s} {'start area':>10s} {'world':>7s} {'world*':>7s} {'crowded':>8s} {'crowded*':>8s} "
-        f"{'arrival':>8s} {'optimum':>8s}"
-    )
-    print(header)
-    reachable_share = []
+    columns = ("start area", "world", "world*", "crowded", "crowded*", "arrival", "optimum")
+    print(f"{'skill':<10s} " + " ".join(f"{c:>{max(len(c), 7)}s}" for c in columns))
+    rows, reachable_share = [], []
     for kind, option in enumerate(options):
         area_pos = rng.uniform(-cfg.start_half_extent, cfg.start_half_extent, (n_starts, 8, 2))
         area_head = rng.uniform(-np.pi, np.pi, (n_starts, 8))
@@ -189,23 +188,48 @@ def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123) -> 
         crowd_ok = reachable_rovers(cfg, kind, crowd_pos, crowd_head)
         reachable_share.append(world_ok.mean())
         area_dist = np.linalg.norm(area_pos[..., None, :] - poi[types == kind], axis=-1).min(axis=-1)
-        optimum = float(np.maximum(np.ceil((area_dist - cfg.obs_radius) / cfg.max_speed), 1).mean())
-        print(
-            f"{option.name:<10s} {reach_rate(cfg, option, kind, area_pos, area_head):>10.3f} "
-            f"{reach_rate(cfg, option, kind, world_pos, world_head):>7.3f} "
-            f"{reach_rate(cfg, option, kind, world_pos, world_head, world_ok):>7.3f} "
-            f"{reach_rate(cfg, option, kind, crowd_pos, crowd_head):>8.3f} "
-            f"{reach_rate(cfg, option, kind, crowd_pos, crowd_head, crowd_ok):>8.3f} "
-            f"{mean_arrival_step(cfg, option, kind, area_pos, area_head):>8.1f} {optimum:>8.1f}"
-        )
+        row = {
+            "skill": option.name,
+            "start area": reach_rate(cfg, option, kind, area_pos, area_head),
+            "world": reach_rate(cfg, option, kind, world_pos, world_head),
+            "world*": reach_rate(cfg, option, kind, world_pos, world_head, world_ok),
+            "crowded": reach_rate(cfg, option, kind, crowd_pos, crowd_head),
+            "crowded*": reach_rate(cfg, option, kind, crowd_pos, crowd_head, crowd_ok),
+            "arrival": mean_arrival_step(cfg, option, kind, area_pos, area_head),
+            "optimum": float(np.maximum(np.ceil((area_dist - cfg.obs_radius) / cfg.max_speed), 1).mean()),
+        }
+        rows.append(row)
+        print(f"{row['skill']:<10s} " + " ".join(_skill_cell(row, c).rjust(max(len(c), 7)) for c in columns))
+    share = f"{np.mean(reachable_share):.0%}"
+    split = split_handoff_reward(cfg, list(options), 500)
     print(
-        "* = of the rovers that steering straight for the POI brings inside in time "
-        f"({np.mean(reachable_share):.0%} of whole-world starts); optimum = straight-line steps, no turning"
+        f"* = of the rovers that steering straight for the POI brings inside in time ({share} of whole-world "
+        "starts); optimum = straight-line steps, no turning"
     )
-    print(
-        f"scripted 4 + 4 split with these skills (switch at step 30), 500 episodes: "
-        f"mean global reward {split_handoff_reward(cfg, list(options), 500):.3f}"
-    )
+    print(f"scripted 4 + 4 split with these skills (switch at step 30), 500 episodes: mean global reward {split:.3f}")
+    if markdown is not None:
+        atomic_write_text(markdown, skills_table(rows, share, split))
+        print(f"table: {markdown}")
+    return rows
+
+
+def _skill_cell(row: dict, column: str) -> str:
+    return f"{row[column]:.1f}" if column in ("arrival", "optimum") else f"{row[column]:.3f}"
+
+
+def skills_table(rows: list[dict], reachable_share: str, split: float) -> str:
+    """The markdown of `bench skills`' table: one row per skill, the split's reward below it."""
+    columns = ("start area", "world", "world*", "crowded", "crowded*", "arrival", "optimum")
+    lines = [
+        "| skill | " + " | ".join(columns) + " |",
+        "|---|" + "---:|" * len(columns),
+        *(f"| {r['skill']} | " + " | ".join(_skill_cell(r, c) for c in columns) + " |" for r in rows),
+        "",
+        f"\\* of the rovers that steering straight for the POI brings inside in time ({reachable_share} of "
+        f"whole-world starts). The scripted 4 + 4 split with these skills (switch at step 30) scores "
+        f"**{split:.3f}** over 500 seeded episodes.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 class _Timed:
@@ -324,6 +348,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--seconds", type=float, default=1.0, help="minimum timing per row")
     parser.add_argument("--library", default=None, help="an OptionLibrary .npz (skills, options)")
+    parser.add_argument("--markdown", default=None, help="skills: also write the table as markdown to this file")
     args = parser.parse_args(argv)
     if args.what == "env":
         return bench_env(args.seconds)
@@ -338,7 +363,7 @@ def main(argv: list[str] | None = None) -> dict:
         return bench_selector(args.library, args.episodes, counts)
     if args.what == "ccea":
         return bench_ccea(args.episodes)
-    bench_skills(args.library)
+    bench_skills(args.library, markdown=args.markdown)
     return {}
 
 
