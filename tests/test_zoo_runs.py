@@ -105,6 +105,12 @@ def test_explain_grid_matches_the_q_network_argmax(run_dir, tmp_path):
         assert grids[k, :, j, i].tolist() == q.argmax(axis=-1).tolist()
 
 
+def test_experiment_puts_the_tasks_layout_over_a_methods_env_kwargs():
+    variants = {"v": {"env_kwargs": {"max_cycles": 70, "time_feature": True}}}
+    hp = experiment.method_run_hyperparams("v", variants, {"max_cycles": 45}, 100)
+    assert hp.env_kwargs == {"max_cycles": 45, "time_feature": True} and hp.n_episodes == 100
+
+
 @pytest.mark.slow
 def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
     out = experiment.main(

@@ -18,7 +18,7 @@ import io
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import ENV_ID, RoverConfig
@@ -32,6 +32,9 @@ from options_rl.zoo.runs.trust import add_trust_argument
 from options_rl.zoo.sweeps.backends import add_runner_arguments, run_sweep
 from options_rl.zoo.sweeps.jobs import Job, expand_results
 from options_rl.zoo.sweeps.sweep_files import write_sweep
+
+if TYPE_CHECKING:
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
 PRESETS: dict[str, dict[str, Any]] = {
     # The thesis' Figure 3: its selector against CCEA (and difference-reward CCEA), 15 seeds x 15k episodes.
@@ -62,6 +65,20 @@ def method_hyperparams(method: str, variants: dict[str, Any]) -> dict[str, Any]:
     if name is not None:
         return load_hyperparams(name, ENV_ID)
     return merge(load_hyperparams("selector", ENV_ID), variants[method] or {})
+
+
+def method_run_hyperparams(
+    method: str, variants: dict[str, Any], task_env_kwargs: dict[str, Any], n_episodes: int
+) -> SelectorRunHyperparams:
+    """A selector method's run settings on a task: the task's env kwargs over the method's own
+    (a task is a layout; a method may add what its agents observe, such as `time_feature`), as
+    `train selector --task` and `train skills --task` merge them."""
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
+
+    hp_dict = method_hyperparams(method, variants)
+    hp_dict["n_episodes"] = n_episodes
+    hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **task_env_kwargs}
+    return SelectorRunHyperparams.from_dict(hp_dict)
 
 
 def write_results_csv(path: Path, results: list[dict[str, Any]]) -> None:
@@ -119,7 +136,6 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
     from options_rl.zoo.domains.registry import EnvSpec
     from options_rl.zoo.task_suite import get_task
     from options_rl.zoo.training.selector_jobs import selector_jobs
-    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
     preset = PRESETS[args.name]
     seeds = resolve_seeds(args, list(range(preset["seeds"])))
@@ -134,10 +150,7 @@ def build_experiment(args: argparse.Namespace) -> tuple[Path, list[Job], dict[st
     selector_hp = {}
     for method in methods:
         if METHODS.get(method, "variant") is not None:
-            hp_dict = method_hyperparams(method, variants)
-            hp_dict["n_episodes"] = episodes
-            hp_dict["env_kwargs"] = {**task.env_kwargs, **(hp_dict.get("env_kwargs") or {})}
-            selector_hp[method] = SelectorRunHyperparams.from_dict(hp_dict)
+            selector_hp[method] = method_run_hyperparams(method, variants, task.env_kwargs, episodes)
     if args.skills is not None:  # refuse a bad library before any folder exists
         for hp in selector_hp.values():
             EnvSpec(ENV_ID, hp.env_kwargs).load_library(args.skills)
