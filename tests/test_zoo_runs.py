@@ -111,6 +111,21 @@ def test_experiment_puts_the_tasks_layout_over_a_methods_env_kwargs():
     assert hp.env_kwargs == {"max_cycles": 45, "time_feature": True} and hp.n_episodes == 100
 
 
+def test_the_ablation_variant_named_as_the_shipped_configuration_is_it():
+    import dataclasses
+
+    from options_rl.zoo.ablation import merge
+    from options_rl.zoo.runs.hyperparams import load_hyperparams
+    from options_rl.zoo.runs.records import LABELS
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
+
+    (name,) = [m for m, text in LABELS.items() if text.endswith("(= selector_coordinated.yml)")]
+    variant = load_hyperparams("ablation", "MultiRover-v0")[name]
+    screened = SelectorRunHyperparams.from_dict(merge(load_hyperparams("selector", "MultiRover-v0"), variant))
+    shipped = SelectorRunHyperparams.from_dict(load_hyperparams("selector_coordinated", "MultiRover-v0"))
+    assert dataclasses.asdict(screened) == dataclasses.asdict(shipped)
+
+
 @pytest.mark.slow
 def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
     out = experiment.main(

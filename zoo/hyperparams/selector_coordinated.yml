@@ -5,9 +5,12 @@
 # epsilon noise delays the split). It tied the previous configuration (coord_fast_small_halving)
 # on training seeds 0-9 and beat it at 5k on two sets of fresh seeds (300-314, 600-614).
 # Before the sample-efficiency round it was qmix_term_team (no schedules, a 100,000 replay).
-# Execution stays per rover, on its own Q-network.
+# Execution stays per rover, on its own Q-network. Each rover also observes the fraction of the
+# episode left (time_feature; the skills do not read it): on training seeds 0-4 with the gated
+# skills it lifted short_time from 3 to 5 of 5 seeds solved and five_types from 0.78 to 0.98 at
+# 5,000 episodes, and kept default, reordered and twelve_rovers solved.
 MultiRover-v0:
-  env_kwargs: {}
+  env_kwargs: {time_feature: true}
   n_episodes: 15000
   decision_mode: termination
   eval_every: 500
