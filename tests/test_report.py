@@ -144,6 +144,38 @@ def test_report_errors_name_the_folder(tmp_path):
         report.parse_budgets("15000,5000")
 
 
+def write_run(folder: Path, method: str, seed: int, env_kwargs: dict, returns: float = 0.5) -> Path:
+    """A finished run folder as training writes it: config.yml and test.npz (two tests)."""
+    import yaml
+
+    folder.mkdir(parents=True)
+    meta = {"env_id": "MultiRover-v0", "seed": seed, "method": method, "env_kwargs": env_kwargs}
+    (folder / "config.yml").write_text(yaml.safe_dump(meta))
+    np.savez(folder / "test.npz", timesteps=np.array([50, 100]), results=np.full((2, 4), returns))
+    return folder
+
+
+def test_a_run_that_observes_the_time_left_still_runs_its_task(tmp_path):
+    from options_rl.zoo.runs.records import task_name
+
+    assert task_name({"time_feature": True}, "MultiRover-v0") == "default"
+    assert task_name({"max_cycles": 45, "time_feature": True}, "MultiRover-v0") == "short_time"
+    assert task_name({"max_cycles": 50, "time_feature": True}, "MultiRover-v0") == "custom"
+    [run] = collect([write_run(tmp_path / "a" / "seed_0", "selector_coordinated", 0, {"time_feature": True})])
+    assert (run.task, run.method, run.seed, run.score_at(100)) == ("default", "selector_coordinated", 0, 0.5)
+
+
+def test_two_runs_of_one_method_task_and_seed_are_refused_by_name(tmp_path):
+    first = write_run(tmp_path / "with_time" / "seed_3", "selector_coordinated", 3, {"time_feature": True})
+    second = write_run(tmp_path / "without" / "seed_3", "selector_coordinated", 3, {})
+    other_seed = write_run(tmp_path / "without" / "seed_4", "selector_coordinated", 4, {})
+    assert len(collect([tmp_path / "with_time", other_seed])) == 2
+    assert len(collect([tmp_path / "with_time", tmp_path / "with_time" / "seed_3"])) == 1  # one folder, once
+    with pytest.raises(ValueError, match="seed 3") as refused:
+        collect([tmp_path / "with_time", tmp_path / "without"])
+    assert str(first) in str(refused.value) and str(second) in str(refused.value)
+
+
 def test_every_task_of_the_suite_needs_a_split_team():
     from options_rl.envs.multi_rover import scripted
     from options_rl.zoo.task_suite import load_tasks, scripted_bounds

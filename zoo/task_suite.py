@@ -25,6 +25,9 @@ from options_rl.zoo.runs.hyperparams import load_hyperparams
 SKILL_SOURCES = ("shared", "own")
 BOUND_EPISODES = 1000
 BOUND_SEED = 123_456_789  # a stream no training, validation or test start uses
+# RoverConfig fields that change what the agents observe, not the layout: a run that sets them
+# still runs its task (a method may add them, as selector_coordinated.yml adds time_feature).
+OBSERVATION_FIELDS = ("time_feature",)
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,11 @@ def load_tasks(env_id: str = ENV_ID) -> dict[str, Task]:
             name, str(entry.get("description", "")), entry.get("skills", "own"), entry.get("env_kwargs") or {}
         )
     return tasks
+
+
+def layout_of(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The env kwargs that make the layout: all but OBSERVATION_FIELDS."""
+    return {k: v for k, v in env_kwargs.items() if k not in OBSERVATION_FIELDS}
 
 
 def get_task(name: str, env_id: str = ENV_ID) -> Task:

@@ -75,13 +75,14 @@ class RunRecord:
 
 
 def task_name(env_kwargs: dict[str, Any], env_id: str) -> str:
-    """The suite's name of a rover layout (exact env kwargs match), else 'custom' or the env's name."""
+    """The suite's name of a rover layout (its env kwargs match a task's exactly, leaving aside
+    the fields of what the agents observe), else 'custom' or the env's name."""
     if env_id != "MultiRover-v0":
         return env_id.split(":")[0].split(".")[-1]
-    from options_rl.zoo.task_suite import load_tasks
+    from options_rl.zoo.task_suite import layout_of, load_tasks
 
     for name, task in load_tasks().items():
-        if task.env_kwargs == env_kwargs:
+        if layout_of(task.env_kwargs) == layout_of(env_kwargs):
             return name
     return "custom"
 
@@ -159,4 +160,18 @@ def collect(folders: list[Path]) -> list[RunRecord]:
             if run_folder not in seen:
                 seen.add(run_folder)
                 runs.append(read_run(run_folder))
+    refuse_duplicate_seeds(runs)
     return runs
+
+
+def refuse_duplicate_seeds(runs: list[RunRecord]) -> None:
+    """Two runs of one method, task and seed would count as two seeds: refused, naming both."""
+    first: dict[tuple[str, str, str, int], Path] = {}
+    for run in runs:
+        key = (run.env_id, run.task, run.method, run.seed)
+        if key in first:
+            raise ValueError(
+                f"{first[key]} and {run.folder} are both {run.method!r} on {run.task!r} with seed {run.seed}: "
+                "report them apart, or give the runs different names (train selector --method NAME)"
+            )
+        first[key] = run.folder
