@@ -176,6 +176,17 @@ def test_two_runs_of_one_method_task_and_seed_are_refused_by_name(tmp_path):
     assert str(first) in str(refused.value) and str(second) in str(refused.value)
 
 
+def test_named_folders_report_two_runs_of_one_seed_apart(tmp_path):
+    write_run(tmp_path / "with_time" / "seed_3", "selector_coordinated", 3, {"time_feature": True}, returns=1.0)
+    write_run(tmp_path / "without" / "seed_3", "selector_coordinated", 3, {}, returns=0.25)
+    out = report.main([f"time={tmp_path / 'with_time'}", f"plain={tmp_path / 'without'}", "--out", str(tmp_path / "r")])
+    rows = {line.split("|")[1].strip(): line for line in (out / "default.md").read_text().splitlines() if "|" in line}
+    assert "| 1.000 [1.000, 1.000] |" in rows["time"] and "| 0.250 [0.250, 0.250] |" in rows["plain"]
+    with pytest.raises(ValueError, match="NAME=FOLDER"):
+        report.named_folder("bad name=x")
+    assert report.named_folder(str(tmp_path / "with_time")) == (None, tmp_path / "with_time")
+
+
 def test_every_task_of_the_suite_needs_a_split_team():
     from options_rl.envs.multi_rover import scripted
     from options_rl.zoo.task_suite import load_tasks, scripted_bounds

@@ -1,10 +1,11 @@
 """Tables and figures from finished runs: every number on the held-out test starts.
 
-    options-rl report RUN_FOLDERS... [--out FOLDER] [--budgets 5000,15000] [--reference selector] [--markdown FILE]
+    options-rl report [NAME=]RUN_FOLDER... [--out FOLDER] [--budgets 5000,15000] [--reference selector] [--markdown FILE]
 
 reads every run below the folders (selector and CCEA runs of experiments, ablations, sweeps
-or single `options-rl train selector` runs: a folder with config.yml and test.npz) and writes into
---out (default: the first folder's report/):
+or single `options-rl train selector` runs: a folder with config.yml and test.npz; NAME=FOLDER
+names that folder's runs NAME in the tables, e.g. two runs of one yml with other env kwargs)
+and writes into --out (default: the first folder's report/):
 
   report.md, <task>.md      per task: seeds, IQM [95% CI] at each budget, mean, median, seeds
                             solved, P(method > reference) [95% CI], wall seconds per seed;
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -141,9 +143,21 @@ def parse_budgets(text: str) -> list[int]:
     return budgets
 
 
+def named_folder(text: str) -> tuple[str | None, Path]:
+    """A folder argument: FOLDER, or NAME=FOLDER (an existing path with '=' in it stays a path)."""
+    name, sep, folder = text.partition("=")
+    if not sep or Path(text).exists():
+        return None, Path(text)
+    if not re.fullmatch(r"[\w.+-]+", name):
+        raise ValueError(f"{text!r}: expected FOLDER or NAME=FOLDER, with a NAME of letters, digits and . _ + -")
+    return name, Path(folder)
+
+
 def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(prog="options-rl report", description=__doc__.split("\n")[0])
-    parser.add_argument("folders", type=Path, nargs="+", help="run, ablation, experiment or sweep folders")
+    parser.add_argument(
+        "folders", nargs="+", help="run, ablation, experiment or sweep folders; NAME=FOLDER names its runs NAME"
+    )
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: FOLDER/report)")
     parser.add_argument(
         "--budgets", default=None, help="episode budgets of the tables (default: 5000 and the runs' own)"
@@ -154,8 +168,9 @@ def main(argv: list[str] | None = None) -> Path:
     )
     args = parser.parse_args(argv)
     budgets = parse_budgets(args.budgets) if args.budgets else None
-    runs = collect(args.folders)
-    out = args.out or args.folders[0] / "report"
+    names, folders = zip(*(named_folder(text) for text in args.folders))
+    runs = collect(list(folders), list(names))
+    out = args.out or folders[0] / "report"
     report, files = build_report(runs, out, budgets, args.reference)
     if args.markdown is not None:
         files.append(atomic_write_text(args.markdown, report))

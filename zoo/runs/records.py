@@ -146,10 +146,13 @@ def read_tests(path: Path) -> dict[int, np.ndarray]:
     return {int(e): r for e, r in zip(timesteps, results)}
 
 
-def collect(folders: list[Path]) -> list[RunRecord]:
-    """Every run below the folders (a folder holding test.npz and config.yml), each once."""
+def collect(folders: list[Path], methods: list[str | None] | None = None) -> list[RunRecord]:
+    """Every run below the folders (a folder holding test.npz and config.yml), each once;
+    `methods[i]`, where given, names the runs below `folders[i]` in place of their own method."""
+    if methods is not None and len(methods) != len(folders):
+        raise ValueError(f"collect: {len(methods)} method names for {len(folders)} folders")
     seen, runs = set(), []
-    for folder in folders:
+    for i, folder in enumerate(folders):
         folder = Path(folder)
         if not folder.is_dir():
             raise FileNotFoundError(f"{folder} is not a folder")
@@ -159,7 +162,10 @@ def collect(folders: list[Path]) -> list[RunRecord]:
         for run_folder in found:
             if run_folder not in seen:
                 seen.add(run_folder)
-                runs.append(read_run(run_folder))
+                run = read_run(run_folder)
+                if methods is not None and methods[i] is not None:
+                    run.method = str(methods[i])
+                runs.append(run)
     refuse_duplicate_seeds(runs)
     return runs
 
@@ -172,6 +178,6 @@ def refuse_duplicate_seeds(runs: list[RunRecord]) -> None:
         if key in first:
             raise ValueError(
                 f"{first[key]} and {run.folder} are both {run.method!r} on {run.task!r} with seed {run.seed}: "
-                "report them apart, or give the runs different names (train selector --method NAME)"
+                "report them apart, or name each folder's runs (options-rl report NAME=FOLDER ...)"
             )
         first[key] = run.folder
