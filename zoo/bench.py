@@ -163,6 +163,9 @@ def bench_options(min_seconds: float, library: str | None) -> dict[tuple[str, in
     return rates
 
 
+SKILL_COLUMNS = ("start area", "world", "world*", "crowded", "crowded*", "arrival", "optimum")  # bench skills' table
+
+
 def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123, markdown: str | None = None) -> list[dict]:
     """Quality of a skill library: reach rates, arrival times, scripted split hand-off; with
     `markdown`, the same table written there (the skills guide embeds it)."""
@@ -176,8 +179,7 @@ def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123, mar
     poi = np.asarray(cfg.poi_positions)
     types = np.asarray(cfg.poi_types)
     print(f"skills: {source}; {n_starts} start states x 8 rovers per row; T = {cfg.max_cycles}")
-    columns = ("start area", "world", "world*", "crowded", "crowded*", "arrival", "optimum")
-    print(f"{'skill':<10s} " + " ".join(f"{c:>{max(len(c), 7)}s}" for c in columns))
+    print(f"{'skill':<10s} " + " ".join(f"{c:>{max(len(c), 7)}s}" for c in SKILL_COLUMNS))
     rows, reachable_share = [], []
     for kind, option in enumerate(options):
         area_pos = rng.uniform(-cfg.start_half_extent, cfg.start_half_extent, (n_starts, 8, 2))
@@ -199,7 +201,7 @@ def bench_skills(library: str | None, n_starts: int = 1000, seed: int = 123, mar
             "optimum": float(np.maximum(np.ceil((area_dist - cfg.obs_radius) / cfg.max_speed), 1).mean()),
         }
         rows.append(row)
-        print(f"{row['skill']:<10s} " + " ".join(_skill_cell(row, c).rjust(max(len(c), 7)) for c in columns))
+        print(f"{row['skill']:<10s} " + " ".join(_skill_cell(row, c).rjust(max(len(c), 7)) for c in SKILL_COLUMNS))
     share = f"{np.mean(reachable_share):.0%}"
     split = split_handoff_reward(cfg, list(options), 500)
     print(
@@ -219,11 +221,10 @@ def _skill_cell(row: dict, column: str) -> str:
 
 def skills_table(rows: list[dict], reachable_share: str, split: float) -> str:
     """The markdown of `bench skills`' table: one row per skill, the split's reward below it."""
-    columns = ("start area", "world", "world*", "crowded", "crowded*", "arrival", "optimum")
     lines = [
-        "| skill | " + " | ".join(columns) + " |",
-        "|---|" + "---:|" * len(columns),
-        *(f"| {r['skill']} | " + " | ".join(_skill_cell(r, c) for c in columns) + " |" for r in rows),
+        "| skill | " + " | ".join(SKILL_COLUMNS) + " |",
+        "|---|" + "---:|" * len(SKILL_COLUMNS),
+        *(f"| {r['skill']} | " + " | ".join(_skill_cell(r, c) for c in SKILL_COLUMNS) + " |" for r in rows),
         "",
         f"\\* of the rovers that steering straight for the POI brings inside in time ({reachable_share} of "
         f"whole-world starts). The scripted 4 + 4 split with these skills (switch at step 30) scores "
