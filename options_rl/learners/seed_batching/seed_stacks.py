@@ -1,0 +1,108 @@
+"""SeedStacks: the tensors S seeds of one selector configuration share while trained together.
+
+The seeds' Q-networks and targets stacked over seeds x agents, their QMIX mixers stacked over
+seeds, one seed-sliced Adam over all of it, and their replay arrays joined into one array per
+field. Each seed's own modules, optimiser and buffers stay the seed's: `store_into_seeds` copies
+the stacked leaves back into them (before callbacks, saves and checkpoints read them) and
+`load_from_seeds` the other way (after a seed-by-seed update or a resume).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from options_rl.learners.algorithms.independent import IndependentLearner
+from options_rl.learners.algorithms.mixing import MixingLearner
+from options_rl.learners.data.joint_buffer import JointReplayBuffer
+from options_rl.learners.networks.mixers import QMixer
+from options_rl.learners.networks.q_networks import StackedQNetwork
+from options_rl.learners.seed_batching.seed_stacking import (
+    ParameterStack,
+    SeedSlicedAdam,
+    StackedQMixer,
+    stack_q_networks,
+)
+from options_rl.learners.selectors import OptionSelectors
+
+__all__ = ["SeedStacks"]
+
+Pairs = list[tuple[torch.Tensor, list[torch.Tensor], str]]
+
+
+class SeedStacks:
+    """The stacked leaves of `models` (S seeds, one config, already checked alike by SeedBatch).
+
+    Attributes:
+        q_net, q_target: the seeds' agent networks stacked over seeds x agents (S * N stacks).
+        mixer: the seeds' QMIX mixers stacked over seeds, or None (VDN or independent learners).
+        parameters, targets: the stacked leaves paired with each seed's own tensors.
+        optimizer: one Adam step for every seed's slice, each with its own moments and count.
+        storage: the replay arrays, one per field ([S, capacity, ...] for mixing learners,
+            [S * N, capacity, ...] seed-major for independent ones).
+    """
+
+    def __init__(self, models: Sequence[OptionSelectors], independent: bool, device: torch.device) -> None:
+        self.models = list(models)
+        self.q_net = stack_q_networks([m.q_net for m in self.models])
+        self.q_target = stack_q_networks([m.q_target for m in self.models])
+        pairs = self._network_pairs(self.q_net, [m.q_net for m in self.models])
+        self.mixer: StackedQMixer | None = None
+        mixers = [m.learner.mixer for m in self.models if isinstance(m.learner, MixingLearner)]
+        if mixers and isinstance(mixers[0], QMixer):
+            self.mixer = StackedQMixer(mixers).to(device)  # type: ignore[arg-type]
+            own = [StackedQMixer.linear_layers(mx) for mx in mixers]  # type: ignore[arg-type]
+            for k in range(len(self.mixer.weights)):
+                pairs.append((self.mixer.weights[k], [layers[k].weight for layers in own], self.mixer.layouts[k]))
+                pairs.append((self.mixer.biases[k], [layers[k].bias for layers in own], "stack"))
+        self.parameters = ParameterStack(pairs)
+        self.targets = ParameterStack(self._network_pairs(self.q_target, [m.q_target for m in self.models]))
+        first_group = self.models[0].learner.optimizer.param_groups[0]
+        self.optimizer = SeedSlicedAdam(self.parameters, len(self.models), first_group)
+        self.storage = self._join_independent_buffers() if independent else self._join_joint_buffers()
+
+    def _join_independent_buffers(self) -> dict[str, np.ndarray]:
+        """Every seed's per-agent replay arrays as one array per field, [S * N, capacity, ...]
+        (seed-major), each seed's learner working on its own slices of it from here on: a batch
+        for every seed is then one gather per field."""
+        learners = [m.learner for m in self.models]
+        joint = {k: np.stack([lr.storage[k] for lr in learners]) for k in learners[0].storage}  # type: ignore[union-attr]
+        for s, learner in enumerate(learners):
+            assert isinstance(learner, IndependentLearner)
+            learner.adopt_storage({k: v[s] for k, v in joint.items()})
+        return {k: v.reshape((-1,) + v.shape[2:]) for k, v in joint.items()}
+
+    def _join_joint_buffers(self) -> dict[str, np.ndarray]:
+        """Every seed's joint replay arrays as one array per field, [S, capacity, ...], each
+        seed's buffer working on its own slice from here on."""
+        buffers = [m.learner.joint_buffer for m in self.models]  # type: ignore[union-attr]
+        joint = {k: np.stack([getattr(b, k) for b in buffers]) for k in JointReplayBuffer.ARRAYS}
+        for s, buffer in enumerate(buffers):
+            buffer.adopt({k: v[s] for k, v in joint.items()})
+        return joint
+
+    @staticmethod
+    def _network_pairs(stacked: StackedQNetwork, nets: list[StackedQNetwork]) -> Pairs:
+        pairs: Pairs = []
+        for layer in range(len(stacked.weights)):
+            pairs.append((stacked.weights[layer], [n.weights[layer] for n in nets], "cat"))
+            pairs.append((stacked.biases[layer], [n.biases[layer] for n in nets], "cat"))
+        return pairs
+
+    @property
+    def _optimizers(self) -> list[torch.optim.Optimizer]:
+        return [m.learner.optimizer for m in self.models]
+
+    def load_from_seeds(self) -> None:
+        """The seeds' parameters (and, where already stacked, Adam moments) -> the stacked ones."""
+        self.parameters.load_parameters()
+        self.targets.load_parameters()
+        self.optimizer.load_state(self._optimizers)
+
+    def store_into_seeds(self) -> None:
+        """The stacked parameters, targets and Adam moments -> each seed's modules and optimiser."""
+        self.parameters.store_parameters()
+        self.targets.store_parameters()
+        self.optimizer.store_state(self._optimizers)
