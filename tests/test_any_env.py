@@ -95,7 +95,7 @@ def test_primitive_actions_follow_a_discrete_space():
     vec = VectorParallelEnv([lambda: LineWorld()])
     runner = BatchedOptionRunner(vec, line_options())
     runner.reset(seed=0)
-    runner._start(np.array([[0, 1]]))
+    runner.running.start(np.array([[0, 1]]), runner.needs_decision, runner.obs, runner.alive)
     actions = runner.primitive_actions(runner.obs)
     assert actions.dtype == np.int64 and actions.tolist() == [[RIGHT, 0]]
 

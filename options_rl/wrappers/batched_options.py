@@ -20,6 +20,9 @@ after an adapter's auto-reset, are ignored) until every env's episode has ended.
 that leaves its episode early (the env's `alive` mask) ends its option there and decides no
 more. Primitive actions follow the env's action space (Box of any dtype, Discrete,
 MultiDiscrete); `terminated` and `truncated` stay apart, per env and per agent.
+
+The runner owns the env and the episodes; each agent's running option (starting, accruing,
+ending, acting) is `RunningOptions` (running_options.py).
 """
 
 from __future__ import annotations
@@ -31,18 +34,23 @@ import numpy as np
 from gymnasium import spaces
 
 from options_rl.options import Option
-from options_rl.options.option import ThresholdTable
 from options_rl.wrappers.agent_groups import check_group_options
 from options_rl.wrappers.decision_points import (
-    DECISION_MODES,
     DEFAULT_DECISION_MODE,
     DEFAULT_GAMMA,
     DEFAULT_TERMINATION_TRIGGER,
-    TERMINATION_TRIGGERS,
     DecisionPoint,
     SyncEvent,
 )
-from options_rl.wrappers.protocol import find_horizon, primitive_action_template
+from options_rl.wrappers.protocol import (
+    agent_observation_space,
+    env_has_state,
+    env_obs_dim,
+    env_state,
+    env_state_dim,
+    find_horizon,
+)
+from options_rl.wrappers.running_options import RunningOptions
 
 
 class BatchedOptionRunner:
@@ -66,35 +74,19 @@ class BatchedOptionRunner:
         ):
             raise ValueError(f"horizon={horizon!r}: must be an integer >= 1 (primitive steps per episode)")
         self._horizon = None if horizon is None else int(horizon)
-        if len(options) == 0:
-            raise ValueError("BatchedOptionRunner needs at least one option")
-        if decision_mode not in DECISION_MODES:
-            raise ValueError(f"decision_mode={decision_mode!r}: must be one of {DECISION_MODES}")
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma={gamma!r}: must be in [0, 1]")
-        if termination_trigger not in TERMINATION_TRIGGERS:
-            raise ValueError(f"termination_trigger={termination_trigger!r}: must be 'enter' or 'level'")
-        self.termination_trigger = termination_trigger
         self.env = env
-        self.options = list(options)
-        check_group_options(self.options, getattr(env, "groups", None))
-        self.gamma = float(gamma)
-        self.decision_mode = decision_mode
-        self.max_steps = np.array([o.max_steps for o in self.options], dtype=np.int64)
-        self._threshold_table = ThresholdTable.of([o.termination for o in self.options])
-        if period is None:
-            period = int(self.max_steps.min())
-        if isinstance(period, bool) or not isinstance(period, (int, np.integer)) or period < 1:
-            raise ValueError(f"period={period!r}: must be an integer >= 1")
-        self.period = int(period)
-        self.sync_event = sync_event
         shape = (env.n_envs, env.n_agents)
-        self.current = np.full(shape, -1, dtype=np.int64)
-        self.elapsed = np.zeros(shape, dtype=np.int64)
-        self.option_return = np.zeros(shape)
-        self.discount = np.ones(shape)
+        self.running = RunningOptions(
+            options,
+            shape,
+            gamma=gamma,
+            decision_mode=decision_mode,
+            period=period,
+            termination_trigger=termination_trigger,
+            sync_event=sync_event,
+        )
+        check_group_options(self.running.options, getattr(env, "groups", None))
         self.needs_decision = np.ones(shape, dtype=bool)
-        self.fired = np.zeros(shape, dtype=bool)  # each running option's termination at the last step
         self.alive = np.ones(shape, dtype=bool)
         self._obs: np.ndarray | None = None
         self._env_has_alive = False
@@ -114,9 +106,44 @@ class BatchedOptionRunner:
         return self._obs
 
     @property
+    def options(self) -> list[Option]:
+        """The K options every agent chooses from."""
+        return self.running.options
+
+    @property
+    def current(self) -> np.ndarray:
+        """[B, N]: the option each agent runs (-1: none)."""
+        return self.running.current
+
+    @property
+    def gamma(self) -> float:
+        """The discount of the semi-MDP (an option of k steps is discounted by gamma^k)."""
+        return self.running.gamma
+
+    @property
+    def decision_mode(self) -> str:
+        """Either "termination" or "fixed" (see decision_points.py)."""
+        return self.running.decision_mode
+
+    @property
+    def period(self) -> int:
+        """The primitive steps between decisions in the fixed mode."""
+        return self.running.period
+
+    @property
+    def termination_trigger(self) -> str:
+        """Either "enter" or "level" (see decision_points.py)."""
+        return self.running.termination_trigger
+
+    @property
+    def sync_event(self) -> SyncEvent | None:
+        """The event that makes every agent of an env choose again, or None."""
+        return self.running.sync_event
+
+    @property
     def n_options(self) -> int:
         """K, the number of options every agent chooses from."""
-        return len(self.options)
+        return self.running.n_options
 
     @property
     def n_envs(self) -> int:
@@ -131,17 +158,12 @@ class BatchedOptionRunner:
     @property
     def obs_dim(self) -> int:
         """D of the env's observations [B, N, D]."""
-        if hasattr(self.env, "obs_dim"):
-            return int(self.env.obs_dim)
-        return int(np.prod(self.env.observation_space.shape))
+        return env_obs_dim(self.env)
 
     @property
     def observation_space(self) -> spaces.Space:
         """One agent's observation space: the env's where it declares one, else an unbounded Box [D]."""
-        space = getattr(self.env, "observation_space", None)
-        if isinstance(space, spaces.Space):
-            return space
-        return spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
+        return agent_observation_space(self.env)
 
     @property
     def horizon(self) -> int | None:
@@ -157,38 +179,27 @@ class BatchedOptionRunner:
     @property
     def has_state(self) -> bool:
         """Whether the env gives a global state (for QMIX's mixer)."""
-        return callable(getattr(self.env, "state", None))
+        return env_has_state(self.env)
 
     def state(self) -> np.ndarray:
         """The env's global state [B, S]; a clear error where the env has none."""
-        if not self.has_state:
-            raise ValueError(
-                f"{type(self.env).__name__} has no state(): a QMIX mixer needs a global state "
-                "(use mixer: vdn, or give the env a state())"
-            )
-        return np.asarray(self.env.state())
+        return env_state(self.env)
 
     @property
     def state_dim(self) -> int:
         """S of the global state [B, S]: the env's `state_dim` or `state_space`, else one state() call."""
-        if getattr(self.env, "state_dim", None) is not None:
-            return int(self.env.state_dim)
-        space = getattr(self.env, "state_space", None)
-        if space is not None and getattr(space, "shape", None):
-            return int(np.prod(space.shape))
-        return int(self.state().shape[-1])
+        return env_state_dim(self.env)
 
     @property
     def has_initiation_sets(self) -> bool:
         """Whether any option has an initiation set (else every option may always start)."""
-        return any(o.initiation is not None for o in self.options)
+        return self.running.has_initiation_sets
 
     def reset(self, **reset_kwargs: Any) -> DecisionPoint:
         """Reset every env (reset_kwargs go to the env's reset, such as seed); the first DecisionPoint, where every agent chooses."""
         self._obs = np.asarray(self.env.reset(**reset_kwargs))
         self._env_has_alive = getattr(self.env, "alive", None) is not None
-        self.current[...] = -1
-        self.elapsed[...] = 0
+        self.running.clear()
         self.alive[...] = self._env_alive()
         self.needs_decision[...] = self.alive
         self.done[...] = False
@@ -214,8 +225,7 @@ class BatchedOptionRunner:
 
     def action_mask(self, obs: np.ndarray | None = None) -> np.ndarray:
         """[B, N, K] bool: which options may start at each agent's observation."""
-        obs = self.obs if obs is None else obs
-        return np.stack([o.can_start_batch(obs) for o in self.options], axis=-1)
+        return self.running.action_mask(self.obs if obs is None else obs)
 
     def initiation_mask(self, obs: np.ndarray | None = None) -> np.ndarray | None:
         """`action_mask(obs)` where an option has an initiation set, None where every option may start."""
@@ -226,7 +236,7 @@ class BatchedOptionRunner:
         (or until every env's episode has ended)."""
         if self._obs is None or self.done.all():
             raise RuntimeError("step() called before reset() or after the episodes ended")
-        self._start(np.asarray(choices))
+        self.running.start(np.asarray(choices), self.needs_decision, self.obs, self.alive)
         seg = _Segment(self._obs, ~self.done, self.env.n_envs, self.current.shape)
         # Fast path (e.g. the rover core): no alive mask, every env running and every agent in
         # it; nothing of that changes inside this call, since an env's end ends the call.
@@ -261,10 +271,8 @@ class BatchedOptionRunner:
         team_reward = reward.mean(axis=1)
         seg.add_team_reward(team_reward, self.gamma)
         self.episode_return += team_reward
-        self.option_return += self.discount * reward
-        self.discount *= self.gamma
-        self.elapsed += 1
-        ended = self._ended(prev_obs, seg.obs, info)
+        self.running.accrue_everyone(reward)
+        ended = self.running.ended(prev_obs, seg.obs, info)
         finished_env = terminated | truncated
         if finished_env.any():
             ended = ended | finished_env[:, None]
@@ -290,9 +298,7 @@ class BatchedOptionRunner:
         team_reward = np.where(active, reward.mean(axis=1), 0.0)
         seg.add_team_reward(team_reward, self.gamma)
         self.episode_return += team_reward
-        self.option_return += np.where(live, self.discount * reward, 0.0)
-        self.discount = np.where(live, self.discount * self.gamma, self.discount)
-        self.elapsed += live
+        self.running.accrue(reward, live)
         terminated = terminated & active
         truncated = truncated & active & ~terminated
         finished_env = terminated | truncated
@@ -300,7 +306,7 @@ class BatchedOptionRunner:
         left = live & ~still_alive  # agents whose episode ended at this step
         if left.any():
             seg.agent_terminal |= left & self._agent_terminated(info, terminated)
-        ended = live & (self._ended(prev_obs, seg.obs, info) | left)
+        ended = live & (self.running.ended(prev_obs, seg.obs, info) | left)
         self.alive &= still_alive | ~active[:, None]
         self._finish(terminated, truncated, finished_env)
         seg.active = active & ~finished_env
@@ -320,8 +326,8 @@ class BatchedOptionRunner:
         return DecisionPoint(
             obs,
             self.needs_decision.copy(),
-            np.where(ended, self.option_return, 0.0),
-            np.where(ended, self.elapsed, 0),
+            np.where(ended, self.running.option_return, 0.0),
+            np.where(ended, self.running.elapsed, 0),
             self.done.copy(),
             self.episode_return.copy(),
             info,
@@ -346,71 +352,12 @@ class BatchedOptionRunner:
         Returns:
             [B, N, *action shape] actions, in the env's action space and dtype (where it declares one).
         """
-        actions: np.ndarray | None = None
         if everyone is None:
             everyone = bool(self.alive.all()) and not self.done.any()
         running = None if everyone else (self.current >= 0) & self.alive & ~self.done[:, None]
-        for k, option in enumerate(self.options):
-            sel = self.current == k if running is None else running & (self.current == k)
-            if not sel.any():
-                continue
-            act = np.asarray(option.act_batch(obs[sel]))
-            if actions is None:
-                actions = primitive_action_template(self.action_space, self.current.shape, act.shape[1:])
-            if actions.dtype.kind in "iu" and act.dtype.kind == "f":
-                if not np.array_equal(act, np.round(act)):
-                    raise ValueError(
-                        f"option {option.name!r} returned non-integer actions {act[:3].tolist()} for a "
-                        f"{type(self.action_space).__name__} action space"
-                    )
-            actions[sel] = act
-        if actions is None:
-            actions = primitive_action_template(self.action_space, self.current.shape)
-        return actions
+        return self.running.actions(obs, running, self.action_space)
 
     # ------------------------------------------------------------------ internals
-    def _start(self, choices: np.ndarray) -> None:
-        if choices.shape != self.current.shape:
-            raise ValueError(f"choices: expected shape {self.current.shape} (envs, agents), got {choices.shape}")
-        if not np.issubdtype(choices.dtype, np.integer):
-            raise ValueError(f"choices must be integer option indices, got dtype {choices.dtype}")
-        starting = self.needs_decision
-        picked = choices[starting]
-        if ((picked < 0) | (picked >= self.n_options)).any():
-            b, i = np.argwhere(starting & ((choices < 0) | (choices >= self.n_options)))[0]
-            raise ValueError(
-                f"agent {i} (env {b}) chose {int(choices[b, i])}: must be an option index in [0, {self.n_options})"
-            )
-        for k, option in enumerate(self.options):
-            sel = starting & (choices == k)
-            if option.initiation is not None and sel.any():
-                allowed = option.can_start_batch(self.obs[sel])
-                if not allowed.all():
-                    b, i = np.argwhere(sel)[np.argmin(allowed)]
-                    raise ValueError(
-                        f"agent {i} (env {b}) chose option {option.name!r}, whose initiation set "
-                        "excludes its state (see action_mask)"
-                    )
-        self.current[starting] = choices[starting]
-        if not self.alive.all():
-            self.current[~self.alive] = -1
-        if self.decision_mode == "termination":
-            self.fired[starting] = self._termination(self.obs)[starting]
-        self.elapsed[starting] = 0
-        self.option_return[starting] = 0.0
-        self.discount[starting] = 1.0
-
-    def _ended(self, prev_obs: np.ndarray, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
-        if self.decision_mode == "fixed":
-            return self.elapsed >= self.period
-        fired = self._termination(obs)
-        ended = self.elapsed >= self.max_steps[self.current]
-        ended |= (fired & ~self.fired) if self.termination_trigger == "enter" else fired
-        self.fired = fired
-        if self.sync_event is not None:
-            ended |= np.asarray(self.sync_event(prev_obs, obs, info), dtype=bool)[:, None]
-        return ended
-
     def _finish(self, terminated: np.ndarray, truncated: np.ndarray, finished: np.ndarray) -> None:
         self.terminated |= terminated
         self.truncated |= truncated
@@ -432,19 +379,6 @@ class BatchedOptionRunner:
         if per_agent is not None:
             return np.asarray(per_agent, dtype=bool)
         return np.broadcast_to(terminated[:, None], self.current.shape)
-
-    def _termination(self, obs: np.ndarray) -> np.ndarray:
-        """[B, N]: each agent's running option's termination predicate at obs."""
-        if self._threshold_table is not None:
-            return self._threshold_table(obs, self.current)
-        fired = np.zeros(self.current.shape, dtype=bool)
-        for k, option in enumerate(self.options):
-            if option.termination is None:
-                continue
-            sel = self.current == k
-            if sel.any():
-                fired[sel] = option.terminates_batch(obs[sel])
-        return fired
 
 
 class _Segment:

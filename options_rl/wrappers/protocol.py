@@ -2,7 +2,9 @@
 D observation features, S state features).
 
 Every fast path (the rover core) and every adapter (VectorParallelEnv over any PettingZoo
-ParallelEnv) implements it; BatchedOptionRunner and the learners need nothing else.
+ParallelEnv) implements it; BatchedOptionRunner and the learners need nothing else. The
+functions below read what an env declares (its horizon, observation and state sizes) with the
+fallbacks the runner uses.
 """
 
 from __future__ import annotations
@@ -92,3 +94,43 @@ def find_horizon(env: Any) -> int | None:
         inner = getattr(env, "env", None)
         env = inner if inner is not None else getattr(env, "unwrapped", None)
     return None
+
+
+def env_obs_dim(env: Any) -> int:
+    """D of a batched env's observations [B, N, D]: its `obs_dim`, else its observation space's size."""
+    if hasattr(env, "obs_dim"):
+        return int(env.obs_dim)
+    return int(np.prod(env.observation_space.shape))
+
+
+def agent_observation_space(env: Any) -> spaces.Space:
+    """One agent's observation space: the env's where it declares one, else an unbounded Box [D]."""
+    space = getattr(env, "observation_space", None)
+    if isinstance(space, spaces.Space):
+        return space
+    return spaces.Box(-np.inf, np.inf, (env_obs_dim(env),), np.float32)
+
+
+def env_has_state(env: Any) -> bool:
+    """Whether the env gives a global state (for QMIX's mixer)."""
+    return callable(getattr(env, "state", None))
+
+
+def env_state(env: Any) -> np.ndarray:
+    """The env's global state [B, S]; a clear error where the env has none."""
+    if not env_has_state(env):
+        raise ValueError(
+            f"{type(env).__name__} has no state(): a QMIX mixer needs a global state "
+            "(use mixer: vdn, or give the env a state())"
+        )
+    return np.asarray(env.state())
+
+
+def env_state_dim(env: Any) -> int:
+    """S of the global state [B, S]: the env's `state_dim` or `state_space`, else one state() call."""
+    if getattr(env, "state_dim", None) is not None:
+        return int(env.state_dim)
+    space = getattr(env, "state_space", None)
+    if space is not None and getattr(space, "shape", None):
+        return int(np.prod(space.shape))
+    return int(env_state(env).shape[-1])

@@ -172,6 +172,11 @@ class SeedBatch:
         return returns
 
     # ------------------------------------------------------------------ training
+    def train_step(self, progress_remaining: float) -> list[float | None]:
+        """One update of every seed (each on its own sampled batch; see SeedUpdates); each
+        seed's loss, None for a seed whose buffer is still too small."""
+        return self.updates.train_step(progress_remaining)
+
     def learn(
         self,
         total_episodes: int,
@@ -217,7 +222,7 @@ class SeedBatch:
                     m.record_batch(r)
                 losses: list[list[float]] = [[] for _ in self.models]
                 for _ in range(first.updates_due()):
-                    for s, loss in enumerate(self.updates.train_step(progress_remaining)):
+                    for s, loss in enumerate(self.train_step(progress_remaining)):
                         if loss is not None:
                             losses[s].append(loss)
                 self.stacks.store_into_seeds()
