@@ -7,7 +7,7 @@ import torch
 
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.learners.selectors import resolve_device
+from options_rl.learners.devices import resolve_device
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_learners import FAST
 from tests.test_wrappers import rover_skills

@@ -18,6 +18,17 @@ PACKAGES = [
 ]
 
 
+def own_and_inherited(cls: type) -> dict[str, object]:
+    """The class's attributes and those it inherits from the library's own classes (mixins such
+    as TrainingSchedule); the nearest definition wins, as in attribute lookup."""
+    found: dict[str, object] = {}
+    for base in cls.__mro__:
+        if base is cls or base.__module__.startswith("options_rl."):
+            for attr, value in vars(base).items():
+                found.setdefault(attr, value)
+    return found
+
+
 def public_items() -> list[tuple[str, object]]:
     items: list[tuple[str, object]] = []
     for package in PACKAGES:
@@ -27,7 +38,7 @@ def public_items() -> list[tuple[str, object]]:
             items.append((f"{package}.{name}", obj))
             if not inspect.isclass(obj):
                 continue
-            for attr, value in vars(obj).items():
+            for attr, value in own_and_inherited(obj).items():
                 if attr.startswith("_"):
                     continue
                 if isinstance(value, (classmethod, staticmethod)):

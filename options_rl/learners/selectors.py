@@ -11,7 +11,9 @@ The parts, each in its own module:
 - selector_files: what the model zip and the checkpoint hold (persistence: their formats);
 - env_setup: the runner built from the env the user gives (`as_runner`);
 - training_schedule (`TrainingSchedule`): epsilon and exploration schedules, the counters,
-  and the steps of one training batch.
+  and the steps of one training batch;
+- learner_parts (`LearnerParts`): the learner's mixer, buffers, optimiser and loss, for
+  inspection; devices: where the networks live.
 Training runs `n_parallel_episodes` episodes at a time, stores every decision, then takes
 `updates_per_episode` gradient steps per finished episode.
 """
@@ -27,7 +29,6 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.utils import get_device
 
 from options_rl.learners.acting.callbacks import SelectorCallback, as_callback, with_progress_bar
 from options_rl.learners.acting.controller import MultiAgentController
@@ -36,6 +37,7 @@ from options_rl.learners.algorithms.mixing import MixingLearner
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.collector import CollectedBatch, SemiMDPCollector, TeamValueFunction, ValueFunction
 from options_rl.learners.data.replay_log import ReplayLog, observation_digest
+from options_rl.learners.devices import resolve_device
 from options_rl.learners.env_setup import (
     DETACHED,
     DetachedRunner,
@@ -47,6 +49,7 @@ from options_rl.learners.env_setup import (
 from options_rl.learners.files import selector_files
 from options_rl.learners.files.formats import MODEL_FORMAT, MODEL_VERSION
 from options_rl.learners.files.persistence import read_model
+from options_rl.learners.learner_parts import LearnerParts
 from options_rl.learners.networks.q_networks import make_q_network
 from options_rl.learners.training_schedule import HORIZON_NEEDED, TrainingSchedule
 from options_rl.options import Option
@@ -56,17 +59,7 @@ from options_rl.wrappers.decision_points import DEFAULT_DECISION_MODE, DEFAULT_T
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
 
 
-def resolve_device(device: str | torch.device) -> torch.device:
-    """SB3's device choice ("auto": CUDA when available, else the CPU); an explicit "cuda" where
-    there is none is refused (SB3 would fall back to the CPU without a word)."""
-    if isinstance(device, str) and device not in ("cpu", "auto") and not device.startswith("cuda"):
-        raise ValueError(f"device={device!r}: expected 'cpu', 'cuda', 'cuda:N' or 'auto'")
-    if str(device).startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device={device!r}: no CUDA device is available here (use 'cpu' or 'auto')")
-    return get_device(device)
-
-
-class OptionSelectors(TrainingSchedule):
+class OptionSelectors(LearnerParts, TrainingSchedule):
     """Option selectors for N agents: each agent's Q-network chooses among K options.
 
     Args:
@@ -174,46 +167,6 @@ class OptionSelectors(TrainingSchedule):
         # Where the env's episodes can be replayed, checkpoints store the choices, not the observations.
         self.replay_log = self.new_replay_log()
         self.replay_refused = False  # set once a logged batch did not replay (selector_files.replay_verified)
-
-    # ------------------------------------------------------------------ parts, for inspection
-    @property
-    def mixer(self) -> torch.nn.Module | None:
-        """The mixing learner's mixer (VDN or QMIX), or None for independent learners."""
-        return self.learner.mixer if isinstance(self.learner, MixingLearner) else None
-
-    @property
-    def joint_buffer(self):
-        """The mixers' joint replay buffer (one row per joint decision), or None."""
-        return self.learner.joint_buffer if isinstance(self.learner, MixingLearner) else None
-
-    @property
-    def buffers(self) -> list:
-        """The independent learners' replay buffers, one per agent (empty for mixers)."""
-        return self.learner.buffers if isinstance(self.learner, IndependentLearner) else []
-
-    @property
-    def leniency(self):
-        """The lenient learners' temperature table, or None."""
-        return self.learner.leniency if isinstance(self.learner, IndependentLearner) else None
-
-    @property
-    def optimizer(self) -> torch.optim.Optimizer:
-        """The learner's Adam optimiser."""
-        return self.learner.optimizer
-
-    @property
-    def updates_done(self) -> int:
-        """Gradient steps taken so far."""
-        return self.learner.updates_done
-
-    def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0):
-        """The learner's loss on a batch (IndependentLearner.loss, MixingLearner.loss).
-
-        Args:
-            batch: a sampled batch of tensors by field (see the learner's `batch_at`).
-            progress_remaining: 1 at the start of training, 0 at its end (for the schedules).
-        """
-        return self.learner.loss(batch, progress_remaining)
 
     # ------------------------------------------------------------------ acting
     def q_values(self, obs: np.ndarray) -> np.ndarray:

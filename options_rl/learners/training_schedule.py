@@ -63,7 +63,12 @@ class TrainingSchedule:
         )
 
     def restore_training_state(self, state: TrainingState, episodes_done: int) -> None:
-        """Go on from a checkpoint's state, `episodes_done` episodes into training."""
+        """Go on from a checkpoint's state.
+
+        Args:
+            state: the counters, rewards and RNG state the checkpoint kept.
+            episodes_done: the episodes trained when it was written.
+        """
         self.episodes_done, self.batches_done = int(episodes_done), state.batches_done
         self.learner.updates_done, self.total_episodes = state.updates_done, state.total_episodes
         self.last_loss, self.episode_rewards = state.last_loss, list(state.episode_rewards)
@@ -75,7 +80,12 @@ class TrainingSchedule:
         return float(self.committed_schedule(progress_remaining)), float(self.team_schedule(progress_remaining))
 
     def exploration_plan(self, shape: tuple[int, int], progress_remaining: float = 1.0) -> ExplorationPlan | None:
-        """This batch's committed / team exploration plan for [B, N] agents (None: none)."""
+        """This batch's committed / team exploration plan (None: none).
+
+        Args:
+            shape: (B, N), the batch's envs and agents.
+            progress_remaining: 1 at the start of training, 0 at its end.
+        """
         p, p_team = self.exploration_probabilities(progress_remaining)
         if p <= 0 and p_team <= 0:
             return None
@@ -86,8 +96,12 @@ class TrainingSchedule:
 
     # The steps of one training batch, shared with SeedBatch (which runs them for several seeds).
     def set_total_episodes(self, total_episodes: int, reset_num_episodes: bool = True) -> None:
-        """Where this `learn` ends: total_episodes more than now (after a reset to 0, with
-        reset_num_episodes)."""
+        """Where this `learn` ends.
+
+        Args:
+            total_episodes: episodes to train on from now (whole batches; a remainder warns).
+            reset_num_episodes: count from 0 again (SB3's reset_num_timesteps); False goes on.
+        """
         if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 0:
             raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 0")
         batch = self.runner.n_envs
@@ -125,7 +139,13 @@ class TrainingSchedule:
             self.learner.check_parameters()
 
     def log_batch(self, logger: Logger | None, rewards: np.ndarray, epsilon: float) -> None:
-        """One dump per batch (SB3's rollout-level logging)."""
+        """One dump per batch (SB3's rollout-level logging).
+
+        Args:
+            logger: SB3's Logger, or None (nothing logged).
+            rewards: [B] the batch's training returns.
+            epsilon: the batch's exploration rate.
+        """
         if logger is None:
             return
         logger.record("episode", self.episodes_done)

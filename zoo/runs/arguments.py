@@ -70,7 +70,7 @@ def add_vectorize_argument(parser: argparse.ArgumentParser) -> None:
 
 def check_device(device: str) -> str:
     """Refuse a device this machine lacks before any run folder exists."""
-    from options_rl.learners.selectors import resolve_device
+    from options_rl.learners.devices import resolve_device
 
     resolve_device(device)
     return device
