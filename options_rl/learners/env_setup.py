@@ -20,6 +20,7 @@ from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DEFAULT_DECISION_MODE, DEFAULT_TERMINATION_TRIGGER, SyncEvent
 from options_rl.wrappers.parallel_option_wrapper import ParallelOptionWrapper
+from options_rl.wrappers.running_options import any_initiation_set, start_mask
 from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 if TYPE_CHECKING:
@@ -171,11 +172,11 @@ class DetachedRunner:
 
     @property
     def has_initiation_sets(self) -> bool:
-        return any(o.initiation is not None for o in self.options)
+        return any_initiation_set(self.options)
 
     def action_mask(self, obs: np.ndarray) -> np.ndarray:
         """[B, N, K] bool: which options may start at obs [B, N, D] (needs the options)."""
-        return np.stack([o.can_start_batch(obs) for o in self.options], axis=-1)
+        return start_mask(self.options, obs)
 
     def initiation_mask(self, obs: np.ndarray | None = None) -> np.ndarray | None:
         return self.action_mask(np.asarray(obs)) if self.has_initiation_sets else None

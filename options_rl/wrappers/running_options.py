@@ -20,7 +20,17 @@ from options_rl.options.option import ThresholdTable
 from options_rl.wrappers.decision_points import DECISION_MODES, TERMINATION_TRIGGERS, SyncEvent
 from options_rl.wrappers.protocol import primitive_action_template
 
-__all__ = ["RunningOptions"]
+__all__ = ["RunningOptions", "start_mask", "any_initiation_set"]
+
+
+def any_initiation_set(options: Sequence[Option]) -> bool:
+    """Whether any option has an initiation set (else every option may always start)."""
+    return any(o.initiation is not None for o in options)
+
+
+def start_mask(options: Sequence[Option], obs: np.ndarray) -> np.ndarray:
+    """[B, N, K] bool: which of the K options may start at each agent's observation obs [B, N, D]."""
+    return np.stack([o.can_start_batch(obs) for o in options], axis=-1)
 
 
 class RunningOptions:
@@ -78,11 +88,11 @@ class RunningOptions:
     @property
     def has_initiation_sets(self) -> bool:
         """Whether any option has an initiation set (else every option may always start)."""
-        return any(o.initiation is not None for o in self.options)
+        return any_initiation_set(self.options)
 
     def action_mask(self, obs: np.ndarray) -> np.ndarray:
         """[B, N, K] bool: which options may start at each agent's observation obs [B, N, D]."""
-        return np.stack([o.can_start_batch(obs) for o in self.options], axis=-1)
+        return start_mask(self.options, obs)
 
     def clear(self) -> None:
         """No agent runs an option (a reset)."""
