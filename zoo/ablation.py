@@ -18,6 +18,7 @@ from pathlib import Path
 
 from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import ENV_ID
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.domains.registry import EnvSpec
 from options_rl.zoo.runs.arguments import add_run_arguments, add_vectorize_argument, check_device
 from options_rl.zoo.runs.exits import run_cli
@@ -38,7 +39,7 @@ def merge(base: dict, overrides: dict) -> dict:
 
 
 def main(argv: list[str] | None = None) -> Path | None:
-    parser = argparse.ArgumentParser(prog="options-rl ablation", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl ablation", description=command_summary(__doc__))
     parser.add_argument(
         "--report",
         type=Path,

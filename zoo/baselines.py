@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from options_rl.common_io import atomic_write_text
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec, resolve_skills
 from options_rl.zoo.runs.arguments import add_env_arguments, resolve_env_kwargs
 from options_rl.zoo.runs.evaluation_log import EvaluationLog
@@ -44,7 +45,7 @@ PROG = "options-rl baselines"
 
 
 def parse_arguments(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog=PROG, description=command_summary(__doc__))
     add_env_arguments(parser)
     parser.add_argument("--skills", required=True, help="the option library (.npz)")
     parser.add_argument("-f", "--log-folder", default="logs", help="where logs/baselines/<env>_<n>/ goes")

@@ -36,6 +36,13 @@ COMMANDS: dict[str, tuple[str, str]] = {
 ZOO_EXTRA_MODULES = ("optuna", "rliable", "threadpoolctl")
 
 
+def command_summary(doc: str | None) -> str:
+    """A command's description for its --help: the first paragraph of its module's docstring,
+    on one line (its first line alone cuts a wrapped sentence short)."""
+    first = (doc or "").strip().split("\n\n")[0]
+    return " ".join(first.split())
+
+
 def usage() -> str:
     """The script's help: its commands, one line each."""
     width = max(len(name) for name in COMMANDS)

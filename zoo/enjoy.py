@@ -15,6 +15,7 @@ import numpy as np
 
 from options_rl.explain import RerunRolloutLogger, Scene2D
 from options_rl.wrappers.recording import StepRecorder
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.plot import save_paths_plot
 from options_rl.zoo.runs.exits import run_cli
 from options_rl.zoo.runs.loading import load_run
@@ -73,7 +74,7 @@ def enjoy(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="options-rl enjoy", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl enjoy", description=command_summary(__doc__))
     parser.add_argument("--run", type=Path, required=True, help="a selector run folder (logs/selector/...)")
     parser.add_argument("-n", "--n-episodes", type=int, default=1)
     target = parser.add_mutually_exclusive_group()

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import ENV_ID, RoverConfig
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.plot import plot_reward_curves, read_results
 from options_rl.zoo.runs.arguments import add_run_arguments, add_vectorize_argument, check_device
 from options_rl.zoo.runs.exits import run_cli
@@ -92,7 +93,7 @@ def write_results_csv(path: Path, results: list[dict[str, Any]]) -> None:
 
 
 def main(argv: list[str] | None = None) -> Path:
-    parser = argparse.ArgumentParser(prog="options-rl experiment", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl experiment", description=command_summary(__doc__))
     parser.add_argument("name", choices=sorted(PRESETS), help="thesis: the full protocol; quick: a short default")
     parser.add_argument("-f", "--log-folder", default="logs")
     add_seed_arguments(parser, default="0..the preset's count - 1")

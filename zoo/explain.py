@@ -20,6 +20,7 @@ import numpy as np
 
 from options_rl.envs.multi_rover.skills import swept_observation
 from options_rl.explain import decision_grid, plot_grid, plot_panel
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.runs.exits import run_cli
 from options_rl.zoo.runs.loading import load_run
 from options_rl.zoo.runs.trust import add_trust_argument
@@ -157,7 +158,7 @@ def explain_features(
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="options-rl explain", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl explain", description=command_summary(__doc__))
     parser.add_argument("--run", type=Path, required=True, help="a selector run folder (logs/selector/...)")
     parser.add_argument("--resolution", type=int, default=60, help="grid cells per axis")
     parser.add_argument(

@@ -28,6 +28,7 @@ from typing import Any
 import yaml
 
 from options_rl.common_io import atomic_write_text
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec, resolve_skills
 from options_rl.zoo.runs.exits import run_cli
 from options_rl.zoo.runs.hyperparams import apply_overrides, load_hyperparams
@@ -49,7 +50,7 @@ from options_rl.zoo.sweeps.backends import add_runner_arguments, runner_from_arg
 
 
 def parse_arguments(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="options-rl optimize", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl optimize", description=command_summary(__doc__))
     parser.add_argument("--algo", default="selector_coordinated", help="the learner preset (a zoo/hyperparams yml)")
     parser.add_argument("--env", default=DEFAULT_ENV_ID, action=TrustedEnv)
     add_trust_argument(parser)

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from options_rl.common_io import atomic_write_text
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.domains.registry import EnvSpec
 from options_rl.zoo.runs.exits import EXIT_SIGINT, RunInterrupted, run_cli
 from options_rl.zoo.runs.folders import command_line, next_run_dir, write_run_metadata
@@ -141,7 +142,7 @@ def table(
 
 
 def main(argv: list[str] | None = None) -> Path:
-    parser = argparse.ArgumentParser(prog="options-rl particle-study", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl particle-study", description=command_summary(__doc__))
     parser.add_argument("-f", "--log-folder", default="logs")
     add_seed_arguments(parser, default="0-4")
     parser.add_argument("--episodes", type=positive_int, default=None, help="selector episodes (default: the yml's)")

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from options_rl.common_io import atomic_write_text
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.runs.exits import run_cli
 
 
@@ -45,7 +46,7 @@ def pages(root: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> bool:
-    parser = argparse.ArgumentParser(prog="options-rl readme-tables", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl readme-tables", description=command_summary(__doc__))
     parser.add_argument("--check", action="store_true", help="only check that the pages are in sync")
     parser.add_argument("--root", type=Path, default=Path("."), help="the project's checkout (default: here)")
     args = parser.parse_args(argv)

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from options_rl.common_io import atomic_write_text
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.reporting.budgets import write_csv_rows
 from options_rl.zoo.reporting.figures import plot_improvement, plot_profiles, plot_sample_efficiency, plot_training
 from options_rl.zoo.reporting.tables import aggregate_over_tasks, choose_reference, default_budgets, task_table
@@ -154,7 +155,7 @@ def named_folder(text: str) -> tuple[str | None, Path]:
 
 
 def main(argv: list[str] | None = None) -> Path:
-    parser = argparse.ArgumentParser(prog="options-rl report", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl report", description=command_summary(__doc__))
     parser.add_argument(
         "folders", nargs="+", help="run, ablation, experiment or sweep folders; NAME=FOLDER names its runs NAME"
     )

@@ -14,13 +14,14 @@ import sys
 import numpy as np
 
 from options_rl.envs.multi_rover import ENV_ID, RoverConfig, parallel_env, scripted
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.plot import save_paths_plot
 from options_rl.zoo.runs.exits import run_cli
 from options_rl.zoo.runs.folders import next_run_dir, write_run_metadata
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="options-rl rollout", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl rollout", description=command_summary(__doc__))
     parser.add_argument("-f", "--log-folder", default="logs")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)

@@ -19,6 +19,7 @@ import numpy as np
 
 from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import ENV_ID, BatchedRoverCore, RoverConfig, scripted
+from options_rl.zoo.console import command_summary
 from options_rl.zoo.runs.exits import run_cli
 from options_rl.zoo.runs.hyperparams import load_hyperparams
 
@@ -137,7 +138,7 @@ def parse_task_paths(items: list[str], what: str) -> dict[str, Path]:
 
 
 def main(argv: list[str] | None = None) -> str:
-    parser = argparse.ArgumentParser(prog="options-rl task-suite", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="options-rl task-suite", description=command_summary(__doc__))
     parser.add_argument("--skills", type=Path, default=None, help="the default task's skill library")
     parser.add_argument(
         "--skills-for", nargs="*", default=[], metavar="TASK=LIB", help="the library of a task with skills: own"
