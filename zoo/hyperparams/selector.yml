@@ -25,7 +25,12 @@ MultiRover-v0:
     replay: uniform
 
 # The particle-spread domain (mpe2's cooperative navigation): independent per-agent selectors
-# over the library of `zoo.train skills --env mpe2.simple_spread_v3:parallel_env`.
+# over the library of `zoo.train skills --env mpe2.simple_spread_v3:parallel_env`, with committed
+# exploration (an exploring agent holds one landmark's option, 0.6 -> 0 over the first half:
+# it tries fixed assignments) and hysteresis 0.2 (a team-mate's exploration does not drag an
+# agent's value down). Screened on training seeds 0-4 (0.45 -> about 0.81 normalised), confirmed
+# on fresh seeds 500-509: normalised IQM 0.894 [0.805, 0.940] against 0.732 [0.539, 0.921]
+# without them (docs/results/particle_committed.md).
 mpe2.simple_spread_v3:parallel_env:
   env_kwargs: {N: 3, max_cycles: 25, continuous_actions: false}
   n_episodes: 3000
@@ -47,6 +52,9 @@ mpe2.simple_spread_v3:parallel_env:
     n_parallel_episodes: 50
     updates_per_episode: 1
     learning_starts: 100
+    committed_exploration: 0.6
+    committed_exploration_final: 0.0
+    hysteretic_weight: 0.2
 
 # The speaker-listener domain (mpe2's simple_speaker_listener_v4): two roles with different
 # spaces, one library each (`train skills --env mpe2.simple_speaker_listener_v4:parallel_env`
