@@ -12,7 +12,10 @@ from options_rl.zoo.console import COMMANDS, command_summary
 
 def test_command_summary_joins_the_first_paragraph():
     doc = "Baselines of any env, written as run folders the report reads beside the\nlearned methods.\n\nMore."
-    assert command_summary(doc) == "Baselines of any env, written as run folders the report reads beside the learned methods."
+    assert (
+        command_summary(doc)
+        == "Baselines of any env, written as run folders the report reads beside the learned methods."
+    )
     assert command_summary(None) == ""
 
 
