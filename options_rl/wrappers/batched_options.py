@@ -54,7 +54,9 @@ from options_rl.wrappers.running_options import RunningOptions
 
 
 class BatchedOptionRunner:
-    """Runs options for B envs x N agents over an env with the batched protocol."""
+    """Runs options for B envs x N agents over an env with the batched protocol: `running` holds
+    each agent's option (RunningOptions); `alive` and `needs_decision` are [B, N]; `done`,
+    `terminated`, `truncated` and `episode_return` [B]."""
 
     def __init__(
         self,
