@@ -30,7 +30,8 @@ MultiRover-v0:
 # it tries fixed assignments) and hysteresis 0.2 (a team-mate's exploration does not drag an
 # agent's value down). Screened on training seeds 0-4 (0.45 -> about 0.81 normalised), confirmed
 # on fresh seeds 500-509: normalised IQM 0.894 [0.805, 0.940] against 0.732 [0.539, 0.921]
-# without them (docs/results/particle_committed.md).
+# without them (docs/results/particle_committed.md); 0.826 at 3,000 on seeds 510-519, where
+# training on to 6,000 episodes fell to 0.593 (docs/results/particle_budget.md): keep the budget.
 mpe2.simple_spread_v3:parallel_env:
   env_kwargs: {N: 3, max_cycles: 25, continuous_actions: false}
   n_episodes: 3000
