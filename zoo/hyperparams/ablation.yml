@@ -132,10 +132,14 @@ MultiRover-v0:
   coord_halving_eps005:  # epsilon 0.05 throughout: committed and team exploration alone explore
     decision_mode: termination
     selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
-  coord_halving_eps005_time:  # and the fraction of the episode left observed (= selector_coordinated.yml)
+  coord_halving_eps005_time:  # and the fraction of the episode left observed (the fourth selector_coordinated.yml)
     decision_mode: termination
     env_kwargs: {time_feature: true}
     selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
+  coord_optimistic:  # and hysteresis 0.01, not 0.2: a team value that keeps the best joint outcome seen (= selector_coordinated.yml)
+    decision_mode: termination
+    env_kwargs: {time_feature: true}
+    selector: {mixer: qmix, hysteretic_weight: 0.01, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
   # lambda-returns over option decisions, on the best independent learner
   hysteretic_committed_term_lambda:
     decision_mode: termination

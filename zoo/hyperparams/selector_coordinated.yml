@@ -1,14 +1,18 @@
-# The coordinated selector (coord_halving_eps005 of zoo/hyperparams/ablation.yml): termination-
-# based decisions, QMIX over the global state with a hysteretic MC loss, committed and
-# team-coordinated exploration that halve over the first 15% of training, a replay of the last
-# 20,000 team decisions, and epsilon 0.05 throughout (the structured exploration explores; more
-# epsilon noise delays the split). It tied the previous configuration (coord_fast_small_halving)
-# on training seeds 0-9 and beat it at 5k on two sets of fresh seeds (300-314, 600-614).
-# Before the sample-efficiency round it was qmix_term_team (no schedules, a 100,000 replay).
-# Execution stays per rover, on its own Q-network. Each rover also observes the fraction of the
-# episode left (time_feature; the skills do not read it): on training seeds 0-4 with the gated
-# skills it lifted short_time from 3 to 5 of 5 seeds solved and five_types from 0.78 to 0.98 at
-# 5,000 episodes, and kept default, reordered and twelve_rovers solved.
+# The coordinated selector (coord_optimistic of zoo/hyperparams/ablation.yml): termination-
+# based decisions, QMIX over the global state with an optimistic hysteretic MC loss (errors
+# where the team value over-estimates its return weigh 0.01: the value keeps the best outcome
+# a joint choice has led to, so one group's rare success is not averaged away by the tries
+# where a team-mate left), committed and team-coordinated exploration that halve over the
+# first 15% of training, a replay of the last 20,000 team decisions, and epsilon 0.05
+# throughout (the structured exploration explores; more epsilon noise delays the split).
+# Execution stays per rover, on its own Q-network. Each rover also observes the fraction of
+# the episode left (time_feature; the skills do not read it).
+# Hysteresis 0.01 (it was 0.2) was screened on short_time's training seeds 0-9, where it took
+# the IQM at 5,000 episodes from 0.750 to 0.904 and the seeds solved at 15k from 6 to 10 of
+# 10, and checked on training seeds 0-4 of the other tasks (docs/results/screen_optimism*.md);
+# fresh seeds: docs/results-pages/task-suite.md. The earlier files: qmix_term_team (no
+# schedules, a 100,000 replay), coord_fast_small_halving, coord_halving_eps005 and
+# coord_halving_eps005_time (hysteresis 0.2), all in ablation.yml.
 MultiRover-v0:
   env_kwargs: {time_feature: true}
   n_episodes: 15000
@@ -32,7 +36,7 @@ MultiRover-v0:
     learning_starts: 100
     replay: uniform
     mixer: qmix
-    hysteretic_weight: 0.2
+    hysteretic_weight: 0.01
     committed_exploration: 0.6
     committed_exploration_final: 0.3
     team_exploration: 0.3

@@ -18,14 +18,15 @@ from options_rl.zoo.runs.evaluation_log import read_evaluations
 LABELS = {
     "selector": "Q-network selection (the thesis' settings)",
     "selector_coordinated": (
-        "coordinated selection (QMIX, termination, team exploration that halves, 20k replay, epsilon 0.05, "
-        "time left observed)"
+        "coordinated selection (optimistic QMIX: hysteresis 0.01; termination, team exploration that halves, "
+        "20k replay, epsilon 0.05, time left observed)"
     ),
     "thesis": "thesis (the thesis' settings)",
     "qmix_term_team": "qmix_term_team (the first selector_coordinated.yml)",
     "coord_fast_small_halving": "coord_fast_small_halving (the second selector_coordinated.yml)",
-    "coord_halving_eps005": "coord_halving_eps005 (selector_coordinated.yml without the time feature)",
-    "coord_halving_eps005_time": "coord_halving_eps005_time (= selector_coordinated.yml)",
+    "coord_halving_eps005": "coord_halving_eps005 (the third selector_coordinated.yml)",
+    "coord_halving_eps005_time": "coord_halving_eps005_time (the fourth selector_coordinated.yml)",
+    "coord_optimistic": "coord_optimistic (= selector_coordinated.yml)",
     "hysteretic_committed_term": "best independent (hysteretic, committed, termination)",
     "vdn_term_team": "VDN (termination, team exploration)",
     "ccea": "CCEA (G)",
