@@ -5,7 +5,7 @@ selector_coordinated:
   selector.learning_rate: {type: float, low: 1.0e-4, high: 3.0e-3, log: true}
   selector.batch_size: {type: categorical, choices: [32, 64, 128, 256]}
   selector.updates_per_episode: {type: float, low: 0.5, high: 4.0}
-  selector.hysteretic_weight: {type: float, low: 0.005, high: 1.0, log: true}  # 0.01 ships: keep the optimistic end in reach
+  selector.hysteretic_weight: {type: float, low: 0.005, high: 1.0, log: true}  # the shipped 0.01 inside it
   selector.committed_exploration: {type: float, low: 0.0, high: 0.9}
   selector.team_exploration: {type: float, low: 0.0, high: 0.7}
   selector.exploration_initial_eps: {type: float, low: 0.05, high: 0.5}
@@ -16,7 +16,7 @@ selector:
   selector.learning_rate: {type: float, low: 1.0e-4, high: 3.0e-3, log: true}
   selector.batch_size: {type: categorical, choices: [32, 64, 128, 256]}
   selector.updates_per_episode: {type: float, low: 0.5, high: 4.0}
-  selector.hysteretic_weight: {type: float, low: 0.005, high: 1.0, log: true}  # 0.01 ships: keep the optimistic end in reach
+  selector.hysteretic_weight: {type: float, low: 0.005, high: 1.0, log: true}  # the coordinated preset's range
   selector.committed_exploration: {type: float, low: 0.0, high: 0.9}
   selector.exploration_initial_eps: {type: float, low: 0.05, high: 0.5}
   selector.exploration_fraction: {type: float, low: 0.2, high: 0.9}

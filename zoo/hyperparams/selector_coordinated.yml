@@ -9,10 +9,10 @@
 # the episode left (time_feature; the skills do not read it).
 # Hysteresis 0.01 (it was 0.2) was screened on short_time's training seeds 0-9, where it took
 # the IQM at 5,000 episodes from 0.750 to 0.904 and the seeds solved at 15k from 6 to 10 of
-# 10, and checked on training seeds 0-4 of the other tasks (docs/results/screen_optimism*.md);
-# fresh seeds: docs/results-pages/task-suite.md. The earlier files: qmix_term_team (no
-# schedules, a 100,000 replay), coord_fast_small_halving, coord_halving_eps005 and
-# coord_halving_eps005_time (hysteresis 0.2), all in ablation.yml.
+# 10, and checked on training seeds 0-4 of the other tasks (twelve_rovers 0-2;
+# docs/results/screen_optimism*.md); fresh seeds: docs/results-pages/task-suite.md. The
+# earlier files: qmix_term_team (no schedules, a 100,000 replay), coord_fast_small_halving,
+# coord_halving_eps005 and coord_halving_eps005_time (hysteresis 0.2), all in ablation.yml.
 MultiRover-v0:
   env_kwargs: {time_feature: true}
   n_episodes: 15000
