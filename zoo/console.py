@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("train", "train skills, selectors or the CCEA baseline (one seed, several, or --vectorize)"),
     "enjoy": ("enjoy", "roll out a trained team greedily, log it to rerun and draw its paths"),
     "explain": ("explain", "decision boundaries of a trained team"),
+    "diagnose": ("diagnose", "where a trained rover team stops in the sequence, on its test starts"),
     "experiment": ("experiment", "the thesis experiment: skills, selectors and CCEA over seeds"),
     "report": ("report", "tables and figures from finished runs, on the held-out test starts"),
     "optimize": ("optimize", "hyperparameter search with Optuna"),

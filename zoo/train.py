@@ -180,7 +180,7 @@ def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any
 
 
 def train_selector_command(args: argparse.Namespace) -> list[Path]:
-    from options_rl.zoo.training.selector_jobs import selector_job
+    from options_rl.zoo.training.selector_jobs import seed_groups, selector_job
     from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 
     if args.resume is not None:
@@ -198,6 +198,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     if not method.replace("_", "").replace("-", "").isalnum():
         raise ValueError(f"--method {method!r}: a name of letters, digits, '_' and '-' (it names the runs in reports)")
     device = check_device(args.device)
+    check_stop_at(args, hp, len(seed_groups(seeds, args.workers)) if args.vectorize else len(seeds))
     runner = runner_from_args(args, "selector seeds") if len(seeds) > 1 else None  # joins Ray before any folder
     job_options = {  # what every job of this command gets beside its folders and seeds
         "method": method,
@@ -219,13 +220,26 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
         with removed_if_it_fails_to_start([run_dir]):
             results = [
                 SelectorRun(run_dir, Path(skills), hp, seeds[0], env_id, args.tensorboard_log, device).train(
-                    progress=not args.no_progress
+                    progress=not args.no_progress, stop_at=args.stop_at
                 )
             ]
     else:
         results = run_sweep_jobs(args, runner, jobs, spec)
     report_results(results)
     return [Path(job.kwargs["run_dir"]) for job in jobs]
+
+
+def check_stop_at(args: argparse.Namespace, hp: Any, n_jobs: int) -> None:
+    """Refuse, before any folder exists, a --stop-at the run would never reach or that a sweep
+    (whose --resume would stop there again) would carry."""
+    if args.stop_at is None:
+        return
+    if args.stop_at >= hp.n_episodes:
+        raise ValueError(f"--stop-at {args.stop_at}: must be below the run's n_episodes ({hp.n_episodes})")
+    if n_jobs > 1:
+        raise ValueError(
+            f"--stop-at {args.stop_at}: for one seed or one --vectorize group (--workers 1); this command makes {n_jobs} jobs"
+        )
 
 
 @contextlib.contextmanager
@@ -285,7 +299,7 @@ def train_vectorized(
         env_id, tb_log, device = job_options["env_id"], job_options["tensorboard_log"], job_options["device"]
         with removed_if_it_fails_to_start(list(dirs.values())):
             runs = [SelectorRun(dirs[s], Path(skills), hp, s, env_id, tb_log, device) for s in seeds]
-            results = train_seed_batch(runs, progress=not args.no_progress)
+            results = train_seed_batch(runs, progress=not args.no_progress, stop_at=args.stop_at)
     else:
         results = run_sweep_jobs(args, runner, jobs, spec)
     report_results(results)
@@ -348,6 +362,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KEY=VALUE",
         help="override a hyperparameter, e.g. selector.replay=prioritized",
+    )
+    selector.add_argument(
+        "--stop-at",
+        type=positive_int,
+        default=None,
+        metavar="EPISODES",
+        help="checkpoint and stop after this many of the run's episodes, its schedules unchanged "
+        "(`options-rl diagnose` reads the team there; --resume finishes the run)",
     )
     selector.add_argument("--resume", default=None, help="continue the run in this folder from its checkpoint")
     add_run_arguments(selector)

@@ -356,10 +356,10 @@ class OptionSelectors(LearnerParts, TrainingSchedule):
     def load(
         cls, path: str | Path, env: Any = None, options: Sequence[Option] | None = None, **kwargs: Any
     ) -> OptionSelectors:
-        """A model saved by `save`.
+        """A model saved by `save`, or the networks of a checkpoint (`save_checkpoint`).
 
         Args:
-            path: the model zip.
+            path: the model zip, or a checkpoint's (`checkpoint_model_path(folder)`).
             env: what to act and train on (anything the constructor takes: a runner, or an env
                 with `options`); None: the model acts on observations alone (`predict`,
                 `q_values`), with the options' initiation sets where `options` are given.

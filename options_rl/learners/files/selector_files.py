@@ -34,8 +34,9 @@ def save_model(model: OptionSelectors, path: str | Path) -> Path:
 def load_model(
     cls: type[OptionSelectors], path: str | Path, env: Any = None, options: Any = None, **kwargs: Any
 ) -> OptionSelectors:
-    """A model saved by `save`, over `env` (anything OptionSelectors takes), or detached (env
-    None: it acts on observations, with the initiation sets of `options` where given)."""
+    """A model saved by `save` or the networks of a checkpoint (`save_checkpoint`'s zip), over
+    `env` (anything OptionSelectors takes), or detached (env None: it acts on observations,
+    with the initiation sets of `options` where given)."""
     data, params = read_model(path)
     header = ModelHeader.from_json(data, str(path))
     config = header.config
@@ -63,6 +64,21 @@ def load_model(
     names = [o.name for o in model.runner.options]
     if header.option_names != names:
         raise ValueError(f"{path}: trained with options {header.option_names}, the runner has {names}")
+    if "q_net" in params and "agent_0" not in params:  # a checkpoint's zip holds the stacked networks
+        model.q_net.load_state_dict(params["q_net"])
+    else:
+        load_agent_networks(model, params, path)
+    model.q_target.load_state_dict(model.q_net.state_dict())
+    for name, module in model.learner.modules().items():
+        if name not in params:
+            raise ValueError(f"{path}: parameters of the {name} are missing")
+        module.load_state_dict(params[name])
+    model.episodes_done = header.episodes_done
+    return model
+
+
+def load_agent_networks(model: OptionSelectors, params: dict[str, Any], path: str | Path) -> None:
+    """The Q-networks of a model zip: one state dict per agent, or the shared network's."""
     if model.config.parameter_sharing != "none":
         if "shared_q_net" not in params:
             raise ValueError(f"{path}: the shared Q-network's parameters are missing")
@@ -72,13 +88,6 @@ def load_model(
             raise ValueError(f"{path}: parameters of agent {a} are missing")
         if model.config.parameter_sharing == "none":
             model.q_net.load_agent_state_dict(a, params[f"agent_{a}"])
-    model.q_target.load_state_dict(model.q_net.state_dict())
-    for name, module in model.learner.modules().items():
-        if name not in params:
-            raise ValueError(f"{path}: parameters of the {name} are missing")
-        module.load_state_dict(params[name])
-    model.episodes_done = header.episodes_done
-    return model
 
 
 def save_checkpoint(

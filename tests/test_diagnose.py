@@ -1,0 +1,100 @@
+"""`options-rl diagnose` against hand counts on a crafted trace, on a run's own test starts, and
+`train selector --stop-at`, whose checkpoint it reads."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from options_rl.envs.multi_rover import RoverConfig
+from options_rl.learners import OptionSelectors
+from options_rl.learners.files.persistence import checkpoint_model_path
+from options_rl.zoo import diagnose, train
+from options_rl.zoo.runs.loading import load_run
+from tests.helpers import TINY, same_models
+
+
+def crafted_trace(config: RoverConfig) -> diagnose.Trace:
+    """Two episodes of 4 steps: episode 0 completes the sequence, episode 1 stops at step 3 (type 3).
+    Every rover sits at (0, 0), inside no radius, unless moved below."""
+    t, b, n = 4, 2, config.n_rovers
+    progress = np.array([[1, 1], [2, 2], [3, 3], [4, 3]])
+    positions = np.zeros((t, b, n, 2))
+    options = np.zeros((t, b, n), dtype=np.int64)
+    poi = np.asarray(config.poi_positions)
+    type_3 = poi[np.asarray(config.poi_types) == 3]
+    # episode 1: rovers 0-2 choose type 3 at t = 1 (progress 2: step 3 - 1 is the one needed);
+    # rover 3 chose it at t = 0 only, before the window (progress 1), so it is not counted.
+    options[1:, 1, 0:3] = 3
+    options[0, 1, 3] = 3
+    options[2:, 1, 0] = 1  # rover 0 gives type 3 up at t = 2 without having arrived
+    positions[2:, 1, 1] = type_3[0]  # rover 1 arrives at t = 2, then leaves at t = 3: not giving up
+    options[3, 1, 1] = 2
+    positions[3, 1, 2] = type_3[0]  # t = 3: rovers 1 and 2 inside the same POI, rover 4 inside the other
+    positions[3, 1, 4] = type_3[1]
+    return diagnose.Trace(progress, positions, options)
+
+
+def test_stop_rows_match_hand_counts():
+    config = RoverConfig()
+    rows = diagnose.stop_rows(config, crafted_trace(config))
+    assert rows == [
+        {
+            "stopped at": "step 3 (type 3)",
+            "episodes": 1,
+            "rovers that chose its skill": 3.0,
+            "episodes where >= 3 chose it": 1,
+            "most inside one of its POIs at once": 2.0,
+            "gave its skill up before arriving": 1.0,
+        },
+        {"stopped at": "completed", "episodes": 1},
+    ]
+    table = diagnose.rows_markdown(rows, "title")
+    assert table.splitlines()[4] == "| step 3 (type 3) | 1 | 3.00 | 1 | 2.00 | 1.00 |"
+    assert table.splitlines()[5] == "| completed | 1 |  |  |  |  |"
+
+
+def test_a_step_zero_stop_counts_the_whole_episode():
+    config = RoverConfig()
+    progress = np.zeros((3, 1), dtype=np.int64)
+    options = np.zeros((3, 1, config.n_rovers), dtype=np.int64)
+    options[:, 0, 5] = 2  # one rover never runs type 0's skill
+    options[2, 0, 6] = 1  # another gives it up for the last step
+    positions = np.zeros((3, 1, config.n_rovers, 2))
+    [row] = diagnose.stop_rows(config, diagnose.Trace(progress, positions, options))
+    assert row["stopped at"] == "step 0 (type 0)" and row["rovers that chose its skill"] == config.n_rovers - 1
+    assert row["gave its skill up before arriving"] == 1.0 and row["most inside one of its POIs at once"] == 0.0
+
+
+def test_stop_at_checkpoints_there_diagnose_reads_it_and_resume_finishes_the_same_run(library, tmp_path, capsys):
+    [straight] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "a"), *TINY])
+    _, returns = diagnose.diagnose(straight)  # the team of the final test, on its starts
+    with np.load(straight / "test.npz") as test:
+        np.testing.assert_array_equal(returns, test["results"][-1])
+    run = load_run(straight)  # a finished run's checkpoint holds the networks of its model.zip
+    runner = run.runner(5)
+    obs = runner.reset(seed=3).obs
+    from_checkpoint = OptionSelectors.load(checkpoint_model_path(straight), runner)
+    np.testing.assert_array_equal(from_checkpoint.q_values(obs), run.model(runner).q_values(obs))
+    [staged] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path / "b"), *TINY, "--stop-at", "50"])
+    assert "finish it with: options-rl train selector --resume" in capsys.readouterr().out
+    assert not (staged / "model.zip").exists() and (staged / "checkpoint.json").exists()
+    table, returns = diagnose.diagnose(staged)  # read from the checkpoint at 50 episodes
+    assert table.startswith(f"{staged}: 40 greedy episodes on the test starts, mean return {returns.mean():.3f}")
+    assert sum(int(line.split("|")[2]) for line in table.splitlines()[4:]) == 40
+    train.main(["selector", "--resume", str(staged), "--no-progress"])
+    same_models(straight, staged)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--stop-at", "100"], r"--stop-at 100: must be below the run's n_episodes \(100\)"),
+        (["--seeds", "0-1", "--stop-at", "50"], "--stop-at 50: for one seed or one --vectorize group"),
+        (["--seeds", "0-3", "--vectorize", "--workers", "2", "--stop-at", "50"], "this command makes 2 jobs"),
+    ],
+)
+def test_stop_at_is_refused_before_any_folder(library, tmp_path, extra, message):
+    with pytest.raises(ValueError, match=message):
+        train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY, *extra])
+    assert not any(Path(tmp_path).rglob("config.yml"))

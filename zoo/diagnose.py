@@ -1,0 +1,160 @@
+"""Where a trained rover team stops in the sequence, from greedy episodes on the run's test starts.
+
+    options-rl diagnose --run logs/selector/MultiRover-v0_<n> [--markdown FILE]
+
+For the episodes that end with step j of the sequence unobserved (its POI type k), over the
+time from when step j - 1 became the step needed (a split team sends a group ahead then) to
+the end: how many rovers chose the skill of type k, in how many episodes at least `coupling`
+of them did, how many rovers at most were inside the radius of one POI of type k at once, and
+how many rovers gave that skill up before arriving. The episodes are the run's held-out test
+starts (those of its test.npz). A run stopped early (`options-rl train selector --stop-at N`)
+is read from its checkpoint: the team as it was after N episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from options_rl.common_io import atomic_write_text
+from options_rl.envs.multi_rover import RoverConfig
+from options_rl.wrappers.recording import StepRecorder
+from options_rl.zoo.console import command_summary
+from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.loading import LoadedRun, load_run
+from options_rl.zoo.runs.trust import add_trust_argument
+from options_rl.zoo.training.selector_settings import TEST_STARTS_SEED, make_test_runners
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Primitive steps of B greedy episodes: progress [T, B] (sequence steps observed after step
+    t), positions [T, B, N, 2] (after step t) and options [T, B, N] (the skill each rover ran
+    during step t)."""
+
+    progress: np.ndarray
+    positions: np.ndarray
+    options: np.ndarray
+
+
+def record_episodes(run: LoadedRun) -> tuple[Trace, np.ndarray]:
+    """The run's team, greedy, on its hp.n_test_episodes test starts (batch c from seed
+    TEST_STARTS_SEED + c, as the run's tests); returns the trace and the returns [B]."""
+    traces, returns = [], []
+    runners = make_test_runners(run.spec, run.library, run.hyperparams)
+    model = run.model(runners[0])
+    for c, runner in enumerate(runners):
+        runner.env = StepRecorder(runner.env)
+        point = runner.reset(seed=TEST_STARTS_SEED + c)
+        progress, positions, options = [], [], []
+        while not point.done.all():
+            choices = model.predict(point.obs, runner.initiation_mask(point.obs))
+            running = np.where(point.needs_decision, choices, runner.current)
+            point = runner.step(choices)
+            for _, _, info in runner.env.drain():
+                progress.append(np.array(info["progress"]))
+                positions.append(np.array(info["positions"]))
+                options.append(running)
+        traces.append(Trace(np.stack(progress), np.stack(positions), np.stack(options)))
+        returns.append(point.episode_return)
+    if len(traces) == 1:
+        return traces[0], returns[0]
+    return Trace(*(np.concatenate([getattr(t, f) for t in traces], axis=1) for f in Trace.__dataclass_fields__)), (
+        np.concatenate(returns)
+    )
+
+
+def inside_each_poi(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
+    """[..., N, P_k] bool: each rover (positions [..., N, 2]) within obs_radius of each POI of type `kind`."""
+    poi = np.asarray(config.poi_positions, dtype=np.float64)[np.asarray(config.poi_types) == kind]
+    return ((positions[..., None, :] - poi) ** 2).sum(-1) <= config.obs_radius**2
+
+
+def gave_up_before_arriving(on_skill: np.ndarray, arrived: np.ndarray, options: np.ndarray, kind: int) -> np.ndarray:
+    """[B, N] int: how often each rover ran the skill of `kind` (on_skill [T, B, N], within the
+    window) and switched to another skill at the next step without having been inside a radius
+    of that type (arrived [T, B, N]) since it chose it."""
+    count = np.zeros(on_skill.shape[1:], dtype=np.int64)
+    reached = np.zeros(on_skill.shape[1:], dtype=bool)
+    for t in range(len(on_skill) - 1):
+        reached = np.where(on_skill[t], reached | arrived[t], False)
+        count += on_skill[t] & ~reached & (options[t + 1] != kind)
+    return count
+
+
+def stop_rows(config: RoverConfig, trace: Trace) -> list[dict[str, float | int | str]]:
+    """One row per sequence step at which some episode stopped (unobserved at the end), and
+    one for the completed episodes: their count and the means described in the module doc."""
+    sequence = np.asarray(config.sequence)
+    final = trace.progress[-1]
+    rows: list[dict[str, float | int | str]] = []
+    for j, kind in enumerate(sequence):
+        stopped = final == j
+        if not stopped.any():
+            continue
+        window = (trace.progress[:, stopped] >= j - 1)[..., None]  # [T, b, 1]; step 0: the whole episode
+        options = trace.options[:, stopped]
+        on_skill = (options == kind) & window
+        inside = inside_each_poi(config, trace.positions[:, stopped], int(kind)) & window[..., None]  # [T, b, N, P]
+        chose = on_skill.any(axis=0).sum(axis=-1)  # [b]
+        rows.append(
+            {
+                "stopped at": f"step {j} (type {int(kind)})",
+                "episodes": int(stopped.sum()),
+                "rovers that chose its skill": float(chose.mean()),
+                f"episodes where >= {config.coupling} chose it": int((chose >= config.coupling).sum()),
+                "most inside one of its POIs at once": float(inside.sum(axis=2).max(axis=(0, 2)).mean()),
+                "gave its skill up before arriving": float(
+                    gave_up_before_arriving(on_skill, inside.any(-1), options, int(kind)).sum(axis=-1).mean()
+                ),
+            }
+        )
+    completed = int((final >= len(sequence)).sum())
+    if completed:
+        rows.append({"stopped at": "completed", "episodes": completed})
+    return rows
+
+
+def rows_markdown(rows: list[dict[str, float | int | str]], title: str) -> str:
+    """The rows as a markdown table (means per episode of the row; blank where a row has no value)."""
+    columns = list(dict.fromkeys(key for row in rows for key in row))
+    lines = [title, "", "| " + " | ".join(columns) + " |", "|---|" + "---:|" * (len(columns) - 1)]
+    for row in rows:
+        cells = [row.get(c, "") for c in columns]
+        lines.append("| " + " | ".join(f"{c:.2f}" if isinstance(c, float) else str(c) for c in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def diagnose(run_dir: Path) -> tuple[str, np.ndarray]:
+    """The run's stop table (markdown) and its returns [n_test_episodes] on the test starts."""
+    run = load_run(run_dir)
+    config = run.config  # refuses a run on another env, naming it
+    trace, returns = record_episodes(run)
+    episodes = int(trace.progress.shape[1])
+    title = (
+        f"{run_dir}: {episodes} greedy episodes on the test starts, mean return {returns.mean():.3f}; "
+        f"the sequence {list(config.sequence)}, coupling {config.coupling}"
+    )
+    return rows_markdown(stop_rows(config, trace), title), returns
+
+
+def main(argv: list[str] | None = None) -> str:
+    parser = argparse.ArgumentParser(prog="options-rl diagnose", description=command_summary(__doc__))
+    parser.add_argument("--run", type=Path, required=True, help="a rover selector run folder (logs/selector/...)")
+    parser.add_argument("--markdown", type=Path, default=None, help="also write the table to this file")
+    add_trust_argument(parser)
+    args = parser.parse_args(argv)
+    table, _ = diagnose(args.run)
+    print(table, end="")
+    if args.markdown is not None:
+        atomic_write_text(args.markdown, table)
+        print(f"wrote {args.markdown}")
+    return table
+
+
+if __name__ == "__main__":
+    run_cli("options-rl diagnose", main, sys.argv[1:])
