@@ -13,6 +13,8 @@ from options_rl.zoo import diagnose, train
 from options_rl.zoo.runs.loading import load_run
 from tests.helpers import TINY, same_models
 
+NAMES = [f"to_type_{k}" for k in range(4)]
+
 
 def crafted_trace(config: RoverConfig) -> diagnose.Trace:
     """Two episodes of 4 steps: episode 0 completes the sequence, episode 1 stops at step 3 (type 3).
@@ -37,7 +39,7 @@ def crafted_trace(config: RoverConfig) -> diagnose.Trace:
 
 def test_stop_rows_match_hand_counts():
     config = RoverConfig()
-    rows = diagnose.stop_rows(config, crafted_trace(config))
+    rows = diagnose.stop_rows(config, crafted_trace(config), NAMES)
     assert rows == [
         {
             "stopped at": "step 3 (type 3)",
@@ -46,12 +48,13 @@ def test_stop_rows_match_hand_counts():
             "episodes where >= 3 chose it": 1,
             "most inside one of its POIs at once": 2.0,
             "gave its skill up before arriving": 1.0,
+            "for": "to_type_1 (1.00)",
         },
         {"stopped at": "completed", "episodes": 1},
     ]
     table = diagnose.rows_markdown(rows, "title")
-    assert table.splitlines()[4] == "| step 3 (type 3) | 1 | 3.00 | 1 | 2.00 | 1.00 |"
-    assert table.splitlines()[5] == "| completed | 1 |  |  |  |  |"
+    assert table.splitlines()[4] == "| step 3 (type 3) | 1 | 3.00 | 1 | 2.00 | 1.00 | to_type_1 (1.00) |"
+    assert table.splitlines()[5] == "| completed | 1 |  |  |  |  |  |"
 
 
 def test_a_step_zero_stop_counts_the_whole_episode():
@@ -61,9 +64,10 @@ def test_a_step_zero_stop_counts_the_whole_episode():
     options[:, 0, 5] = 2  # one rover never runs type 0's skill
     options[2, 0, 6] = 1  # another gives it up for the last step
     positions = np.zeros((3, 1, config.n_rovers, 2))
-    [row] = diagnose.stop_rows(config, diagnose.Trace(progress, positions, options))
+    [row] = diagnose.stop_rows(config, diagnose.Trace(progress, positions, options), NAMES)
     assert row["stopped at"] == "step 0 (type 0)" and row["rovers that chose its skill"] == config.n_rovers - 1
     assert row["gave its skill up before arriving"] == 1.0 and row["most inside one of its POIs at once"] == 0.0
+    assert row["for"] == "to_type_1 (1.00)"
 
 
 def test_stop_at_checkpoints_there_diagnose_reads_it_and_resume_finishes_the_same_run(library, tmp_path, capsys):

@@ -6,7 +6,7 @@ For the episodes that end with step j of the sequence unobserved (its POI type k
 time from when step j - 1 became the step needed (a split team sends a group ahead then) to
 the end: how many rovers chose the skill of type k, in how many episodes at least `coupling`
 of them did, how many rovers at most were inside the radius of one POI of type k at once, and
-how many rovers gave that skill up before arriving. The episodes are the run's held-out test
+how many rovers gave that skill up before arriving, and for which skills. The episodes are the run's held-out test
 starts (those of its test.npz). A run stopped early (`options-rl train selector --stop-at N`)
 is read from its checkpoint: the team as it was after N episodes.
 """
@@ -74,21 +74,33 @@ def inside_each_poi(config: RoverConfig, positions: np.ndarray, kind: int) -> np
     return ((positions[..., None, :] - poi) ** 2).sum(-1) <= config.obs_radius**2
 
 
-def gave_up_before_arriving(on_skill: np.ndarray, arrived: np.ndarray, options: np.ndarray, kind: int) -> np.ndarray:
-    """[B, N] int: how often each rover ran the skill of `kind` (on_skill [T, B, N], within the
-    window) and switched to another skill at the next step without having been inside a radius
-    of that type (arrived [T, B, N]) since it chose it."""
-    count = np.zeros(on_skill.shape[1:], dtype=np.int64)
+def gave_up_before_arriving(
+    on_skill: np.ndarray, arrived: np.ndarray, options: np.ndarray, kind: int, n_options: int
+) -> np.ndarray:
+    """[B, K] int: how often, per episode, a rover that ran the skill of `kind` (on_skill
+    [T, B, N], within the window) switched at the next step to skill j (options [T, B, N])
+    without having been inside a radius of that type (arrived [T, B, N]) since it chose it."""
+    count = np.zeros((on_skill.shape[1], n_options), dtype=np.int64)
     reached = np.zeros(on_skill.shape[1:], dtype=bool)
     for t in range(len(on_skill) - 1):
         reached = np.where(on_skill[t], reached | arrived[t], False)
-        count += on_skill[t] & ~reached & (options[t + 1] != kind)
+        left = on_skill[t] & ~reached & (options[t + 1] != kind)  # [B, N]
+        b, i = np.nonzero(left)
+        np.add.at(count, (b, options[t + 1][b, i]), 1)
     return count
 
 
-def stop_rows(config: RoverConfig, trace: Trace) -> list[dict[str, float | int | str]]:
+def switched_to(counts: np.ndarray, names: list[str]) -> str:
+    """'name (mean per episode), ...' for the skills given up for, most often first."""
+    means = counts.mean(axis=0)
+    order = [j for j in np.argsort(-means, kind="stable") if means[j] > 0]
+    return ", ".join(f"{names[j]} ({means[j]:.2f})" for j in order) or "-"
+
+
+def stop_rows(config: RoverConfig, trace: Trace, names: list[str]) -> list[dict[str, float | int | str]]:
     """One row per sequence step at which some episode stopped (unobserved at the end), and
-    one for the completed episodes: their count and the means described in the module doc."""
+    one for the completed episodes: their count and the means described in the module doc;
+    `names`: the skills' names (skill k goes to POI type k)."""
     sequence = np.asarray(config.sequence)
     final = trace.progress[-1]
     rows: list[dict[str, float | int | str]] = []
@@ -101,6 +113,7 @@ def stop_rows(config: RoverConfig, trace: Trace) -> list[dict[str, float | int |
         on_skill = (options == kind) & window
         inside = inside_each_poi(config, trace.positions[:, stopped], int(kind)) & window[..., None]  # [T, b, N, P]
         chose = on_skill.any(axis=0).sum(axis=-1)  # [b]
+        gave_up = gave_up_before_arriving(on_skill, inside.any(-1), options, int(kind), len(names))
         rows.append(
             {
                 "stopped at": f"step {j} (type {int(kind)})",
@@ -108,9 +121,8 @@ def stop_rows(config: RoverConfig, trace: Trace) -> list[dict[str, float | int |
                 "rovers that chose its skill": float(chose.mean()),
                 f"episodes where >= {config.coupling} chose it": int((chose >= config.coupling).sum()),
                 "most inside one of its POIs at once": float(inside.sum(axis=2).max(axis=(0, 2)).mean()),
-                "gave its skill up before arriving": float(
-                    gave_up_before_arriving(on_skill, inside.any(-1), options, int(kind)).sum(axis=-1).mean()
-                ),
+                "gave its skill up before arriving": float(gave_up.sum(axis=-1).mean()),
+                "for": switched_to(gave_up, names),
             }
         )
     completed = int((final >= len(sequence)).sum())
@@ -139,7 +151,7 @@ def diagnose(run_dir: Path) -> tuple[str, np.ndarray]:
         f"{run_dir}: {episodes} greedy episodes on the test starts, mean return {returns.mean():.3f}; "
         f"the sequence {list(config.sequence)}, coupling {config.coupling}"
     )
-    return rows_markdown(stop_rows(config, trace), title), returns
+    return rows_markdown(stop_rows(config, trace, run.library.names), title), returns
 
 
 def main(argv: list[str] | None = None) -> str:
