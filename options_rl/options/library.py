@@ -74,6 +74,17 @@ class OptionLibrary(Sequence[Option]):
         """The options' names, in order."""
         return [o.name for o in self.options]
 
+    def with_max_steps(self, max_steps: int) -> OptionLibrary:
+        """The same library (spaces, env config, training figures) with every option ending
+        after at most `max_steps` primitive steps (`Option.with_max_steps`)."""
+        return OptionLibrary(
+            [option.with_max_steps(max_steps) for option in self.options],
+            observation_space=self.observation_space,
+            action_space=self.action_space,
+            env_config=self.env_config,
+            training=self.training,
+        )
+
     # ------------------------------------------------------------------ save / load
     def save(self, path: str | Path) -> Path:
         """Write the library atomically to `path` (.npz)."""

@@ -105,6 +105,12 @@ class Option:
     def __repr__(self) -> str:
         return f"Option({self.name!r}, max_steps={self.max_steps})"
 
+    def with_max_steps(self, max_steps: int) -> Option:
+        """The same option (policy, termination and initiation shared) ending after at most `max_steps`."""
+        return Option(
+            self.policy, name=self.name, max_steps=max_steps, termination=self.termination, initiation=self.initiation
+        )
+
     # ------------------------------------------------------------------ single observation
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The policy's action for one observation [obs_dim]."""

@@ -13,7 +13,7 @@ from options_rl.learners.files.persistence import checkpoint_model_path, has_che
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
-from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, make_runner
+from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, make_runner, run_library
 
 
 @dataclass
@@ -73,5 +73,5 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     meta = read_run_config(run_dir)
     hp = SelectorRunHyperparams.from_dict(meta["hyperparams"])
     spec = EnvSpec(meta.get("env_id", DEFAULT_ENV_ID), hp.env_kwargs)
-    library = spec.load_library(meta["skills"])
+    library = run_library(spec, meta["skills"], hp)
     return LoadedRun(run_dir, spec, library, hp, int(meta["seed"]), meta)

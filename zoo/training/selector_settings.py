@@ -34,6 +34,9 @@ class SelectorRunHyperparams:
     n_episodes: int = 15000
     decision_mode: str = "fixed"
     decision_period: int | None = None  # fixed mode: steps between decisions (None: the options' max_steps)
+    # termination mode: the most primitive steps an option runs before its agent chooses again
+    # (None: each option's own max_steps, as its library holds it)
+    option_max_steps: int | None = None
     eval_every: int = 500
     n_eval_episodes: int = 200
     n_test_episodes: int = 1000  # test episodes on the held-out TEST_STARTS_SEED starts
@@ -49,10 +52,15 @@ class SelectorRunHyperparams:
             return f"selector hyperparameter {name}"
 
         object.__setattr__(self, "env_workers", check_int(label("env_workers"), self.env_workers, 1, 1024))
-        for name in ("decision_period", "horizon"):
+        for name in ("decision_period", "horizon", "option_max_steps"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, MAX_EPISODES))
         check_choice(label("decision_mode"), self.decision_mode, DECISION_MODES)
+        if self.option_max_steps is not None and self.decision_mode != "termination":
+            raise ValueError(
+                f"{label('option_max_steps')}={self.option_max_steps}: for decision_mode 'termination' "
+                f"(decision_mode {self.decision_mode!r} chooses every decision_period steps)"
+            )
         for name in (
             "n_episodes",
             "eval_every",
@@ -87,6 +95,13 @@ class SelectorRunHyperparams:
             **{f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "selector"},
             "selector": self.selector.to_dict(),
         }
+
+
+def run_library(spec: EnvSpec, source: Any, hp: SelectorRunHyperparams) -> OptionLibrary:
+    """The library a run chooses from: `spec.load_library(source)`, its options ending after
+    hp.option_max_steps where that is set."""
+    library = spec.load_library(source)
+    return library if hp.option_max_steps is None else library.with_max_steps(hp.option_max_steps)
 
 
 def make_runner(

@@ -40,6 +40,7 @@ from options_rl.zoo.training.selector_settings import (
     changed_settings,
     make_runner,
     make_test_runners,
+    run_library,
     test_returns,
 )
 
@@ -63,7 +64,7 @@ class SelectorRun:
         self.run_dir, self.hp, self.seed = Path(run_dir), hp, check_int("seed", seed, 0, MAX_SEED - 1)
         self.tensorboard_log = None if tensorboard_log is None else Path(tensorboard_log)
         self.spec = EnvSpec(env_id, hp.env_kwargs)
-        self.library = self.spec.load_library(library_path)
+        self.library = run_library(self.spec, library_path, hp)
         gamma = hp.selector.gamma
         runner = make_runner(
             self.spec,
