@@ -12,6 +12,7 @@ import argparse
 import csv
 import io
 import sys
+import textwrap
 import warnings
 from collections import defaultdict
 from pathlib import Path
@@ -23,6 +24,7 @@ from options_rl.common_io import atomic_write_text, save_figure
 from options_rl.zoo.runs.exits import run_cli
 from options_rl.zoo.runs.records import label
 
+LEGEND_WIDTH = 100  # characters per legend line: the methods' labels are long
 COLOURS = {"selector": "tab:blue", "selector_coordinated": "tab:green", "ccea": "tab:red", "ccea_d": "tab:orange"}
 
 
@@ -61,7 +63,7 @@ def plot_reward_curves(results: dict[str, np.ndarray], path: Path, window: int =
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8, 4.5), dpi=110)
+    fig = Figure(figsize=(8, 5.5), dpi=110, layout="constrained")  # the legend below the axes, labels wrapped
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     for method, rewards in results.items():
@@ -71,7 +73,8 @@ def plot_reward_curves(results: dict[str, np.ndarray], path: Path, window: int =
         n = smooth.shape[0]
         half = 1.96 * smooth.std(axis=0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros_like(mean)
         colour = COLOURS.get(method)
-        ax.plot(episodes, mean, color=colour, label=f"{label(method)} ({n} seeds)", linewidth=1.5)
+        name = textwrap.fill(f"{label(method)} ({n} seeds)", LEGEND_WIDTH)
+        ax.plot(episodes, mean, color=colour, label=name, linewidth=1.5)
         ax.fill_between(episodes, mean - half, mean + half, color=colour, alpha=0.25, linewidth=0)
     ax.set(
         xlabel="episode",
@@ -81,8 +84,7 @@ def plot_reward_curves(results: dict[str, np.ndarray], path: Path, window: int =
     )
     ax.title.set_fontsize(9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
+    fig.legend(fontsize=8, loc="outside lower center")
     return save_figure(fig, path)
 
 
