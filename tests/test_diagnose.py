@@ -53,6 +53,7 @@ def test_stop_rows_match_hand_counts():
         {"stopped at": "completed", "episodes": 1},
     ]
     table = diagnose.rows_markdown(rows, "title")
+    assert table.splitlines()[3] == "|---|---:|---:|---:|---:|---:|---|"
     assert table.splitlines()[4] == "| step 3 (type 3) | 1 | 3.00 | 1 | 2.00 | 1.00 | to_type_1 (1.00) |"
     assert table.splitlines()[5] == "| completed | 1 |  |  |  |  |  |"
 

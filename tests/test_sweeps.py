@@ -228,20 +228,33 @@ def test_one_trials_parameters_export_as_a_hyperparameter_file(tmp_path):
     study = optuna.create_study(study_name="s", storage=optuna_search.make_storage(storage), direction="maximize")
     study.add_trial(
         optuna.trial.create_trial(
-            params={"selector.learning_rate": 0.002, "decision_mode": "fixed"},
+            params={"selector.learning_rate": 0.002, "option_max_steps": 30},
             value=0.5,
             distributions={
                 "selector.learning_rate": optuna.distributions.FloatDistribution(1e-4, 3e-3, log=True),
+                "option_max_steps": optuna.distributions.CategoricalDistribution([10, 20, 30]),
+            },
+        )
+    )
+    study.add_trial(  # fixed decisions with an option_max_steps: a file training refuses
+        optuna.trial.create_trial(
+            params={"decision_mode": "fixed", "option_max_steps": 20},
+            value=0.4,
+            distributions={
                 "decision_mode": optuna.distributions.CategoricalDistribution(["fixed", "termination"]),
+                "option_max_steps": optuna.distributions.CategoricalDistribution([10, 20, 30]),
             },
         )
     )
     path = optimize.main(["--storage", storage, "--study-name", "s", "--trial-id", "0", "-f", str(tmp_path)])
     hp = yaml.safe_load(path.read_text())["MultiRover-v0"]
-    assert hp["selector"]["learning_rate"] == 0.002 and hp["decision_mode"] == "fixed"
+    assert hp["selector"]["learning_rate"] == 0.002 and hp["option_max_steps"] == 30
     assert hp["selector"]["mixer"] == "qmix"  # the rest is the preset's (selector_coordinated)
     with pytest.raises(ValueError, match="--trial-id 5"):
         optimize.main(["--storage", storage, "--study-name", "s", "--trial-id", "5", "-f", str(tmp_path)])
+    with pytest.raises(ValueError, match="option_max_steps=20: for decision_mode 'termination'"):
+        optimize.main(["--storage", storage, "--study-name", "s", "--trial-id", "1", "-f", str(tmp_path)])
+    assert not (tmp_path / "trial_1_hyperparams.yml").exists()
 
 
 def test_a_trial_whose_process_died_is_failed_queued_again_and_reported(tmp_path):

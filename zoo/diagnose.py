@@ -134,7 +134,8 @@ def stop_rows(config: RoverConfig, trace: Trace, names: list[str]) -> list[dict[
 def rows_markdown(rows: list[dict[str, float | int | str]], title: str) -> str:
     """The rows as a markdown table (means per episode of the row; blank where a row has no value)."""
     columns = list(dict.fromkeys(key for row in rows for key in row))
-    lines = [title, "", "| " + " | ".join(columns) + " |", "|---|" + "---:|" * (len(columns) - 1)]
+    text = [any(isinstance(row.get(c), str) for row in rows) for c in columns]  # left-aligned, the rest right
+    lines = [title, "", "| " + " | ".join(columns) + " |", "|" + "".join("---|" if t else "---:|" for t in text)]
     for row in rows:
         cells = [row.get(c, "") for c in columns]
         lines.append("| " + " | ".join(f"{c:.2f}" if isinstance(c, float) else str(c) for c in cells) + " |")

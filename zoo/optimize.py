@@ -214,8 +214,12 @@ def export_trial(study: Any, trial_id: int, base: dict[str, Any], env_id: str, f
     trials = {t.number: t for t in study.trials}
     if trial_id not in trials:
         raise ValueError(f"--trial-id {trial_id}: the study has trials {sorted(trials)}")
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
+
+    hyperparams = best_hyperparams(study, base, env_id, trials[trial_id])
+    SelectorRunHyperparams.from_dict(hyperparams[env_id])  # a file training would refuse is not written
     path = folder / f"trial_{trial_id}_hyperparams.yml"
-    atomic_write_text(path, yaml.safe_dump(best_hyperparams(study, base, env_id, trials[trial_id]), sort_keys=False))
+    atomic_write_text(path, yaml.safe_dump(hyperparams, sort_keys=False))
     print(f"wrote {path} (train it with: options-rl train selector --hyperparams {path} ...)")
     return path
 
