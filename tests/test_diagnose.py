@@ -46,6 +46,8 @@ def test_stop_rows_match_hand_counts():
             "episodes": 1,
             "rovers that chose its skill": 3.0,
             "episodes where >= 3 chose it": 1,
+            "previous step observed at step": 3.0,  # progress 3 after step t = 2
+            "3 on its skill at once from step": 2.0,  # rovers 0-2 from t = 1
             "most inside one of its POIs at once": 2.0,
             "gave its skill up before arriving": 1.0,
             "for": "to_type_1 (1.00)",
@@ -53,9 +55,9 @@ def test_stop_rows_match_hand_counts():
         {"stopped at": "completed", "episodes": 1},
     ]
     table = diagnose.rows_markdown(rows, "title")
-    assert table.splitlines()[3] == "|---|---:|---:|---:|---:|---:|---|"
-    assert table.splitlines()[4] == "| step 3 (type 3) | 1 | 3.00 | 1 | 2.00 | 1.00 | to_type_1 (1.00) |"
-    assert table.splitlines()[5] == "| completed | 1 |  |  |  |  |  |"
+    assert table.splitlines()[3] == "|---|---:|---:|---:|---:|---:|---:|---:|---|"
+    assert table.splitlines()[4] == "| step 3 (type 3) | 1 | 3.00 | 1 | 3.00 | 2.00 | 2.00 | 1.00 | to_type_1 (1.00) |"
+    assert table.splitlines()[5] == "| completed | 1 |  |  |  |  |  |  |  |"
 
 
 def test_a_step_zero_stop_counts_the_whole_episode():
@@ -68,7 +70,8 @@ def test_a_step_zero_stop_counts_the_whole_episode():
     [row] = diagnose.stop_rows(config, diagnose.Trace(progress, positions, options), NAMES)
     assert row["stopped at"] == "step 0 (type 0)" and row["rovers that chose its skill"] == config.n_rovers - 1
     assert row["gave its skill up before arriving"] == 1.0 and row["most inside one of its POIs at once"] == 0.0
-    assert row["for"] == "to_type_1 (1.00)"
+    assert row["for"] == "to_type_1 (1.00)" and row["previous step observed at step"] == 0.0
+    assert row["3 on its skill at once from step"] == 1.0  # seven rovers run type 0's skill from the first step
 
 
 def test_stop_at_checkpoints_there_diagnose_reads_it_and_resume_finishes_the_same_run(library, tmp_path, capsys):

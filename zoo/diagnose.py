@@ -5,10 +5,12 @@
 For the episodes that end with step j of the sequence unobserved (its POI type k), over the
 time from when step j - 1 became the step needed (a split team sends a group ahead then) to
 the end: how many rovers chose the skill of type k, in how many episodes at least `coupling`
-of them did, how many rovers at most were inside the radius of one POI of type k at once, and
-how many rovers gave that skill up before arriving, and for which skills. The episodes are the run's held-out test
-starts (those of its test.npz). A run stopped early (`options-rl train selector --stop-at N`)
-is read from its checkpoint: the team as it was after N episodes.
+of them did, at which step (1-based; means over the row's episodes) step j - 1 was observed
+(0 for j = 0) and `coupling` rovers first ran that skill at once (over the episodes where they
+did), how many rovers at most stood inside one POI of type k at once, and how many gave that
+skill up before arriving, and for which skills. The episodes are the run's held-out test starts
+(those of its test.npz). A run stopped early (`options-rl train selector --stop-at N`) is read
+from its checkpoint: the team as it was after N episodes.
 """
 
 from __future__ import annotations
@@ -113,6 +115,8 @@ def stop_rows(config: RoverConfig, trace: Trace, names: list[str]) -> list[dict[
         on_skill = (options == kind) & window
         inside = inside_each_poi(config, trace.positions[:, stopped], int(kind)) & window[..., None]  # [T, b, N, P]
         chose = on_skill.any(axis=0).sum(axis=-1)  # [b]
+        coupled = on_skill.sum(axis=-1) >= config.coupling  # [T, b]: enough rovers run its skill at once
+        previous_observed = (trace.progress[:, stopped] >= j).argmax(axis=0) + 1 if j else np.zeros(1)  # 1-based
         gave_up = gave_up_before_arriving(on_skill, inside.any(-1), options, int(kind), len(names))
         rows.append(
             {
@@ -120,6 +124,10 @@ def stop_rows(config: RoverConfig, trace: Trace, names: list[str]) -> list[dict[
                 "episodes": int(stopped.sum()),
                 "rovers that chose its skill": float(chose.mean()),
                 f"episodes where >= {config.coupling} chose it": int((chose >= config.coupling).sum()),
+                "previous step observed at step": float(previous_observed.mean()),
+                f"{config.coupling} on its skill at once from step": (
+                    float(coupled.argmax(axis=0)[coupled.any(axis=0)].mean() + 1) if coupled.any() else "-"
+                ),
                 "most inside one of its POIs at once": float(inside.sum(axis=2).max(axis=(0, 2)).mean()),
                 "gave its skill up before arriving": float(gave_up.sum(axis=-1).mean()),
                 "for": switched_to(gave_up, names),

@@ -140,6 +140,11 @@ MultiRover-v0:
     decision_mode: termination
     env_kwargs: {time_feature: true}
     selector: {mixer: qmix, hysteretic_weight: 0.01, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
+  coord_optimistic_max20:  # and options that run up to 20 steps, not 10: a group reaches the next POI before it chooses again (screened, not adopted: docs/results-pages/task-suite.md)
+    decision_mode: termination
+    option_max_steps: 20
+    env_kwargs: {time_feature: true}
+    selector: {mixer: qmix, hysteretic_weight: 0.01, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
   # lambda-returns over option decisions, on the best independent learner
   hysteretic_committed_term_lambda:
     decision_mode: termination
