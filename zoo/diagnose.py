@@ -24,6 +24,7 @@ import numpy as np
 
 from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import RoverConfig
+from options_rl.envs.multi_rover.skills import within_each_poi
 from options_rl.wrappers.recording import StepRecorder
 from options_rl.zoo.console import command_summary
 from options_rl.zoo.runs.exits import run_cli
@@ -61,19 +62,9 @@ def record_episodes(run: LoadedRun) -> tuple[Trace, np.ndarray]:
                 progress.append(np.array(info["progress"]))
                 positions.append(np.array(info["positions"]))
                 options.append(running)
-        traces.append(Trace(np.stack(progress), np.stack(positions), np.stack(options)))
+        traces.append((np.stack(progress), np.stack(positions), np.stack(options)))
         returns.append(point.episode_return)
-    if len(traces) == 1:
-        return traces[0], returns[0]
-    return Trace(*(np.concatenate([getattr(t, f) for t in traces], axis=1) for f in Trace.__dataclass_fields__)), (
-        np.concatenate(returns)
-    )
-
-
-def inside_each_poi(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
-    """[..., N, P_k] bool: each rover (positions [..., N, 2]) within obs_radius of each POI of type `kind`."""
-    poi = np.asarray(config.poi_positions, dtype=np.float64)[np.asarray(config.poi_types) == kind]
-    return ((positions[..., None, :] - poi) ** 2).sum(-1) <= config.obs_radius**2
+    return Trace(*(np.concatenate(parts, axis=1) for parts in zip(*traces))), np.concatenate(returns)
 
 
 def gave_up_before_arriving(
@@ -113,7 +104,10 @@ def stop_rows(config: RoverConfig, trace: Trace, names: list[str]) -> list[dict[
         window = (trace.progress[:, stopped] >= j - 1)[..., None]  # [T, b, 1]; step 0: the whole episode
         options = trace.options[:, stopped]
         on_skill = (options == kind) & window
-        inside = inside_each_poi(config, trace.positions[:, stopped], int(kind)) & window[..., None]  # [T, b, N, P]
+        of_kind = np.asarray(config.poi_types) == kind
+        inside = (
+            within_each_poi(config, trace.positions[:, stopped])[..., of_kind] & window[..., None]
+        )  # [T, b, N, P_k]
         chose = on_skill.any(axis=0).sum(axis=-1)  # [b]
         coupled = on_skill.sum(axis=-1) >= config.coupling  # [T, b]: enough rovers run its skill at once
         previous_observed = (trace.progress[:, stopped] >= j).argmax(axis=0) + 1 if j else np.zeros(1)  # 1-based

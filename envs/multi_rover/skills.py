@@ -19,6 +19,12 @@ def within_radius_of_type(config: RoverConfig, positions: np.ndarray, kind: int)
     return out.reshape(positions.shape[:-1])
 
 
+def within_each_poi(config: RoverConfig, positions: np.ndarray) -> np.ndarray:
+    """[..., N, P] bool: each rover (positions [..., N, 2]) within obs_radius of each POI."""
+    poi = np.asarray(config.poi_positions, dtype=np.float64)
+    return ((positions[..., None, :] - poi) ** 2).sum(-1) <= config.obs_radius**2
+
+
 def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
     """Thesis eq. 8, normalised: the fraction [B] of rovers within the radius of a POI of `kind`."""
     return within_radius_of_type(config, positions, kind).mean(axis=-1)
@@ -74,10 +80,9 @@ def sequence_progress(config: RoverConfig, positions: np.ndarray, active: np.nda
     Returns the progress [..., B] reached at the end, with the core's rules (coupling at
     the same step, in order, at most one advance per step).
     """
-    poi = np.asarray(config.poi_positions)
     poi_type = np.asarray(config.poi_types)
     sequence = np.asarray(config.sequence)
-    within = ((positions[..., None, :] - poi) ** 2).sum(-1) <= config.obs_radius**2  # [T, B, N, P]
+    within = within_each_poi(config, positions)  # [T, B, N, P]
     counts = np.einsum("tbnp,...bn->...tbp", within.astype(np.int32), active.astype(np.int32))
     observed = counts >= config.coupling  # [..., T, B, P]
     progress = np.zeros(active.shape[:-1], dtype=np.int64)

@@ -76,10 +76,10 @@ def report_results(results: list[dict[str, Any]]) -> None:
                 f"seed {r['seed']}: {r['episodes']} episodes in {r['seconds']:.1f} s, greedy reward "
                 f"{r['final_greedy']:.3f} -> {r['run_dir']}"
             )
-        if r.get("started", True) and not r["interrupted"] and not r.get("finished", True):
-            print(
-                f"seed {r['seed']}: stopped as asked; finish it with: options-rl train selector --resume {r['run_dir']}"
-            )
+            if not r.get("finished", True):  # a --stop-at run
+                print(
+                    f"seed {r['seed']}: stopped as asked; finish it with: options-rl train selector --resume {r['run_dir']}"
+                )
     stopped = [r for r in results if r["interrupted"]]
     if stopped:
         started = [r for r in stopped if r.get("started", True)]
