@@ -20,6 +20,7 @@ Training runs `n_parallel_episodes` episodes at a time, stores every decision, t
 
 from __future__ import annotations
 
+import contextlib
 import copy
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -30,6 +31,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.logger import Logger
 
+from options_rl.learners import kept_networks
 from options_rl.learners.acting.callbacks import SelectorCallback, as_callback, with_progress_bar
 from options_rl.learners.acting.controller import MultiAgentController
 from options_rl.learners.algorithms.independent import IndependentLearner
@@ -49,6 +51,7 @@ from options_rl.learners.env_setup import (
 from options_rl.learners.files import selector_files
 from options_rl.learners.files.formats import MODEL_FORMAT, MODEL_VERSION
 from options_rl.learners.files.persistence import read_model
+from options_rl.learners.kept_networks import KeptNetworks
 from options_rl.learners.learner_parts import LearnerParts
 from options_rl.learners.networks.q_networks import make_q_network
 from options_rl.learners.training_schedule import HORIZON_NEEDED, TrainingSchedule
@@ -167,6 +170,7 @@ class OptionSelectors(LearnerParts, TrainingSchedule):
         # Where the env's episodes can be replayed, checkpoints store the choices, not the observations.
         self.replay_log = self.new_replay_log()
         self.replay_refused = False  # set once a logged batch did not replay (selector_files.replay_verified)
+        self.kept: KeptNetworks | None = None  # the best-validated Q-networks (keep_if_best)
 
     # ------------------------------------------------------------------ acting
     def q_values(self, obs: np.ndarray) -> np.ndarray:
@@ -340,6 +344,22 @@ class OptionSelectors(LearnerParts, TrainingSchedule):
         while not point.done.all():
             point = runner.step(self.predict(point.obs, runner.initiation_mask(point.obs)))
         return point.episode_return
+
+    # ------------------------------------------------------------------ the kept networks
+    def keep_if_best(self, score: float) -> bool:
+        """Keep a copy of the Q-networks when `score` (a validation mean) beats the kept
+        copy's, as SB3's EvalCallback keeps its best model; True when this copy was kept. The
+        copy goes into checkpoints and comes back with them; training never reads it."""
+        before = self.kept
+        self.kept = kept_networks.keep_if_better(before, self.q_net, score, self.episodes_done)
+        return self.kept is not before
+
+    def acting_with_kept(self) -> contextlib.AbstractContextManager[None]:
+        """A block in which the model acts (predict, evaluate, save) with the kept Q-networks,
+        its own ones restored exactly after it; ValueError when none are kept."""
+        if self.kept is None:
+            raise ValueError(f"seed {self.seed}: no networks are kept yet (keep_if_best keeps them)")
+        return kept_networks.acting_with(self.q_net, self.kept)
 
     # ------------------------------------------------------------------ files (selector_files.py)
     def save(self, path: str | Path) -> Path:

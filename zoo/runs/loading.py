@@ -46,12 +46,21 @@ class LoadedRun:
         return runner
 
     def model(self, runner: BatchedOptionRunner) -> OptionSelectors:
+        """The team the run delivers: model.zip, or for a run stopped before its end the
+        checkpoint's networks (with keep_best its kept ones, the team its tests measured)."""
         path = self.run_dir / "model.zip"
-        if not path.exists():
-            if not has_checkpoint(self.run_dir):
-                raise FileNotFoundError(f"{self.run_dir} holds neither model.zip nor a checkpoint")
-            path = checkpoint_model_path(self.run_dir)
-        return OptionSelectors.load(path, runner)
+        if path.exists():
+            return OptionSelectors.load(path, runner)
+        if not has_checkpoint(self.run_dir):
+            raise FileNotFoundError(f"{self.run_dir} holds neither model.zip nor a checkpoint")
+        path = checkpoint_model_path(self.run_dir)
+        model = OptionSelectors.load(path, runner)
+        if self.hyperparams.keep_best:
+            _, params = OptionSelectors.read_model(path)
+            if "kept_q_net" not in params:
+                raise ValueError(f"{path}: a keep_best run's checkpoint without its kept networks")
+            model.q_net.load_state_dict(params["kept_q_net"])
+        return model
 
 
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:

@@ -12,7 +12,7 @@ import numpy as np
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.options import OptionLibrary
-from options_rl.validation import check_choice, check_int, check_real
+from options_rl.validation import check_bool, check_choice, check_int, check_real
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DECISION_MODES
 from options_rl.zoo.domains.registry import EnvSpec
@@ -42,6 +42,9 @@ class SelectorRunHyperparams:
     n_test_episodes: int = 1000  # test episodes on the held-out TEST_STARTS_SEED starts
     test_every: int = 1000  # episodes between tests (for sample-efficiency curves); the last one is the final test
     checkpoint_every: int = 2500
+    # tests and model.zip use the Q-networks of the best validation so far (SB3's EvalCallback
+    # best model; the validation starts are not the test's), not the latest ones
+    keep_best: bool = False
     horizon: int | None = None  # primitive steps per episode, where the env does not say (max_cycles)
     solved_at: float | None = None  # a run solves the task at this test return (report; rovers: 0.9)
     env_workers: int = 1  # subprocesses stepping a PettingZoo env's copies (AsyncVectorParallelEnv); same results
@@ -51,6 +54,7 @@ class SelectorRunHyperparams:
         def label(name: str) -> str:
             return f"selector hyperparameter {name}"
 
+        object.__setattr__(self, "keep_best", check_bool(label("keep_best"), self.keep_best))
         object.__setattr__(self, "env_workers", check_int(label("env_workers"), self.env_workers, 1, 1024))
         for name in ("decision_period", "horizon", "option_max_steps"):
             if getattr(self, name) is not None:

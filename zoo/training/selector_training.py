@@ -1,14 +1,16 @@
 """One seed's selector run on disk (the settings and runners are options_rl.zoo.training.selector_settings', the
 jobs that run it options_rl.zoo.training.selector_jobs').
 
-A run folder holds config.yml, command.txt, progress.csv, evaluations.npz, model.zip and the
-checkpoint (checkpoint.json naming its files). The folder is locked while a process trains in
+A run folder holds config.yml, command.txt, progress.csv, evaluations.npz, test.npz, model.zip
+(with keep_best the best-validated networks, else the last) and the checkpoint (checkpoint.json
+naming its files; it holds the last networks and the kept ones). The folder is locked while a process trains in
 it; SIGINT and SIGTERM write a checkpoint and stop; `resume` continues from the newest
 complete checkpoint and refuses one made with other settings.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import signal
 import threading
@@ -24,6 +26,7 @@ from stable_baselines3.common.logger import KVWriter, Logger, TensorBoardOutputF
 from options_rl.common_io import atomic_write_text, remove_stale_temp_files
 from options_rl.learners import NonFiniteTrainingError, OptionSelectors
 from options_rl.learners.files.persistence import has_checkpoint, read_checkpoint_metadata
+from options_rl.learners.kept_networks import KeptNetworks
 from options_rl.validation import bytes_text, check_int
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
@@ -108,15 +111,26 @@ class SelectorRun:
         return self.tensorboard_log / name
 
     def evaluate_now(self) -> float:
-        """Greedy episodes on the run's validation starts, recorded in evaluations.npz."""
+        """Greedy episodes on the run's validation starts, recorded in evaluations.npz (with
+        keep_best, networks that beat every earlier validation are kept)."""
         rewards = self.model.evaluate(self.eval_runner, seed=EVALUATION_SEED_BASE + self.seed)
-        return self.validation.add(self.model.episodes_done, rewards)
+        mean = self.validation.add(self.model.episodes_done, rewards)
+        if self.hp.keep_best:
+            self.model.keep_if_best(mean)
+        return mean
 
     def test_now(self) -> float:
-        """Greedy returns [n_test_episodes] on the held-out test starts, recorded in test.npz."""
+        """Greedy returns [n_test_episodes] on the held-out test starts, recorded in test.npz:
+        of the team the run delivers (with keep_best the kept networks, else the latest)."""
         if self.test_runners is None:  # built at the first test, then reused (each test resets them)
             self.test_runners = make_test_runners(self.spec, self.library, self.hp)
-        return self.test.add(self.model.episodes_done, test_returns(self.model, self.test_runners))
+        with self.delivered_team():
+            returns = test_returns(self.model, self.test_runners)
+        return self.test.add(self.model.episodes_done, returns)
+
+    def delivered_team(self) -> contextlib.AbstractContextManager[None]:
+        """A block in which the model acts as the team the run delivers (tests, model.zip)."""
+        return self.model.acting_with_kept() if self.hp.keep_best else contextlib.nullcontext()
 
     def checkpoint(self) -> None:
         seconds = self.seconds_before + self.time_share * (time.perf_counter() - self.segment_start)
@@ -130,6 +144,8 @@ class SelectorRun:
             raise FileNotFoundError(f"{self.run_dir} holds no checkpoint to resume from")
         # The settings first: a compact checkpoint replays its episodes, which other settings cannot.
         saved_run = read_checkpoint_metadata(self.run_dir).get("run", {})
+        # A setting newer than the checkpoint was at its default when it was made.
+        saved_run = {**{k: v for k, v in SelectorRunHyperparams().to_dict().items() if k != "selector"}, **saved_run}
         changed = changed_settings(
             {k: v for k, v in saved_run.items() if k != "n_episodes"},
             {k: v for k, v in self.hp.to_dict().items() if k != "n_episodes"},
@@ -239,9 +255,12 @@ class SelectorRun:
                 self.evaluate_now()
             if self.test.last_episodes != self.model.episodes_done:
                 self.test_now()
-            self.model.save(self.run_dir / "model.zip")
+            with self.delivered_team():
+                self.model.save(self.run_dir / "model.zip")
             self.checkpoint()
-            write_summary(self.run_dir, self.seconds_before + seconds, per_batch, self.model.episodes_done)
+            write_summary(
+                self.run_dir, self.seconds_before + seconds, per_batch, self.model.episodes_done, self.model.kept
+            )
         return {
             "seed": self.seed,
             "episodes": self.model.episodes_done,
@@ -291,10 +310,13 @@ class RunSession:
         self.logger.close()
 
 
-def write_summary(run_dir: Path, seconds: float, episodes_per_batch: int, episodes: int) -> None:
+def write_summary(
+    run_dir: Path, seconds: float, episodes_per_batch: int, episodes: int, kept: KeptNetworks | None = None
+) -> None:
     """summary.json of a finished run: its wall seconds (every segment of a resumed run, tests
-    and evaluations included), episodes and episodes per batch, for the report."""
-    atomic_write_text(
-        Path(run_dir) / "summary.json",
-        json.dumps({"seconds": seconds, "episodes": episodes, "episodes_per_batch": episodes_per_batch}),
-    )
+    and evaluations included), episodes and episodes per batch, for the report; with kept
+    networks, their validation score and episodes."""
+    summary: dict[str, Any] = {"seconds": seconds, "episodes": episodes, "episodes_per_batch": episodes_per_batch}
+    if kept is not None:
+        summary["kept_networks"] = kept.to_json()
+    atomic_write_text(Path(run_dir) / "summary.json", json.dumps(summary))

@@ -15,6 +15,7 @@ from options_rl.learners.data.replay_log import ReplayLog, replay_into, replays_
 from options_rl.learners.env_setup import DetachedRunner, is_batched
 from options_rl.learners.files.formats import ModelHeader, TrainingState
 from options_rl.learners.files.persistence import load_checkpoint_unit, read_model, save_checkpoint_unit, write_zip
+from options_rl.learners.kept_networks import KeptNetworks
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 if TYPE_CHECKING:
@@ -114,6 +115,9 @@ def save_checkpoint(
         "q_target": model.q_target.state_dict(),
         "optimizer": model.optimizer.state_dict(),
     }
+    if model.kept is not None:
+        data["kept_networks"] = model.kept.to_json()
+        params["kept_q_net"] = model.kept.state
     params.update({name: module.state_dict() for name, module in model.learner.modules().items()})
     return save_checkpoint_unit(folder, model.episodes_done, data, params, arrays)
 
@@ -157,6 +161,11 @@ def load_checkpoint(model: OptionSelectors, folder: str | Path) -> dict[str, Any
     model.optimizer.load_state_dict(params["optimizer"])
     for name, module in model.learner.modules().items():
         module.load_state_dict(params[name])
+    model.kept = (
+        None
+        if "kept_networks" not in data
+        else KeptNetworks.from_json(data["kept_networks"], params.get("kept_q_net"), str(folder))
+    )
     restore_buffers(model, arrays, compact=bool(data.get("replay_log", False)))
     model.restore_training_state(state, header.episodes_done)
     return dict(data.get("metadata", {}))
