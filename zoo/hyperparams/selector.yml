@@ -26,19 +26,24 @@ MultiRover-v0:
 
 # The particle-spread domain (mpe2's cooperative navigation): independent per-agent selectors
 # over the library of `zoo.train skills --env mpe2.simple_spread_v3:parallel_env`, with committed
-# exploration (an exploring agent holds one landmark's option, 0.6 -> 0 over the first half:
-# it tries fixed assignments) and hysteresis 0.2 (a team-mate's exploration does not drag an
-# agent's value down). Screened on training seeds 0-4 (0.45 -> about 0.81 normalised), confirmed
-# on fresh seeds 500-509: normalised IQM 0.894 [0.805, 0.940] against 0.732 [0.539, 0.921]
-# without them (docs/results/particle_committed.md); 0.826 at 3,000 on seeds 510-519, where
-# training on to 6,000 episodes fell to 0.593 (docs/results/particle_budget.md): keep the budget.
+# exploration (an exploring agent holds one landmark's option, 0.6 -> 0 over the first 1,500
+# episodes: it tries fixed assignments) and hysteresis 0.2 (a team-mate's exploration does not
+# drag an agent's value down); 6,000 episodes with keep_best (the tests and model.zip are the
+# networks of the best validation). Once exploration ends most seeds' validation falls from its
+# peak (docs/results/particle_budget.md), while slow seeds peak only after 3,000 episodes: keeping
+# the best-validated networks lets those train on without losing the others. Screened on
+# training seeds 0-4 (0.809 -> 0.865 normalised; docs/results/particle_keep_best_screen.md),
+# confirmed on fresh seeds 520-529: normalised
+# IQM 0.880 [0.739, 0.956] against 0.826 for the 3,000-episode preset before
+# (docs/results/particle_keep_best.md; that preset: 0.894 on seeds 500-509, 0.826 on 510-519).
 mpe2.simple_spread_v3:parallel_env:
   env_kwargs: {N: 3, max_cycles: 25, continuous_actions: false}
-  n_episodes: 3000
+  n_episodes: 6000
   decision_mode: fixed
   eval_every: 250
   n_eval_episodes: 200
   checkpoint_every: 1000
+  keep_best: true
   selector:
     hidden_sizes: [64]
     learning_rate: 0.0003          # chosen on training seeds 0-1 (validation starts) among 1e-3, 3e-4
@@ -49,7 +54,7 @@ mpe2.simple_spread_v3:parallel_env:
     bootstrap_truncation: false   # the 25 steps are the task (no time in the obs, gamma 1): a cut episode ends it
     exploration_initial_eps: 0.3
     exploration_final_eps: 0.02
-    exploration_fraction: 0.5
+    exploration_fraction: 0.25      # epsilon 0.3 -> 0.02 and the committed exploration over the first 1,500 episodes
     n_parallel_episodes: 50
     updates_per_episode: 1
     learning_starts: 100
@@ -60,7 +65,7 @@ mpe2.simple_spread_v3:parallel_env:
 # The speaker-listener domain (mpe2's simple_speaker_listener_v4): two roles with different
 # spaces, one library each (`train skills --env mpe2.simple_speaker_listener_v4:parallel_env`
 # writes both; --skills speaker=PATH,listener=PATH), independent per-agent selectors. The
-# settings are the particle-spread preset's, not tuned here.
+# settings are the particle-spread preset's before its committed exploration, not tuned here.
 mpe2.simple_speaker_listener_v4:parallel_env:
   env_kwargs: {max_cycles: 25, continuous_actions: false}
   n_episodes: 3000
