@@ -135,3 +135,19 @@ def test_keep_best_runs_vectorized_as_they_run_alone(line_run, tmp_path):
         same_models(a, b)
         for x, y in zip(read(a, "test.npz"), read(b, "test.npz")):
             np.testing.assert_array_equal(x, y)
+
+
+def test_a_checkpoint_from_before_keep_best_existed_resumes(line_run, tmp_path, monkeypatch):
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
+
+    as_before = SelectorRunHyperparams.to_dict
+
+    def without_keep_best(self):
+        return {k: v for k, v in as_before(self).items() if k != "keep_best"}
+
+    [straight] = train.main([*line_run, "-f", str(tmp_path / "straight")])
+    monkeypatch.setattr(SelectorRunHyperparams, "to_dict", without_keep_best)
+    [staged] = train.main([*line_run, "-f", str(tmp_path / "staged"), "--stop-at", "16"])
+    monkeypatch.setattr(SelectorRunHyperparams, "to_dict", as_before)
+    train.main(["selector", "--resume", str(staged), "--no-progress"])
+    same_models(straight, staged)
