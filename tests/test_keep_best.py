@@ -12,6 +12,7 @@ import torch
 import yaml
 from gymnasium import spaces
 
+from options_rl.learners import OptionSelectors
 from options_rl.learners.kept_networks import KeptNetworks, acting_with, keep_if_better
 from options_rl.options import OptionLibrary
 from options_rl.zoo import train
@@ -109,6 +110,8 @@ def test_keep_best_tests_the_best_validated_networks_and_trains_as_without(line_
     np.testing.assert_array_equal(delivered_test_returns(latest), latest_tests[-1])
     summary = json.loads((kept / "summary.json").read_text())
     assert summary["kept_networks"] == {"score": means[0], "episodes": 0}
+    with pytest.raises(ValueError, match="model.zip: holds no kept networks"):
+        OptionSelectors.load(latest / "model.zip", kept_networks=True)
 
 
 @pytest.mark.determinism  # resume = straight run, bit for bit: CI runs it under several BLAS kernels

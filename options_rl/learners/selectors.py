@@ -8,7 +8,8 @@ The parts, each in its own module:
   turned into typed transitions (MC, SMDP or lambda targets; the mixers' team returns);
 - learners: `IndependentLearner` (a buffer, loss and Adam state per agent; hysteretic,
   lenient, PER, SMDP + double-DQN) or `MixingLearner` (VDN / QMIX team value);
-- selector_files: what the model zip and the checkpoint hold (persistence: their formats);
+- model_files (`ModelFiles`): save, load and checkpoints; selector_files: what the model zip
+  and the checkpoint hold (persistence: their formats); kept_networks: the best-validated copy;
 - env_setup: the runner built from the env the user gives (`as_runner`);
 - training_schedule (`TrainingSchedule`): epsilon and exploration schedules, the counters,
   and the steps of one training batch;
@@ -23,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import copy
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -48,9 +48,8 @@ from options_rl.learners.env_setup import (
     as_runner,
     with_batch,
 )
-from options_rl.learners.files import selector_files
 from options_rl.learners.files.formats import MODEL_FORMAT, MODEL_VERSION
-from options_rl.learners.files.persistence import read_model
+from options_rl.learners.files.model_files import ModelFiles
 from options_rl.learners.kept_networks import KeptNetworks
 from options_rl.learners.learner_parts import LearnerParts
 from options_rl.learners.networks.q_networks import make_q_network
@@ -62,7 +61,7 @@ from options_rl.wrappers.decision_points import DEFAULT_DECISION_MODE, DEFAULT_T
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
 
 
-class OptionSelectors(LearnerParts, TrainingSchedule):
+class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
     """Option selectors for N agents: each agent's Q-network chooses among K options.
 
     Args:
@@ -360,48 +359,3 @@ class OptionSelectors(LearnerParts, TrainingSchedule):
         if self.kept is None:
             raise ValueError(f"seed {self.seed}: no networks are kept yet (keep_if_best keeps them)")
         return kept_networks.acting_with(self.q_net, self.kept)
-
-    # ------------------------------------------------------------------ files (selector_files.py)
-    def save(self, path: str | Path) -> Path:
-        """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent
-        (and, for a shared network, its own state dict, which loading uses)."""
-        return selector_files.save_model(self, path)
-
-    @staticmethod
-    def read_model(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
-        """(data, params) of a saved model or checkpoint zip, loading tensors with weights_only."""
-        return read_model(path)
-
-    @classmethod
-    def load(
-        cls, path: str | Path, env: Any = None, options: Sequence[Option] | None = None, **kwargs: Any
-    ) -> OptionSelectors:
-        """A model saved by `save`, or the networks of a checkpoint (`save_checkpoint`).
-
-        Args:
-            path: the model zip, or a checkpoint's (`checkpoint_model_path(folder)`).
-            env: what to act and train on (anything the constructor takes: a runner, or an env
-                with `options`); None: the model acts on observations alone (`predict`,
-                `q_values`), with the options' initiation sets where `options` are given.
-            options: the options, as for the constructor (their names must be the model's).
-            kwargs: the constructor's keyword arguments (device, decision_mode, ...).
-        """
-        return selector_files.load_model(cls, path, env, options, **kwargs)
-
-    def save_checkpoint(self, folder: str | Path, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Everything needed to resume, as one consistent unit (files/persistence.py): networks,
-        optimiser, buffers (or the replay log that rebuilds them), counters and RNG state.
-
-        Args:
-            folder: the run folder; older checkpoints there go once the new one is complete.
-            metadata: the caller's JSON data, returned by `load_checkpoint`.
-
-        Returns:
-            The checkpoint pointer (file names, sha256 and sizes in bytes).
-        """
-        return selector_files.save_checkpoint(self, folder, metadata)
-
-    def load_checkpoint(self, folder: str | Path) -> dict[str, Any]:
-        """Restore the folder's newest complete checkpoint; refuses one of another config or seed.
-        Returns the metadata saved with it."""
-        return selector_files.load_checkpoint(self, folder)

@@ -53,14 +53,9 @@ class LoadedRun:
             return OptionSelectors.load(path, runner)
         if not has_checkpoint(self.run_dir):
             raise FileNotFoundError(f"{self.run_dir} holds neither model.zip nor a checkpoint")
-        path = checkpoint_model_path(self.run_dir)
-        model = OptionSelectors.load(path, runner)
-        if self.hyperparams.keep_best:
-            _, params = OptionSelectors.read_model(path)
-            if "kept_q_net" not in params:
-                raise ValueError(f"{path}: a keep_best run's checkpoint without its kept networks")
-            model.q_net.load_state_dict(params["kept_q_net"])
-        return model
+        return OptionSelectors.load(
+            checkpoint_model_path(self.run_dir), runner, kept_networks=self.hyperparams.keep_best
+        )
 
 
 def read_run_config(run_dir: str | Path) -> dict[str, Any]:

@@ -3,9 +3,9 @@ jobs that run it options_rl.zoo.training.selector_jobs').
 
 A run folder holds config.yml, command.txt, progress.csv, evaluations.npz, test.npz, model.zip
 (with keep_best the best-validated networks, else the last) and the checkpoint (checkpoint.json
-naming its files; it holds the last networks and the kept ones). The folder is locked while a process trains in
-it; SIGINT and SIGTERM write a checkpoint and stop; `resume` continues from the newest
-complete checkpoint and refuses one made with other settings.
+naming its files; it holds the last networks and the kept ones). The folder is locked while a
+process trains in it; SIGINT and SIGTERM write a checkpoint and stop; `resume` continues from
+the newest complete checkpoint and refuses one made with other settings.
 """
 
 from __future__ import annotations

@@ -33,12 +33,20 @@ def save_model(model: OptionSelectors, path: str | Path) -> Path:
 
 
 def load_model(
-    cls: type[OptionSelectors], path: str | Path, env: Any = None, options: Any = None, **kwargs: Any
+    cls: type[OptionSelectors],
+    path: str | Path,
+    env: Any = None,
+    options: Any = None,
+    kept_networks: bool = False,
+    **kwargs: Any,
 ) -> OptionSelectors:
-    """A model saved by `save` or the networks of a checkpoint (`save_checkpoint`'s zip), over
-    `env` (anything OptionSelectors takes), or detached (env None: it acts on observations,
-    with the initiation sets of `options` where given)."""
+    """A model saved by `save` or the networks of a checkpoint (`save_checkpoint`'s zip; with
+    `kept_networks`, its kept ones instead of the last), over `env` (anything OptionSelectors
+    takes), or detached (env None: it acts on observations, with the initiation sets of
+    `options` where given)."""
     data, params = read_model(path)
+    if kept_networks and "kept_q_net" not in params:
+        raise ValueError(f"{path}: holds no kept networks (a checkpoint of a run with keep_best has them)")
     header = ModelHeader.from_json(data, str(path))
     config = header.config
     if env is None:
@@ -65,7 +73,9 @@ def load_model(
     names = [o.name for o in model.runner.options]
     if header.option_names != names:
         raise ValueError(f"{path}: trained with options {header.option_names}, the runner has {names}")
-    if "q_net" in params and "agent_0" not in params:  # a checkpoint's zip holds the stacked networks
+    if kept_networks:
+        model.q_net.load_state_dict(params["kept_q_net"])
+    elif "q_net" in params and "agent_0" not in params:  # a checkpoint's zip holds the stacked networks
         model.q_net.load_state_dict(params["q_net"])
     else:
         load_agent_networks(model, params, path)
