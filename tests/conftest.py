@@ -8,6 +8,15 @@ from options_rl.envs.multi_rover import RoverConfig
 from options_rl.options import OptionLibrary
 
 
+@pytest.fixture(autouse=True, scope="session")
+def sb3_log_folder(tmp_path_factory):
+    """SB3's learn() without a logger of its own makes a folder in $SB3_LOGDIR (else the system's
+    temp folder): keep the tests' ones in pytest's temp folder."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3_logs")))
+        yield
+
+
 @pytest.fixture
 def config() -> RoverConfig:
     return RoverConfig()

@@ -138,3 +138,14 @@ def test_the_particle_study_reports_normalised_scores_beside_its_baselines(tmp_p
     assert f"| random option choice | - | 0 | {random:.2f} | 0.00 | - |" in text
     assert "| best fixed assignment (" in text and "| independent selectors" in text
     assert {r.method for r in collect([out / "baselines"])} >= {"best_fixed_assignment", "everyone_to_landmark_0"}
+
+
+def test_training_the_ppo_skill_leaves_no_sb3_log_folder(tmp_path, monkeypatch):
+    import tempfile
+
+    from options_rl.zoo.domains.particle_skills import train_ppo_skill
+
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    train_ppo_skill(KWARGS, seed=0, timesteps=500)
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith("SB3-")] == []

@@ -74,6 +74,7 @@ def flat_ppo_job(seed: int, env_kwargs: dict[str, Any], env_steps: int, n_test: 
     import torch
     from mpe2 import simple_spread_v3
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.utils import set_random_seed
 
     torch.set_num_threads(1)
@@ -86,6 +87,7 @@ def flat_ppo_job(seed: int, env_kwargs: dict[str, Any], env_steps: int, n_test: 
     set_random_seed(seed)
     venv.venv.reset(seed=seed)
     model = PPO("MlpPolicy", venv, n_steps=100, batch_size=600, learning_rate=1e-3, gamma=0.95, verbose=0)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes an empty tempdir/SB3-<date> folder
     model.learn(total_timesteps=env_steps * n_agents)  # SB3 counts agent-steps here: N per env step
     model.save(Path(run_dir) / "ppo_shared.zip")
     returns = np.zeros(n_test)

@@ -23,6 +23,7 @@ PPO_TIMESTEPS = 30_000
 
 def train_ppo_skill(env_kwargs: dict[str, Any], seed: int, timesteps: int = PPO_TIMESTEPS) -> Any:
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     torch.set_num_threads(1)
     env = GoToLandmarkEnv(k=0, **env_kwargs)
@@ -37,6 +38,7 @@ def train_ppo_skill(env_kwargs: dict[str, Any], seed: int, timesteps: int = PPO_
         policy_kwargs={"net_arch": [64, 64]},
         verbose=0,
     )
+    model.set_logger(Logger(folder=None, output_formats=[]))  # SB3's default makes an empty tempdir/SB3-<date> folder
     return model.learn(timesteps)
 
 
