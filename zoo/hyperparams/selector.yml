@@ -35,7 +35,10 @@ MultiRover-v0:
 # training seeds 0-4 (0.809 -> 0.865 normalised; docs/results/particle_keep_best_screen.md),
 # confirmed on fresh seeds 520-529: normalised
 # IQM 0.880 [0.739, 0.956] against 0.826 for the 3,000-episode preset before
-# (docs/results/particle_keep_best.md; that preset: 0.894 on seeds 500-509, 0.826 on 510-519).
+# (docs/results/particle_keep_best.md; that preset: 0.894 on seeds 500-509, 0.826 on 510-519);
+# on its twenty fresh seeds 520-539, 0.918 [0.833, 0.961] (docs/results/particle_preset_20_seeds.md).
+# Hysteresis 0.5 screened better on seeds 0-4 (0.937 against 0.865) and level on 530-539
+# (0.937 against 0.935; docs/results/particle_optimism.md): not adopted.
 mpe2.simple_spread_v3:parallel_env:
   env_kwargs: {N: 3, max_cycles: 25, continuous_actions: false}
   n_episodes: 6000
