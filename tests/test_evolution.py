@@ -175,3 +175,20 @@ def test_short_evolution_improves_fitness_on_a_tiny_configuration():
         fitness = best()
         pop = next_generation(pop, fitness, evo, rng)
     assert best().max() > first.max() + 0.1
+
+
+def test_nearest_poi_reward_holds_each_rover_to_the_poi_nearest_its_start():
+    from options_rl.envs.multi_rover.skills import nearest_poi_of_kind, nearest_poi_reward
+
+    cfg = RoverConfig()  # type 0 at (-8, 4) and (-20, -4)
+    start = np.full((1, 8, 2), [0.0, -9.0])
+    start[0, :3] = [[-10.0, 3.0], [-18.0, -2.0], [-14.0, 0.0]]  # nearest: (-8, 4), (-20, -4), (-8, 4)
+    targets = nearest_poi_of_kind(cfg, start, 0)
+    assert targets[0, :3].tolist() == [[-8.0, 4.0], [-20.0, -4.0], [-8.0, 4.0]]
+    assert targets[0, 3].tolist() == [-8.0, 4.0]  # (0, -9): 14.9 from (-8, 4), 20.6 from (-20, -4)
+    end = np.full((1, 8, 2), [0.0, -9.0])
+    end[0, :3] = [[-8.0, 5.0], [-8.0, 4.0], [-20.0, -4.0]]  # at its own POI, at the other, at the other
+    assert nearest_poi_reward(cfg, end, targets).tolist() == [1 / 8]
+    assert type_reward(cfg, end, 0).tolist() == [3 / 8]  # eq. 8 counts all three
+    with pytest.raises(ValueError, match="no POI of type 5"):
+        nearest_poi_of_kind(cfg, start, 5)

@@ -1,6 +1,8 @@
 """Skill quality: reach counted among the rovers that can arrive in time, and the gate that
 evolves a skill on while it is under the reach goal."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -121,3 +123,56 @@ def test_a_type_no_rover_can_reach_in_time_is_named():
     far = RoverConfig(**{**TINY.to_dict(), "max_cycles": 1, "world_width": 400})
     with pytest.raises(ValueError, match="to_type_1: from none of the 8 validation starts"):
         evolve_skill(far, 1, SkillHyperparams(generations=1, **GATE), seed=0)
+
+
+def test_the_nearest_poi_fitness_scores_against_the_pois_nearest_the_starts(monkeypatch):
+    two = dataclasses.replace(TINY, poi_positions=((4.0, 0.0), (-4.0, 0.0), (0.0, 3.0)), poi_types=(0, 0, 1))
+    seen = {}
+    real_nearest, real_reward = skill_training.nearest_poi_of_kind, skill_training.nearest_poi_reward
+
+    def nearest(config, positions, kind):
+        seen.setdefault("starts", positions.copy())
+        seen.setdefault("targets", real_nearest(config, positions, kind))
+        return real_nearest(config, positions, kind)
+
+    def reward(config, positions, targets):
+        seen.setdefault("scored_targets", targets)
+        return real_reward(config, positions, targets)
+
+    monkeypatch.setattr(skill_training, "nearest_poi_of_kind", nearest)
+    monkeypatch.setattr(skill_training, "nearest_poi_reward", reward)
+    evolve_skill(two, 0, SkillHyperparams(generations=1, **GATE), seed=0)
+    assert "starts" not in seen  # the thesis' eq. 8 is the default
+    evolve_skill(two, 0, SkillHyperparams(generations=1, fitness="nearest_poi", **GATE), seed=0)
+    assert seen["starts"].shape == (4 * 2, 1, 2)  # population 4, 2 starts each
+    expected = np.where(seen["starts"][..., :1] >= 0, [4.0, 0.0], [-4.0, 0.0])
+    assert (seen["targets"] == expected).all() and seen["scored_targets"] is not None
+    assert (seen["scored_targets"] == expected).all()
+    with pytest.raises(ValueError, match="fitness='closest'"):
+        SkillHyperparams(fitness="closest")
+
+
+def test_a_skill_still_under_the_goal_at_the_cap_restarts_from_a_fresh_population(monkeypatch):
+    hp = dict(generations=2, max_generations=4, reach_goal=0.95, **GATE)  # every generation of an attempt validated
+    reaches = iter([0.3, 0.5, 0.6, 0.2, 0.4, 0.97])  # attempt 0 never meets the goal; attempt 1 at its generation 1
+    monkeypatch.setattr(skill_training, "worst_part_reach", lambda *args: next(reaches))
+    populations = []
+    real_initial = skill_training.initial_population
+
+    def initial(n, evo, rng):
+        populations.append(real_initial(n, evo, rng))
+        return populations[-1]
+
+    monkeypatch.setattr(skill_training, "initial_population", initial)
+    out = evolve_skill(TINY, 0, SkillHyperparams(restarts=1, **hp), seed=0)
+    assert out["restarts"] == 1 and out["generations"] == 4 + 2  # over the goal after `generations`: it stops
+    assert out["validation_reach"] == 0.97 and out["best_generation"] == 4 + 1
+    assert [row["attempt"] for row in out["history"]] == [0] * 4 + [1] * 2
+    assert [row["generation"] for row in out["history"]] == list(range(6))
+    assert len(populations) == 2 and not np.array_equal(populations[0], populations[1])
+
+    reaches = iter([0.3, 0.5, 0.6, 0.2])
+    no_restart = evolve_skill(TINY, 0, SkillHyperparams(**hp), seed=0)  # the default: no restart
+    assert no_restart["restarts"] == 0 and no_restart["generations"] == 4
+    with pytest.raises(ValueError, match="restarts=-1"):
+        SkillHyperparams(restarts=-1)

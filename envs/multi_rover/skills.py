@@ -30,6 +30,23 @@ def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.nda
     return within_radius_of_type(config, positions, kind).mean(axis=-1)
 
 
+def nearest_poi_of_kind(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
+    """Position [..., N, 2] of the POI of type `kind` nearest each rover at positions [..., N, 2]
+    (the first of equally near ones)."""
+    poi = np.asarray(config.poi_positions, dtype=np.float64)[np.asarray(config.poi_types) == kind]
+    if len(poi) == 0:
+        raise ValueError(f"nearest_poi_of_kind: the layout has no POI of type {kind}")
+    distance = np.linalg.norm(positions[..., None, :] - poi, axis=-1)  # [..., N, P_kind]
+    return poi[np.argmin(distance, axis=-1)]
+
+
+def nearest_poi_reward(config: RoverConfig, positions: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """The fraction [B] of rovers (positions [B, N, 2]) within the radius of their own target
+    POI (targets [B, N, 2]): eq. 8 with each rover held to one POI, the one nearest its start,
+    so that a crowd leaving for a type goes to the same POI of it."""
+    return (((positions - targets) ** 2).sum(-1) <= config.obs_radius**2).mean(axis=-1)
+
+
 def n_crowded_starts(n_envs: int, crowded_fraction: float) -> int:
     """How many of `training_starts`' n_envs starts are crowded (they come last)."""
     return int(round(crowded_fraction * n_envs))

@@ -2,13 +2,16 @@
 
 One skill per POI type: every rover of the team runs the same candidate MLP, the fitness
 is the thesis' eq. 8 (fraction of rovers within the radius of that type, averaged over
-steps), starts are random over the world or crowded at POIs of other types. The elite is
+steps; with `fitness: nearest_poi`, of the POI of that type nearest each rover's start, so
+that the rovers of a crowd pick the same POI), starts are random over the world or crowded at POIs of other types. The elite is
 validated every few generations on fixed starts; the best validated one becomes the skill.
 
 The quality gate: reach is counted among the rovers that can arrive in time
 (`skill_eval.reachable_rovers`); a skill whose best validated reach is under `reach_goal`
-after `generations` keeps evolving, up to `max_generations`. Each skill's reach is then
-measured on test starts that played no part in choosing it.
+after `generations` keeps evolving, up to `max_generations`; one still under it then starts
+again from a fresh population, up to `restarts` times, and the best validated elite of all
+attempts is kept. Each skill's reach is then measured on test starts that played no part in
+choosing it.
 """
 
 from __future__ import annotations
@@ -26,7 +29,14 @@ from options_rl.config_utils import dataclass_from_dict
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.envs.multi_rover.config import N_QUADRANTS
 from options_rl.envs.multi_rover.multi_rover_v0 import MultiRoverParallelEnv
-from options_rl.envs.multi_rover.skills import arrival_sensor, n_crowded_starts, training_starts, type_reward
+from options_rl.envs.multi_rover.skills import (
+    arrival_sensor,
+    n_crowded_starts,
+    nearest_poi_of_kind,
+    nearest_poi_reward,
+    training_starts,
+    type_reward,
+)
 from options_rl.evolution import EvolutionConfig, initial_population, next_generation
 from options_rl.evolution.rollouts import shared_policy_scores
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
@@ -36,6 +46,9 @@ from options_rl.zoo.runs.progress import progress_bar
 from options_rl.zoo.training.skill_eval import reach_by_start_kind, reachable_rovers, run_skill
 
 SKILL_INPUTS = ("all_sensors", "own_type", "own_type_and_rovers")
+# any_poi: thesis eq. 8, a rover scores inside any POI of the type; nearest_poi: only inside
+# the one nearest its start (`skills.nearest_poi_reward`)
+SKILL_FITNESS = ("any_poi", "nearest_poi")
 
 
 @dataclass(frozen=True)
@@ -50,8 +63,10 @@ class SkillHyperparams:
     n_validation_envs: int = 128
     reach_goal: float = 0.0
     max_generations: int | None = None
+    restarts: int = 0
     n_test_envs: int = 1000
     inputs: str = "all_sensors"
+    fitness: str = "any_poi"
     evolution: EvolutionConfig = EvolutionConfig()
 
     def __post_init__(self) -> None:
@@ -67,8 +82,11 @@ class SkillHyperparams:
             ("n_test_envs", 1_000_000),
         ):
             object.__setattr__(self, name, check_int(label(name), getattr(self, name), 1, high))
+        object.__setattr__(self, "restarts", check_int(label("restarts"), self.restarts, 0, 100))
         if self.inputs not in SKILL_INPUTS:
             raise ValueError(f"{label('inputs')}={self.inputs!r}: must be one of {SKILL_INPUTS}")
+        if self.fitness not in SKILL_FITNESS:
+            raise ValueError(f"{label('fitness')}={self.fitness!r}: must be one of {SKILL_FITNESS}")
         object.__setattr__(self, "reach_goal", check_real(label("reach_goal"), self.reach_goal, 0, 1))
         cap = self.generations if self.max_generations is None else self.max_generations
         cap = check_int(label("max_generations"), cap, 1, 10_000_000)
@@ -124,8 +142,9 @@ def skill_option(config: RoverConfig, kind: int, params: np.ndarray, hp: SkillHy
 
 def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int, ticks: Any = None) -> dict[str, Any]:
     """Evolve the skill for POI type `kind`: `hp.generations`, then on while the best validated
-    reach (of the reachable rovers) is under `hp.reach_goal`, up to `hp.max_generations`.
-    Returns its parameters, validation and test reach, and per-generation history."""
+    reach (of the reachable rovers) is under `hp.reach_goal`, up to `hp.max_generations`; still
+    under it, again from a fresh population, up to `hp.restarts` times. Returns its parameters,
+    validation and test reach, generations (all attempts), restarts and per-generation history."""
     rng = np.random.default_rng([seed, kind])
     evo = hp.evolution
     sizes = layer_sizes(config, kind, hp)
@@ -146,8 +165,12 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
     val_parts = [part for part, size in ((slice(0, n_world), n_world), (slice(n_world, None), n_crowded)) if size]
     inputs = skill_inputs(config, kind, hp)
 
-    def score(obs, reward, info):
-        return type_reward(config, info["positions"], kind)
+    def step_score(start_positions: np.ndarray):
+        """The per-step fitness (hp.fitness) of the envs reset to start_positions [B, N, 2]."""
+        if hp.fitness == "any_poi":
+            return lambda obs, reward, info: type_reward(config, info["positions"], kind)
+        targets = nearest_poi_of_kind(config, start_positions, kind)
+        return lambda obs, reward, info: nearest_poi_reward(config, info["positions"], targets)
 
     def validated(generation: int) -> bool:
         return generation % hp.validate_every == 0 or generation + 1 in (hp.generations, hp.generation_cap)
@@ -155,15 +178,24 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
     history: list[dict[str, float]] = []
     best = {"params": population[0].copy(), "validation": -1.0, "generation": -1}
     start = time.perf_counter()
-    generation = 0
-    while generation < hp.generations or (best["validation"] < hp.reach_goal and generation < hp.generation_cap):
+    generation = total = attempt = 0
+    while True:
+        under_goal = best["validation"] < hp.reach_goal
+        if not (generation < hp.generations or (under_goal and generation < hp.generation_cap)):
+            if not under_goal or attempt == hp.restarts:
+                break
+            # The gate's last resort: a fresh population (its own stream) for a skill still under the goal.
+            attempt, generation = attempt + 1, 0
+            population = initial_population(n_params(sizes), evo, np.random.default_rng([seed, kind, 3, attempt]))
         pos, head = training_starts(config, kind, per, rng, hp.crowded_fraction)
         reset = {"positions": np.tile(pos, (pop_size, 1, 1)), "headings": np.tile(head, (pop_size, 1))}
+        score = step_score(reset["positions"])
         fitness = shared_policy_scores(core, population, sizes, score, input_indices=inputs, reset_kwargs=reset).mean(
             axis=1
         )
         row = {
-            "generation": generation,
+            "attempt": attempt,
+            "generation": total,
             "best_fitness": float(fitness.max()),
             "mean_fitness": float(fitness.mean()),
             "validation_reach": float("nan"),
@@ -175,10 +207,11 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
             reach = worst_part_reach(config, option, kind, val_pos, val_head, val_reachable, val_parts)
             row["validation_reach"] = reach
             if reach > best["validation"]:
-                best = {"params": elite.copy(), "validation": reach, "generation": generation}
+                best = {"params": elite.copy(), "validation": reach, "generation": total}
         history.append(row)
         population = next_generation(population, fitness, evo, rng)
         generation += 1
+        total += 1
         if ticks is not None:
             ticks.put(1)
     return {
@@ -186,7 +219,8 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         "params": best["params"],
         "validation_reach": best["validation"],
         "best_generation": best["generation"],
-        "generations": generation,
+        "generations": total,
+        "restarts": attempt,
         "test_reach": reach_by_start_kind(  # a stream no generation or validation drew from
             config,
             skill_option(config, kind, best["params"], hp),
@@ -222,7 +256,8 @@ def skills_summary(results: list[dict[str, Any]], hp: SkillHyperparams) -> str:
     )
     line = (
         f"skills: test reach of the reachable rovers per type (world/crowded) [{reach}], "
-        f"generations {[r['generations'] for r in results]}, slowest skill {max(r['seconds'] for r in results):.1f} s"
+        f"generations {[r['generations'] for r in results]}, restarts {[r['restarts'] for r in results]}, "
+        f"slowest skill {max(r['seconds'] for r in results):.1f} s"
     )
     if hp.reach_goal > 0:
         short = [f"to_type_{r['kind']}" for r in results if r["validation_reach"] < hp.reach_goal]
@@ -252,8 +287,8 @@ def train_skills(
                 try:
                     ticks.get(timeout=0.2)
                     bar.update(1)
-                    if bar.total is not None and bar.n > bar.total:  # the gate evolves a skill on
-                        bar.total = hp.generation_cap * len(kinds)
+                    if bar.total is not None and bar.n > bar.total:  # the gate evolves a skill on, or restarts it
+                        bar.total = hp.generation_cap * len(kinds) * (1 + hp.restarts)
                 except queue.Empty:  # the manager's proxy re-raises the queue's own Empty
                     pass
         results = sorted(pending.get(), key=lambda r: r["kind"])
@@ -268,6 +303,7 @@ def train_skills(
         "reach_goal": hp.reach_goal,
         "generations": [r["generations"] for r in results],
         "best_generation": [r["best_generation"] for r in results],
+        "restarts": [r["restarts"] for r in results],
         "seconds": [r["seconds"] for r in results],
     }
     library = OptionLibrary(
