@@ -174,14 +174,15 @@ def test_experiment_runs_end_to_end_and_plot_redraws(library, tmp_path):
 def test_train_skills_writes_the_library_and_curves(tmp_path, capsys):
     run = train.main(["skills", "-f", str(tmp_path), "--generations", "3", "--no-progress"])
     line = capsys.readouterr().out.strip().splitlines()[-1]
-    assert "generations [3, 3, 3, 3]" in line  # --generations is a fixed count: the gate stops there
-    assert "under the validation goal 0.95 at 3: " in line and "test reach of the reachable rovers" in line
+    assert "generations [3, 3, 3, 3], restarts [0, 0, 0, 0]" in line  # a fixed count: the gate stops there
+    assert "under the validation goal 0.96 at 3: " in line and "test reach of the reachable rovers" in line
     for name in ("skills.npz", "fitness.csv", "fitness.png", "config.yml", "command.txt"):
         assert (run / name).exists(), name
     lib = OptionLibrary.load(run / "skills.npz", env_config=RoverConfig().to_dict())
     assert lib.names == ["to_type_0", "to_type_1", "to_type_2", "to_type_3"]
     assert len((run / "fitness.csv").read_text().splitlines()) == 1 + 4 * 3
-    assert lib.training["generations"] == [3, 3, 3, 3] and lib.training["reach_goal"] == 0.95
+    assert lib.training["generations"] == [3, 3, 3, 3] and lib.training["reach_goal"] == 0.96
+    assert lib.training["restarts"] == [0, 0, 0, 0] and lib.training["hyperparams"]["fitness"] == "nearest_poi"
     assert all(0 <= r["crowded_of_reachable"] <= 1 for r in lib.training["test_reach"])
 
 

@@ -57,8 +57,9 @@ def train_skills_command(args: argparse.Namespace) -> Path:
     from options_rl.zoo.training.skill_training import SkillHyperparams, skills_summary, train_skills
 
     hp_dict = load_hyperparams("skills", env_id, args.hyperparams)
-    if args.generations is not None:  # a fixed count: the quality gate evolves on only to --max-generations
+    if args.generations is not None:  # a fixed count: the gate evolves on only to --max-generations, no restart
         hp_dict["generations"] = hp_dict["max_generations"] = args.generations
+        hp_dict["restarts"] = 0
     if args.max_generations is not None:
         hp_dict["max_generations"] = args.max_generations
     if args.env_kwargs:
@@ -318,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--generations",
         type=positive_int,
         default=None,
-        help="evolve each skill this many generations (the yaml's generations and max_generations)",
+        help="evolve each skill this many generations (the yaml's generations and max_generations; no restart)",
     )
     skills.add_argument(
         "--max-generations",

@@ -6,12 +6,15 @@ MultiRover-v0:
   envs_per_individual: 8          # start states per individual per generation (shared by all)
   crowded_fraction: 0.25          # share of starts with the team crowded at a POI of another type
   inputs: own_type                # each skill reads its own type's four sensors (all_sensors: every sensor)
+  fitness: nearest_poi            # eq. 8 held to the POI nearest each rover's start: a crowd leaves for one POI
   hidden_sizes: [16]
   option_max_steps: 10            # the selector's decision period
   validate_every: 10              # generations between validations of the elite
-  n_validation_envs: 512          # 128 of them crowded: the gate measures a 0.95 reach on enough starts to see 0.94
-  reach_goal: 0.95                # quality gate: reach of the reachable rovers, whole-world and crowded starts each
+  n_validation_envs: 512          # 128 of them crowded: the gate measures a 0.96 reach on enough starts to see 0.95
+  reach_goal: 0.96                # quality gate: reach of the reachable rovers, whole-world and crowded starts each
+                                  # (0.96 for a goal of 0.95: the best of many noisy validations tests lower)
   max_generations: 3000           # a skill under the goal after `generations` evolves on up to this
+  restarts: 1                     # still under it: once more from a fresh population, the better attempt kept
   evolution:                      # options_rl.evolution.EvolutionConfig
     population_size: 50
     mutation_prob: 0.1

@@ -38,7 +38,7 @@ from options_rl.envs.multi_rover.skills import (
     type_reward,
 )
 from options_rl.evolution import EvolutionConfig, initial_population, next_generation
-from options_rl.evolution.rollouts import shared_policy_scores
+from options_rl.evolution.rollouts import StepScore, shared_policy_scores
 from options_rl.options import MLPPolicy, Option, OptionLibrary, SensorThreshold
 from options_rl.options.mlp import n_params
 from options_rl.validation import check_int, check_int_list, check_real
@@ -140,6 +140,34 @@ def skill_option(config: RoverConfig, kind: int, params: np.ndarray, hp: SkillHy
     )
 
 
+def validation_starts(
+    config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[slice]]:
+    """The gate's fixed starts: positions [E, N, 2], headings [E, N], the reachable rovers
+    [E, N] and the env slices of its whole-world and crowded parts (the non-empty ones)."""
+    positions, headings = training_starts(
+        config, kind, hp.n_validation_envs, np.random.default_rng([seed, kind, 1]), hp.crowded_fraction
+    )
+    reachable = reachable_rovers(config, kind, positions, headings)
+    if not reachable.any():
+        raise ValueError(
+            f"skill to_type_{kind}: from none of the {hp.n_validation_envs} validation starts can a rover "
+            f"arrive within max_cycles={config.max_cycles} steps"
+        )
+    n_crowded = n_crowded_starts(hp.n_validation_envs, hp.crowded_fraction)
+    n_world = hp.n_validation_envs - n_crowded
+    parts = [part for part, size in ((slice(0, n_world), n_world), (slice(n_world, None), n_crowded)) if size]
+    return positions, headings, reachable, parts
+
+
+def step_score(config: RoverConfig, kind: int, hp: SkillHyperparams, start_positions: np.ndarray) -> StepScore:
+    """The per-step fitness (hp.fitness) [B] of the envs reset to start_positions [B, N, 2]."""
+    if hp.fitness == "any_poi":
+        return lambda obs, reward, info: type_reward(config, info["positions"], kind)
+    targets = nearest_poi_of_kind(config, start_positions, kind)
+    return lambda obs, reward, info: nearest_poi_reward(config, info["positions"], targets)
+
+
 def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int, ticks: Any = None) -> dict[str, Any]:
     """Evolve the skill for POI type `kind`: `hp.generations`, then on while the best validated
     reach (of the reachable rovers) is under `hp.reach_goal`, up to `hp.max_generations`; still
@@ -151,26 +179,8 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
     pop_size, per = evo.population_size, hp.envs_per_individual
     core = BatchedRoverCore(config, n_envs=pop_size * per)
     population = initial_population(n_params(sizes), evo, rng)
-    val_pos, val_head = training_starts(
-        config, kind, hp.n_validation_envs, np.random.default_rng([seed, kind, 1]), hp.crowded_fraction
-    )
-    val_reachable = reachable_rovers(config, kind, val_pos, val_head)
-    if not val_reachable.any():
-        raise ValueError(
-            f"skill to_type_{kind}: from none of the {hp.n_validation_envs} validation starts can a rover "
-            f"arrive within max_cycles={config.max_cycles} steps"
-        )
-    n_crowded = n_crowded_starts(hp.n_validation_envs, hp.crowded_fraction)
-    n_world = hp.n_validation_envs - n_crowded
-    val_parts = [part for part, size in ((slice(0, n_world), n_world), (slice(n_world, None), n_crowded)) if size]
+    val_pos, val_head, val_reachable, val_parts = validation_starts(config, kind, hp, seed)
     inputs = skill_inputs(config, kind, hp)
-
-    def step_score(start_positions: np.ndarray):
-        """The per-step fitness (hp.fitness) of the envs reset to start_positions [B, N, 2]."""
-        if hp.fitness == "any_poi":
-            return lambda obs, reward, info: type_reward(config, info["positions"], kind)
-        targets = nearest_poi_of_kind(config, start_positions, kind)
-        return lambda obs, reward, info: nearest_poi_reward(config, info["positions"], targets)
 
     def validated(generation: int) -> bool:
         return generation % hp.validate_every == 0 or generation + 1 in (hp.generations, hp.generation_cap)
@@ -189,7 +199,7 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
             population = initial_population(n_params(sizes), evo, np.random.default_rng([seed, kind, 3, attempt]))
         pos, head = training_starts(config, kind, per, rng, hp.crowded_fraction)
         reset = {"positions": np.tile(pos, (pop_size, 1, 1)), "headings": np.tile(head, (pop_size, 1))}
-        score = step_score(reset["positions"])
+        score = step_score(config, kind, hp, reset["positions"])
         fitness = shared_policy_scores(core, population, sizes, score, input_indices=inputs, reset_kwargs=reset).mean(
             axis=1
         )
