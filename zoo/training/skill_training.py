@@ -3,8 +3,9 @@
 One skill per POI type: every rover of the team runs the same candidate MLP, the fitness
 is the thesis' eq. 8 (fraction of rovers within the radius of that type, averaged over
 steps; with `fitness: nearest_poi`, of the POI of that type nearest each rover's start, so
-that the rovers of a crowd pick the same POI), starts are random over the world or crowded at POIs of other types. The elite is
-validated every few generations on fixed starts; the best validated one becomes the skill.
+that the rovers of a crowd pick the same POI), starts are random over the world or crowded
+at POIs of other types. The elite is validated every few generations on fixed starts; the
+best validated one becomes the skill.
 
 The quality gate: reach is counted among the rovers that can arrive in time
 (`skill_eval.reachable_rovers`); a skill whose best validated reach is under `reach_goal`
