@@ -203,8 +203,7 @@ def train_experiment_skills(run_dir: Path, preset: dict[str, Any], task: Any, wo
 
     hp_dict = load_hyperparams("skills", ENV_ID)
     if preset["skill_generations"] is not None:  # a fixed count, as `train skills --generations`
-        hp_dict["generations"] = hp_dict["max_generations"] = preset["skill_generations"]
-        hp_dict["restarts"] = 0
+        SkillHyperparams.fix_generations(hp_dict, preset["skill_generations"])
     hp_dict["env_kwargs"] = {**(hp_dict.get("env_kwargs") or {}), **task.env_kwargs}
     skill_hp = SkillHyperparams.from_dict(hp_dict)
     lib, skill_results = train_skills(RoverConfig.from_dict(skill_hp.env_kwargs), skill_hp, seed=0, workers=workers)

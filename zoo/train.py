@@ -58,8 +58,7 @@ def train_skills_command(args: argparse.Namespace) -> Path:
 
     hp_dict = load_hyperparams("skills", env_id, args.hyperparams)
     if args.generations is not None:  # a fixed count: the gate evolves on only to --max-generations, no restart
-        hp_dict["generations"] = hp_dict["max_generations"] = args.generations
-        hp_dict["restarts"] = 0
+        SkillHyperparams.fix_generations(hp_dict, args.generations)
     if args.max_generations is not None:
         hp_dict["max_generations"] = args.max_generations
     if args.env_kwargs:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from options_rl.envs.multi_rover import kernels
+from options_rl.envs.multi_rover import kernels, scripted
 from options_rl.envs.multi_rover.config import N_QUADRANTS, RoverConfig
 
 
@@ -32,12 +32,10 @@ def type_reward(config: RoverConfig, positions: np.ndarray, kind: int) -> np.nda
 
 def nearest_poi_of_kind(config: RoverConfig, positions: np.ndarray, kind: int) -> np.ndarray:
     """Position [..., N, 2] of the POI of type `kind` nearest each rover at positions [..., N, 2]
-    (the first of equally near ones)."""
-    poi = np.asarray(config.poi_positions, dtype=np.float64)[np.asarray(config.poi_types) == kind]
-    if len(poi) == 0:
+    (the first of equally near ones; `scripted.nearest_poi_of_type` with one type for all)."""
+    if kind not in config.poi_types:
         raise ValueError(f"nearest_poi_of_kind: the layout has no POI of type {kind}")
-    distance = np.linalg.norm(positions[..., None, :] - poi, axis=-1)  # [..., N, P_kind]
-    return poi[np.argmin(distance, axis=-1)]
+    return scripted.nearest_poi_of_type(config, positions, np.full(positions.shape[:-1], kind))
 
 
 def nearest_poi_reward(config: RoverConfig, positions: np.ndarray, targets: np.ndarray) -> np.ndarray:

@@ -113,6 +113,13 @@ class SkillHyperparams:
             data["evolution"] = EvolutionConfig.from_dict(data["evolution"])
         return dataclass_from_dict(cls, data, "skills hyperparameters")
 
+    @staticmethod
+    def fix_generations(data: dict[str, Any], generations: int) -> None:
+        """Set a hyperparameter mapping to a fixed count: `generations` each, the gate evolving on
+        no further (`max_generations` the same) and no restart."""
+        data["generations"] = data["max_generations"] = generations
+        data["restarts"] = 0
+
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["hidden_sizes"] = list(self.hidden_sizes)
@@ -189,7 +196,7 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
     history: list[dict[str, float]] = []
     best = {"params": population[0].copy(), "validation": -1.0, "generation": -1}
     start = time.perf_counter()
-    generation = total = attempt = 0
+    generation = attempt = 0
     while True:
         under_goal = best["validation"] < hp.reach_goal
         if not (generation < hp.generations or (under_goal and generation < hp.generation_cap)):
@@ -206,7 +213,7 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         )
         row = {
             "attempt": attempt,
-            "generation": total,
+            "generation": len(history),  # over all attempts
             "best_fitness": float(fitness.max()),
             "mean_fitness": float(fitness.mean()),
             "validation_reach": float("nan"),
@@ -218,11 +225,10 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
             reach = worst_part_reach(config, option, kind, val_pos, val_head, val_reachable, val_parts)
             row["validation_reach"] = reach
             if reach > best["validation"]:
-                best = {"params": elite.copy(), "validation": reach, "generation": total}
+                best = {"params": elite.copy(), "validation": reach, "generation": len(history)}
         history.append(row)
         population = next_generation(population, fitness, evo, rng)
         generation += 1
-        total += 1
         if ticks is not None:
             ticks.put(1)
     return {
@@ -230,7 +236,7 @@ def evolve_skill(config: RoverConfig, kind: int, hp: SkillHyperparams, seed: int
         "params": best["params"],
         "validation_reach": best["validation"],
         "best_generation": best["generation"],
-        "generations": total,
+        "generations": len(history),
         "restarts": attempt,
         "test_reach": reach_by_start_kind(  # a stream no generation or validation drew from
             config,
