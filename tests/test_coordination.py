@@ -150,6 +150,60 @@ def test_team_exploration_at_joint_decisions_draws_a_group_where_all_agents_deci
         SelectorConfig(team_exploration_timing="sometimes")
 
 
+def test_shared_option_group_is_the_leaders_sub_team_by_hand():
+    from options_rl.learners.acting.exploration import shared_option_group
+
+    last = np.array([[0, 0, 1, 1, 1, 2, 2, 2], [3, 3, 3, 3, 3, 3, 3, 0], [0, 1, 2, 3, 0, 1, 2, 3]])
+    group = shared_option_group(last, np.array([3, 7, 5]))
+    assert group.astype(int).tolist() == [
+        [0, 0, 1, 1, 1, 0, 0, 0],  # the leader ran option 1, with agents 2 and 4
+        [0, 0, 0, 0, 0, 0, 0, 1],  # a sub-team of one
+        [0, 1, 0, 0, 0, 1, 0, 0],
+    ]
+
+
+def test_sub_team_exploration_moves_agents_that_shared_an_option():
+    from options_rl.learners.acting.exploration import committed_plan, epsilon_greedy
+
+    rng = np.random.default_rng(3)
+    plan = committed_plan(rng, (400, 8), 4, 60, 0.0, 0.0, "window", p_sub_team=1.0)
+    q = np.zeros((400, 8, 4))
+    q[:, :3, 1] = 1.0  # greedy: agents 0-2 choose option 1, the others option 0
+    q[:, 3:, 0] = 1.0
+    q[:200, 3:5, 2] = 2.0  # in half the envs agents 3-4 choose option 2
+    all_decide = np.ones((400, 8), dtype=bool)
+    first = epsilon_greedy(q, 0.0, rng, plan, 0, None, all_decide)
+    assert not plan.team_group.any() and (first == q.argmax(-1)).all()  # nobody has chosen before the start
+    chosen = epsilon_greedy(q, 0.0, rng, plan, 10, None, all_decide)
+    group = plan.team_group
+    for b in range(400):  # p = 1: every group is exactly the agents that had run one option together
+        ran = first[b][group[b]]
+        assert len(set(ran)) == 1 and (group[b] == (first[b] == ran[0])).all()
+        assert (chosen[b][group[b]] == plan.team_option[b]).all()
+        assert (chosen[b][~group[b]] == first[b][~group[b]]).all()
+    sizes = set(group.sum(axis=1).tolist())
+    assert sizes == {2, 3, 5}  # the three sub-teams of the first half, and 3 + 5 in the second half
+    # Where only some agents decide, the sub-team keeps its option and no new one is drawn.
+    some = np.zeros((400, 8), dtype=bool)
+    some[:, :2] = True
+    again = epsilon_greedy(q, 0.0, rng, plan, 13, None, some)
+    assert (plan.team_group == group).all() and (again[some] == chosen[some]).all()
+
+
+def test_sub_team_exploration_refuses_a_second_team_at_the_same_points():
+    from options_rl.learners.acting.exploration import committed_plan
+
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="p_sub_team=0.5 with team_timing='joint_decisions'"):
+        committed_plan(rng, (4, 8), 4, 60, 0.0, 0.3, "joint_decisions", p_sub_team=0.5)
+    with pytest.raises(ValueError, match="SelectorConfig.sub_team_exploration=0.3: .*joint_decisions"):
+        SelectorConfig(team_exploration=0.3, team_exploration_timing="joint_decisions", sub_team_exploration=0.3)
+    with pytest.raises(ValueError, match="sub_team_exploration_final"):
+        SelectorConfig(sub_team_exploration_final=1.5)
+    assert SelectorConfig(sub_team_exploration=0.3).needs_horizon
+    assert committed_plan(rng, (4, 8), 4, 60, 0.0, 0.0, "window", p_sub_team=0.0) is None
+
+
 def test_team_exploration_at_joint_decisions_draws_nothing_at_p_zero():
     from options_rl.learners.acting.exploration import committed_plan
 

@@ -68,6 +68,10 @@ class SelectorConfig:
     committed_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
     team_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
     team_exploration_timing: str = "window"  # window (a random window) or joint_decisions (see ExplorationPlan)
+    # per point where all of an env's agents decide (after the start): the probability that a sub-team
+    # (an agent and every agent whose last option was its own) holds one random option to the next
+    sub_team_exploration: float = 0.0
+    sub_team_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
     td_lambda: float = 0.8  # target "lambda": lambda-returns over option decisions (1 = MC)
     # Gymnasium's truncation: a time limit outside the task, so every target bootstraps through it.
     # False where the time limit is the task (a fixed horizon the observation does not show, as
@@ -135,6 +139,8 @@ class SelectorConfig:
             ("td_lambda", 0.0, 1.0, False),
             ("committed_exploration_final", 0.0, 1.0, False),
             ("team_exploration_final", 0.0, 1.0, False),
+            ("sub_team_exploration", 0.0, 1.0, False),
+            ("sub_team_exploration_final", 0.0, 1.0, False),
             ("updates_per_episode", 0.0, MAX_UPDATES_PER_EPISODE, True),
             ("hysteretic_weight", 0.0, 1.0, True),
             ("hysteretic_weight_final", 0.0, 1.0, True),
@@ -159,6 +165,14 @@ class SelectorConfig:
                 "the vdn/qmix mixers train on Monte Carlo team returns with uniform replay "
                 "(target: mc, replay: uniform)",
             )
+        sub_team = self.sub_team_exploration > 0 or (self.sub_team_exploration_final or 0.0) > 0
+        team = self.team_exploration > 0 or (self.team_exploration_final or 0.0) > 0
+        if sub_team and team and self.team_exploration_timing == "joint_decisions":
+            fail(
+                "sub_team_exploration",
+                "sub-teams are drawn where all agents decide, and team_exploration_timing: joint_decisions "
+                "draws the team exploration's groups there too: time it by windows, or use one of them",
+            )
         if self.mixer != "none" and self.lenient:
             fail("lenient", "lenient learning applies to independent learners (mixer: none)")
 
@@ -176,6 +190,8 @@ class SelectorConfig:
             self.team_exploration,
             self.committed_exploration_final or 0.0,
             self.team_exploration_final or 0.0,
+            self.sub_team_exploration,
+            self.sub_team_exploration_final or 0.0,
         )
         return any(v > 0 for v in values)
 

@@ -45,6 +45,10 @@ class TrainingSchedule:
         self.team_schedule = LinearSchedule(
             cfg.team_exploration, cfg.team_exploration if final is None else final, cfg.exploration_fraction
         )
+        final = cfg.sub_team_exploration_final
+        self.sub_team_schedule = LinearSchedule(
+            cfg.sub_team_exploration, cfg.sub_team_exploration if final is None else final, cfg.exploration_fraction
+        )
         self.episodes_done = 0
         self.batches_done = 0
         self.total_episodes = 0
@@ -74,10 +78,12 @@ class TrainingSchedule:
         self.last_loss, self.episode_rewards = state.last_loss, list(state.episode_rewards)
         self.rng.bit_generator.state = state.rng_state
 
-    def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float]:
-        """(committed, team) exploration probabilities at this point of training (1: the start),
-        constant or linear to their final values over exploration_fraction, as epsilon."""
-        return float(self.committed_schedule(progress_remaining)), float(self.team_schedule(progress_remaining))
+    def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float, float]:
+        """(committed, team, sub-team) exploration probabilities at this point of training (1: the
+        start), constant or linear to their final values over exploration_fraction, as epsilon."""
+        schedules = (self.committed_schedule, self.team_schedule, self.sub_team_schedule)
+        committed, team, sub_team = (float(schedule(progress_remaining)) for schedule in schedules)
+        return committed, team, sub_team
 
     def exploration_plan(self, shape: tuple[int, int], progress_remaining: float = 1.0) -> ExplorationPlan | None:
         """This batch's committed / team exploration plan (None: none).
@@ -86,13 +92,14 @@ class TrainingSchedule:
             shape: (B, N), the batch's envs and agents.
             progress_remaining: 1 at the start of training, 0 at its end.
         """
-        p, p_team = self.exploration_probabilities(progress_remaining)
-        if p <= 0 and p_team <= 0:
+        p, p_team, p_sub_team = self.exploration_probabilities(progress_remaining)
+        if p <= 0 and p_team <= 0 and p_sub_team <= 0:
             return None
         horizon = self.runner.horizon
         if horizon is None:
             raise ValueError(HORIZON_NEEDED)
-        return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team, self.config.team_exploration_timing)
+        timing = self.config.team_exploration_timing
+        return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team, timing, p_sub_team)
 
     # The steps of one training batch, shared with SeedBatch (which runs them for several seeds).
     def set_total_episodes(self, total_episodes: int, reset_num_episodes: bool = True) -> None:

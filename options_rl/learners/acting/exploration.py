@@ -15,10 +15,13 @@ class ExplorationPlan:
     """Per env and agent [B, N]: whether the agent explores this episode, the option it holds,
     and the window [start, end) of primitive steps in which it holds it.
 
-    With `team_at_joint_decisions`, the team part is drawn during the episode instead: at every
-    point where all of an env's agents decide together (the episode's start, and for event-timed
-    decisions every event that ends all their options), with probability `p_team` a random group
-    of 2..N agents holds one random option until the env's next such point."""
+    Two kinds of team are drawn during the episode instead, at every point where all of an env's
+    agents decide together (the episode's start, and for event-timed decisions every event that
+    ends all their options), to hold one random option until the env's next such point:
+    - with `team_at_joint_decisions`, with probability `p_team` a random group of 2..N agents;
+    - with `p_sub_team` > 0, with that probability a sub-team: a random agent and every agent
+      whose last option was its own (`shared_option_group`), so the agents that went somewhere
+      together leave together for somewhere else (none at the start, where nobody has chosen)."""
 
     explorer: np.ndarray
     option: np.ndarray
@@ -26,9 +29,16 @@ class ExplorationPlan:
     end: np.ndarray
     team_at_joint_decisions: bool = False
     p_team: float = 0.0
+    p_sub_team: float = 0.0
     n_options: int = 0
     team_group: np.ndarray | None = None  # [B, N] bool: the group holding team_option now
     team_option: np.ndarray | None = None  # [B]
+    last_choice: np.ndarray | None = None  # [B, N] each agent's last option (-1: none yet)
+
+    @property
+    def draws_at_joint_decisions(self) -> bool:
+        """Whether teams are drawn as the episode runs (at the points where all agents decide)."""
+        return self.team_at_joint_decisions or self.p_sub_team > 0
 
     def forced(self, t: int) -> np.ndarray:
         """[B, N] bool: agents whose choice the plan fixes at primitive step t (the windows only)."""
@@ -38,27 +48,46 @@ class ExplorationPlan:
         self, t: int, deciding: np.ndarray | None = None, rng: np.random.Generator | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """The agents whose choice the plan fixes at step t [B, N] and the options it fixes
-        [B, N]. With team_at_joint_decisions, `deciding` [B, N] (the agents choosing now) and
-        `rng` draw a new team where all of an env's agents decide."""
+        [B, N]. Where teams are drawn at joint decisions, `deciding` [B, N] (the agents choosing
+        now) and `rng` draw a new team where all of an env's agents decide."""
         forced, option = self.forced(t), self.option
-        if not self.team_at_joint_decisions:
+        if not self.draws_at_joint_decisions:
             return forced, option
         if deciding is None or rng is None:
             raise ValueError("team exploration at joint decisions needs the deciding agents and a generator")
         n_envs, n_agents = forced.shape
-        if self.team_group is None or self.team_option is None:
+        if self.team_group is None or self.team_option is None or self.last_choice is None:
             self.team_group = np.zeros((n_envs, n_agents), dtype=bool)
             self.team_option = np.zeros(n_envs, dtype=np.int64)
+            self.last_choice = np.full((n_envs, n_agents), -1, dtype=np.int64)
         joint = deciding.all(axis=1)
         if joint.any():
             k = int(joint.sum())
-            teams = rng.random(k) < self.p_team
-            size = rng.integers(2, n_agents + 1, k)
-            member = rng.random((k, n_agents)).argsort(axis=1) < size[:, None]
+            if self.team_at_joint_decisions:
+                teams = rng.random(k) < self.p_team
+                size = rng.integers(2, n_agents + 1, k)
+                member = rng.random((k, n_agents)).argsort(axis=1) < size[:, None]
+            else:
+                last = self.last_choice[joint]
+                teams = (rng.random(k) < self.p_sub_team) & (last >= 0).all(axis=1)
+                member = shared_option_group(last, rng.integers(0, n_agents, k))
             self.team_group[joint] = teams[:, None] & member
             self.team_option[joint] = rng.integers(0, self.n_options, k)
         group = self.team_group
         return forced | group, np.where(group, self.team_option[:, None], option)
+
+    def note_choices(self, choices: np.ndarray, deciding: np.ndarray | None) -> None:
+        """Keep the options [B, N] that the deciding agents [B, N] (None: all) chose: the last
+        options that sub-teams are formed from."""
+        if self.last_choice is not None:
+            self.last_choice = np.where(True if deciding is None else deciding, choices, self.last_choice)
+
+
+def shared_option_group(last_choice: np.ndarray, leader: np.ndarray) -> np.ndarray:
+    """[E, N] bool: in each env, the agents whose last option (last_choice [E, N]) is that of its
+    leader (leader [E], an agent index): the sub-team that ran one option together, the leader
+    included."""
+    return last_choice == last_choice[np.arange(len(leader)), leader][:, None]
 
 
 def committed_plan(
@@ -69,16 +98,23 @@ def committed_plan(
     p_agent: float,
     p_team: float,
     team_timing: str = "window",
+    p_sub_team: float = 0.0,
 ) -> ExplorationPlan | None:
     """Committed exploration: with probability `p_agent` an agent explores this episode by holding
     one random option at every decision inside a random window of primitive steps. Team-coordinated
     exploration: in an env, with probability `p_team`, a random group of 2..N agents holds one
     random option together, over one random window ("window") or from each point where all the
-    env's agents decide to the next ("joint_decisions", drawn as the episode runs: see
-    ExplorationPlan). None when both are 0."""
+    env's agents decide to the next ("joint_decisions", drawn as the episode runs). Sub-team
+    exploration: at each such point, with probability `p_sub_team`, the agents that shared an
+    option hold a new one together (see ExplorationPlan). None when all three are 0."""
     if team_timing not in TEAM_TIMINGS:
         raise ValueError(f"team_timing={team_timing!r}: expected one of {TEAM_TIMINGS}")
-    if p_agent <= 0 and p_team <= 0:
+    if p_sub_team > 0 and p_team > 0 and team_timing == "joint_decisions":
+        raise ValueError(
+            f"p_sub_team={p_sub_team!r} with team_timing='joint_decisions': both would draw a team at the "
+            "same points; time the team exploration by windows, or use one of them"
+        )
+    if p_agent <= 0 and p_team <= 0 and p_sub_team <= 0:
         return None
     start = rng.integers(0, horizon, shape)
     plan = ExplorationPlan(
@@ -86,9 +122,11 @@ def committed_plan(
         option=rng.integers(0, n_options, shape),
         start=start,
         end=start + 1 + rng.integers(0, horizon, shape),
+        p_sub_team=max(float(p_sub_team), 0.0),
+        n_options=n_options,
     )
     if p_team > 0 and team_timing == "joint_decisions":
-        plan.team_at_joint_decisions, plan.p_team, plan.n_options = True, p_team, n_options
+        plan.team_at_joint_decisions, plan.p_team = True, p_team
     elif p_team > 0:
         n_envs, n_agents = shape
         teams = rng.random(n_envs) < p_team
@@ -153,4 +191,5 @@ def epsilon_greedy(
         if mask is not None:
             forced &= np.take_along_axis(mask, option[..., None], axis=-1)[..., 0]
         choices = np.where(forced, option, choices)
+        plan.note_choices(choices, deciding)
     return choices
