@@ -10,7 +10,8 @@ MultiRover-v0:
   hidden_sizes: [16]
   option_max_steps: 10            # the selector's decision period
   validate_every: 10              # generations between validations of the elite
-  n_validation_envs: 512          # 128 of them crowded: the gate measures a 0.96 reach on enough starts to see 0.95
+  n_validation_envs: 2048         # 512 of them crowded: on 512 (128 crowded) the best of many validations
+                                  # passed skills that tested 0.948 from crowded starts
   reach_goal: 0.96                # quality gate: reach of the reachable rovers, whole-world and crowded starts each
                                   # (0.96 for a goal of 0.95: the best of many noisy validations tests lower)
   max_generations: 3000           # a skill under the goal after `generations` evolves on up to this
