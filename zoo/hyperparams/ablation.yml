@@ -140,6 +140,10 @@ MultiRover-v0:
     decision_mode: termination
     env_kwargs: {time_feature: true}
     selector: {mixer: qmix, hysteretic_weight: 0.01, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
+  coord_sub_team:  # and sub-team exploration: where every rover decides, the rovers that ran one option together hold a new one (screened, not adopted: docs/results-pages/task-suite.md)
+    decision_mode: termination
+    env_kwargs: {time_feature: true}
+    selector: {mixer: qmix, hysteretic_weight: 0.01, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05, sub_team_exploration: 0.3, sub_team_exploration_final: 0.15}
   coord_optimistic_max20:  # and options that run up to 20 steps, not 10: a group reaches the next POI before it chooses again (screened, not adopted: docs/results-pages/task-suite.md)
     decision_mode: termination
     option_max_steps: 20

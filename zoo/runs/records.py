@@ -27,6 +27,7 @@ LABELS = {
     "coord_halving_eps005": "coord_halving_eps005 (the third selector_coordinated.yml)",
     "coord_halving_eps005_time": "coord_halving_eps005_time (the fourth selector_coordinated.yml)",
     "coord_optimistic": "coord_optimistic (= selector_coordinated.yml)",
+    "coord_sub_team": "coord_sub_team (sub-team exploration)",
     "coord_optimistic_max20": "coord_optimistic_max20 (options of up to 20 steps)",
     "hysteretic_committed_term": "best independent (hysteretic, committed, termination)",
     "vdn_term_team": "VDN (termination, team exploration)",
