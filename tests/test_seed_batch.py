@@ -44,6 +44,10 @@ VARIANTS = {
         },
     ),
     "vdn": ("termination", {"mixer": "vdn", "team_exploration": 0.3, "team_exploration_timing": "joint_decisions"}),
+    "qmix_sub_team": (
+        "termination",
+        {"mixer": "qmix", "team_exploration": 0.3, "sub_team_exploration": 0.5, "sub_team_exploration_final": 0.2},
+    ),
     "smdp_per_double": (
         "fixed",
         {"target": "smdp", "replay": "prioritized", "double_q": True, "target_update_interval": 7},
