@@ -37,18 +37,14 @@ class TrainingSchedule:
         self.epsilon_schedule = LinearSchedule(
             cfg.exploration_initial_eps, cfg.exploration_final_eps, cfg.exploration_fraction
         )
-        final = cfg.committed_exploration_final
-        self.committed_schedule = LinearSchedule(
-            cfg.committed_exploration, cfg.committed_exploration if final is None else final, cfg.exploration_fraction
-        )
-        final = cfg.team_exploration_final
-        self.team_schedule = LinearSchedule(
-            cfg.team_exploration, cfg.team_exploration if final is None else final, cfg.exploration_fraction
-        )
-        final = cfg.sub_team_exploration_final
-        self.sub_team_schedule = LinearSchedule(
-            cfg.sub_team_exploration, cfg.sub_team_exploration if final is None else final, cfg.exploration_fraction
-        )
+
+        def over_exploration_fraction(initial: float, final: float | None) -> LinearSchedule:
+            # A probability that is constant (final None) or linear to `final`, on epsilon's span.
+            return LinearSchedule(initial, initial if final is None else final, cfg.exploration_fraction)
+
+        self.committed_schedule = over_exploration_fraction(cfg.committed_exploration, cfg.committed_exploration_final)
+        self.team_schedule = over_exploration_fraction(cfg.team_exploration, cfg.team_exploration_final)
+        self.sub_team_schedule = over_exploration_fraction(cfg.sub_team_exploration, cfg.sub_team_exploration_final)
         self.episodes_done = 0
         self.batches_done = 0
         self.total_episodes = 0

@@ -56,9 +56,10 @@ class ExplorationPlan:
         if deciding is None or rng is None:
             raise ValueError("team exploration at joint decisions needs the deciding agents and a generator")
         n_envs, n_agents = forced.shape
-        if self.team_group is None or self.team_option is None or self.last_choice is None:
+        if self.team_group is None or self.team_option is None:
             self.team_group = np.zeros((n_envs, n_agents), dtype=bool)
             self.team_option = np.zeros(n_envs, dtype=np.int64)
+        if self.p_sub_team > 0 and self.last_choice is None:  # only sub-teams read the last options
             self.last_choice = np.full((n_envs, n_agents), -1, dtype=np.int64)
         joint = deciding.all(axis=1)
         if joint.any():
@@ -68,6 +69,7 @@ class ExplorationPlan:
                 size = rng.integers(2, n_agents + 1, k)
                 member = rng.random((k, n_agents)).argsort(axis=1) < size[:, None]
             else:
+                assert self.last_choice is not None
                 last = self.last_choice[joint]
                 teams = (rng.random(k) < self.p_sub_team) & (last >= 0).all(axis=1)
                 member = shared_option_group(last, rng.integers(0, n_agents, k))
@@ -122,7 +124,7 @@ def committed_plan(
         option=rng.integers(0, n_options, shape),
         start=start,
         end=start + 1 + rng.integers(0, horizon, shape),
-        p_sub_team=max(float(p_sub_team), 0.0),
+        p_sub_team=float(p_sub_team),
         n_options=n_options,
     )
     if p_team > 0 and team_timing == "joint_decisions":
