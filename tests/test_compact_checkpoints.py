@@ -30,6 +30,10 @@ VARIANTS = {
         "termination",
         {"mixer": "qmix", "hysteretic_weight": 0.2, "committed_exploration": 0.6, "team_exploration": 0.3},
     ),
+    "qmix_above_median": (
+        "termination",
+        {"mixer": "qmix", "hysteretic_weight": 0.01, "committed_exploration": 0.6, "above_median_replay": 0.25},
+    ),
     "smdp_per_double": ("fixed", {"target": "smdp", "replay": "prioritized", "double_q": True}),
     "lambda_lenient": ("termination", {"target": "lambda", "td_lambda": 0.8, "lenient": True}),
 }

@@ -48,6 +48,10 @@ VARIANTS = {
         "termination",
         {"mixer": "qmix", "team_exploration": 0.3, "sub_team_exploration": 0.5, "sub_team_exploration_final": 0.2},
     ),
+    "qmix_above_median": (
+        "termination",
+        {"mixer": "qmix", "hysteretic_weight": 0.01, "committed_exploration": 0.6, "above_median_replay": 0.25},
+    ),
     "smdp_per_double": (
         "fixed",
         {"target": "smdp", "replay": "prioritized", "double_q": True, "target_update_interval": 7},

@@ -72,6 +72,10 @@ class SelectorConfig:
     # (an agent and every agent whose last option was its own) holds one random option to the next
     sub_team_exploration: float = 0.0
     sub_team_exploration_final: float | None = None  # None: constant; else linear to this over exploration_fraction
+    # mixers: the share of each batch drawn from the team decisions whose return beats the replay's
+    # median return (a self-imitation of the team's better episodes); the rest, and every batch
+    # while no decision beats the median, uniform
+    above_median_replay: float = 0.0
     td_lambda: float = 0.8  # target "lambda": lambda-returns over option decisions (1 = MC)
     # Gymnasium's truncation: a time limit outside the task, so every target bootstraps through it.
     # False where the time limit is the task (a fixed horizon the observation does not show, as
@@ -141,6 +145,7 @@ class SelectorConfig:
             ("team_exploration_final", 0.0, 1.0, False),
             ("sub_team_exploration", 0.0, 1.0, False),
             ("sub_team_exploration_final", 0.0, 1.0, False),
+            ("above_median_replay", 0.0, 1.0, False),
             ("updates_per_episode", 0.0, MAX_UPDATES_PER_EPISODE, True),
             ("hysteretic_weight", 0.0, 1.0, True),
             ("hysteretic_weight_final", 0.0, 1.0, True),
@@ -173,6 +178,8 @@ class SelectorConfig:
                 "sub-teams are drawn where all agents decide, and team_exploration_timing: joint_decisions "
                 "draws the team exploration's groups there too: time it by windows, or use one of them",
             )
+        if self.mixer == "none" and self.above_median_replay > 0:
+            fail("above_median_replay", "it draws from a mixer's joint buffer (mixer: vdn or qmix)")
         if self.mixer != "none" and self.lenient:
             fail("lenient", "lenient learning applies to independent learners (mixer: none)")
 

@@ -113,10 +113,18 @@ class MixingLearner(GradientLearner):
         return {k: torch.as_tensor(v, device=self.device) for k, v in self.joint_buffer.arrays(inds).items()}
 
     def sample_indices(self) -> np.ndarray | None:
-        """The slots [M] of the next batch (uniform), or None while the buffer holds fewer than batch_size."""
-        if self.joint_buffer.size() < self.config.batch_size:
+        """The slots [M] of the next batch, or None while the buffer holds fewer than batch_size:
+        uniform, but for round(above_median_replay * M) of them drawn uniformly among the
+        decisions whose return beats the buffer's median (where there is one), placed last."""
+        size, batch = self.joint_buffer.size(), self.config.batch_size
+        if size < batch:
             return None
-        return self.rng.integers(0, self.joint_buffer.size(), self.config.batch_size)
+        if self.config.above_median_replay == 0:
+            return self.rng.integers(0, size, batch)
+        better = self.joint_buffer.above_median_slots()
+        n_better = round(self.config.above_median_replay * batch) if len(better) else 0
+        uniform = self.rng.integers(0, size, batch - n_better)
+        return np.concatenate([uniform, better[self.rng.integers(0, len(better), n_better)]]) if n_better else uniform
 
     def update(self, batch: dict[str, torch.Tensor], progress_remaining: float) -> float:
         """One gradient step on a sampled batch; the team loss."""

@@ -20,6 +20,8 @@ class JointReplayBuffer:
         self.returns = np.zeros(capacity, dtype=np.float32)
         self.alive = np.ones((capacity, n_agents), dtype=bool)
         self.pos, self.full = 0, False
+        self.version = 0  # counts the changes of the contents (extend, restore, adopt)
+        self._above_median: tuple[int, np.ndarray] | None = None
 
     def size(self) -> int:
         return self.capacity if self.full else self.pos
@@ -57,6 +59,16 @@ class JointReplayBuffer:
         self.alive[slots] = alive
         self.full = self.full or self.pos + m >= self.capacity
         self.pos = int((self.pos + m) % self.capacity)
+        self.version += 1
+
+    def above_median_slots(self) -> np.ndarray:
+        """The filled slots [K] whose return is above the median of the filled slots' returns
+        (ascending; empty where none is), recomputed only after the contents change."""
+        if self._above_median is None or self._above_median[0] != self.version:
+            returns = self.returns[: self.size()]
+            slots = np.flatnonzero(returns > np.median(returns)) if len(returns) else np.zeros(0, np.int64)
+            self._above_median = (self.version, slots)
+        return self._above_median[1]
 
     def arrays(self, inds: np.ndarray) -> dict[str, np.ndarray]:
         """The samples at slots inds [M]: observations [M, N, D], actions [M, N], states [M, S],
@@ -68,6 +80,7 @@ class JointReplayBuffer:
         seed's), which must already hold its contents."""
         for key in self.ARRAYS:
             setattr(self, key, arrays[key])
+        self.version += 1
 
     def state(self, rebuilt: bool = False) -> dict[str, np.ndarray]:
         """The filled rows (with `rebuilt`, none of the REBUILT fields) and the ring position."""
@@ -81,3 +94,4 @@ class JointReplayBuffer:
         if "alive" not in state and "returns" in state:
             state = {**state, "alive": np.ones((len(state["returns"]), self.alive.shape[1]), dtype=bool)}
         ring_restore(self, tuple(k for k in self.ARRAYS if k not in skip), state, self.capacity, "joint buffer")
+        self.version += 1
