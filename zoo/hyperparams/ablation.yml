@@ -136,10 +136,14 @@ MultiRover-v0:
     decision_mode: termination
     env_kwargs: {time_feature: true}
     selector: {mixer: qmix, hysteretic_weight: 0.2, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
-  coord_optimistic:  # and hysteresis 0.01, not 0.2: a team value that keeps the best joint outcome seen (= selector_coordinated.yml)
+  coord_optimistic:  # and hysteresis 0.01, not 0.2: a team value that keeps the best joint outcome seen (the fifth selector_coordinated.yml)
     decision_mode: termination
     env_kwargs: {time_feature: true}
     selector: {mixer: qmix, hysteretic_weight: 0.01, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
+  coord_above_median:  # and a quarter of each batch from the team decisions whose return beats the replay's median (= selector_coordinated.yml)
+    decision_mode: termination
+    env_kwargs: {time_feature: true}
+    selector: {mixer: qmix, hysteretic_weight: 0.01, above_median_replay: 0.25, committed_exploration: 0.6, team_exploration: 0.3, updates_per_episode: 2, exploration_fraction: 0.15, buffer_size: 20000, committed_exploration_final: 0.3, team_exploration_final: 0.15, exploration_initial_eps: 0.05}
   coord_sub_team:  # and sub-team exploration: where every rover decides, the rovers that ran one option together hold a new one (screened, not adopted: docs/results-pages/task-suite.md)
     decision_mode: termination
     env_kwargs: {time_feature: true}

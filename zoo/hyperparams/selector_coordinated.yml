@@ -1,18 +1,21 @@
-# The coordinated selector (coord_optimistic of zoo/hyperparams/ablation.yml): termination-
+# The coordinated selector (coord_above_median of zoo/hyperparams/ablation.yml): termination-
 # based decisions, QMIX over the global state with an optimistic hysteretic MC loss (errors
 # where the team value over-estimates its return weigh 0.01: the value keeps the best outcome
 # a joint choice has led to, so one group's rare success is not averaged away by the tries
-# where a team-mate left), committed and team-coordinated exploration that halve over the
+# where a team-mate left), a quarter of each batch drawn from the team decisions whose return
+# beats the replay's median (so those rare successes are replayed often enough to be learned
+# before the ring drops them), committed and team-coordinated exploration that halve over the
 # first 15% of training, a replay of the last 20,000 team decisions, and epsilon 0.05
 # throughout (the structured exploration explores; more epsilon noise delays the split).
 # Execution stays per rover, on its own Q-network. Each rover also observes the fraction of
 # the episode left (time_feature; the skills do not read it).
-# Hysteresis 0.01 (it was 0.2) was screened on short_time's training seeds 0-9, where it took
-# the IQM at 5,000 episodes from 0.750 to 0.904 and the seeds solved at 15k from 6 to 10 of
-# 10, and checked on training seeds 0-4 of the other tasks (twelve_rovers 0-2;
-# docs/results/screen_optimism*.md); fresh seeds: docs/results-pages/task-suite.md. The
-# earlier files: qmix_term_team (no schedules, a 100,000 replay), coord_fast_small_halving,
-# coord_halving_eps005 and coord_halving_eps005_time (hysteresis 0.2), all in ablation.yml.
+# above_median_replay 0.25 was screened on short_time's training seeds 0-19, where it took the
+# IQM at 5,000 episodes from 0.818 to 0.961 (0.5: 0.919), and checked on training seeds 0-4 of
+# the other tasks (docs/results/screen_above_median*.md); fresh seeds:
+# docs/results-pages/task-suite.md. Hysteresis 0.01 (it was 0.2) was screened the same way
+# (docs/results/screen_optimism*.md). The earlier files: qmix_term_team (no schedules, a
+# 100,000 replay), coord_fast_small_halving, coord_halving_eps005, coord_halving_eps005_time
+# (hysteresis 0.2) and coord_optimistic (no above-median replay), all in ablation.yml.
 MultiRover-v0:
   env_kwargs: {time_feature: true}
   n_episodes: 15000
@@ -37,6 +40,7 @@ MultiRover-v0:
     replay: uniform
     mixer: qmix
     hysteretic_weight: 0.01
+    above_median_replay: 0.25
     committed_exploration: 0.6
     committed_exploration_final: 0.3
     team_exploration: 0.3

@@ -18,15 +18,16 @@ from options_rl.zoo.runs.evaluation_log import read_evaluations
 LABELS = {
     "selector": "Q-network selection (the thesis' settings)",
     "selector_coordinated": (
-        "coordinated selection (optimistic QMIX: hysteresis 0.01; termination, team exploration that halves, "
-        "20k replay, epsilon 0.05, time left observed)"
+        "coordinated selection (optimistic QMIX: hysteresis 0.01, above-median replay; termination, team "
+        "exploration that halves, 20k replay, epsilon 0.05, time left observed)"
     ),
     "thesis": "thesis (the thesis' settings)",
     "qmix_term_team": "qmix_term_team (the first selector_coordinated.yml)",
     "coord_fast_small_halving": "coord_fast_small_halving (the second selector_coordinated.yml)",
     "coord_halving_eps005": "coord_halving_eps005 (the third selector_coordinated.yml)",
     "coord_halving_eps005_time": "coord_halving_eps005_time (the fourth selector_coordinated.yml)",
-    "coord_optimistic": "coord_optimistic (= selector_coordinated.yml)",
+    "coord_optimistic": "coord_optimistic (the fifth selector_coordinated.yml)",
+    "coord_above_median": "coord_above_median (= selector_coordinated.yml)",
     "coord_sub_team": "coord_sub_team (sub-team exploration)",
     "coord_optimistic_max20": "coord_optimistic_max20 (options of up to 20 steps)",
     "hysteretic_committed_term": "best independent (hysteretic, committed, termination)",
