@@ -8,7 +8,7 @@ import pytest
 
 from options_rl.envs.multi_rover import RoverConfig
 from options_rl.learners import OptionSelectors
-from options_rl.learners.files.persistence import checkpoint_model_path
+from options_rl.learners.files.persistence import checkpoint_model_path, load_checkpoint_unit
 from options_rl.zoo import diagnose, train
 from options_rl.zoo.runs.loading import load_run
 from tests.helpers import TINY, same_models
@@ -106,3 +106,28 @@ def test_stop_at_is_refused_before_any_folder(library, tmp_path, extra, message)
     with pytest.raises(ValueError, match=message):
         train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY, *extra])
     assert not any(Path(tmp_path).rglob("config.yml"))
+
+
+def test_training_rows_by_hand():
+    rewards = np.array([0.25, 0.5, 1.0, 0.75, 1.0, 0.5, 0.0])
+    first, rows = diagnose.training_rows(rewards, window=3)
+    assert first == 3  # 1-based: the third episode completed the sequence
+    assert rows == [
+        {"training episodes": "1-3", "completed the sequence": 1, "mean return": pytest.approx(1.75 / 3)},
+        {"training episodes": "4-6", "completed the sequence": 1, "mean return": pytest.approx(0.75)},
+        {"training episodes": "7-7", "completed the sequence": 0, "mean return": 0.0},
+    ]
+    assert diagnose.training_rows(np.array([0.75, 0.5]), window=10)[0] is None
+
+
+def test_diagnose_training_reads_the_checkpoints_returns(library, tmp_path):
+    [run] = train.main(["selector", "--skills", str(library), "-f", str(tmp_path), *TINY])
+    rewards = np.asarray(load_checkpoint_unit(run)[0]["episode_rewards"])
+    table = diagnose.main(["--run", str(run), "--training", "--window", "40"])
+    lines = table.splitlines()
+    assert lines[0].startswith(f"{run}: 100 training episodes (exploration included); ") and len(rewards) == 100
+    assert [line.split("|")[1].strip() for line in lines[4:]] == ["1-40", "41-80", "81-100"]
+    means = [float(line.split("|")[3]) for line in lines[4:]]
+    np.testing.assert_allclose(means, [rewards[:40].mean(), rewards[40:80].mean(), rewards[80:].mean()], atol=0.005)
+    with pytest.raises(ValueError, match="--window 0: must be at least 1 episode"):
+        diagnose.main(["--run", str(run), "--training", "--window", "0"])

@@ -1,6 +1,7 @@
 """Where a trained rover team stops in the sequence, from greedy episodes on the run's test starts.
 
     options-rl diagnose --run logs/selector/MultiRover-v0_<n> [--markdown FILE]
+    options-rl diagnose --run logs/selector/MultiRover-v0_<n> --training [--window 1000]
 
 For the episodes that end with step j of the sequence unobserved (its POI type k), over the
 time from when step j - 1 became the step needed (a split team sends a group ahead then) to
@@ -11,6 +12,11 @@ did), how many rovers at most stood inside one POI of type k at once, and how ma
 skill up before arriving, and for which skills. The episodes are the run's held-out test starts
 (those of its test.npz). A run stopped early (`options-rl train selector --stop-at N`) is read
 from its checkpoint: the team as it was after N episodes.
+
+With --training it reads, instead, the training episodes' returns that the run's checkpoint
+keeps: the first episode (1-based) that completed the sequence, and per window of episodes how
+many did and their mean return (exploration included), so a team that finds the split late can
+be told from one that finds it and does not keep it.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ import numpy as np
 from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import RoverConfig
 from options_rl.envs.multi_rover.skills import within_each_poi
+from options_rl.learners.files.formats import TrainingState
+from options_rl.learners.files.persistence import checkpoint_model_path, has_checkpoint, read_json_data
 from options_rl.wrappers.recording import StepRecorder
 from options_rl.zoo.console import command_summary
 from options_rl.zoo.runs.exits import run_cli
@@ -157,13 +165,50 @@ def diagnose(run_dir: Path) -> tuple[str, np.ndarray]:
     return rows_markdown(stop_rows(config, trace, run.library.names), title), returns
 
 
+def training_rows(rewards: np.ndarray, window: int) -> tuple[int | None, list[dict[str, float | int | str]]]:
+    """The first training episode (1-based) whose return completed the sequence (1), or None,
+    and one row per `window` episodes of rewards [E] (the last may be shorter): the episodes,
+    how many completed the sequence, and their mean return."""
+    complete = rewards >= 1.0
+    first = int(complete.argmax()) + 1 if complete.any() else None
+    rows: list[dict[str, float | int | str]] = []
+    for lo in range(0, len(rewards), window):
+        part = slice(lo, min(lo + window, len(rewards)))
+        rows.append(
+            {
+                "training episodes": f"{lo + 1}-{part.stop}",
+                "completed the sequence": int(complete[part].sum()),
+                "mean return": float(rewards[part].mean()),
+            }
+        )
+    return first, rows
+
+
+def diagnose_training(run_dir: Path, window: int) -> str:
+    """The training-returns table (markdown) of the run's current checkpoint."""
+    if window < 1:
+        raise ValueError(f"--window {window}: must be at least 1 episode")
+    load_run(run_dir)  # refuses a run on another env, naming it
+    if not has_checkpoint(run_dir):
+        raise ValueError(f"{run_dir} has no checkpoint: the training returns are kept in a run's checkpoints")
+    path = checkpoint_model_path(run_dir)
+    rewards = np.asarray(TrainingState.from_json(read_json_data(path), str(path)).episode_rewards, dtype=float)
+    first, rows = training_rows(rewards, window)
+    found = f"the first complete sequence at episode {first:,}" if first else "no complete sequence"
+    return rows_markdown(rows, f"{run_dir}: {len(rewards):,} training episodes (exploration included); {found}")
+
+
 def main(argv: list[str] | None = None) -> str:
     parser = argparse.ArgumentParser(prog="options-rl diagnose", description=command_summary(__doc__))
     parser.add_argument("--run", type=Path, required=True, help="a rover selector run folder (logs/selector/...)")
     parser.add_argument("--markdown", type=Path, default=None, help="also write the table to this file")
+    parser.add_argument(
+        "--training", action="store_true", help="the training episodes' returns of the run's checkpoint instead"
+    )
+    parser.add_argument("--window", type=int, default=1000, help="--training: episodes per row (default 1000)")
     add_trust_argument(parser)
     args = parser.parse_args(argv)
-    table, _ = diagnose(args.run)
+    table = diagnose_training(args.run, args.window) if args.training else diagnose(args.run)[0]
     print(table, end="")
     if args.markdown is not None:
         atomic_write_text(args.markdown, table)
