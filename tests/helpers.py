@@ -68,3 +68,13 @@ def assert_same_training(a: OptionSelectors, b: OptionSelectors) -> None:
     for k in arrays_a:
         np.testing.assert_array_equal(arrays_a[k], arrays_b[k])
     assert a.rng.bit_generator.state == b.rng.bit_generator.state
+
+
+# The shipped coordinated selector's replay and optimism on QMIX: the variant the seed-batch and
+# compact-checkpoint bit-identity tables share.
+QMIX_ABOVE_MEDIAN = {
+    "mixer": "qmix",
+    "hysteretic_weight": 0.01,
+    "committed_exploration": 0.6,
+    "above_median_replay": 0.25,
+}

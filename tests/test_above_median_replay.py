@@ -12,16 +12,20 @@ from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
 from tests.tiny_parallel_envs import LineWorld, line_options
 
 
-def _buffer(returns: list[float], capacity: int = 8) -> JointReplayBuffer:
-    buffer = JointReplayBuffer(capacity, n_agents=2, obs_dim=3, state_dim=4)
-    m = len(returns)
+def _extend(buffer: JointReplayBuffer, returns: list[float]) -> JointReplayBuffer:
+    """Append one zero decision per return (only the returns matter here)."""
+    m, n_agents = len(returns), buffer.actions.shape[1]
     buffer.extend(
-        np.zeros((m, 2, 3), np.float32),
-        np.zeros((m, 2), np.int64),
-        np.zeros((m, 4), np.float32),
+        np.zeros((m, n_agents, buffer.observations.shape[2]), np.float32),
+        np.zeros((m, n_agents), np.int64),
+        np.zeros((m, buffer.states.shape[1]), np.float32),
         np.asarray(returns, np.float32),
     )
     return buffer
+
+
+def _buffer(returns: list[float], capacity: int = 8) -> JointReplayBuffer:
+    return _extend(JointReplayBuffer(capacity, n_agents=2, obs_dim=3, state_dim=4), returns)
 
 
 def test_the_slots_above_the_median_by_hand():
@@ -34,12 +38,7 @@ def test_the_slots_follow_the_contents():
     buffer = _buffer([0.0, 0.0, 0.0, 1.0], capacity=4)
     assert buffer.above_median_slots().tolist() == [3]
     # the ring overwrites slots 0-1: returns [1, 0.5, 0, 1], median 0.75, slots 0 and 3 beat it
-    buffer.extend(
-        np.zeros((2, 2, 3), np.float32),
-        np.zeros((2, 2), np.int64),
-        np.zeros((2, 4), np.float32),
-        np.array([1.0, 0.5], np.float32),
-    )
+    _extend(buffer, [1.0, 0.5])
     assert buffer.above_median_slots().tolist() == [0, 3]
     restored = JointReplayBuffer(4, 2, 3, 4)
     restored.restore(buffer.state())
@@ -55,19 +54,9 @@ def _mixing_model(share: float) -> OptionSelectors:
     return OptionSelectors(runner, config=config, seed=0)
 
 
-def _fill(model: OptionSelectors, returns: list[float]) -> None:
-    m = len(returns)
-    model.learner.joint_buffer.extend(
-        np.zeros((m, 2, model.q_net.obs_dim), np.float32),
-        np.zeros((m, 2), np.int64),
-        np.zeros((m, model.learner.joint_buffer.states.shape[1]), np.float32),
-        np.asarray(returns, np.float32),
-    )
-
-
 def test_a_quarter_of_each_batch_comes_from_the_better_decisions():
     model = _mixing_model(0.25)
-    _fill(model, [0.75] * 19 + [1.0])  # one decision beats the median (0.75)
+    _extend(model.learner.joint_buffer, [0.75] * 19 + [1.0])  # one decision beats the median (0.75)
     counts = np.zeros(20)
     for _ in range(2000):
         inds = model.learner.sample_indices()
@@ -82,7 +71,7 @@ def test_a_quarter_of_each_batch_comes_from_the_better_decisions():
 def test_without_a_better_decision_the_batch_is_the_uniform_one():
     plain, shared = _mixing_model(0.0), _mixing_model(0.25)
     for model in (plain, shared):
-        _fill(model, [0.5] * 20)
+        _extend(model.learner.joint_buffer, [0.5] * 20)
     for _ in range(5):
         a, b = plain.learner.sample_indices(), shared.learner.sample_indices()
         assert a is not None and b is not None

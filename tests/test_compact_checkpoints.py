@@ -16,7 +16,7 @@ from options_rl.learners.seed_batching.seed_batch import SeedBatch
 from options_rl.options import OptionLibrary
 from options_rl.zoo.domains.registry import EnvSpec
 from options_rl.zoo.training.selector_settings import make_runner
-from tests.helpers import assert_same_training
+from tests.helpers import QMIX_ABOVE_MEDIAN, assert_same_training
 
 # Bit-identity across batching, replay and resume: CI runs these under several BLAS kernels too.
 pytestmark = pytest.mark.determinism
@@ -30,10 +30,7 @@ VARIANTS = {
         "termination",
         {"mixer": "qmix", "hysteretic_weight": 0.2, "committed_exploration": 0.6, "team_exploration": 0.3},
     ),
-    "qmix_above_median": (
-        "termination",
-        {"mixer": "qmix", "hysteretic_weight": 0.01, "committed_exploration": 0.6, "above_median_replay": 0.25},
-    ),
+    "qmix_above_median": ("termination", QMIX_ABOVE_MEDIAN),
     "smdp_per_double": ("fixed", {"target": "smdp", "replay": "prioritized", "double_q": True}),
     "lambda_lenient": ("termination", {"target": "lambda", "td_lambda": 0.8, "lenient": True}),
 }

@@ -12,6 +12,7 @@ from options_rl.learners.files.persistence import checkpoint_model_path, load_ch
 from options_rl.zoo import diagnose, train
 from options_rl.zoo.runs.loading import load_run
 from tests.helpers import TINY, same_models
+from tests.test_keep_best import line_run  # noqa: F401  (the fixture: a run on the line world)
 
 NAMES = [f"to_type_{k}" for k in range(4)]
 
@@ -131,3 +132,10 @@ def test_diagnose_training_reads_the_checkpoints_returns(library, tmp_path):
     np.testing.assert_allclose(means, [rewards[:40].mean(), rewards[40:80].mean(), rewards[80:].mean()], atol=0.005)
     with pytest.raises(ValueError, match="--window 0: must be at least 1 episode"):
         diagnose.main(["--run", str(run), "--training", "--window", "0"])
+
+
+def test_both_tables_refuse_a_run_on_another_env(line_run, tmp_path):  # noqa: F811
+    [run] = train.main([*line_run, "-f", str(tmp_path)])
+    for extra in ([], ["--training"]):
+        with pytest.raises(ValueError, match=r"is a run on 'tests.tiny_parallel_envs:line_world', not on the rover"):
+            diagnose.main(["--run", str(run), *extra])

@@ -25,7 +25,7 @@ from options_rl.wrappers import VectorParallelEnv
 from options_rl.zoo.domains.registry import EnvSpec
 from options_rl.zoo.training.selector_jobs import seed_groups
 from options_rl.zoo.training.selector_settings import make_runner
-from tests.helpers import TINY, assert_same_training, same_models
+from tests.helpers import QMIX_ABOVE_MEDIAN, TINY, assert_same_training, same_models
 
 # Bit-identity across batching, replay and resume: CI runs these under several BLAS kernels too.
 pytestmark = pytest.mark.determinism
@@ -48,10 +48,7 @@ VARIANTS = {
         "termination",
         {"mixer": "qmix", "team_exploration": 0.3, "sub_team_exploration": 0.5, "sub_team_exploration_final": 0.2},
     ),
-    "qmix_above_median": (
-        "termination",
-        {"mixer": "qmix", "hysteretic_weight": 0.01, "committed_exploration": 0.6, "above_median_replay": 0.25},
-    ),
+    "qmix_above_median": ("termination", QMIX_ABOVE_MEDIAN),
     "smdp_per_double": (
         "fixed",
         {"target": "smdp", "replay": "prioritized", "double_q": True, "target_update_interval": 7},

@@ -188,7 +188,7 @@ def diagnose_training(run_dir: Path, window: int) -> str:
     """The training-returns table (markdown) of the run's current checkpoint."""
     if window < 1:
         raise ValueError(f"--window {window}: must be at least 1 episode")
-    load_run(run_dir)  # refuses a run on another env, naming it
+    _ = load_run(run_dir).config  # refuses a run on another env, naming it
     if not has_checkpoint(run_dir):
         raise ValueError(f"{run_dir} has no checkpoint: the training returns are kept in a run's checkpoints")
     path = checkpoint_model_path(run_dir)
