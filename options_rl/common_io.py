@@ -67,6 +67,28 @@ def file_digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def read_json(path: str | Path, what: str = "JSON file") -> Any:
+    """The JSON value in `path`; ValueError naming the file where it is not valid JSON."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: a {what} that is not valid JSON ({err})") from None
+
+
+def read_npz(path: str | Path, what: str = "npz file") -> dict[str, np.ndarray]:
+    """The arrays of an .npz file (never unpickled); ValueError naming the file where it is not a
+    readable npz (truncated, not a zip, an array that does not parse)."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {key: npz[key] for key in npz.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as err:
+        if isinstance(err, FileNotFoundError):
+            raise
+        raise ValueError(f"{path}: a {what} that cannot be read ({type(err).__name__}: {err})") from None
+
+
 def save_figure(fig: Any, path: str | Path, **savefig_kwargs: Any) -> Path:
     """Save a matplotlib figure atomically (rendered in memory, then written and renamed)."""
     path = Path(path)

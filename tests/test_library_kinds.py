@@ -11,7 +11,7 @@ import pytest
 from gymnasium import spaces
 
 from options_rl.common_io import META_KEY, save_npz_with_meta
-from options_rl.options import Option, OptionLibrary
+from options_rl.options import Option, OptionLibrary, UntrustedCodeError
 from tests.tiny_parallel_envs import go_left, line_options, not_at_start
 
 OBS = spaces.Box(0.0, 1.0, (2,), np.float32)
@@ -61,11 +61,14 @@ def test_a_file_naming_a_missing_module_is_refused_clearly(tmp_path):
     meta["options"][0]["policy"]["path"] = "no_such_package.skills:go_right"
     save_npz_with_meta(tmp_path / "bad.npz", meta, contents)
     trusted = ["tests", "no_such_package"]
-    with pytest.raises(ValueError, match=r"bad.npz: option 'right' policy: module 'no_such_package.skills'"):
+    with pytest.raises(
+        ValueError,
+        match=r"bad.npz: option 'right' policy: 'no_such_package.skills:go_right' is not a registered .*cannot be imported",
+    ):
         OptionLibrary.load(tmp_path / "bad.npz", trusted_modules=trusted)
     meta["options"][0]["policy"] = {"type": "sb3", "policy_class": "os:system"}
     save_npz_with_meta(tmp_path / "hostile.npz", meta, contents)
-    with pytest.raises(ValueError, match="refusing to import"):
+    with pytest.raises(UntrustedCodeError, match="class 'os:system' is not one that SB3's registries list"):
         OptionLibrary.load(tmp_path / "hostile.npz", trusted_modules=trusted)
 
 

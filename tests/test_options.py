@@ -189,7 +189,7 @@ def test_unsavable_options_are_refused(tmp_path):
         observation_space=spaces.Box(0, 1, (2,)),
         action_space=spaces.Box(-1, 1, (2,)),
     )
-    with pytest.raises(ValueError, match="cannot be saved: use an MLPPolicy"):
+    with pytest.raises(ValueError, match="cannot be saved: a library names scripted code by its module path"):
         lib.save(tmp_path / "x.npz")
     with pytest.raises(ValueError, match="unique"):
         OptionLibrary(

@@ -113,11 +113,13 @@ def test_the_readme_example_and_the_console_script_run_beside_a_users_own_envs_p
 
 def test_names_that_files_wrote_before_the_move_still_load():
     from options_rl.envs.multi_rover.skills import swept_observation
-    from options_rl.options.trust import import_trusted, trusted_modules
+    from options_rl.registry import SCRIPTED, register_path
+    from options_rl.registry import resolve as resolve_registered
     from options_rl.zoo.sweeps.jobs import Job, resolve
     from options_rl.zoo.training.ccea_training import ccea_job
 
-    named = import_trusted("envs.multi_rover.skills:swept_observation", "a library's predicate", trusted_modules(), "")
+    register_path(SCRIPTED, "options_rl.envs.multi_rover.skills:swept_observation")  # registered for the test
+    named = resolve_registered(SCRIPTED, "envs.multi_rover.skills:swept_observation", "a library's predicate")
     assert named is swept_observation
     assert (
         Job("zoo.selector_jobs:train_selector_job").target == "options_rl.zoo.training.selector_jobs:train_selector_job"

@@ -10,6 +10,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from options_rl.options import Option
+from options_rl.registry import register_env_factory, register_scripted
 
 STAY, LEFT, RIGHT = 0, 1, 2
 
@@ -76,18 +77,22 @@ class LineWorld(ParallelEnv):
         return np.array([self.pos[agent] / self.length, self.t / self.max_cycles], dtype=np.float32)
 
 
+@register_scripted
 def go_right(obs: np.ndarray) -> np.ndarray:
     return np.full(np.shape(obs)[:-1], RIGHT, dtype=np.int64)
 
 
+@register_scripted
 def stay(obs: np.ndarray) -> np.ndarray:
     return np.full(np.shape(obs)[:-1], STAY, dtype=np.int64)
 
 
+@register_scripted
 def go_left(obs: np.ndarray) -> np.ndarray:
     return np.full(np.shape(obs)[:-1], LEFT, dtype=np.int64)
 
 
+@register_scripted
 def not_at_start(obs: np.ndarray) -> np.ndarray:
     return np.asarray(obs)[..., 0] > 0
 
@@ -105,11 +110,13 @@ def line_options(max_steps: int = 2) -> list[Option]:
     ]
 
 
+@register_env_factory
 def line_world(length: int = 5, max_cycles: int = 8) -> LineWorld:
     """A 'module:factory' for the zoo's --env."""
     return LineWorld(length=length, max_cycles=max_cycles)
 
 
+@register_env_factory
 def buggy_line_world(length: int = 5) -> LineWorld:
     """A factory with a bug of its own (the zoo must show its traceback, not blame the kwargs)."""
     return LineWorld(length=length, no_such_argument=1)  # type: ignore[call-arg]
@@ -154,10 +161,12 @@ class Wrapped:
         return self.env.agents
 
 
+@register_env_factory
 def line_world_without_horizon(length: int = 5) -> LineWorld:
     return _NoHorizon(LineWorld(length=length, max_cycles=8))  # type: ignore[return-value]
 
 
+@register_scripted
 def broken_policy(obs: np.ndarray) -> np.ndarray:
     """A scripted skill with a bug of its own."""
     raise RuntimeError("a bug in the user's skill")
@@ -182,10 +191,12 @@ class DiesOnStep(LineWorld):
         return super().step(actions)
 
 
+@register_env_factory
 def dies_on_step() -> LineWorld:
     return DiesOnStep()
 
 
+@register_env_factory
 def raises_on_step() -> LineWorld:
     env = LineWorld()
 
@@ -257,22 +268,27 @@ class SignalWorld(ParallelEnv):
         return {"signaller_0": goal, "mover_0": np.concatenate([[self.x], heard]).astype(np.float32)}
 
 
+@register_env_factory
 def signal_world(max_cycles: int = 6) -> SignalWorld:
     return SignalWorld(max_cycles=max_cycles)
 
 
+@register_scripted
 def say_0(obs: np.ndarray) -> np.ndarray:
     return np.zeros(np.shape(obs)[:-1], dtype=np.int64)
 
 
+@register_scripted
 def say_1(obs: np.ndarray) -> np.ndarray:
     return np.ones(np.shape(obs)[:-1], dtype=np.int64)
 
 
+@register_scripted
 def move_left(obs: np.ndarray) -> np.ndarray:
     return np.full(np.shape(obs)[:-1] + (1,), -1.0, dtype=np.float32)
 
 
+@register_scripted
 def move_right(obs: np.ndarray) -> np.ndarray:
     return np.full(np.shape(obs)[:-1] + (1,), 1.0, dtype=np.float32)
 

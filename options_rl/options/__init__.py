@@ -3,7 +3,7 @@
 from options_rl.options.library import OptionLibrary
 from options_rl.options.mlp import MLPPolicy
 from options_rl.options.option import Option, SB3Policy, SensorThreshold, batched
-from options_rl.options.trust import DEFAULT_TRUSTED_MODULES, UntrustedCodeError
+from options_rl.registry import DEFAULT_TRUSTED_MODULES, UntrustedCodeError
 
 __all__ = [
     "DEFAULT_TRUSTED_MODULES",

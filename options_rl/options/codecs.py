@@ -1,11 +1,11 @@
 """How each kind of option part becomes JSON + arrays in a library file, and back, without
 unpickling: MLP policies, Stable-Baselines3 policies (weights + a description of their class,
-spaces and architecture), scripted callables named by "module:function" (imported only from trusted modules:
-options/trust.py), and predicates (SensorThreshold or a scripted callable)."""
+spaces and architecture; the class found in SB3's own algorithm registries, never by attribute
+path), scripted callables named by "module:function" (found only in options_rl.registry), and
+predicates (SensorThreshold or a scripted callable)."""
 
 from __future__ import annotations
 
-import importlib
 import math
 from collections.abc import Callable
 from typing import Any
@@ -15,11 +15,7 @@ from gymnasium import spaces
 
 from options_rl.options.mlp import MLPPolicy
 from options_rl.options.option import SB3Policy, SensorThreshold
-from options_rl.options.trust import DEFAULT_TRUSTED_MODULES, import_trusted
-
-# Classes an SB3 description may name: SB3's own policies and torch's activation modules.
-SB3_CLASS_PREFIXES = ("stable_baselines3.",)
-KWARG_CLASS_PREFIXES = ("torch.nn.", "torch.optim.", "stable_baselines3.")
+from options_rl.registry import DEFAULT_TRUSTED_MODULES, SCRIPTED, UntrustedCodeError, is_registered, path_of, resolve
 
 
 # ---------------------------------------------------------------------- spaces
@@ -56,40 +52,54 @@ def space_from_spec(spec: Any) -> spaces.Space:
     raise ValueError(f"unknown space spec {spec!r}")
 
 
-# ---------------------------------------------------------------------- "module:function" paths
-def callable_path(fn: Any) -> str | None:
-    """'module:qualname' of an importable function or class instance's class; None for lambdas,
-    closures and objects defined in __main__ (they cannot be found again by name)."""
-    module, qualname = getattr(fn, "__module__", None), getattr(fn, "__qualname__", None)
-    if module is None or qualname is None or "<" in qualname or module == "__main__":
-        return None
-    return f"{module}:{qualname}"
+# ---------------------------------------------------------------------- SB3 classes
+def sb3_policy_classes() -> dict[str, type]:
+    """'module:qualname' -> class of every policy that SB3's algorithms (and sb3-contrib's, where
+    installed) list in their `policy_aliases`: the only policy classes a library may name."""
+    import inspect
 
+    import stable_baselines3
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
-def import_path(path: Any, what: str) -> Any:
-    """The object that 'module:qualname' names; ValueError naming the path if it is not there.
-    Only for paths checked against a prefix allowlist first (_restricted_class)."""
-    if not isinstance(path, str) or ":" not in path:
-        raise ValueError(f"{what}: {path!r} is not a 'module:function' path")
-    module_name, _, qualname = path.partition(":")
+    packages: list[Any] = [stable_baselines3]
     try:
-        obj: Any = importlib.import_module(module_name)
-    except ImportError as err:
-        raise ValueError(f"{what}: module {module_name!r} of {path!r} cannot be imported ({err})") from None
-    for part in qualname.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"{what}: {path!r} names nothing ({module_name!r} has no {qualname!r})")
-        obj = getattr(obj, part)
-    return obj
+        import sb3_contrib
+
+        packages.append(sb3_contrib)
+    except ImportError:
+        pass
+    out: dict[str, type] = {}
+    for package in packages:
+        for name in getattr(package, "__all__", dir(package)):
+            algo = getattr(package, name, None)
+            if inspect.isclass(algo) and issubclass(algo, BaseAlgorithm):
+                for cls in algo.policy_aliases.values():
+                    out[f"{cls.__module__}:{cls.__qualname__}"] = cls
+    return out
 
 
-def _restricted_class(path: Any, prefixes: tuple[str, ...], what: str) -> type:
-    if not isinstance(path, str) or not path.startswith(prefixes):
-        raise ValueError(f"{what}: class {path!r} is not from {prefixes}; refusing to import it")
-    cls = import_path(path, what)
-    if not isinstance(cls, type):
-        raise ValueError(f"{what}: {path!r} is not a class")
-    return cls
+def sb3_kwarg_classes() -> dict[str, type]:
+    """'module:qualname' -> class of what an SB3 policy's kwargs may name: torch's parameter-free
+    activations and its optimizers, SB3's feature extractors."""
+    import torch
+    from stable_baselines3.common import torch_layers
+
+    activations = [
+        torch.nn.ReLU, torch.nn.Tanh, torch.nn.ELU, torch.nn.LeakyReLU, torch.nn.GELU, torch.nn.SiLU,
+        torch.nn.Sigmoid, torch.nn.Softplus, torch.nn.SELU, torch.nn.CELU, torch.nn.Mish, torch.nn.Hardtanh,
+        torch.nn.ReLU6, torch.nn.Identity,
+    ]  # fmt: skip
+    optimizers = [
+        obj for obj in vars(torch.optim).values() if isinstance(obj, type) and issubclass(obj, torch.optim.Optimizer)
+    ]
+    extractors = [torch_layers.FlattenExtractor, torch_layers.NatureCNN, torch_layers.CombinedExtractor]
+    return {f"{c.__module__}:{c.__qualname__}": c for c in activations + optimizers + extractors}
+
+
+def _allowed_class(path: Any, allowed: dict[str, type], what: str) -> type:
+    if not isinstance(path, str) or path not in allowed:
+        raise UntrustedCodeError(f"{what}: class {path!r} is not one that SB3's registries list; refusing it")
+    return allowed[path]
 
 
 # ---------------------------------------------------------------------- policies
@@ -109,15 +119,7 @@ def policy_to_spec(policy: Any, prefix: str, option: str) -> tuple[dict[str, Any
         }, arrays
     if isinstance(policy, SB3Policy):
         return _sb3_to_spec(policy, prefix, option)
-    if hasattr(policy, "to_spec"):  # a scripted callable object: {"type": "scripted", "path", "kwargs"}
-        return policy.to_spec(), {}
-    path = callable_path(policy)
-    if path is not None:
-        return {"type": "scripted", "path": path}, {}
-    raise ValueError(
-        f"option {option!r}: its policy {policy!r} cannot be saved: use an MLPPolicy, an SB3 model "
-        "(Option.from_sb3) or a module-level function"
-    )
+    return scripted_to_spec(policy, option, "policy"), {}
 
 
 def policy_from_spec(
@@ -144,10 +146,37 @@ def policy_from_spec(
 TRUST_HINT = "pass trusted_modules=[{module!r}] to OptionLibrary.load (the zoo: --trust-module {module})"
 
 
+def scripted_to_spec(fn: Any, option: str, label: str) -> dict[str, Any]:
+    """{"type": "scripted", "path"[, "kwargs"]} of a registered function, or of an object whose
+    registered class describes it (`to_spec`); ValueError where a file could not name it again."""
+    if hasattr(fn, "to_spec") and not isinstance(fn, type):
+        spec = fn.to_spec()
+        if spec.get("type") != "scripted" or is_registered(SCRIPTED, type(fn)):
+            return spec
+        cls = type(fn)
+    else:
+        cls = fn
+        if is_registered(SCRIPTED, fn):
+            return {"type": "scripted", "path": path_of(fn)}
+    try:
+        name = path_of(cls)
+    except ValueError:
+        name = None
+    if name is None:
+        raise ValueError(
+            f"option {option!r}: its {label} {fn!r} cannot be saved: a library names scripted code by its "
+            "module path, so use a module-level function or class (or an MLPPolicy or SB3 model for a policy)"
+        )
+    raise ValueError(
+        f"option {option!r}: its {label} {name!r} is not registered, so no library file could name it: "
+        "decorate it with @options_rl.registry.register_scripted"
+    )
+
+
 def scripted_from_spec(spec: dict[str, Any], what: str, trusted: tuple[str, ...] = DEFAULT_TRUSTED_MODULES) -> Callable:
-    """A scripted callable: the function that `path` names, or the class it names built with
-    `kwargs`; imported only from the `trusted` modules (options/trust.py)."""
-    obj = import_trusted(spec.get("path"), what, trusted, TRUST_HINT)
+    """A scripted callable: the registered function that `path` names, or the registered class it
+    names, built with `kwargs` only after the registry has found it (options_rl.registry)."""
+    obj = resolve(SCRIPTED, spec.get("path"), what, trusted, TRUST_HINT)
     kwargs = spec.get("kwargs")
     if kwargs is not None:
         if not isinstance(obj, type) or not isinstance(kwargs, dict):
@@ -220,8 +249,8 @@ def _kwargs_from_json(kwargs: dict[str, Any], option: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in kwargs.items():
         if isinstance(value, dict) and set(value) == {"__class__"}:
-            out[key] = _restricted_class(
-                value["__class__"], KWARG_CLASS_PREFIXES, f"option {option!r} policy_kwargs[{key!r}]"
+            out[key] = _allowed_class(
+                value["__class__"], sb3_kwarg_classes(), f"option {option!r} policy_kwargs[{key!r}]"
             )
         else:
             out[key] = value
@@ -256,7 +285,7 @@ def _sb3_to_spec(policy: SB3Policy, prefix: str, option: str) -> tuple[dict[str,
 def _sb3_from_spec(spec: dict[str, Any], arrays: dict[str, np.ndarray], prefix: str, option: str) -> SB3Policy:
     import torch
 
-    cls = _restricted_class(spec.get("policy_class"), SB3_CLASS_PREFIXES, f"option {option!r} policy")
+    cls = _allowed_class(spec.get("policy_class"), sb3_policy_classes(), f"option {option!r} policy")
     kwargs = _kwargs_from_json(dict(spec.get("policy_kwargs", {})), option)
     try:
         net = cls(
@@ -286,14 +315,7 @@ def _sb3_from_spec(spec: dict[str, Any], arrays: dict[str, np.ndarray], prefix: 
 def predicate_to_spec(fn: Callable | None, option: str, label: str) -> dict[str, Any] | None:
     if fn is None:
         return None
-    if hasattr(fn, "to_spec"):
-        return fn.to_spec()
-    path = callable_path(fn)
-    if path is not None:
-        return {"type": "scripted", "path": path}
-    raise ValueError(
-        f"option {option!r}: its {label} {fn!r} cannot be saved (use SensorThreshold, a module-level function or None)"
-    )
+    return scripted_to_spec(fn, option, label)
 
 
 def predicate_from_spec(

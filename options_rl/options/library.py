@@ -4,8 +4,8 @@ The file holds the options' arrays and a JSON description (no pickled code): nam
 limits, each policy (an MLP, a Stable-Baselines3 policy rebuilt from its class, spaces and
 weights, or a scripted function named by "module:function"), termination and initiation
 predicates, the observation and action spaces, the env config the skills were made for and
-training figures. The metadata carries its own checksum, each array one too. Loading imports
-scripted code only from trusted modules (options/trust.py).
+training figures. The metadata carries its own checksum, each array one too. Loading builds
+scripted code only where options_rl.registry lists it.
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ from options_rl.options.codecs import (
     space_to_spec,
 )
 from options_rl.options.option import Option
-from options_rl.options.trust import UntrustedCodeError
-from options_rl.options.trust import trusted_modules as trusted_modules_of
+from options_rl.registry import UntrustedCodeError
+from options_rl.registry import trusted_modules as trusted_modules_of
 
 FORMAT = "options-rl/option-library"
 VERSION = 2
@@ -131,12 +131,13 @@ class OptionLibrary(Sequence[Option]):
             observation_space: the space the options' policies will observe, checked if given.
             action_space: the space their actions must lie in, checked if given.
             env_config: the env's config the library must have been made for, checked if given.
-            trusted_modules: modules (and their submodules) whose scripted policies and
-                predicates the file may name, besides the project's own domains
-                (options.trust.DEFAULT_TRUSTED_MODULES). Anything else is refused before import.
+            trusted_modules: modules (and their submodules) the loader may import to find the
+                scripted policies and predicates they register (`@register_scripted`), besides
+                the library's own (options_rl.registry.DEFAULT_TRUSTED_MODULES). A file may name
+                only registered code; anything else is refused before it is imported or built.
 
         Raises:
-            UntrustedCodeError: the file names code outside the trusted modules.
+            UntrustedCodeError: the file names code that is not registered.
             ValueError: naming the file and what else is wrong.
         """
         trusted = trusted_modules_of(trusted_modules)

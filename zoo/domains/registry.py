@@ -33,7 +33,7 @@ from options_rl.wrappers import (
 from options_rl.wrappers.agent_groups import check_group_names
 from options_rl.wrappers.decision_points import SyncEvent
 from options_rl.zoo.runs.hyperparams import parse_yaml_value
-from options_rl.zoo.runs.trust import check_env_factory_trusted, extra_trusted
+from options_rl.zoo.runs.trust import extra_trusted, resolve_env_factory
 
 DEFAULT_ENV_ID = "MultiRover-v0"
 # env id -> the module of its domain hooks (an env not listed gets GenericHooks)
@@ -185,12 +185,7 @@ class EnvSpec:
     def make_parallel(self) -> ParallelEnv:
         """One PettingZoo ParallelEnv with the kwargs; ValueError naming the id if it cannot be made."""
         if ":" in self.env_id:
-            check_env_factory_trusted(self.env_id)
-            module_name, _, attr = self.env_id.partition(":")
-            try:
-                factory = getattr(importlib.import_module(module_name), attr)
-            except (ImportError, AttributeError) as err:
-                raise ValueError(f"--env {self.env_id!r}: cannot import the factory ({err})") from None
+            factory = resolve_env_factory(self.env_id)
             try:
                 inspect.signature(factory).bind(**self.env_kwargs)
             except TypeError as err:  # the kwargs do not fit the factory's parameters: the user's input

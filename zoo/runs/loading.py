@@ -13,6 +13,7 @@ from options_rl.learners.files.persistence import checkpoint_model_path, has_che
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
+from options_rl.zoo.runs.digests import DIGESTS_KEY, check_input_digests, input_digests
 from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, make_runner, run_library
 
 
@@ -76,6 +77,8 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     run_dir = Path(run_dir)
     meta = read_run_config(run_dir)
     hp = SelectorRunHyperparams.from_dict(meta["hyperparams"])
-    spec = EnvSpec(meta.get("env_id", DEFAULT_ENV_ID), hp.env_kwargs)
+    env_id = meta.get("env_id", DEFAULT_ENV_ID)
+    spec = EnvSpec(env_id, hp.env_kwargs)
     library = run_library(spec, meta["skills"], hp)
+    check_input_digests(meta.get(DIGESTS_KEY), input_digests(meta["skills"], env_id), str(run_dir / "config.yml"))
     return LoadedRun(run_dir, spec, library, hp, int(meta["seed"]), meta)

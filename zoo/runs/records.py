@@ -4,7 +4,6 @@ progress.csv) as a RunRecord, every run below some folders, and the methods' dis
 from __future__ import annotations
 
 import csv
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,6 +11,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from options_rl.common_io import read_json, read_npz
 from options_rl.zoo.reporting.budgets import SOLVED, evaluation_at_budget
 from options_rl.zoo.runs.evaluation_log import read_evaluations
 
@@ -98,8 +98,11 @@ def read_training(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
         rows = [r for r in csv.DictReader(f) if r.get("train/reward_mean") not in (None, "")]
     if not rows:
         return None
-    episodes = np.array([float(r["episode"]) for r in rows])
-    return episodes, np.array([float(r["train/reward_mean"]) for r in rows])
+    try:
+        episodes = np.array([float(r["episode"]) for r in rows])
+        return episodes, np.array([float(r["train/reward_mean"]) for r in rows])
+    except (KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"{path}: a progress file whose rows do not parse ({type(err).__name__}: {err})") from None
 
 
 def read_run(folder: Path) -> RunRecord:
@@ -107,7 +110,10 @@ def read_run(folder: Path) -> RunRecord:
     config_path = folder / "config.yml"
     if not config_path.is_file():
         raise FileNotFoundError(f"{folder}: a run folder needs config.yml beside test.npz")
-    meta = yaml.safe_load(config_path.read_text()) or {}
+    try:
+        meta = yaml.safe_load(config_path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ValueError(f"{config_path}: not valid yaml ({err})") from None
     if not isinstance(meta, dict) or "seed" not in meta:
         raise ValueError(f"{config_path}: expected a mapping with the run's seed")
     hyper = meta.get("hyperparams") or {}
@@ -116,7 +122,9 @@ def read_run(folder: Path) -> RunRecord:
     method = meta.get("method") or (folder.parent.name if folder.name.startswith("seed_") else "selector")
     tests = read_tests(folder / "test.npz")
     summary_path = folder / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    summary = read_json(summary_path, "run summary") if summary_path.is_file() else {}
+    if not isinstance(summary, dict):
+        raise ValueError(f"{summary_path}: a run summary that is not a mapping")
     return RunRecord(
         folder=folder,
         method=str(method),
@@ -143,9 +151,11 @@ def solved_threshold(hyperparams: dict[str, Any], env_id: str) -> float | None:
 def read_tests(path: Path) -> dict[int, np.ndarray]:
     """{episodes done: test returns [n]} of a test.npz; a file from before tests were repeated
     during training (`returns`, `episodes_done`) holds its final test only."""
-    with np.load(path, allow_pickle=False) as test:
-        if "returns" in test and "timesteps" not in test:
-            return {int(test["episodes_done"]): np.asarray(test["returns"])}
+    test = read_npz(path, "test file")
+    if "returns" in test and "timesteps" not in test:
+        if "episodes_done" not in test:
+            raise ValueError(f"{path}: a test file with returns but no episodes_done")
+        return {int(test["episodes_done"]): np.asarray(test["returns"])}
     timesteps, results = read_evaluations(path)
     return {int(e): r for e, r in zip(timesteps, results)}
 

@@ -1,12 +1,13 @@
-"""Which modules the zoo lets files name: the user's say, from the command line, never from a file.
+"""What the zoo lets files name: the user's say, from the command line, never from a file.
 
 Run folders (`config.yml`), sweep folders (`sweep.json`) and option libraries are files anyone
-can write. Code they name is imported only from the project's own modules and from the modules
-the user trusts in this invocation: `--trust-module M` (repeatable), and the module of a
-`--env module:factory` given on the command line. The zoo keeps them in the environment
-variable OPTIONS_RL_TRUST_MODULES (comma-separated), so the sweep's worker processes, which
-build their envs and load their libraries themselves, trust the same modules; a user may also
-set it.
+can write. What they name must be registered (options_rl.registry): the library's own entries,
+those of a module the user trusts in this invocation (`--trust-module M`, repeatable: M is
+imported, so its `@register_*` decorators run), and the env factory of a `--env module:factory`
+given on the command line (registered by being given; its module is trusted too). The zoo keeps both in environment
+variables (OPTIONS_RL_TRUST_MODULES, OPTIONS_RL_ENV_FACTORIES; comma-separated), so the sweep's
+worker processes, which build their envs and load their libraries themselves, allow the same;
+a user may also set them.
 """
 
 from __future__ import annotations
@@ -15,11 +16,11 @@ import argparse
 import os
 from typing import Any
 
-from options_rl.options.trust import DEFAULT_TRUSTED_MODULES, is_trusted, trusted_modules
+from options_rl.registry import ENV_FACTORY, register_path, resolve, split_path, trusted_modules
 
 TRUST_VARIABLE = "OPTIONS_RL_TRUST_MODULES"
-# The env factories of the project's own domains (the particle domains' env ids).
-DEFAULT_TRUSTED_ENV_MODULES = ("mpe2.simple_spread_v3", "mpe2.simple_speaker_listener_v4")
+ENV_FACTORY_VARIABLE = "OPTIONS_RL_ENV_FACTORIES"
+TRUST_HINT = "pass --trust-module {module} (or give the env on the command line: --env MODULE:FACTORY)"
 
 
 class TrustModule(argparse.Action):
@@ -39,7 +40,7 @@ class TrustedEnv(argparse.Action):
         self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option: Any = None
     ) -> None:
         if isinstance(values, str) and ":" in values:
-            trust([values.partition(":")[0]])
+            allow_env_factory(values)
         setattr(namespace, self.dest, values)
 
 
@@ -49,8 +50,9 @@ def add_trust_argument(parser: argparse.ArgumentParser) -> None:
         action=TrustModule,
         default=[],
         metavar="MODULE",
-        help="let files name code in this module and its submodules (scripted options in a skill library, "
-        "a 'module:factory' env in a run's config.yml); repeatable. A --env module:factory is trusted by being given",
+        help="import this module so that the code it registers (@options_rl.registry.register_scripted, "
+        "register_env_factory) may be named by files: scripted options in a skill library, a 'module:factory' env "
+        "in a run's config.yml; repeatable. A --env module:factory is allowed by being given",
     )
 
 
@@ -68,13 +70,20 @@ def trust(modules: list[str]) -> None:
     os.environ[TRUST_VARIABLE] = ",".join(dict.fromkeys(known + list(modules)))
 
 
-def check_env_factory_trusted(env_id: str) -> None:
-    """Refuse, before any import, a 'module:factory' env id whose module the user has not trusted."""
-    module = env_id.partition(":")[0]
-    if is_trusted(module, DEFAULT_TRUSTED_MODULES + DEFAULT_TRUSTED_ENV_MODULES + extra_trusted()):
-        return
-    raise ValueError(
-        f"env {env_id!r} names code in module {module!r}, which this command was not told to trust "
-        f"(a run's config.yml or a sweep file is not enough); repeat it with --env {env_id} or "
-        f"add --trust-module {module}"
-    )
+def allow_env_factory(env_id: str) -> None:
+    """Register a 'module:factory' env id that the user gave on the command line, in this process
+    and (through ENV_FACTORY_VARIABLE) in its future workers."""
+    module, _ = split_path(env_id, f"--env {env_id!r}")
+    register_path(ENV_FACTORY, env_id)
+    trust([module])  # its module is the user's too: what it registers (scripted options) may be named
+    known = [n for n in os.environ.get(ENV_FACTORY_VARIABLE, "").split(",") if n]
+    os.environ[ENV_FACTORY_VARIABLE] = ",".join(dict.fromkeys([*known, env_id]))
+
+
+def resolve_env_factory(env_id: str) -> Any:
+    """The registered factory a 'module:factory' env id names; UntrustedCodeError, before anything
+    it names is imported or called, where nobody registered it."""
+    for given in os.environ.get(ENV_FACTORY_VARIABLE, "").split(","):
+        if given:
+            register_path(ENV_FACTORY, given)
+    return resolve(ENV_FACTORY, env_id, f"env {env_id!r}", trusted_modules(extra_trusted()), TRUST_HINT)

@@ -13,7 +13,6 @@ starts, and the jobs not run come back marked `started: False`.
 from __future__ import annotations
 
 import contextlib
-import importlib
 import multiprocessing as mp
 import os
 import signal
@@ -26,8 +25,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from options_rl.registry import JOB, register_path, registered_paths
+from options_rl.registry import resolve as resolve_registered
 from options_rl.zoo.runs.progress import progress_bar
-from options_rl.zoo.runs.trust import TRUST_VARIABLE
+from options_rl.zoo.runs.trust import ENV_FACTORY_VARIABLE, TRUST_VARIABLE
 from options_rl.zoo.sweeps.result_files import load_result, save_result
 
 BACKENDS = ("local", "ray")
@@ -44,6 +45,9 @@ JOB_TARGETS = frozenset(
         "options_rl.zoo.domains.speaker_listener_skills:build_skills",
     }
 )
+
+for _target in JOB_TARGETS:
+    register_path(JOB, _target)
 
 # The targets that sweep.json files written before the zoo was split into rooms name.
 RENAMED_JOB_TARGETS = {
@@ -70,9 +74,9 @@ class Job:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "target", RENAMED_JOB_TARGETS.get(self.target, self.target))
-        if self.target not in JOB_TARGETS:
+        if self.target not in registered_paths(JOB):
             raise ValueError(
-                f"job target {self.target!r} is not one of the zoo's jobs {sorted(JOB_TARGETS)}; refusing it"
+                f"job target {self.target!r} is not one of the zoo's jobs {registered_paths(JOB)}; refusing it"
             )
 
     def with_kwargs(self, **kwargs: Any) -> Job:
@@ -85,18 +89,17 @@ class JobFailed(RuntimeError):
 
 
 def resolve(target: str) -> Callable[..., Any]:
-    """The zoo function a job target names; refuses any target outside JOB_TARGETS before import."""
+    """The zoo function a job target names; refuses any unregistered target before import."""
     target = RENAMED_JOB_TARGETS.get(target, target)
-    if target not in JOB_TARGETS:
-        raise ValueError(f"job target {target!r} is not one of the zoo's jobs {sorted(JOB_TARGETS)}; refusing it")
-    module, _, name = target.partition(":")
-    return getattr(importlib.import_module(module), name)
+    if target not in registered_paths(JOB):
+        raise ValueError(f"job target {target!r} is not one of the zoo's jobs {registered_paths(JOB)}; refusing it")
+    return resolve_registered(JOB, target, f"job target {target!r}")
 
 
 def trust_runtime_env() -> dict[str, Any] | None:
     """Ray's runtime_env that gives the cluster's workers this invocation's trusted modules (zoo/trust.py)."""
-    value = os.environ.get(TRUST_VARIABLE)
-    return None if not value else {"env_vars": {TRUST_VARIABLE: value}}
+    env_vars = {name: os.environ[name] for name in (TRUST_VARIABLE, ENV_FACTORY_VARIABLE) if os.environ.get(name)}
+    return {"env_vars": env_vars} if env_vars else None
 
 
 def run_job(job: Job) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from options_rl.common_io import atomic_write_text
+from options_rl.common_io import atomic_write_text, read_json
 
 
 def to_json(value: Any) -> Any:
@@ -41,7 +41,9 @@ def save_result(path: Path, result: dict[str, Any]) -> None:
 
 
 def load_result(path: Path) -> dict[str, Any]:
-    result = from_json(json.loads(Path(path).read_text()))
+    result = from_json(read_json(path, "job result file"))
+    if not isinstance(result, dict):
+        raise ValueError(f"{path}: a job result file that is not a mapping")
     for r in [result, *result.get("seed_results", [])]:
         if "evaluations" in r:  # JSON keys are strings; evaluation budgets are episode counts
             r["evaluations"] = {int(k): v for k, v in r["evaluations"].items()}

@@ -9,6 +9,7 @@ from typing import Any
 
 from options_rl.learners.files.persistence import has_checkpoint
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID
+from options_rl.zoo.runs.digests import DIGESTS_KEY, input_digests
 from options_rl.zoo.runs.folders import write_run_metadata
 from options_rl.zoo.sweeps.jobs import Job
 from options_rl.zoo.training.seed_batch_training import train_seed_batch
@@ -28,7 +29,15 @@ def write_selector_metadata(
 ) -> None:
     """A selector run folder's config.yml (with the method's and the task's names, for the
     report) and command.txt."""
-    meta = {"env_id": env_id, "seed": seed, "skills": skills, "method": method, "hyperparams": hp.to_dict(), **extra}
+    meta = {
+        "env_id": env_id,
+        "seed": seed,
+        "skills": skills,
+        DIGESTS_KEY: input_digests(skills, env_id),
+        "method": method,
+        "hyperparams": hp.to_dict(),
+        **extra,
+    }
     write_run_metadata(run_dir, meta if task is None else {**meta, "task": task})
 
 

@@ -31,6 +31,7 @@ from options_rl.validation import bytes_text, check_int
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, EnvSpec
 from options_rl.zoo.runs.csv_log import AppendingCSVOutputFormat
+from options_rl.zoo.runs.digests import DIGESTS_KEY, check_input_digests, input_digests
 from options_rl.zoo.runs.evaluation_log import EvaluationLog
 from options_rl.zoo.runs.folders import RunLock
 from options_rl.zoo.runs.progress import progress_bar
@@ -90,6 +91,8 @@ class SelectorRun:
             hp.env_workers,
         )
         self.model = OptionSelectors(runner, config=hp.selector, seed=self.seed, device=device)
+        # after the runners: a user's env module is imported by then (its digest is an input too)
+        self.inputs = input_digests(library_path, env_id)
         self.validation = EvaluationLog(self.run_dir / "evaluations.npz")
         self.test_runners: list[BatchedOptionRunner] | None = None
         self.test = EvaluationLog(self.run_dir / "test.npz", extra={"starts_seed": np.array(TEST_STARTS_SEED)})
@@ -135,15 +138,19 @@ class SelectorRun:
     def checkpoint(self) -> None:
         seconds = self.seconds_before + self.time_share * (time.perf_counter() - self.segment_start)
         pointer = self.model.save_checkpoint(
-            self.run_dir, metadata={"run": self.hp.to_dict(), "seed": self.seed, "seconds": seconds}
+            self.run_dir,
+            metadata={"run": self.hp.to_dict(), "seed": self.seed, "seconds": seconds, DIGESTS_KEY: self.inputs},
         )
         self.last_checkpoint_bytes = sum(pointer["bytes"].values())
 
     def resume(self) -> None:
         if not has_checkpoint(self.run_dir):
             raise FileNotFoundError(f"{self.run_dir} holds no checkpoint to resume from")
-        # The settings first: a compact checkpoint replays its episodes, which other settings cannot.
-        saved_run = read_checkpoint_metadata(self.run_dir).get("run", {})
+        saved = read_checkpoint_metadata(self.run_dir)
+        # The inputs first: a checkpoint trained on one library does not continue on another.
+        check_input_digests(saved.get(DIGESTS_KEY), self.inputs, f"the checkpoint in {self.run_dir}")
+        # The settings next: a compact checkpoint replays its episodes, which other settings cannot.
+        saved_run = saved.get("run", {})
         # A setting newer than the checkpoint was at its default when it was made.
         saved_run = {**{k: v for k, v in SelectorRunHyperparams().to_dict().items() if k != "selector"}, **saved_run}
         changed = changed_settings(
@@ -162,6 +169,9 @@ class SelectorRun:
         """Train to hp.n_episodes (or until SIGINT / SIGTERM, after a checkpoint; or to `stop_at`
         episodes, after a checkpoint); the result has "interrupted" set to the signal's number
         when a signal stopped it, and "finished" False when it stopped before hp.n_episodes."""
+        if resume and not has_checkpoint(self.run_dir):  # killed before its first checkpoint
+            print(f"{self.run_dir}: no checkpoint was written before the run stopped; starting it afresh")
+            resume = False
         # Handlers first: a stop that arrives during the first evaluation or test is not lost.
         handlers = self._install_signal_handlers()
         try:
