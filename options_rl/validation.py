@@ -20,6 +20,11 @@ class UserCodeError(RuntimeError):
     predicate), re-raised naming what called it; its __cause__ keeps the original traceback."""
 
 
+class EnvOutputError(ValueError):
+    """The env returned something a learner cannot use (a NaN or infinite reward or observation);
+    the message names the env copy, the agent and the step of the episode where it appeared."""
+
+
 def fail(label: str, value: Any, why: str) -> None:
     raise UsageError(f"{label}={value!r}: {why}")
 

@@ -131,7 +131,7 @@ def test_an_error_in_a_scripted_option_keeps_its_traceback_and_leaves_no_run_fol
     with pytest.raises(UserCodeError, match="raised RuntimeError: a bug in the user's skill") as caught:
         train.main([*args, "-f", str(tmp_path / "logs"), "--no-progress"])
     assert isinstance(caught.value.__cause__, RuntimeError)  # the skill's own traceback
-    assert list((tmp_path / "logs" / "selector").iterdir()) == []
+    assert not (tmp_path / "logs" / "selector").exists()  # neither the run folder nor an empty method folder
 
 
 def test_a_horizon_the_env_does_not_give_is_taken_from_the_command_line(tmp_path):

@@ -14,6 +14,7 @@ from options_rl.common_io import atomic_write_bytes, remove_stale_temp_files
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import NonFiniteTrainingError, OptionSelectors, SelectorConfig
 from options_rl.learners.files import persistence
+from options_rl.validation import EnvOutputError
 from options_rl.wrappers import BatchedOptionRunner
 from tests.test_wrappers import rover_skills
 from tests.tiny_envs import MatrixGame, index_options
@@ -126,7 +127,9 @@ def test_non_finite_configs_are_refused_with_the_field_named():
 
 
 def test_a_loss_that_turns_nan_stops_training_before_the_update():
-    game = MatrixGame([[0.0, float("nan")], [float("nan"), 1.0]])
+    # finite rewards (a NaN from the env is refused as the env's: test_a_nan_from_the_env_is_named_as_the_envs)
+    # whose float32 targets overflow
+    game = MatrixGame([[0.0, 1e300], [1e300, 1.0]])
     model = OptionSelectors(
         BatchedOptionRunner(game, index_options(2)),
         config=SelectorConfig(
@@ -138,9 +141,35 @@ def test_a_loss_that_turns_nan_stops_training_before_the_update():
         ),
         seed=0,
     )
-    with pytest.raises(NonFiniteTrainingError, match="the loss is nan"):
+    with pytest.raises(NonFiniteTrainingError, match="the loss is (nan|inf)"):
         model.learn(160)
     assert all(bool(torch.isfinite(p).all()) for p in model.q_net.parameters())  # the last finite state
+
+
+@pytest.mark.parametrize("where", ["reward", "observation"])
+def test_a_nan_from_the_env_is_named_as_the_envs(where):
+    # M2: a NaN reward or observation from the env is the env's, named with the copy, the agent
+    # and the step of the episode where it appeared (it read as "training diverged" before)
+    from tests.tiny_parallel_envs import LineWorld, line_options
+
+    class NanAtStep3(LineWorld):
+        def step(self, actions):
+            obs, rewards, terms, truncs, infos = super().step(actions)
+            if self.t == 3:
+                if where == "reward":
+                    rewards["agent_1"] = float("nan")
+                else:
+                    obs["agent_1"] = np.array([np.inf, 0.0], np.float32)
+            return obs, rewards, terms, truncs, infos
+
+    model = OptionSelectors(
+        lambda: NanAtStep3(n_agents=2, length=9, max_cycles=8),
+        line_options(max_steps=1),
+        SelectorConfig(n_parallel_episodes=2, learning_starts=2, batch_size=2),
+        seed=0,
+    )
+    with pytest.raises(EnvOutputError, match=rf"non-finite {where} .* agent 1 of env copy 0 at step 3 of its episode"):
+        model.learn(4)
 
 
 def test_a_model_with_nan_weights_is_refused_on_load(tmp_path):

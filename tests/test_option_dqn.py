@@ -90,3 +90,11 @@ def test_qr_dqn_from_sb3_contrib_learns_gamma_to_the_k_values_with_the_option_bu
     with torch.no_grad():
         q = model.policy.quantile_net(obs).mean(dim=1).numpy()[0]  # [K]: the mean over quantiles
     np.testing.assert_allclose(q, [0.25, 0.25], atol=0.05)  # gamma^2 * 1, as DQN's (plain gamma: 0.5)
+
+
+def test_option_dqn_refuses_the_selectors_prioritized_buffer_by_name():
+    from options_rl.learners.data.prioritized import PrioritizedOptionReplayBuffer
+
+    env = OptionWrapper(StepLine(), OPTIONS, gamma=GAMMA)
+    with pytest.raises(ValueError, match="replay_buffer_class=PrioritizedOptionReplayBuffer is the selectors'"):
+        OptionDQN("MlpPolicy", env, gamma=GAMMA, replay_buffer_class=PrioritizedOptionReplayBuffer)

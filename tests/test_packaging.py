@@ -91,7 +91,7 @@ def test_the_readme_example_and_the_console_script_run_beside_a_users_own_envs_p
         [str(fresh_venv / "bin" / "python"), "example.py"], cwd=project, env=env, capture_output=True, text=True
     )
     assert run.returncode == 0, run.stderr[-3000:]
-    assert "episodes 160" in run.stdout
+    assert "episodes 320" in run.stdout
     help_run = subprocess.run(
         [str(fresh_venv / "bin" / "options-rl"), "train", "selector", "--help"],
         cwd=project,
@@ -127,3 +127,17 @@ def test_names_that_files_wrote_before_the_move_still_load():
     assert resolve("zoo.ccea_training:ccea_job") is ccea_job
     with pytest.raises(ValueError, match="'zoo.train:main' is not one of the zoo's jobs"):
         Job("zoo.train:main")
+
+
+def test_the_checkout_folders_refuse_a_second_copy_of_every_module():
+    # zoo/ and envs/ are options_rl.zoo and options_rl.envs through symlinks: imported as top-level
+    # packages they would load each module twice (two RunInterrupted classes, two rover cores)
+    project = Path(__file__).resolve().parents[1]
+    run = subprocess.run([sys.executable, "-m", "zoo.train", "--help"], cwd=project, capture_output=True, text=True)
+    assert run.returncode != 0 and run.stderr.count("\n") == 1, run.stderr
+    assert "run `python -m options_rl.zoo.COMMAND`" in run.stderr
+    imported = subprocess.run([sys.executable, "-c", "import envs"], cwd=project, capture_output=True, text=True)
+    assert "ImportError: the domains are the package options_rl.envs" in imported.stderr
+    import options_rl.zoo.runs.exits as exits
+
+    assert "zoo" not in sys.modules and exits.RunInterrupted.__module__ == "options_rl.zoo.runs.exits"

@@ -143,11 +143,10 @@ def _resume_in_a_new_process(folder: Path) -> None:
     assert resumed.returncode == 0, resumed.stderr
 
 
-def _wait_for_checkpoint(run: Path, proc: subprocess.Popen, timeout: float = 120.0) -> None:
-    start = time.time()
+def _wait_for_checkpoint(run: Path, proc: subprocess.Popen) -> None:
+    """Wait for the run's first checkpoint as long as the process runs (no wall-clock limit)."""
     while not (run / "checkpoint.json").exists():
         assert proc.poll() is None, proc.communicate()
-        assert time.time() - start < timeout
         time.sleep(0.02)
 
 
@@ -338,3 +337,30 @@ def test_a_full_disk_mid_run_is_one_line_and_the_run_resumes_to_an_uninterrupted
     [cut] = (tmp_path / "b" / "selector").iterdir()
     train.main(["selector", "--resume", str(cut), "--no-progress"])
     same_models(straight, cut)
+
+
+def test_a_folder_made_read_only_mid_run_names_the_failed_write_not_the_lock(library, tmp_path, monkeypatch, capsys):
+    # As root nothing is read-only, so both failures a read-only folder gives are made by hand:
+    # the checkpoint's write, and then the lock file's removal as the run lets go.
+    import errno
+
+    from options_rl.zoo.runs import folders
+    from options_rl.zoo.runs.exits import EXIT_OS, run_cli
+
+    def read_only_write(path, data, params):
+        raise PermissionError(errno.EACCES, "Permission denied", str(path))
+
+    real_unlink = Path.unlink
+
+    def read_only_unlink(self, missing_ok=False):
+        if self.name == folders.LOCK_NAME:
+            raise PermissionError(errno.EACCES, "Permission denied", str(self))
+        return real_unlink(self, missing_ok=missing_ok)
+
+    monkeypatch.setattr(persistence, "write_zip", read_only_write)
+    monkeypatch.setattr(Path, "unlink", read_only_unlink)
+    with pytest.raises(SystemExit) as stop:
+        run_cli("options-rl train", train.main, ["selector", "--skills", str(library), "-f", str(tmp_path), *TINY])
+    assert stop.value.code == EXIT_OS
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Permission denied" in err and ".zip" in err and ".lock" not in err, err

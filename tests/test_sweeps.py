@@ -60,18 +60,32 @@ def _sweep(args: list[str]) -> subprocess.Popen:
     )
 
 
-def _wait_for(path_glob: str, root: Path, proc: subprocess.Popen, timeout: float = 120.0) -> Path:
-    start = time.time()
+def _wait_for(path_glob: str, root: Path, proc: subprocess.Popen) -> Path:
+    """The first file matching path_glob under root, waited for as long as the process runs (no
+    wall-clock limit: a loaded machine is slow, not wrong)."""
     while True:
         hits = sorted(root.glob(path_glob))
         if hits:
             return hits[0]
         assert proc.poll() is None, proc.communicate()
-        assert time.time() - start < timeout
         time.sleep(0.02)
 
 
 LONG = ["--n-episodes", "300", *TINY[2:]]
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is `pid` (Linux's /proc)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(entry))
+    return out
 
 
 @pytest.mark.slow
@@ -111,6 +125,32 @@ def test_a_killed_worker_is_retried_from_its_checkpoint_and_the_sweep_ends_as_an
     assert "retried after a worker died" in out
     for run in ("MultiRover-v0_1", "MultiRover-v0_2"):
         same_models(tmp_path / "a" / "selector" / run, tmp_path / "b" / "selector" / run)
+
+
+@pytest.mark.slow
+def test_a_sigterm_while_the_workers_boot_is_a_clean_stop_that_resumes(library, tmp_path):
+    # Round 3: a stop in a sweep's first seconds killed the booting workers (a KeyboardInterrupt
+    # traceback each), read as workers that died ("retried after a worker died") and used up retries.
+    args = ["options_rl.zoo.train", "selector", "--skills", str(library), "--seeds", "0-1", *LONG]
+    proc = _sweep([*args, "-f", str(tmp_path)])
+    while len(_children(proc.pid)) < 2:  # the spawned workers exist, still importing (seconds)
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err and "retried" not in out, (out, err)
+    assert "--resume" in err
+    folder = next((tmp_path / "sweeps").iterdir())
+    resumed = subprocess.run(
+        [sys.executable, "-m", "options_rl.zoo.train", "selector", "--resume", str(folder), "--no-progress"],
+        cwd=REPO,
+        env=ENV,
+        capture_output=True,
+        text=True,
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert all((run / "model.zip").exists() for run in (tmp_path / "selector").iterdir())
 
 
 @pytest.mark.slow

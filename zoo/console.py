@@ -5,7 +5,7 @@
     options-rl --help
 
 Each command keeps its own flags (`options-rl train --help`). A checkout also runs them as
-`python -m zoo.COMMAND`. The commands need the zoo extra (`pip install 'options-rl[zoo]'`).
+`python -m options_rl.zoo.COMMAND`. The commands need the zoo extra (`pip install 'options-rl[zoo]'`).
 """
 
 from __future__ import annotations

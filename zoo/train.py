@@ -28,6 +28,7 @@ import yaml
 
 from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import RoverConfig
+from options_rl.learners import NonFiniteTrainingError
 from options_rl.validation import check_int
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID, SKILL_BUILDERS, EnvSpec, resolve_skills
 from options_rl.zoo.runs.arguments import (
@@ -244,16 +245,19 @@ def check_stop_at(args: argparse.Namespace, hp: Any, n_jobs: int) -> None:
 
 @contextlib.contextmanager
 def removed_if_it_fails_to_start(run_dirs: list[Path]) -> Iterator[None]:
-    """On an error (not a stop on a signal), remove the run folders that hold no checkpoint yet:
-    they cannot be resumed, and the error says what to fix before starting again."""
+    """On an error (not a stop on a signal, not a diverged training, whose folder holds the last
+    finite networks), remove the run folders that hold no checkpoint yet, and their method folder
+    where that is left empty: the error says what to fix before starting again."""
     try:
         yield
-    except (RunInterrupted, KeyboardInterrupt):
+    except (RunInterrupted, KeyboardInterrupt, NonFiniteTrainingError):
         raise
     except BaseException:
         for run_dir in run_dirs:
             if not (run_dir / "checkpoint.json").exists():
                 shutil.rmtree(run_dir, ignore_errors=True)
+                with contextlib.suppress(OSError):  # only where nothing else is in it
+                    run_dir.parent.rmdir()
         raise
 
 

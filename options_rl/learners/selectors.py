@@ -306,6 +306,7 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
         if self.detached:
             raise RuntimeError(DETACHED)
         self.set_total_episodes(total_episodes, reset_num_episodes)
+        self.check_trains(self.total_episodes - self.episodes_done)
         hooks = as_callback(with_progress_bar(callback, progress_bar))
         if hooks is not None:
             hooks.init_callback(self)

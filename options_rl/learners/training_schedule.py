@@ -130,10 +130,29 @@ class TrainingSchedule:
         self.episode_rewards.extend(rewards.tolist())
 
     def updates_due(self) -> int:
-        """Gradient steps after this batch: updates_per_episode per episode once learning_starts is reached."""
+        """Gradient steps after this batch: updates_per_episode per episode once learning_starts
+        is reached. A fractional rate accumulates over batches (0.4 with 1-episode batches: a step
+        after every 2nd or 3rd batch, 2 in 5), so that U(e) = floor(rate * e) steps follow e
+        episodes; a rate whose product with the batch is whole gives that product every batch."""
         if self.episodes_done < self.config.learning_starts:
             return 0
-        return int(round(self.config.updates_per_episode * self.runner.n_envs))
+        return updates_between(
+            self.config.updates_per_episode, self.episodes_done - self.runner.n_envs, self.episodes_done
+        )
+
+    def check_trains(self, total_episodes: int) -> None:
+        """Refuse a `learn(total_episodes)` that would take no gradient step at all."""
+        if total_episodes <= 0:
+            return
+        batch = self.runner.n_envs
+        first = max(self.episodes_done + batch, -(-self.config.learning_starts // batch) * batch)
+        end = self.episodes_done + -(-total_episodes // batch) * batch
+        if first > end or updates_between(self.config.updates_per_episode, first - batch, end) == 0:
+            raise ValueError(
+                f"learn({total_episodes}): with updates_per_episode={self.config.updates_per_episode}, "
+                f"learning_starts={self.config.learning_starts} and batches of {batch} episodes, no gradient "
+                "step would be taken: train longer, or raise updates_per_episode"
+            )
 
     def record_losses(self, losses: list[float]) -> None:
         """Keep the batch's mean loss and check that the parameters stayed finite."""
@@ -157,3 +176,9 @@ class TrainingSchedule:
         logger.record("train/epsilon", epsilon)
         logger.record("train/loss", self.last_loss)
         logger.dump(step=self.episodes_done)
+
+
+def updates_between(rate: float, before: int, after: int) -> int:
+    """Gradient steps due for the episodes (before, after]: floor(rate * after) - floor(rate *
+    before), with a tolerance so that a rate such as 0.1 is not one short at whole products."""
+    return int(np.floor(rate * after + 1e-9)) - int(np.floor(rate * max(before, 0) + 1e-9))

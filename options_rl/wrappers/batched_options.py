@@ -34,6 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from options_rl.options import Option
+from options_rl.validation import EnvOutputError
 from options_rl.wrappers.agent_groups import check_group_options
 from options_rl.wrappers.decision_points import (
     DEFAULT_DECISION_MODE,
@@ -96,6 +97,7 @@ class BatchedOptionRunner:
         self.terminated = np.zeros(env.n_envs, dtype=bool)
         self.truncated = np.zeros(env.n_envs, dtype=bool)
         self.episode_return = np.zeros(env.n_envs)
+        self.episode_steps = np.zeros(env.n_envs, dtype=np.int64)  # primitive steps of each copy's episode
         self.action_space: spaces.Space | None = getattr(env, "action_space", None)
         if callable(self.action_space):  # PettingZoo style: action_space(agent)
             self.action_space = None
@@ -208,6 +210,8 @@ class BatchedOptionRunner:
         self.terminated[...] = False
         self.truncated[...] = False
         self.episode_return[...] = 0.0
+        self.episode_steps[...] = 0
+        check_finite_env_output(self._obs, None, self.episode_steps, np.ones(self.env.n_envs, dtype=bool))
         zeros = np.zeros(self.current.shape)
         no = np.zeros(self.env.n_envs, dtype=bool)
         return DecisionPoint(
@@ -251,6 +255,8 @@ class BatchedOptionRunner:
             reward = np.asarray(reward, dtype=np.float64)
             if reward.ndim == 1:
                 reward = reward[:, None]
+            self.episode_steps += seg.active
+            check_finite_env_output(seg.obs, reward, self.episode_steps, seg.active)
             terminated = np.asarray(terminated, dtype=bool)
             truncated = np.asarray(truncated, dtype=bool)
             advance = self._advance_everyone if fast else self._advance_live
@@ -397,3 +403,24 @@ class _Segment:
     def add_team_reward(self, team_reward: np.ndarray, gamma: float) -> None:
         self.team_return += self.team_discount * team_reward
         self.team_discount *= gamma
+
+
+def check_finite_env_output(
+    obs: np.ndarray, reward: np.ndarray | None, episode_steps: np.ndarray, active: np.ndarray
+) -> None:
+    """Refuse a NaN or infinite reward [B, N] or observation [B, N, ...] of a running env copy
+    (`active` [B]), naming the copy, the agent and the step of its episode (`episode_steps` [B]):
+    left alone it would reach the Q-targets and read as a diverged training."""
+    checked = [("observation", obs)] if obs.dtype.kind == "f" else []
+    if reward is not None:
+        checked.insert(0, ("reward", reward))
+    if all(bool(np.isfinite(values).all()) for _, values in checked):
+        return
+    for what, values in checked:
+        bad = ~np.isfinite(values.reshape(values.shape[0], values.shape[1], -1)).all(axis=2) & active[:, None]
+        if bad.any():
+            b, i = (int(x) for x in np.argwhere(bad)[0])
+            raise EnvOutputError(
+                f"the env returned a non-finite {what} {np.asarray(values[b, i]).tolist()!r} for agent {i} of "
+                f"env copy {b} at step {int(episode_steps[b])} of its episode (the env's own output, before any learning)"
+            )

@@ -185,7 +185,36 @@ class RunningOptions:
                         f"option {option.name!r} returned non-integer actions {act[:3].tolist()} for a "
                         f"{type(action_space).__name__} action space"
                     )
+            if action_space is not None:
+                check_actions_in_space(act, action_space, option.name, np.argwhere(sel))
             actions[sel] = act
         if actions is None:
             actions = primitive_action_template(action_space, self.current.shape)
         return actions
+
+
+def check_actions_in_space(act: np.ndarray, space: spaces.Space, option: str, where: np.ndarray) -> None:
+    """Refuse actions [M, *shape] outside a Discrete, MultiDiscrete, MultiBinary or Box space,
+    naming the option, the agent (env copy b, agent i: `where` [M, 2]) and the value; the env
+    would otherwise fail on it with an error that names neither."""
+    if isinstance(space, spaces.Discrete):
+        bad = (act < space.start) | (act >= space.start + space.n)
+    elif isinstance(space, spaces.MultiDiscrete):
+        start = np.asarray(space.start)
+        bad = ((act < start) | (act >= start + space.nvec)).reshape(len(act), -1).any(axis=1)
+    elif isinstance(space, spaces.MultiBinary):
+        bad = ((act != 0) & (act != 1)).reshape(len(act), -1).any(axis=1)
+    elif isinstance(space, spaces.Box):
+        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+        flat = np.asarray(act, dtype=np.float64)
+        bad = (~np.isfinite(flat) | (flat < low) | (flat > high)).reshape(len(act), -1).any(axis=1)
+    else:
+        return
+    bad = np.asarray(bad).reshape(len(act))
+    if bad.any():
+        j = int(np.argmax(bad))
+        b, i = (int(x) for x in where[j])
+        raise ValueError(
+            f"option {option!r} returned the action {np.asarray(act[j]).tolist()!r} for agent {i} of env copy {b}, "
+            f"outside the env's action space {space}"
+        )

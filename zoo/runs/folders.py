@@ -66,7 +66,10 @@ class RunLock:
     def release(self) -> None:
         """Let go, removing the lock file first (so a finished run folder keeps no .lock)."""
         if self._fd is not None:
-            (self.run_dir / LOCK_NAME).unlink(missing_ok=True)
+            try:
+                (self.run_dir / LOCK_NAME).unlink(missing_ok=True)
+            except OSError:  # a folder made read-only meanwhile: the error that stopped the run is the one to see
+                pass
             fcntl.flock(self._fd, fcntl.LOCK_UN)
             os.close(self._fd)
             self._fd = None
@@ -91,7 +94,7 @@ def command_line(argv: list[str]) -> str:
 
 
 def _command_argv(argv: list[str]) -> list[str]:
-    """sys.argv of `options-rl train ...` or `python -m zoo.train ...` (argv[0] the file path) as
+    """sys.argv of `options-rl train ...` or `python -m options_rl.zoo.train ...` (argv[0] the file path) as
     ["options-rl", "train", ...]; any other argv as ["python", "-m", *argv]."""
     if not argv:
         return []

@@ -28,6 +28,7 @@ from typing import Any
 from options_rl.registry import JOB, register_path, registered_paths
 from options_rl.registry import resolve as resolve_registered
 from options_rl.zoo.runs.progress import progress_bar
+from options_rl.zoo.runs.stop_signals import pending_stop, stop_signals_blocked
 from options_rl.zoo.runs.trust import ENV_FACTORY_VARIABLE, TRUST_VARIABLE
 from options_rl.zoo.sweeps.result_files import load_result, save_result
 
@@ -146,7 +147,13 @@ def die_with_parent(parent_pid: int) -> None:
 
 
 def _worker(job: Job) -> dict[str, Any]:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the runner passes stops on; a job that checkpoints listens
+    """A job in a pool worker, which starts with SIGINT and SIGTERM blocked (stop_signals.py): a
+    stop that came before the job began ends it unstarted; a job that checkpoints listens for
+    one itself, the others ignore SIGINT (the runner passes stops on to every worker)."""
+    signum = pending_stop()
+    if signum is not None:
+        return {"job": job.label, "interrupted": signum, "started": False}
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     return run_job(job)
 
 
@@ -294,7 +301,8 @@ class JobRunner:
         while queue or running:
             while queue and len(running) < self.workers and not self._stop:
                 k, job = queue.pop(0)
-                running[self._pool().submit(_worker, job)] = (k, job)
+                with stop_signals_blocked():  # a worker started here boots with the stops blocked
+                    running[self._pool().submit(_worker, job)] = (k, job)
             if not running:
                 break
             done, _ = wait(list(running), timeout=0.2, return_when=FIRST_COMPLETED)
@@ -306,12 +314,16 @@ class JobRunner:
                 except BrokenProcessPool:
                     broken.append((k, job))
             if broken:
-                # A worker died: the pool is gone, and with it every job it was running.
+                # A worker died: the pool is gone, and with it every job it was running. During a
+                # stop that is no crash to retry: the jobs end as stopped (their checkpoints resume).
                 broken += list(running.values())
                 running.clear()
                 self._executor = None
                 for k, job in broken:
-                    queue.insert(0, (k, self._retry(job, retried)))
+                    if self._stop:
+                        finished(k, {"job": job.label, "interrupted": self._stop[0], "started": False})
+                    else:
+                        queue.insert(0, (k, self._retry(job, retried)))
 
     def _retry(self, job: Job, retried: dict[str, int]) -> Job:
         retried[job.label] = retried.get(job.label, 0) + 1

@@ -5,6 +5,7 @@ folder, so that a sweep resumes from any working directory and after the folder 
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -19,11 +20,9 @@ RELATIVE_TO_SWEEP = "sweep folder"  # meta["paths_relative_to"] of files that st
 
 
 def _relative(path: str, folder: Path) -> str:
-    absolute = Path(path).resolve()
-    try:
-        return str(absolute.relative_to(folder.resolve()))
-    except ValueError:  # outside the sweep folder: kept absolute
-        return str(absolute)
+    """`path` relative to the sweep folder (with '..' where it lies beside it), so that the whole
+    log folder can move."""
+    return os.path.relpath(Path(path).resolve(), folder.resolve())
 
 
 def write_sweep(folder: Path, jobs: list[Job], meta: dict[str, Any]) -> None:
@@ -63,9 +62,9 @@ def read_sweep(folder: Path) -> tuple[list[Job], dict[str, Any]]:
         if relative:  # (files written before stored them as given: relative to where the sweep started)
             for key in PATH_KEYS:
                 if isinstance(kwargs.get(key), str):
-                    kwargs[key] = str(folder.resolve() / kwargs[key])
+                    kwargs[key] = os.path.normpath(folder.resolve() / kwargs[key])
                 elif isinstance(kwargs.get(key), list):
-                    kwargs[key] = [str(folder.resolve() / str(v)) for v in kwargs[key]]
+                    kwargs[key] = [os.path.normpath(folder.resolve() / str(v)) for v in kwargs[key]]
         try:
             job = Job(**{**entry, "kwargs": kwargs})
         except (TypeError, ValueError) as err:

@@ -12,8 +12,6 @@ batch's.
 from __future__ import annotations
 
 import contextlib
-import signal
-import threading
 import time
 from typing import Any
 
@@ -22,6 +20,7 @@ from options_rl.learners import NonFiniteTrainingError
 from options_rl.learners.files.persistence import has_checkpoint
 from options_rl.learners.seed_batching.seed_batch import SeedBatch
 from options_rl.zoo.runs.folders import RunLock
+from options_rl.zoo.runs.stop_signals import listening_for_stops
 from options_rl.zoo.sweeps.jobs import one_core
 from options_rl.zoo.training.selector_settings import make_runner
 from options_rl.zoo.training.selector_training import SelectorRun
@@ -34,17 +33,17 @@ def train_seed_batch(
     SelectorRun.train returns it. With `resume`, each run with a checkpoint continues from it."""
     if len({r.seed for r in runs}) != len(runs):
         raise ValueError(f"--vectorize: seeds {[r.seed for r in runs]} repeat")
-    handlers = _install_signal_handlers(runs)
-    try:
-        with contextlib.ExitStack() as locks:
-            for run in runs:
-                locks.enter_context(RunLock(run.run_dir))
-                remove_stale_temp_files(run.run_dir)
-            with one_core():
-                return _train_locked(runs, progress, resume, stop_at)
-    finally:
-        for signum, previous in handlers.items():
-            signal.signal(signum, previous)
+
+    def request_stop(signum: int, frame: Any) -> None:  # every seed checkpoints at the batch's end and stops
+        for run in runs:
+            run.stop_signal = signum
+
+    with listening_for_stops(request_stop), contextlib.ExitStack() as locks:
+        for run in runs:
+            locks.enter_context(RunLock(run.run_dir))
+            remove_stale_temp_files(run.run_dir)
+        with one_core():
+            return _train_locked(runs, progress, resume, stop_at)
 
 
 def _train_locked(runs: list[SelectorRun], progress: bool, resume: bool, stop_at: int | None) -> list[dict[str, Any]]:
@@ -93,15 +92,3 @@ def _train_group(runs: list[SelectorRun], sessions: list[Any]) -> None:
     except NonFiniteTrainingError as err:
         culprit = next((r for r in runs if f"seed {r.seed}:" in str(err)), first)
         raise culprit.diverged(err) from err
-
-
-def _install_signal_handlers(runs: list[SelectorRun]) -> dict[int, Any]:
-    """SIGINT and SIGTERM ask every seed for a checkpoint and a stop at the end of the batch."""
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-
-    def request_stop(signum: int, frame: Any) -> None:
-        for run in runs:
-            run.stop_signal = signum
-
-    return {signum: signal.signal(signum, request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import signal
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +33,7 @@ from options_rl.zoo.runs.digests import DIGESTS_KEY, check_input_digests, input_
 from options_rl.zoo.runs.evaluation_log import EvaluationLog
 from options_rl.zoo.runs.folders import RunLock
 from options_rl.zoo.runs.progress import progress_bar
+from options_rl.zoo.runs.stop_signals import listening_for_stops
 from options_rl.zoo.sweeps.jobs import one_core
 from options_rl.zoo.training.selector_settings import (
     EVALUATION_SEED_BASE,
@@ -173,14 +172,9 @@ class SelectorRun:
             print(f"{self.run_dir}: no checkpoint was written before the run stopped; starting it afresh")
             resume = False
         # Handlers first: a stop that arrives during the first evaluation or test is not lost.
-        handlers = self._install_signal_handlers()
-        try:
-            with RunLock(self.run_dir):
-                remove_stale_temp_files(self.run_dir)
-                return self._train_locked(progress, resume, stop_at)
-        finally:
-            for signum, previous in handlers.items():
-                signal.signal(signum, previous)
+        with listening_for_stops(self._request_stop), RunLock(self.run_dir):
+            remove_stale_temp_files(self.run_dir)
+            return self._train_locked(progress, resume, stop_at)
 
     def _train_locked(self, progress: bool, resume: bool, stop_at: int | None = None) -> dict[str, Any]:
         with one_core():
@@ -294,13 +288,6 @@ class SelectorRun:
         except NonFiniteTrainingError:
             return False
         return True
-
-    def _install_signal_handlers(self) -> dict[int, Any]:
-        """SIGINT and SIGTERM ask for a checkpoint and a stop at the end of the current batch
-        (only the main thread may install handlers; elsewhere the caller's stay)."""
-        if threading.current_thread() is not threading.main_thread():
-            return {}
-        return {signum: signal.signal(signum, self._request_stop) for signum in (signal.SIGINT, signal.SIGTERM)}
 
     def _request_stop(self, signum: int, frame: Any) -> None:
         self.stop_signal = signum

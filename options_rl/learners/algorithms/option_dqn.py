@@ -15,6 +15,7 @@ from typing import Any
 from stable_baselines3 import DQN
 
 from options_rl.learners.data.option_buffer import OptionReplayBuffer
+from options_rl.learners.data.prioritized import PrioritizedOptionReplayBuffer
 
 
 class OptionDQN(DQN):
@@ -43,8 +44,15 @@ class OptionDQN(DQN):
             )
         buffer_kwargs["gamma"] = gamma
         kwargs.setdefault("replay_buffer_class", OptionReplayBuffer)
-        if not issubclass(kwargs["replay_buffer_class"], OptionReplayBuffer):
+        buffer_class = kwargs["replay_buffer_class"]
+        if not isinstance(buffer_class, type) or not issubclass(buffer_class, OptionReplayBuffer):
             raise ValueError("OptionDQN: replay_buffer_class must be an OptionReplayBuffer (it records the durations)")
+        if issubclass(buffer_class, PrioritizedOptionReplayBuffer):
+            raise ValueError(
+                "OptionDQN: replay_buffer_class=PrioritizedOptionReplayBuffer is the selectors' prioritized replay "
+                "(SelectorConfig(replay='prioritized')); SB3's DQN neither weights its samples nor updates their "
+                "priorities, so it is refused here: use OptionReplayBuffer"
+            )
         super().__init__(policy, env, gamma=gamma, replay_buffer_kwargs=buffer_kwargs, **kwargs)
         wrapper_gammas = (
             set(self.env.get_attr("gamma")) if self.env is not None and self.env.has_attr("gamma") else set()

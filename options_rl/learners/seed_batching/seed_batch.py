@@ -208,6 +208,7 @@ class SeedBatch:
             raise ValueError(f"SeedBatch.learn: the seeds are at different episodes {sorted(done)}")
         for m in self.models:
             m.set_total_episodes(total_episodes, reset_num_episodes)
+            m.check_trains(m.total_episodes - m.episodes_done)
         self.stacks.load_from_seeds()
         for m, h in zip(self.models, hooks):
             if h is not None:
