@@ -56,8 +56,10 @@ nav:
   - Reference:
       - Layout: layout.md
       - File formats: file-formats.md
+      - Security: security.md
       - Benchmarks: benchmarks.md
       - options_rl.options: api/options.md
+      - options_rl.registry: api/registry.md
       - options_rl.wrappers: api/wrappers.md
       - options_rl.learners: api/learners.md
       - options_rl.evolution: api/evolution.md
