@@ -32,12 +32,16 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -n 2 -m slow
 
 test-kernels: $(STAMP)
-	@if grep -qw avx2 /proc/cpuinfo 2>/dev/null; then \
-		OPENBLAS_CORETYPE=Haswell $(PY) -m pytest -q -n 2 -m determinism; \
-	else echo "test-kernels: this CPU has no AVX2, the Haswell kernel is skipped"; fi
-	@if grep -qw avx /proc/cpuinfo 2>/dev/null; then \
-		OPENBLAS_CORETYPE=SandyBridge OMP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 -m determinism; \
-	else echo "test-kernels: this CPU has no AVX, the SandyBridge kernel is skipped"; fi
+	@if [ -n "$$OPENBLAS_CORETYPE" ]; then \
+		echo "test-kernels: this machine sets OPENBLAS_CORETYPE=$$OPENBLAS_CORETYPE; it is kept, so the kernel runs are skipped"; \
+	else \
+		if grep -qw avx2 /proc/cpuinfo 2>/dev/null; then \
+			OPENBLAS_CORETYPE=Haswell $(PY) -m pytest -q -n 2 -m determinism || exit 1; \
+		else echo "test-kernels: this CPU has no AVX2, the Haswell kernel is skipped"; fi; \
+		if grep -qw avx /proc/cpuinfo 2>/dev/null; then \
+			OPENBLAS_CORETYPE=SandyBridge OMP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 -m determinism || exit 1; \
+		else echo "test-kernels: this CPU has no AVX, the SandyBridge kernel is skipped"; fi; \
+	fi
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

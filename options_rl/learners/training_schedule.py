@@ -47,6 +47,7 @@ class TrainingSchedule:
         self.sub_team_schedule = over_exploration_fraction(cfg.sub_team_exploration, cfg.sub_team_exploration_final)
         self.episodes_done = 0
         self.batches_done = 0
+        self.env_steps_done = 0  # primitive env steps of the training episodes, over every copy
         self.total_episodes = 0
         self.last_loss = float("nan")
         self.episode_rewards: list[float] = []
@@ -60,6 +61,7 @@ class TrainingSchedule:
             last_loss=float(self.last_loss),
             episode_rewards=list(self.episode_rewards),
             rng_state=dict(self.rng.bit_generator.state),
+            env_steps=int(self.env_steps_done),
         )
 
     def restore_training_state(self, state: TrainingState, episodes_done: int) -> None:
@@ -73,6 +75,7 @@ class TrainingSchedule:
         self.learner.updates_done, self.total_episodes = state.updates_done, state.total_episodes
         self.last_loss, self.episode_rewards = state.last_loss, list(state.episode_rewards)
         self.rng.bit_generator.state = state.rng_state
+        self.env_steps_done = state.env_steps
 
     def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float, float]:
         """(committed, team, sub-team) exploration probabilities at this point of training (1: the
@@ -123,10 +126,17 @@ class TrainingSchedule:
         progress_remaining = 1.0 - self.episodes_done / self.total_episodes
         return progress_remaining, float(self.epsilon_schedule(progress_remaining))
 
-    def record_batch(self, rewards: np.ndarray) -> None:
-        """Count a collected batch and keep its episodes' training rewards [B]."""
+    def record_batch(self, rewards: np.ndarray, env_steps: int | None = None) -> None:
+        """Count a collected batch and keep its episodes' training rewards.
+
+        Args:
+            rewards: [B] the batch's episode returns.
+            env_steps: the primitive steps of its episodes, over its env copies (None: the
+                runner's episode lengths summed).
+        """
         self.batches_done += 1
         self.episodes_done += self.runner.n_envs
+        self.env_steps_done += int(self.runner.episode_steps.sum()) if env_steps is None else int(env_steps)
         self.episode_rewards.extend(rewards.tolist())
 
     def updates_due(self) -> int:
@@ -171,6 +181,7 @@ class TrainingSchedule:
         if logger is None:
             return
         logger.record("episode", self.episodes_done)
+        logger.record("env_steps", self.env_steps_done)
         logger.record("train/reward_mean", float(rewards.mean()))
         logger.record("train/reward_std", float(rewards.std()))
         logger.record("train/epsilon", epsilon)

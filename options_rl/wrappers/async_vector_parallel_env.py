@@ -55,17 +55,18 @@ def _reset_block(envs: VectorParallelEnv, views: dict[str, Any], block: tuple[in
     return list(envs.last_infos)
 
 
-def _step_block(envs: VectorParallelEnv, views: dict[str, Any], block: tuple[int, int], actions: np.ndarray) -> tuple:
-    """Step a block's envs into the shared arrays; returns (terminated, truncated, final states by
-    env index, infos) for the pipe."""
+def _step_block(envs: VectorParallelEnv, views: dict[str, Any], block: tuple[int, int], data: tuple) -> tuple:
+    """Step a block's envs (data: (actions, active or None), as VectorParallelEnv.step takes them)
+    into the shared arrays; returns (terminated, truncated, final states by env index, infos,
+    copies stepped so far) for the pipe."""
     lo, hi = block
-    obs, reward, terminated, truncated, info = envs.step(actions)
+    obs, reward, terminated, truncated, info = envs.step(*data)
     for name, value in (("obs", obs), ("reward", reward), ("final_obs", info["final_obs"])):
         views[name][lo:hi] = value
     for name in SHARED_FLAGS:
         views[name][lo:hi] = info[name] if name != "alive" else envs.alive
     final_states = {lo + b: s for b, s in info.get("final_state", {}).items()}
-    return terminated, truncated, final_states, info["agent_infos"]
+    return terminated, truncated, final_states, info["agent_infos"], envs.copies_stepped
 
 
 def _worker(payload: bytes, block: tuple[int, int], conn: Any) -> None:
@@ -182,7 +183,13 @@ class AsyncVectorParallelEnv:
             conn.send(({name: b.name for name, b in self._buffers.items()}, self._shape))
         self.alive = np.zeros(self._shape, dtype=bool)
         self.last_infos: list[dict[str, Any]] = [{} for _ in range(self.n_envs)]
+        self._copies_stepped = dict.fromkeys(range(len(self.blocks)), 0)
         self.closed = False
+
+    @property
+    def copies_stepped(self) -> int:
+        """ParallelEnv.step calls made, over every copy and worker."""
+        return sum(self._copies_stepped.values())
 
     # ------------------------------------------------------------------ the batched protocol
     def reset(self, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None) -> np.ndarray:
@@ -208,27 +215,53 @@ class AsyncVectorParallelEnv:
         self.alive = self._views["alive"].copy()
         return self._views["obs"].copy()
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """One step of every env, as VectorParallelEnv.step: (obs [B, N, D], rewards [B, N],
-        terminated [B], truncated [B], info)."""
+    steps_active_only = True  # step(actions, active=mask): only the copies in the mask (VectorParallelEnv.step)
+
+    def step(
+        self, actions: np.ndarray, active: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One step of every env, as VectorParallelEnv.step.
+
+        Args:
+            actions: [B, N, *action shape] every agent's action.
+            active: [B] bool, the copies to step (a worker whose block has none is not asked at
+                all); None: every copy, with auto-resets.
+
+        Returns:
+            (obs [B, N, D], rewards [B, N], terminated [B], truncated [B], info).
+        """
         actions = np.asarray(actions)
         if actions.shape[:2] != self._shape:
             raise ValueError(f"actions: expected shape ({self.n_envs}, {self.n_agents}, ...), got {actions.shape}")
-        for k, conn in self._conns.items():
-            lo, hi = self.blocks[k]
-            conn.send(("step", actions[lo:hi]))
+        if active is not None:
+            active = np.asarray(active, dtype=bool)
+            if active.shape != (self.n_envs,):
+                raise ValueError(f"active: expected shape ({self.n_envs},), got {active.shape}")
+        asked = []
+        for k, (lo, hi) in enumerate(self.blocks):
+            if active is not None and not active[lo:hi].any():  # nothing to step: no round trip
+                self._views["reward"][lo:hi] = 0.0
+                self._views["terminations"][lo:hi] = False
+                self._views["truncations"][lo:hi] = False
+                continue
+            asked.append(k)
+            if k in self._conns:
+                self._conns[k].send(("step", (actions[lo:hi], None if active is None else active[lo:hi])))
         terminated, truncated = np.zeros(self.n_envs, dtype=bool), np.zeros(self.n_envs, dtype=bool)
         final_states: dict[int, np.ndarray] = {}
         answers = {}
-        if self._local is not None:  # while the workers step theirs
+        if self._local is not None and 0 in asked:  # while the workers step theirs
             lo, hi = self.blocks[0]
-            answers[0] = _step_block(self._local, self._views, self.blocks[0], actions[lo:hi])
-        answers.update({k: self._receive(k) for k in self._conns})
-        for k, (lo, hi) in enumerate(self.blocks):
-            te, tr, states, infos = answers[k]
+            data = (actions[lo:hi], None if active is None else active[lo:hi])
+            answers[0] = _step_block(self._local, self._views, self.blocks[0], data)
+        answers.update({k: self._receive(k) for k in asked if k in self._conns})
+        for k in asked:
+            lo, hi = self.blocks[k]
+            te, tr, states, infos, stepped = answers[k]
             terminated[lo:hi], truncated[lo:hi] = te, tr
             final_states.update(states)
             self.last_infos[lo:hi] = infos
+            self._copies_stepped[k] = stepped
         self.alive = self._views["alive"].copy()
         info: dict[str, Any] = {
             "alive": self.alive.copy(),

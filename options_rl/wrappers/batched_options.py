@@ -98,6 +98,8 @@ class BatchedOptionRunner:
         self.truncated = np.zeros(env.n_envs, dtype=bool)
         self.episode_return = np.zeros(env.n_envs)
         self.episode_steps = np.zeros(env.n_envs, dtype=np.int64)  # primitive steps of each copy's episode
+        # primitive steps taken inside episodes, over every copy and every reset (a run's env steps)
+        self.env_steps = 0
         self.action_space: spaces.Space | None = getattr(env, "action_space", None)
         if callable(self.action_space):  # PettingZoo style: action_space(agent)
             self.action_space = None
@@ -249,7 +251,13 @@ class BatchedOptionRunner:
         fast = not self._env_has_alive and bool(self.alive.all()) and bool(seg.active.all())
         while True:
             prev_obs = seg.obs
-            obs, reward, terminated, truncated, info = self.env.step(self.primitive_actions(prev_obs, everyone=fast))
+            actions = self.primitive_actions(prev_obs, everyone=fast)
+            # an env that can step some copies only is never asked to step one whose episode has ended
+            if not fast and getattr(self.env, "steps_active_only", False):
+                obs, reward, terminated, truncated, info = self.env.step(actions, active=seg.active)
+            else:
+                obs, reward, terminated, truncated, info = self.env.step(actions)
+            self.env_steps += int(seg.active.sum())
             seg.obs = np.asarray(obs)
             seg.steps += 1
             reward = np.asarray(reward, dtype=np.float64)

@@ -23,7 +23,9 @@ class BatchedMultiAgentEnv(Protocol):
     Optional parts a runner uses where present: `observation_space` / `action_space` (one
     agent's, homogeneous agents), `horizon` or `max_cycles` (primitive steps per episode),
     `state()` [B, S] with `state_space`, `alive` [B, N] (agents still in their episode), and
-    in info "terminations" / "truncations" [B, N] per agent, and `replayable = True` where an
+    in info "terminations" / "truncations" [B, N] per agent, `steps_active_only = True` where
+    `step(actions, active=mask [B])` steps only the copies in the mask (the runner then never
+    steps a copy whose episode has ended; see VectorParallelEnv.step), and `replayable = True` where an
     episode depends on its reset seed and the actions alone (no randomness inside `step`):
     checkpoints then rebuild their replay by replaying episodes (learners/replay_log.py).
 

@@ -22,8 +22,9 @@ class StepRecorder:
         self.steps.clear()
         return self.env.reset(**kwargs)
 
-    def step(self, actions: np.ndarray):
-        obs, reward, terminated, truncated, info = self.env.step(actions)
+    def step(self, actions: np.ndarray, **kwargs: Any):
+        """The env's step (kwargs, such as `active`, passed on), recorded."""
+        obs, reward, terminated, truncated, info = self.env.step(actions, **kwargs)
         self.steps.append((obs, reward, info))
         return obs, reward, terminated, truncated, info
 

@@ -13,6 +13,12 @@ passed on. When an env's episode ends it is reset at once (with `autoreset`): `o
 the new episode's first observation and info["final_obs"][b] the last one of the ended
 episode (and info["final_state"][b], where the env has `state()`, its last global state). `terminated` and `truncated` [B] stay apart, and per agent in info["terminations"]
 and info["truncations"] [B, N].
+
+`step(actions, active=mask)` steps only the copies in `mask` [B] (what BatchedOptionRunner
+does: a copy whose episode has ended waits for the next `reset()` instead of playing steps
+that belong to no episode); there an ended copy is not auto-reset (the next `reset()` resets
+it), a copy left out keeps its last observation with zero reward, and `copies_stepped` counts
+the copies' steps taken.
 """
 
 from __future__ import annotations
@@ -77,6 +83,10 @@ class VectorParallelEnv:
         self.alive = np.zeros((self.n_envs, self.n_agents), dtype=bool)
         self.last_infos: list[dict[str, Any]] = [{} for _ in self.envs]
         self._index = {a: i for i, a in enumerate(self.agents)}
+        self._last_obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
+        self.copies_stepped = 0  # ParallelEnv.step calls made, over every copy
+
+    steps_active_only = True  # step(actions, active=mask) steps only the copies in the mask
 
     # ------------------------------------------------------------------ the batched protocol
     def reset(self, seed: int | Sequence[int] | None = None, options: dict[str, Any] | None = None) -> np.ndarray:
@@ -106,16 +116,32 @@ class VectorParallelEnv:
         obs = np.zeros((self.n_envs, self.n_agents, self.obs_dim), dtype=np.float32)
         for b in range(self.n_envs):
             obs[b] = self._reset_one(b, env_seeds[b], options)
+        self._last_obs = obs.copy()
         return obs
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """One step of every env; an env whose episode ended is reset (its last state in
-        `info["final_state"]`). Returns (obs [B, N, D], rewards [B, N], terminations [B, N],
-        truncations [B, N], info).
+    def step(
+        self, actions: np.ndarray, active: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One step of every env (or of the copies in `active`).
+
+        Args:
+            actions: [B, N, *action shape] every agent's action (those of copies left out are ignored).
+            active: [B] bool, the copies to step; None: every copy, and a copy whose episode ended
+                is reset (autoreset; its last state in `info["final_state"]`). With a mask an ended
+                copy is not reset: it waits, left out, for the next reset().
+
+        Returns:
+            (obs [B, N, D], rewards [B, N], terminations [B], truncations [B], info); a copy left
+            out keeps its last observation, with zero rewards and no flags.
         """
         actions = np.asarray(actions)
         if actions.shape[:2] != (self.n_envs, self.n_agents):
             raise ValueError(f"actions: expected shape ({self.n_envs}, {self.n_agents}, ...), got {actions.shape}")
+        masked = active is not None
+        if masked:
+            active = np.asarray(active, dtype=bool)
+            if active.shape != (self.n_envs,):
+                raise ValueError(f"active: expected shape ({self.n_envs},), got {active.shape}")
         shape = (self.n_envs, self.n_agents)
         obs = np.zeros(shape + (self.obs_dim,), dtype=np.float32)
         final_obs = np.zeros_like(obs)
@@ -124,8 +150,12 @@ class VectorParallelEnv:
         agent_terms, agent_truncs = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
         terminated, truncated = np.zeros(self.n_envs, dtype=bool), np.zeros(self.n_envs, dtype=bool)
         for b, env in enumerate(self.envs):
+            if masked and not active[b]:  # type: ignore[index]
+                obs[b] = self._last_obs[b]
+                continue
             if not env.agents:
                 raise RuntimeError(f"env {b}'s episode is over: call reset() (or use autoreset=True)")
+            self.copies_stepped += 1
             step_obs, rewards, terms, truncs, infos = env.step(
                 {a: self.groups.cast_action(self._index[a], actions[b, self._index[a]]) for a in env.agents}
             )
@@ -143,7 +173,7 @@ class VectorParallelEnv:
                 truncated[b] = bool(stepped) and bool(agent_truncs[b, stepped].all())
                 terminated[b] = not truncated[b]
                 final_obs[b] = obs[b]
-                if self.autoreset:
+                if self.autoreset and not masked:
                     if callable(getattr(env, "state", None)):
                         final_states[b] = np.asarray(env.state(), dtype=np.float32).reshape(-1)
                     obs[b] = self._reset_one(b, None, None)
@@ -156,6 +186,7 @@ class VectorParallelEnv:
         }
         if final_states:
             info["final_state"] = final_states
+        self._last_obs = obs.copy()
         return obs, reward, terminated, truncated, info
 
     def state(self) -> np.ndarray:

@@ -263,11 +263,17 @@ class SelectorRun:
                 self.model.save(self.run_dir / "model.zip")
             self.checkpoint()
             write_summary(
-                self.run_dir, self.seconds_before + seconds, per_batch, self.model.episodes_done, self.model.kept
+                self.run_dir,
+                self.seconds_before + seconds,
+                per_batch,
+                self.model.episodes_done,
+                self.model.kept,
+                env_steps=self.model.env_steps_done,
             )
         return {
             "seed": self.seed,
             "episodes": self.model.episodes_done,
+            "env_steps": self.model.env_steps_done,
             "seconds": seconds,
             "final_greedy": self.validation.last_mean,
             "interrupted": self.stop_signal,
@@ -308,12 +314,20 @@ class RunSession:
 
 
 def write_summary(
-    run_dir: Path, seconds: float, episodes_per_batch: int, episodes: int, kept: KeptNetworks | None = None
+    run_dir: Path,
+    seconds: float,
+    episodes_per_batch: int,
+    episodes: int,
+    kept: KeptNetworks | None = None,
+    env_steps: int | None = None,
 ) -> None:
     """summary.json of a finished run: its wall seconds (every segment of a resumed run, tests
-    and evaluations included), episodes and episodes per batch, for the report; with kept
-    networks, their validation score and episodes."""
+    and evaluations included), episodes, episodes per batch and the primitive env steps of its
+    training episodes (every agent-team step of every env copy, inside episodes), for the
+    report; with kept networks, their validation score and episodes."""
     summary: dict[str, Any] = {"seconds": seconds, "episodes": episodes, "episodes_per_batch": episodes_per_batch}
+    if env_steps is not None:
+        summary["env_steps"] = int(env_steps)
     if kept is not None:
         summary["kept_networks"] = kept.to_json()
     atomic_write_text(Path(run_dir) / "summary.json", json.dumps(summary))

@@ -132,6 +132,8 @@ class TrainingState:
         last_loss: the last gradient step's loss (NaN before learning starts).
         episode_rewards: every training episode's team return so far.
         rng_state: the model's numpy generator state (exploration, replay sampling).
+        env_steps: primitive env steps of the training episodes so far, over every env copy
+            (0 in checkpoints written before they were counted).
     """
 
     batches_done: int
@@ -140,6 +142,7 @@ class TrainingState:
     last_loss: float
     episode_rewards: list[float]
     rng_state: dict[str, Any]
+    env_steps: int = 0
 
     def to_json(self) -> dict[str, Any]:
         """The checkpoint's JSON fields for this state."""
@@ -156,4 +159,5 @@ class TrainingState:
             last_loss=float(loss),
             episode_rewards=[float(r) for r in _field(data, "episode_rewards", list, source)],
             rng_state=_field(data, "rng_state", dict, source),
+            env_steps=_field(data, "env_steps", int, source) if "env_steps" in data else 0,
         )

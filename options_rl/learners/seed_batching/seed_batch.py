@@ -219,8 +219,8 @@ class SeedBatch:
             while first.episodes_done < first.total_episodes:
                 progress_remaining, epsilon = first.schedule_point()
                 rewards = self.collect(epsilon, progress_remaining)
-                for m, r in zip(self.models, rewards):
-                    m.record_batch(r)
+                for s, (m, r) in enumerate(zip(self.models, rewards)):
+                    m.record_batch(r, int(self.runner.episode_steps[self._block(s)].sum()))
                 losses: list[list[float]] = [[] for _ in self.models]
                 for _ in range(first.updates_due()):
                     for s, loss in enumerate(self.train_step(progress_remaining)):
