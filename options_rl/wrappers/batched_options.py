@@ -422,7 +422,9 @@ def check_finite_env_output(
     checked = [("observation", obs)] if obs.dtype.kind == "f" else []
     if reward is not None:
         checked.insert(0, ("reward", reward))
-    if all(bool(np.isfinite(values).all()) for _, values in checked):
+    # a finite sum means every entry is finite (one pass, no temporary); a NaN, an inf or an
+    # overflow of the sum takes the exact look below
+    if all(np.isfinite(values.sum()) for _, values in checked):
         return
     for what, values in checked:
         bad = ~np.isfinite(values.reshape(values.shape[0], values.shape[1], -1)).all(axis=2) & active[:, None]

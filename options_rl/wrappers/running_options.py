@@ -186,35 +186,33 @@ class RunningOptions:
                         f"{type(action_space).__name__} action space"
                     )
             if action_space is not None:
-                check_actions_in_space(act, action_space, option.name, np.argwhere(sel))
+                check_actions_in_space(act, action_space, option.name, sel)
             actions[sel] = act
         if actions is None:
             actions = primitive_action_template(action_space, self.current.shape)
         return actions
 
 
-def check_actions_in_space(act: np.ndarray, space: spaces.Space, option: str, where: np.ndarray) -> None:
-    """Refuse actions [M, *shape] outside a Discrete, MultiDiscrete, MultiBinary or Box space,
-    naming the option, the agent (env copy b, agent i: `where` [M, 2]) and the value; the env
-    would otherwise fail on it with an error that names neither."""
+def check_actions_in_space(act: np.ndarray, space: spaces.Space, option: str, sel: np.ndarray) -> None:
+    """Refuse actions [M, *shape] outside a Discrete, MultiDiscrete, MultiBinary or Box space
+    (NaN included), naming the option, the agent (the M True entries of `sel` [B, N], in order)
+    and the value; the env would otherwise fail on it with an error that names neither."""
     if isinstance(space, spaces.Discrete):
-        bad = (act < space.start) | (act >= space.start + space.n)
+        inside = (act >= space.start) & (act < space.start + space.n)
     elif isinstance(space, spaces.MultiDiscrete):
         start = np.asarray(space.start)
-        bad = ((act < start) | (act >= start + space.nvec)).reshape(len(act), -1).any(axis=1)
+        inside = (act >= start) & (act < start + space.nvec)
     elif isinstance(space, spaces.MultiBinary):
-        bad = ((act != 0) & (act != 1)).reshape(len(act), -1).any(axis=1)
+        inside = (act == 0) | (act == 1)
     elif isinstance(space, spaces.Box):
-        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
-        flat = np.asarray(act, dtype=np.float64)
-        bad = (~np.isfinite(flat) | (flat < low) | (flat > high)).reshape(len(act), -1).any(axis=1)
+        inside = (act >= space.low) & (act <= space.high)  # False for NaN
     else:
         return
-    bad = np.asarray(bad).reshape(len(act))
-    if bad.any():
-        j = int(np.argmax(bad))
-        b, i = (int(x) for x in where[j])
-        raise ValueError(
-            f"option {option!r} returned the action {np.asarray(act[j]).tolist()!r} for agent {i} of env copy {b}, "
-            f"outside the env's action space {space}"
-        )
+    if inside.all():
+        return
+    j = int(np.argmin(inside.reshape(len(act), -1).all(axis=1)))
+    b, i = (int(x) for x in np.argwhere(sel)[j])
+    raise ValueError(
+        f"option {option!r} returned the action {np.asarray(act[j]).tolist()!r} for agent {i} of env copy {b}, "
+        f"outside the env's action space {space}"
+    )
