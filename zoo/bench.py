@@ -248,37 +248,48 @@ class _Timed:
 
 
 def bench_selector(
-    library: str | None, n_episodes: int = 2000, seed_counts: tuple[int, ...] = (1, 15)
+    library: str | None,
+    n_episodes: int = 2000,
+    seed_counts: tuple[int, ...] = (1, 15),
+    thread_counts: tuple[int, ...] = (1,),
 ) -> dict[str, dict[str, float]]:
     """Episodes per second per seed-equivalent (the thesis' learner and the coordinated
     selector, one core) for S seeds trained alone (S = 1) or as one SeedBatch, the ratio to
     S = 1, and where the time goes: env stepping, option acting (the skills' MLPs), buffer work,
-    gradient updates, and the rest (exploration, Q-values for acting, Python)."""
-    import torch
+    gradient updates, and the rest (exploration, Q-values for acting, Python); each row with
+    each of `thread_counts` torch threads (OPTIONS_RL_TORCH_THREADS, which learn() follows)."""
+    import os
 
-    torch.set_num_threads(1)
     warm_up()
     options, source = _library_or_random(library)
     out: dict[str, dict[str, float]] = {}
-    print(f"selector training, one core, {n_episodes} episodes per seed; skills: {source}")
+    print(f"selector training, {n_episodes} episodes per seed; skills: {source}; ratio: to S = 1 at 1 thread")
     print(
-        f"{'learner':<13s} {'S':>3s} {'episodes/s':>10s} {'s/seed 15k':>10s} {'ratio':>6s} {'env':>5s} "
+        f"{'learner':<13s} {'S':>3s} {'thr':>3s} {'episodes/s':>10s} {'s/seed 15k':>10s} {'ratio':>6s} {'env':>5s} "
         f"{'acting':>6s} {'buffer':>6s} {'updates':>7s} {'other':>5s}"
     )
+    before = os.environ.get("OPTIONS_RL_TORCH_THREADS")
     for name, yml in (("thesis", "selector"), ("coordinated", "selector_coordinated")):
         for n_seeds in seed_counts:
-            row = _time_selector(yml, options, n_seeds, n_episodes)
-            base = out.get(f"{name} S=1", row)["episodes_per_s"]
-            row["ratio"] = row["episodes_per_s"] / base
-            out[f"{name} S={n_seeds}"] = row
-            print(
-                f"{name:<13s} {n_seeds:>3d} {row['episodes_per_s']:>10,.0f} {row['seconds_per_15k']:>10.2f} "
-                f"{row['ratio']:>5.1f}x "
-                + " ".join(
-                    f"{100 * row[k]:>{w}.0f}%"
-                    for k, w in (("env", 4), ("acting", 5), ("buffer", 5), ("updates", 6), ("other", 4))
+            for threads in thread_counts:
+                os.environ["OPTIONS_RL_TORCH_THREADS"] = str(threads)
+                row = _time_selector(yml, options, n_seeds, n_episodes)
+                key = f"{name} S={n_seeds}" + ("" if threads == 1 else f" threads={threads}")
+                base = out.get(f"{name} S=1", row)["episodes_per_s"]
+                row["ratio"] = row["episodes_per_s"] / base
+                out[key] = row
+                print(
+                    f"{name:<13s} {n_seeds:>3d} {threads:>3d} {row['episodes_per_s']:>10,.0f} {row['seconds_per_15k']:>10.2f} "
+                    f"{row['ratio']:>5.1f}x "
+                    + " ".join(
+                        f"{100 * row[k]:>{w}.0f}%"
+                        for k, w in (("env", 4), ("acting", 5), ("buffer", 5), ("updates", 6), ("other", 4))
+                    )
                 )
-            )
+    if before is None:
+        os.environ.pop("OPTIONS_RL_TORCH_THREADS", None)
+    else:
+        os.environ["OPTIONS_RL_TORCH_THREADS"] = before
     return out
 
 
@@ -347,6 +358,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--seed-counts", default="1,15", help="selector: the numbers of seeds S trained together, comma-separated"
     )
+    parser.add_argument(
+        "--threads", default="1", help="selector: the torch thread counts of each row, comma-separated (e.g. 1,2)"
+    )
     parser.add_argument("--seconds", type=float, default=1.0, help="minimum timing per row")
     parser.add_argument("--library", default=None, help="an OptionLibrary .npz (skills, options)")
     parser.add_argument("--markdown", default=None, help="skills: also write the table as markdown to this file")
@@ -361,7 +375,8 @@ def main(argv: list[str] | None = None) -> dict:
         return bench_env_workers(args.seconds)
     counts = tuple(check_int("--seed-counts", int(c), 1, 1000) for c in args.seed_counts.split(",") if c.strip())
     if args.what == "selector":
-        return bench_selector(args.library, args.episodes, counts)
+        threads = tuple(check_int("--threads", int(t), 1, 256) for t in args.threads.split(",") if t.strip())
+        return bench_selector(args.library, args.episodes, counts, threads)
     if args.what == "ccea":
         return bench_ccea(args.episodes)
     bench_skills(args.library, markdown=args.markdown)

@@ -53,6 +53,7 @@ from options_rl.learners.files.model_files import ModelFiles
 from options_rl.learners.kept_networks import KeptNetworks
 from options_rl.learners.learner_parts import LearnerParts
 from options_rl.learners.networks.q_networks import make_q_network
+from options_rl.learners.threads import torch_threads_for_training
 from options_rl.learners.training_schedule import HORIZON_NEEDED, TrainingSchedule
 from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner
@@ -302,6 +303,10 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
                 schedules span episodes_done + total_episodes).
         Returns:
             self.
+
+        Training runs with one torch thread (the previous count restored after), unless the
+        user chose: OPTIONS_RL_TORCH_THREADS, OMP_NUM_THREADS or MKL_NUM_THREADS set, or
+        torch.set_num_threads called (options_rl.learners.threads).
         """
         if self.detached:
             raise RuntimeError(DETACHED)
@@ -312,21 +317,26 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
             hooks.init_callback(self)
             hooks.on_training_start()
         try:
-            while self.episodes_done < self.total_episodes:
-                progress_remaining, epsilon = self.schedule_point()
-                rewards = self.collect(epsilon, progress_remaining)
-                self.record_batch(rewards)
-                losses = [
-                    loss for _ in range(self.updates_due()) if (loss := self.train_step(progress_remaining)) is not None
-                ]
-                self.record_losses(losses)
-                self.log_batch(logger, rewards, epsilon)
-                if hooks is not None and hooks.on_batch_end() is False:
-                    break
+            with torch_threads_for_training():  # one torch thread unless the user chose (threads.py)
+                self._train_batches(hooks, logger)
         finally:
             if hooks is not None:
                 hooks.on_training_end()
         return self
+
+    def _train_batches(self, hooks: SelectorCallback | None, logger: Logger | None) -> None:
+        """learn()'s loop: collect a batch, take the updates due, log, and ask the callback."""
+        while self.episodes_done < self.total_episodes:
+            progress_remaining, epsilon = self.schedule_point()
+            rewards = self.collect(epsilon, progress_remaining)
+            self.record_batch(rewards)
+            losses = [
+                loss for _ in range(self.updates_due()) if (loss := self.train_step(progress_remaining)) is not None
+            ]
+            self.record_losses(losses)
+            self.log_batch(logger, rewards, epsilon)
+            if hooks is not None and hooks.on_batch_end() is False:
+                break
 
     @torch.no_grad()
     def evaluate(self, runner: BatchedOptionRunner | None = None, seed: int = 10_000) -> np.ndarray:

@@ -37,6 +37,7 @@ from options_rl.learners.data.collector import BatchRecord
 from options_rl.learners.seed_batching.seed_stacks import SeedStacks
 from options_rl.learners.seed_batching.seed_updates import SeedUpdates
 from options_rl.learners.selectors import OptionSelectors
+from options_rl.learners.threads import torch_threads_for_training
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 __all__ = ["SeedBatch"]
@@ -197,7 +198,20 @@ class SeedBatch:
 
         Returns:
             This batch.
+
+        Training runs with one torch thread unless the user chose (as OptionSelectors.learn).
         """
+        with torch_threads_for_training():
+            return self._learn(total_episodes, callbacks, loggers, reset_num_episodes)
+
+    def _learn(
+        self,
+        total_episodes: int,
+        callbacks: Sequence[SelectorCallback | Callable[[OptionSelectors], Any] | None] | None,
+        loggers: Sequence[Logger | None] | None,
+        reset_num_episodes: bool,
+    ) -> SeedBatch:
+        """learn() with the threads set."""
         n_seeds = self.n_seeds
         hooks = [as_callback(c) for c in (callbacks or [None] * n_seeds)]
         logs = list(loggers or [None] * n_seeds)
