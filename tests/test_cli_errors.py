@@ -155,3 +155,23 @@ def test_a_horizon_the_env_does_not_give_is_taken_from_the_command_line(tmp_path
     assert (run / "model.zip").is_file()
     config = yaml.safe_load((run / "config.yml").read_text())
     assert config.get("horizon", config.get("hyperparams", {}).get("horizon")) == 8, config
+
+
+def test_train_selector_takes_a_preset_by_name(library, tmp_path):
+    import yaml
+
+    from options_rl.zoo import train
+    from options_rl.zoo.runs.hyperparams import load_hyperparams
+    from tests.helpers import TINY
+
+    [run] = train.main(
+        ["selector", "--skills", str(library), "-f", str(tmp_path), "--algo", "selector_coordinated", *TINY]
+    )
+    config = yaml.safe_load((run / "config.yml").read_text())
+    preset = load_hyperparams("selector_coordinated", "MultiRover-v0")  # from the installed package
+    assert config["method"] == "selector_coordinated"
+    assert config["hyperparams"]["selector"]["mixer"] == preset["selector"]["mixer"] == "qmix"
+    with pytest.raises(ValueError, match="give one of them"):
+        train.main(["selector", "--skills", str(library), "--algo", "selector", "--hyperparams", "x.yml"])
+    with pytest.raises(SystemExit):  # argparse: not a preset
+        train.main(["selector", "--skills", str(library), "--algo", "no_such_preset"])

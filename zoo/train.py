@@ -109,6 +109,10 @@ def train_domain_skills(args: argparse.Namespace, env_id: str) -> Path:
     return run_dir
 
 
+# The selector presets installed with the package (options_rl/zoo/hyperparams/<name>.yml).
+SELECTOR_PRESETS = ("selector", "selector_coordinated")
+
+
 def resume_selector_command(args: argparse.Namespace) -> list[Path]:
     from options_rl.zoo.runs.loading import read_run_config
     from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, changed_settings
@@ -168,7 +172,12 @@ def resume_selector_command(args: argparse.Namespace) -> list[Path]:
 
 def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any]:
     """The yml entry of the env id, with --set, --n-episodes, --horizon and --env-kwargs applied."""
-    hp_dict = apply_overrides(load_hyperparams("selector", env_id, args.hyperparams), args.set)
+    if args.hyperparams is not None and args.algo is not None:
+        raise ValueError(f"--algo {args.algo} and --hyperparams {args.hyperparams}: give one of them")
+    algo = args.algo or "selector"
+    if args.hyperparams is None and algo not in SELECTOR_PRESETS:
+        raise ValueError(f"--algo {algo!r}: not one of the installed presets {sorted(SELECTOR_PRESETS)}")
+    hp_dict = apply_overrides(load_hyperparams(algo, env_id, args.hyperparams), args.set)
     if args.n_episodes is not None:
         hp_dict["n_episodes"] = args.n_episodes
     if args.horizon is not None:
@@ -195,7 +204,7 @@ def train_selector_command(args: argparse.Namespace) -> list[Path]:
     check_horizon(spec, library, hp)
     seeds = [check_int("seed", s, 0, MAX_SEED - 1) for s in resolve_seeds(args, [args.seed])]  # before any folder
     skills = resolve_skills(args.skills)
-    method = args.method or (Path(args.hyperparams).stem if args.hyperparams is not None else "selector")
+    method = args.method or (Path(args.hyperparams).stem if args.hyperparams is not None else args.algo or "selector")
     if not method.replace("_", "").replace("-", "").isalnum():
         raise ValueError(f"--method {method!r}: a name of letters, digits, '_' and '-' (it names the runs in reports)")
     device = check_device(args.device)
@@ -355,7 +364,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="subprocesses that step a PettingZoo env's copies (same results; the yml's `env_workers`)",
     )
     selector.add_argument(
-        "--hyperparams", type=Path, default=None, help="yaml file (default zoo/hyperparams/selector.yml)"
+        "--algo",
+        default=None,
+        choices=sorted(SELECTOR_PRESETS),
+        help="a preset installed with the package: selector (the thesis' settings, the default) or "
+        "selector_coordinated (the coordinated selector); it names the runs unless --method does",
+    )
+    selector.add_argument(
+        "--hyperparams", type=Path, default=None, help="a yaml file of your own instead of --algo's preset"
     )
     selector.add_argument(
         "--method", default=None, help="the runs' name in reports (default: the yml's file name, or selector)"
