@@ -25,6 +25,7 @@ from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig, parallel_
 from options_rl.envs.multi_rover.kernels import warm_up  # noqa: E402
 from options_rl.options.dense import flat_parameters, mlp_forward  # noqa: E402
 from options_rl.validation import check_int  # noqa: E402
+from options_rl.zoo.runs.trust import TrustedEnv  # noqa: E402
 
 
 def _rate(run: Callable[[], int], min_seconds: float) -> float:
@@ -361,6 +362,15 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--threads", default="1", help="selector: the torch thread counts of each row, comma-separated (e.g. 1,2)"
     )
+    parser.add_argument(
+        "--env",
+        default=None,
+        action=TrustedEnv,
+        help="env-workers: the env to step (a PettingZoo registry id or 'module:factory'; default mpe2's simple_spread_v3)",
+    )
+    parser.add_argument(
+        "--env-kwargs", nargs="*", default=[], metavar="KEY:VALUE", help="env-workers: the env's kwargs"
+    )
     parser.add_argument("--seconds", type=float, default=1.0, help="minimum timing per row")
     parser.add_argument("--library", default=None, help="an OptionLibrary .npz (skills, options)")
     parser.add_argument("--markdown", default=None, help="skills: also write the table as markdown to this file")
@@ -371,8 +381,15 @@ def main(argv: list[str] | None = None) -> dict:
         return bench_options(args.seconds, args.library)
     if args.what == "env-workers":
         from options_rl.zoo.benchmarks.env_workers import bench_env_workers
+        from options_rl.zoo.domains.registry import EnvSpec, parse_env_kwargs
 
-        return bench_env_workers(args.seconds)
+        if args.env is None:
+            return bench_env_workers(args.seconds)
+        spec = EnvSpec(args.env, parse_env_kwargs(args.env_kwargs))
+        if spec.is_native:
+            raise ValueError(f"--env {args.env}: a native batched core, not stepped copy by copy (see bench env)")
+        print(f"env {args.env} {spec.env_kwargs}" if spec.env_kwargs else f"env {args.env}")
+        return bench_env_workers(args.seconds, make_env=spec.make_parallel)
     counts = tuple(check_int("--seed-counts", int(c), 1, 1000) for c in args.seed_counts.split(",") if c.strip())
     if args.what == "selector":
         threads = tuple(check_int("--threads", int(t), 1, 256) for t in args.threads.split(",") if t.strip())

@@ -8,6 +8,7 @@ from options_rl.wrappers.decision_points import DecisionPoint, ObservationChange
 from options_rl.wrappers.option_wrapper import OptionWrapper
 from options_rl.wrappers.parallel_option_wrapper import ParallelOptionWrapper
 from options_rl.wrappers.protocol import BatchedMultiAgentEnv
+from options_rl.wrappers.tuple_parallel_env import TupleParallelEnv
 from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 __all__ = [
@@ -20,6 +21,7 @@ __all__ = [
     "ObservationChanged",
     "OptionWrapper",
     "ParallelOptionWrapper",
+    "TupleParallelEnv",
     "VectorParallelEnv",
     "group_options",
 ]

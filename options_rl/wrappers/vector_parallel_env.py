@@ -77,7 +77,9 @@ class VectorParallelEnv:
         self.action_space = self.groups.action_space
         self.obs_dim = self.groups.obs_dim
         self.horizon = horizon if horizon is not None else find_horizon(first)
-        if callable(getattr(first, "state", None)) and getattr(first, "state_space", None) is not None:
+        # a global state where the env gives one (PettingZoo's base class has a state() that raises)
+        self._has_state = callable(getattr(first, "state", None)) and getattr(first, "state_space", None) is not None
+        if self._has_state:
             self.state_space = first.state_space
         self.autoreset = autoreset
         self.alive = np.zeros((self.n_envs, self.n_agents), dtype=bool)
@@ -174,7 +176,7 @@ class VectorParallelEnv:
                 terminated[b] = not truncated[b]
                 final_obs[b] = obs[b]
                 if self.autoreset and not masked:
-                    if callable(getattr(env, "state", None)):
+                    if self._has_state:
                         final_states[b] = np.asarray(env.state(), dtype=np.float32).reshape(-1)
                     obs[b] = self._reset_one(b, None, None)
         info = {

@@ -1,7 +1,8 @@
 """Env-steps per second of a PettingZoo env's copies stepped in this process
 (VectorParallelEnv) and by subprocess workers (AsyncVectorParallelEnv), for `options-rl bench
-env-workers`: by default mpe2's simple_spread_v3 (the particle domain), 50 copies, random
-actions, auto-resets included."""
+env-workers [--env ID --env-kwargs K:V ...]`: by default mpe2's simple_spread_v3 (the particle
+domain); any env the zoo runs (`--env`, as `train selector` takes it), such as BusyEnv, a
+documented env whose steps take a set CPU time; 50 copies, random actions, auto-resets included."""
 
 from __future__ import annotations
 
@@ -11,6 +12,10 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from options_rl.registry import register_env_factory
 
 
 def particle_env() -> Any:
@@ -20,15 +25,70 @@ def particle_env() -> Any:
     return simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=False)
 
 
-def env_steps_per_second(env: Any, n_actions: int, min_seconds: float, seed: int = 0) -> float:
+class BusyEnv(ParallelEnv):
+    """A documented slow env for the workers' bench: 2 agents, Discrete(3) actions, episodes of
+    `max_cycles` steps, and each step busy for `ms` milliseconds of CPU (as a simulator would be:
+    a sleep would free the core and flatter the workers)."""
+
+    metadata = {"name": "busy_env_v0", "render_modes": []}
+
+    def __init__(self, ms: float = 2.0, max_cycles: int = 25) -> None:
+        if not ms >= 0:
+            raise ValueError(f"ms={ms!r}: the CPU time of a step must be >= 0 milliseconds")
+        self.ms, self.max_cycles = float(ms), int(max_cycles)
+        self.possible_agents = ["agent_0", "agent_1"]
+        self.agents: list[str] = []
+        self.t = 0
+        self._observation_space = spaces.Box(0.0, 1.0, (2,), np.float32)
+        self._action_space = spaces.Discrete(3)
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._observation_space
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._action_space
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        self.agents, self.t = list(self.possible_agents), 0
+        return {a: np.zeros(2, np.float32) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        end = time.perf_counter() + self.ms / 1e3
+        while time.perf_counter() < end:
+            pass
+        self.t += 1
+        done = self.t >= self.max_cycles
+        obs = {a: np.array([self.t / self.max_cycles, float(actions[a]) / 2], np.float32) for a in self.agents}
+        out = (obs, dict.fromkeys(self.agents, 0.0), dict.fromkeys(self.agents, False))
+        truncs, infos = dict.fromkeys(self.agents, done), {a: {} for a in self.agents}
+        if done:
+            self.agents = []
+        return (*out, truncs, infos)
+
+
+@register_env_factory
+def busy_env(ms: float = 2.0, max_cycles: int = 25) -> BusyEnv:
+    """`options-rl bench env-workers --env options_rl.zoo.benchmarks.env_workers:busy_env --env-kwargs ms:2`."""
+    return BusyEnv(ms, max_cycles)
+
+
+def random_actions(env: Any, rng: np.random.Generator) -> np.ndarray:
+    """[B, N, ...] random actions of the env's (group) action space."""
+    space = env.action_space
+    shape = (env.n_envs, env.n_agents)
+    if isinstance(space, spaces.Discrete):
+        return space.start + rng.integers(0, space.n, shape)
+    return np.stack([np.stack([space.sample() for _ in range(shape[1])]) for _ in range(shape[0])])
+
+
+def env_steps_per_second(env: Any, min_seconds: float, seed: int = 0) -> float:
     """Copies stepped per second (B per call) over at least `min_seconds`, after a warm-up step."""
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    shape = (env.n_envs, env.n_agents)
-    env.step(rng.integers(0, n_actions, shape))
+    env.step(random_actions(env, rng))
     steps, start = 0, time.perf_counter()
     while (elapsed := time.perf_counter() - start) < min_seconds:
-        env.step(rng.integers(0, n_actions, shape))
+        env.step(random_actions(env, rng))
         steps += env.n_envs
     return steps / elapsed
 
@@ -48,12 +108,11 @@ def bench_env_workers(
         envs[f"{k} worker{'s' if k > 1 else ''}"] = AsyncVectorParallelEnv([make_env] * n_envs, n_workers=k)
     for k in sorted({2, cores} - {1}):  # block 0 stepped by this process, the rest by k - 1 workers
         envs[f"{k} blocks, 1 here"] = AsyncVectorParallelEnv([make_env] * n_envs, n_workers=k, parent_block=True)
-    n_actions = int(envs["in this process"].action_space.n)
     try:
         samples: dict[str, list[float]] = {name: [] for name in envs}
         for _ in range(rounds):
             for name, env in envs.items():
-                samples[name].append(env_steps_per_second(env, n_actions, min_seconds))
+                samples[name].append(env_steps_per_second(env, min_seconds))
     finally:
         for env in envs.values():
             env.close()
