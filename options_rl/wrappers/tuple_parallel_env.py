@@ -77,9 +77,10 @@ class TupleParallelEnv(ParallelEnv):
         self.render_mode = getattr(env, "render_mode", None)
         self._last_obs: tuple[Any, ...] | None = None
         self._steps = 0
-        if all(isinstance(s, spaces.Box) for s in obs_space.spaces):
-            low = np.concatenate([np.asarray(s.low, np.float32).ravel() for s in obs_space.spaces])
-            high = np.concatenate([np.asarray(s.high, np.float32).ravel() for s in obs_space.spaces])
+        boxes = [s for s in obs_space.spaces if isinstance(s, spaces.Box)]
+        if len(boxes) == len(obs_space.spaces):
+            low = np.concatenate([np.asarray(s.low, np.float32).ravel() for s in boxes])
+            high = np.concatenate([np.asarray(s.high, np.float32).ravel() for s in boxes])
             self.state_space = spaces.Box(low, high, dtype=np.float32)
 
     def observation_space(self, agent: str) -> spaces.Space:

@@ -60,7 +60,8 @@ class BusyEnv(ParallelEnv):
         done = self.t >= self.max_cycles
         obs = {a: np.array([self.t / self.max_cycles, float(actions[a]) / 2], np.float32) for a in self.agents}
         out = (obs, dict.fromkeys(self.agents, 0.0), dict.fromkeys(self.agents, False))
-        truncs, infos = dict.fromkeys(self.agents, done), {a: {} for a in self.agents}
+        truncs = dict.fromkeys(self.agents, done)
+        infos: dict[str, dict[str, Any]] = {a: {} for a in self.agents}
         if done:
             self.agents = []
         return (*out, truncs, infos)
