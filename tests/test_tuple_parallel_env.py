@@ -104,7 +104,9 @@ def test_the_busy_env_passes_the_api_test_and_benches_through_the_zoo(capsys):
             "ms:0.1",
             "--seconds",
             "0.05",
+            "--training",
         ]
     )
-    assert set(rates) >= {"in this process", "2 workers"} and all(r > 0 for r in rates.values())
+    assert set(rates) >= {"in this process", "2 workers", "training selectors"}
+    assert all(r > 0 for r in rates.values())
     assert "busy_env" in capsys.readouterr().out

@@ -371,6 +371,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument(
         "--env-kwargs", nargs="*", default=[], metavar="KEY:VALUE", help="env-workers: the env's kwargs"
     )
+    parser.add_argument(
+        "--training",
+        action="store_true",
+        help="env-workers: also the env steps per second while training selectors in this process (Discrete envs)",
+    )
     parser.add_argument("--seconds", type=float, default=1.0, help="minimum timing per row")
     parser.add_argument("--library", default=None, help="an OptionLibrary .npz (skills, options)")
     parser.add_argument("--markdown", default=None, help="skills: also write the table as markdown to this file")
@@ -384,12 +389,12 @@ def main(argv: list[str] | None = None) -> dict:
         from options_rl.zoo.domains.registry import EnvSpec, parse_env_kwargs
 
         if args.env is None:
-            return bench_env_workers(args.seconds)
+            return bench_env_workers(args.seconds, training=args.training)
         spec = EnvSpec(args.env, parse_env_kwargs(args.env_kwargs))
         if spec.is_native:
             raise ValueError(f"--env {args.env}: a native batched core, not stepped copy by copy (see bench env)")
         print(f"env {args.env} {spec.env_kwargs}" if spec.env_kwargs else f"env {args.env}")
-        return bench_env_workers(args.seconds, make_env=spec.make_parallel)
+        return bench_env_workers(args.seconds, make_env=spec.make_parallel, training=args.training)
     counts = tuple(check_int("--seed-counts", int(c), 1, 1000) for c in args.seed_counts.split(",") if c.strip())
     if args.what == "selector":
         threads = tuple(check_int("--threads", int(t), 1, 256) for t in args.threads.split(",") if t.strip())

@@ -95,12 +95,17 @@ def env_steps_per_second(env: Any, min_seconds: float, seed: int = 0) -> float:
 
 
 def bench_env_workers(
-    min_seconds: float, n_envs: int = 50, make_env: Callable[[], Any] = particle_env, rounds: int = 3
+    min_seconds: float,
+    n_envs: int = 50,
+    make_env: Callable[[], Any] = particle_env,
+    rounds: int = 3,
+    training: bool = False,
 ) -> dict[str, float]:
     """Rows: in this process, then 1, 2 and every core's workers, and 2 and every core's blocks with
     one stepped in this process (parent_block), measured in turn `rounds` times
     (each row's median is printed: a shared machine's load moves between rounds); env-steps/s
-    and the speed-up over this process."""
+    and the speed-up over this process; with `training`, the env steps per second of selector
+    training in this process (training_env_steps_per_second) beside them."""
     from options_rl.wrappers import AsyncVectorParallelEnv, VectorParallelEnv
 
     cores = os.cpu_count() or 1
@@ -127,4 +132,42 @@ def bench_env_workers(
     for name, rate in rates.items():
         each = ", ".join(f"{v:,.0f}" for v in samples[name])
         print(f"{name:<20s} {rate:>12,.0f} {rate / base:>13.2f}x   ({each})")
+    if training:
+        rates["training selectors"] = rate = training_env_steps_per_second(make_env, n_envs, min_seconds * rounds)
+        print(
+            f"{'training selectors':<20s} {rate:>12,.0f} {rate / base:>13.2f}x   "
+            "(in this process: VDN over 'hold action k for 5 steps' options, env steps inside episodes)"
+        )
     return rates
+
+
+def hold(action: int) -> Callable[[np.ndarray], np.ndarray]:
+    """A policy that plays `action` for every agent (batched over [M, D] observations)."""
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return np.full(np.shape(obs)[:-1], action, dtype=np.int64)
+
+    policy.batched = True  # type: ignore[attr-defined]
+    return policy
+
+
+def training_env_steps_per_second(make_env: Callable[[], Any], n_envs: int, min_seconds: float) -> float:
+    """Env steps (inside episodes) per second of selector training in this process, over options
+    that each hold one of a Discrete action space's actions for 5 steps: what the learner's
+    work leaves of the env's own rate."""
+    from options_rl.learners import OptionSelectors, SelectorConfig
+    from options_rl.options import Option
+
+    space = make_env().action_space(make_env().possible_agents[0])
+    if not isinstance(space, spaces.Discrete):
+        raise ValueError(f"the training row needs a Discrete action space, the env has {space}")
+    options = [Option(hold(space.start + k), name=f"hold_{k}", max_steps=5) for k in range(space.n)]
+    config = SelectorConfig(
+        mixer="vdn", n_parallel_episodes=n_envs, learning_starts=n_envs, batch_size=64, bootstrap_truncation=False
+    )
+    model = OptionSelectors(make_env, options, config, seed=0)
+    model.learn(n_envs)  # warm-up: the first batch and its updates
+    steps, start = model.env_steps_done, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < min_seconds:
+        model.learn(n_envs, reset_num_episodes=False)
+    return (model.env_steps_done - steps) / elapsed
