@@ -83,13 +83,20 @@ def test_an_env_that_raises_names_its_worker_and_keeps_its_traceback():
         AsyncVectorParallelEnv([FACTORY, LineWorld], n_workers=2)
 
 
-def test_zoo_training_with_env_workers_equals_training_without(tmp_path):
+@pytest.mark.parametrize("measured", ["blocks", "in this process"])
+def test_zoo_training_with_env_workers_equals_training_without(tmp_path, monkeypatch, measured):
+    # --env-workers measures which stepping is faster for the env (once per process); both
+    # choices give the training without workers
     import yaml
     from gymnasium import spaces
 
     from options_rl.options import OptionLibrary
     from options_rl.zoo import train
+    from options_rl.zoo.domains import registry
     from tests.test_library_kinds import OBS
+
+    monkeypatch.setattr(registry, "_STEPPING_CHOICE", {})
+    monkeypatch.setattr(registry.EnvSpec, "_measure_stepping", lambda self, n, k: measured)
 
     lib = OptionLibrary(line_options(), observation_space=OBS, action_space=spaces.Discrete(3)).save(tmp_path / "l.npz")
     env = "tests.tiny_parallel_envs:line_world"
@@ -116,3 +123,18 @@ def test_zoo_training_with_env_workers_equals_training_without(tmp_path):
         from options_rl.zoo.domains.registry import EnvSpec
 
         EnvSpec("MultiRover-v0").make_batched(4, 2)
+
+
+def test_env_workers_measure_both_steppings_once_and_say_which(capsys, monkeypatch):
+    from options_rl.zoo.domains import registry
+
+    monkeypatch.setattr(registry, "_STEPPING_CHOICE", {})
+    spec = registry.EnvSpec("tests.tiny_parallel_envs:line_world")
+    first = spec.make_batched(4, 2)
+    said = capsys.readouterr().out
+    assert "env workers: tests.tiny_parallel_envs:line_world steps" in said and "in 2 blocks (one here, 1 in" in said
+    second = spec.make_batched(4, 2)  # measured once: nothing said again
+    assert capsys.readouterr().out == "" and type(first) is type(second)
+    for env in (first, second):
+        if isinstance(env, AsyncVectorParallelEnv):
+            env.close()

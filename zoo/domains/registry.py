@@ -44,6 +44,8 @@ DOMAIN_HOOKS = {
 NATIVE_CORES = {"MultiRover-v0"}  # env ids whose hooks step all copies in one batched core
 ENTRY_POINT_GROUP = "options_rl.domains"
 _REGISTERED: dict[str, Any] = {}
+# (env id, kwargs, workers) -> how its copies step fastest, measured once per process (EnvSpec.make_batched)
+_STEPPING_CHOICE: dict[tuple[str, str, int], str] = {}
 # env id -> the zoo function that builds its skill library (`options-rl train skills --env ID`)
 SKILL_BUILDERS = {
     "mpe2.simple_spread_v3:parallel_env": "options_rl.zoo.domains.particle_skills:build_skills",
@@ -208,7 +210,9 @@ class EnvSpec:
 
     def make_batched(self, n_envs: int, workers: int = 1) -> Any:
         """n_envs copies as one batched env: the domain's own batched form, or (workers > 1, for
-        a PettingZoo env stepped copy by copy) an AsyncVectorParallelEnv over that many subprocesses."""
+        a PettingZoo env stepped copy by copy) whichever of stepping them in this process and
+        stepping them in `workers` blocks (one here, the others in subprocesses) measures faster
+        for this env (measured once per process, and said; both give the same results)."""
         if workers <= 1:
             return self.hooks.make_batched(self, n_envs)
         if self.is_native:
@@ -216,7 +220,36 @@ class EnvSpec:
                 f"env_workers={workers}: {self.env_id} steps its copies in one native batched core; "
                 "env workers are for PettingZoo envs stepped one by one"
             )
-        return AsyncVectorParallelEnv([self.make_parallel] * n_envs, n_workers=min(workers, n_envs))
+        workers = min(workers, n_envs)
+        key = (self.env_id, repr(sorted(self.env_kwargs.items())), workers)
+        if key not in _STEPPING_CHOICE:
+            _STEPPING_CHOICE[key] = self._measure_stepping(n_envs, workers)
+        if _STEPPING_CHOICE[key] == "in this process":
+            return self.hooks.make_batched(self, n_envs)
+        return AsyncVectorParallelEnv([self.make_parallel] * n_envs, n_workers=workers, parent_block=True)
+
+    def _measure_stepping(self, n_envs: int, workers: int, seconds: float = 0.5) -> str:
+        """'in this process' or 'blocks': which steps this env's copies faster (random actions,
+        `seconds` each), printed with both rates. Of the workers' layouts, the one with a block
+        stepped here measured fastest on every env benched (docs/benchmarks.md)."""
+        from options_rl.zoo.benchmarks.env_workers import env_steps_per_second
+
+        here = VectorParallelEnv([self.make_parallel] * n_envs)
+        blocks = AsyncVectorParallelEnv([self.make_parallel] * n_envs, n_workers=workers, parent_block=True)
+        try:
+            rates = {
+                "in this process": env_steps_per_second(here, seconds),
+                "blocks": env_steps_per_second(blocks, seconds),
+            }
+        finally:
+            blocks.close()
+        choice = max(rates, key=lambda name: rates[name])
+        print(
+            f"env workers: {self.env_id} steps {rates['in this process']:,.0f} copies/s in this process, "
+            f"{rates['blocks']:,.0f} in {workers} blocks (one here, {workers - 1} in subprocesses): "
+            + ("stepping them in this process" if choice == "in this process" else f"using the {workers} blocks")
+        )
+        return choice
 
     def sync_event(self) -> SyncEvent | None:
         """In termination mode, every agent of an env chooses again when these observation entries change."""
