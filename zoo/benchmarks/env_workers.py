@@ -133,10 +133,12 @@ def bench_env_workers(
         each = ", ".join(f"{v:,.0f}" for v in samples[name])
         print(f"{name:<20s} {rate:>12,.0f} {rate / base:>13.2f}x   ({each})")
     if training:
-        rates["training selectors"] = rate = training_env_steps_per_second(make_env, n_envs, min_seconds * rounds)
+        rate, inside = training_env_steps_per_second(make_env, n_envs, min_seconds * rounds)
+        rates["training selectors"], rates["share of steps inside episodes"] = rate, inside
         print(
             f"{'training selectors':<20s} {rate:>12,.0f} {rate / base:>13.2f}x   "
-            "(in this process: VDN over 'hold action k for 5 steps' options, env steps inside episodes)"
+            f"(in this process: VDN over 'hold action k for 5 steps' options; {100 * inside:.1f}% of the "
+            "copies' steps inside episodes)"
         )
     return rates
 
@@ -151,10 +153,11 @@ def hold(action: int) -> Callable[[np.ndarray], np.ndarray]:
     return policy
 
 
-def training_env_steps_per_second(make_env: Callable[[], Any], n_envs: int, min_seconds: float) -> float:
-    """Env steps (inside episodes) per second of selector training in this process, over options
-    that each hold one of a Discrete action space's actions for 5 steps: what the learner's
-    work leaves of the env's own rate."""
+def training_env_steps_per_second(make_env: Callable[[], Any], n_envs: int, min_seconds: float) -> tuple[float, float]:
+    """(env steps inside episodes per second, their share of every copy's steps) of selector
+    training in this process, over options that each hold one of a Discrete action space's
+    actions for 5 steps: what the learner's work leaves of the env's own rate, and how many of
+    the steps taken belong to an episode."""
     from options_rl.learners import OptionSelectors, SelectorConfig
     from options_rl.options import Option
 
@@ -170,4 +173,4 @@ def training_env_steps_per_second(make_env: Callable[[], Any], n_envs: int, min_
     steps, start = model.env_steps_done, time.perf_counter()
     while (elapsed := time.perf_counter() - start) < min_seconds:
         model.learn(n_envs, reset_num_episodes=False)
-    return (model.env_steps_done - steps) / elapsed
+    return (model.env_steps_done - steps) / elapsed, model.runner.env_steps / model.runner.env.copies_stepped
