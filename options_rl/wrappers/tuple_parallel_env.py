@@ -84,14 +84,25 @@ class TupleParallelEnv(ParallelEnv):
             self.state_space = spaces.Box(low, high, dtype=np.float32)
 
     def observation_space(self, agent: str) -> spaces.Space:
+        """The agent's entry of the env's Tuple observation space."""
         return self._observation_spaces[agent]
 
     def action_space(self, agent: str) -> spaces.Space:
+        """The agent's entry of the env's Tuple action space."""
         return self._action_spaces[agent]
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+        """Reset the env.
+
+        Args:
+            seed: the env's reset seed (None: unseeded).
+            options: the env's own reset options.
+
+        Returns:
+            ({agent: observation}, {agent: the env's info}).
+        """
         obs, info = self.env.reset(seed=seed, options=options)
         self.agents = list(self.possible_agents)
         self._steps = 0
@@ -99,6 +110,8 @@ class TupleParallelEnv(ParallelEnv):
         return self._per_agent(obs), {a: dict(info) if isinstance(info, dict) else {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """One step with every agent's action ({agent: action}); returns PettingZoo's (observations,
+        rewards, terminations, truncations, infos), the step limit as truncation."""
         if not self.agents:
             raise RuntimeError("TupleParallelEnv.step: the episode is over; call reset()")
         missing = [a for a in self.agents if a not in actions]
@@ -131,9 +144,11 @@ class TupleParallelEnv(ParallelEnv):
         return np.concatenate([np.asarray(o, np.float32).ravel() for o in self._last_obs])
 
     def render(self) -> Any:
+        """The env's render."""
         return self.env.render()
 
     def close(self) -> None:
+        """Close the env."""
         self.env.close()
 
     def _per_agent(self, obs: Any) -> dict[str, Any]:
