@@ -78,3 +78,19 @@ QMIX_ABOVE_MEDIAN = {
     "committed_exploration": 0.6,
     "above_median_replay": 0.25,
 }
+
+
+def child_processes(pid: int) -> list[int]:
+    """The live processes whose parent is `pid` (Linux's /proc)."""
+    import os
+
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:  # the process ended meanwhile
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(entry))
+    return out

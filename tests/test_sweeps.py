@@ -15,7 +15,7 @@ import pytest
 from options_rl.zoo.sweeps.jobs import JobRunner
 from options_rl.zoo.training.selector_jobs import selector_job
 from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
-from tests.helpers import TINY, same_models
+from tests.helpers import TINY, child_processes, same_models
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -74,20 +74,6 @@ def _wait_for(path_glob: str, root: Path, proc: subprocess.Popen) -> Path:
 LONG = ["--n-episodes", "300", *TINY[2:]]
 
 
-def _children(pid: int) -> list[int]:
-    """The processes whose parent is `pid` (Linux's /proc)."""
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid:
-                out.append(int(entry))
-    return out
-
-
 @pytest.mark.slow
 def test_a_killed_worker_is_retried_from_its_checkpoint_and_the_sweep_ends_as_an_uninterrupted_one(library, tmp_path):
     straight = _sweep(
@@ -133,7 +119,7 @@ def test_a_sigterm_while_the_workers_boot_is_a_clean_stop_that_resumes(library, 
     # traceback each), read as workers that died ("retried after a worker died") and used up retries.
     args = ["options_rl.zoo.train", "selector", "--skills", str(library), "--seeds", "0-1", *LONG]
     proc = _sweep([*args, "-f", str(tmp_path)])
-    while len(_children(proc.pid)) < 2:  # the spawned workers exist, still importing (seconds)
+    while len(child_processes(proc.pid)) < 2:  # the spawned workers exist, still importing (seconds)
         assert proc.poll() is None, proc.communicate()
         time.sleep(0.005)
     proc.send_signal(signal.SIGTERM)

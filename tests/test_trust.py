@@ -22,6 +22,7 @@ from options_rl.common_io import META_KEY, save_npz_with_meta
 from options_rl.options import OptionLibrary, UntrustedCodeError
 from options_rl.registry import ENV_FACTORY, JOB, SCRIPTED, is_registered, register_scripted, registered_paths
 from options_rl.zoo.runs.trust import ENV_FACTORY_VARIABLE, TRUST_VARIABLE
+from tests.helpers import child_processes
 from tests.tiny_parallel_envs import line_options
 
 OBS = spaces.Box(0.0, 1.0, (2,), np.float32)
@@ -63,15 +64,7 @@ def hostile_kwargs(victim: Path) -> dict:
 
 def children() -> int:
     """How many processes this one has started that are still alive."""
-    me, count = os.getpid(), 0
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                fields = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            count += int(fields[1]) == me
-    return count
+    return len(child_processes(os.getpid()))
 
 
 def snapshot(folder: Path) -> dict[str, tuple[int, int]]:
