@@ -15,8 +15,10 @@ Decision modes (defaults and the semi-MDP's definition: decision_points.py)
   agent needs a decision; the choices of agents that do not need one are ignored.
 - "fixed" (the thesis): every agent chooses together every `period` primitive steps.
 An episode's end ends every option of that env. Envs end on their own: a batch is B
-episodes, one per env; an env whose episode ended is left alone (its further steps, e.g.
-after an adapter's auto-reset, are ignored) until every env's episode has ended. An agent
+episodes, one per env; an env whose episode ended is left alone until every env's episode has
+ended: not stepped where the env steps some copies only (`steps_active_only`, as
+VectorParallelEnv), its further steps ignored elsewhere. Rewards and observations are checked
+finite, actions in the env's space (env_checks.py). An agent
 that leaves its episode early (the env's `alive` mask) ends its option there and decides no
 more. Primitive actions follow the env's action space (Box of any dtype, Discrete,
 MultiDiscrete); `terminated` and `truncated` stay apart, per env and per agent.
@@ -34,7 +36,6 @@ import numpy as np
 from gymnasium import spaces
 
 from options_rl.options import Option
-from options_rl.validation import EnvOutputError
 from options_rl.wrappers.agent_groups import check_group_options
 from options_rl.wrappers.decision_points import (
     DEFAULT_DECISION_MODE,
@@ -43,6 +44,7 @@ from options_rl.wrappers.decision_points import (
     DecisionPoint,
     SyncEvent,
 )
+from options_rl.wrappers.env_checks import check_finite_env_output
 from options_rl.wrappers.protocol import (
     agent_observation_space,
     env_has_state,
@@ -98,11 +100,15 @@ class BatchedOptionRunner:
         self.truncated = np.zeros(env.n_envs, dtype=bool)
         self.episode_return = np.zeros(env.n_envs)
         self.episode_steps = np.zeros(env.n_envs, dtype=np.int64)  # primitive steps of each copy's episode
-        # primitive steps taken inside episodes, over every copy and every reset (a run's env steps)
-        self.env_steps = 0
+        self._steps_of_past_batches = 0  # episode_steps summed at every reset
         self.action_space: spaces.Space | None = getattr(env, "action_space", None)
         if callable(self.action_space):  # PettingZoo style: action_space(agent)
             self.action_space = None
+
+    @property
+    def env_steps(self) -> int:
+        """Primitive steps taken inside episodes, over every copy and every reset (a run's env steps)."""
+        return self._steps_of_past_batches + int(self.episode_steps.sum())
 
     @property
     def obs(self) -> np.ndarray:
@@ -212,6 +218,7 @@ class BatchedOptionRunner:
         self.terminated[...] = False
         self.truncated[...] = False
         self.episode_return[...] = 0.0
+        self._steps_of_past_batches += int(self.episode_steps.sum())
         self.episode_steps[...] = 0
         check_finite_env_output(self._obs, None, self.episode_steps, np.ones(self.env.n_envs, dtype=bool))
         zeros = np.zeros(self.current.shape)
@@ -257,7 +264,6 @@ class BatchedOptionRunner:
                 obs, reward, terminated, truncated, info = self.env.step(actions, active=seg.active)
             else:
                 obs, reward, terminated, truncated, info = self.env.step(actions)
-            self.env_steps += int(seg.active.sum())
             seg.obs = np.asarray(obs)
             seg.steps += 1
             reward = np.asarray(reward, dtype=np.float64)
@@ -411,26 +417,3 @@ class _Segment:
     def add_team_reward(self, team_reward: np.ndarray, gamma: float) -> None:
         self.team_return += self.team_discount * team_reward
         self.team_discount *= gamma
-
-
-def check_finite_env_output(
-    obs: np.ndarray, reward: np.ndarray | None, episode_steps: np.ndarray, active: np.ndarray
-) -> None:
-    """Refuse a NaN or infinite reward [B, N] or observation [B, N, ...] of a running env copy
-    (`active` [B]), naming the copy, the agent and the step of its episode (`episode_steps` [B]):
-    left alone it would reach the Q-targets and read as a diverged training."""
-    checked = [("observation", obs)] if obs.dtype.kind == "f" else []
-    if reward is not None:
-        checked.insert(0, ("reward", reward))
-    # a finite sum means every entry is finite (one pass, no temporary); a NaN, an inf or an
-    # overflow of the sum takes the exact look below
-    if all(np.isfinite(values.sum()) for _, values in checked):
-        return
-    for what, values in checked:
-        bad = ~np.isfinite(values.reshape(values.shape[0], values.shape[1], -1)).all(axis=2) & active[:, None]
-        if bad.any():
-            b, i = (int(x) for x in np.argwhere(bad)[0])
-            raise EnvOutputError(
-                f"the env returned a non-finite {what} {np.asarray(values[b, i]).tolist()!r} for agent {i} of "
-                f"env copy {b} at step {int(episode_steps[b])} of its episode (the env's own output, before any learning)"
-            )

@@ -18,6 +18,7 @@ from gymnasium import spaces
 from options_rl.options import Option
 from options_rl.options.option import ThresholdTable
 from options_rl.wrappers.decision_points import DECISION_MODES, TERMINATION_TRIGGERS, SyncEvent
+from options_rl.wrappers.env_checks import check_actions_in_space
 from options_rl.wrappers.protocol import primitive_action_template
 
 __all__ = ["RunningOptions", "start_mask", "any_initiation_set"]
@@ -191,28 +192,3 @@ class RunningOptions:
         if actions is None:
             actions = primitive_action_template(action_space, self.current.shape)
         return actions
-
-
-def check_actions_in_space(act: np.ndarray, space: spaces.Space, option: str, sel: np.ndarray) -> None:
-    """Refuse actions [M, *shape] outside a Discrete, MultiDiscrete, MultiBinary or Box space
-    (NaN included), naming the option, the agent (the M True entries of `sel` [B, N], in order)
-    and the value; the env would otherwise fail on it with an error that names neither."""
-    if isinstance(space, spaces.Discrete):
-        inside = (act >= space.start) & (act < space.start + space.n)
-    elif isinstance(space, spaces.MultiDiscrete):
-        start = np.asarray(space.start)
-        inside = (act >= start) & (act < start + space.nvec)
-    elif isinstance(space, spaces.MultiBinary):
-        inside = (act == 0) | (act == 1)
-    elif isinstance(space, spaces.Box):
-        inside = (act >= space.low) & (act <= space.high)  # False for NaN
-    else:
-        return
-    if inside.all():
-        return
-    j = int(np.argmin(inside.reshape(len(act), -1).all(axis=1)))
-    b, i = (int(x) for x in np.argwhere(sel)[j])
-    raise ValueError(
-        f"option {option!r} returned the action {np.asarray(act[j]).tolist()!r} for agent {i} of env copy {b}, "
-        f"outside the env's action space {space}"
-    )
