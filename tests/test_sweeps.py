@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from options_rl.zoo.sweeps.jobs import JobRunner
+from options_rl.zoo.sweeps.runner import JobRunner
 from options_rl.zoo.training.selector_jobs import selector_job
 from options_rl.zoo.training.selector_settings import SelectorRunHyperparams
 from tests.helpers import TINY, child_processes, same_models

@@ -31,7 +31,8 @@ from options_rl.zoo.runs.hyperparams import load_hyperparams
 from options_rl.zoo.runs.seeds import add_seed_arguments, positive_int, resolve_seeds
 from options_rl.zoo.runs.trust import add_trust_argument
 from options_rl.zoo.sweeps.backends import add_runner_arguments, run_sweep
-from options_rl.zoo.sweeps.jobs import Job, expand_results
+from options_rl.zoo.sweeps.jobs import Job
+from options_rl.zoo.sweeps.runner import expand_results
 from options_rl.zoo.sweeps.sweep_files import write_sweep
 
 if TYPE_CHECKING:

@@ -17,16 +17,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import copy
 import shutil
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from options_rl.common_io import atomic_write_text
 from options_rl.envs.multi_rover import RoverConfig
 from options_rl.learners import NonFiniteTrainingError
 from options_rl.validation import check_int
@@ -39,13 +35,13 @@ from options_rl.zoo.runs.arguments import (
     resolve_env_kwargs,
 )
 from options_rl.zoo.runs.exits import RunInterrupted, run_cli
-from options_rl.zoo.runs.folders import RunLock, command_line, next_run_dir, write_run_metadata
+from options_rl.zoo.runs.folders import next_run_dir, write_run_metadata
 from options_rl.zoo.runs.hyperparams import apply_overrides, load_hyperparams
 from options_rl.zoo.runs.seeds import add_seed_arguments, positive_int, resolve_seeds
 from options_rl.zoo.sweeps.backends import add_runner_arguments, runner_from_args
 from options_rl.zoo.sweeps.jobs import resolve
 from options_rl.zoo.training.selector_settings import MAX_SEED
-from options_rl.zoo.training.train_jobs import interrupted_message, report_results, resume_sweep_command, run_sweep_jobs
+from options_rl.zoo.training.train_jobs import report_results, resume_selector_command, run_sweep_jobs
 
 PROG = "options-rl train"
 
@@ -111,63 +107,6 @@ def train_domain_skills(args: argparse.Namespace, env_id: str) -> Path:
 
 # The selector presets installed with the package (options_rl/zoo/hyperparams/<name>.yml).
 SELECTOR_PRESETS = ("selector", "selector_coordinated")
-
-
-def resume_selector_command(args: argparse.Namespace) -> list[Path]:
-    from options_rl.zoo.runs.loading import read_run_config
-    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, changed_settings
-    from options_rl.zoo.training.selector_training import SelectorRun
-
-    run_dir = Path(args.resume)
-    if (run_dir / "sweep.json").is_file():
-        return resume_sweep_command(args, run_dir)
-    config_path = run_dir / "config.yml"
-    saved = read_run_config(run_dir)
-    hp_dict = dict(saved["hyperparams"])
-    env_id = saved.get("env_id", DEFAULT_ENV_ID)
-    if args.env is not None and args.env != env_id:
-        raise ValueError(f"--resume {run_dir}: the run is on {env_id!r}, not on --env {args.env!r}")
-    if args.env_kwargs:
-        raise ValueError(f"--resume {run_dir}: a run continues with its own env_kwargs; --env-kwargs is refused")
-    if args.hyperparams is not None or args.set:
-        wanted = (
-            apply_overrides(load_hyperparams("selector", env_id, args.hyperparams), args.set)
-            if args.hyperparams is not None
-            else apply_overrides(copy.deepcopy(hp_dict), args.set)
-        )
-        wanted_hp = SelectorRunHyperparams.from_dict(wanted).to_dict()
-        changed = changed_settings(SelectorRunHyperparams.from_dict(hp_dict).to_dict(), wanted_hp)
-        if changed:
-            raise ValueError(
-                f"--resume {run_dir}: a run continues with its own settings; refusing the changes "
-                f"{changed} (start a new run instead)"
-            )
-    overrides = list(saved.get("overrides", []))
-    if args.n_episodes is not None and args.n_episodes != hp_dict["n_episodes"]:
-        if args.n_episodes < hp_dict["n_episodes"]:
-            raise ValueError(
-                f"--n-episodes {args.n_episodes} is shorter than the run's {hp_dict['n_episodes']}: "
-                "a resumed run can only be made longer"
-            )
-        overrides.append({"n_episodes": args.n_episodes, "command": command_line(sys.argv)})
-        hp_dict["n_episodes"] = args.n_episodes
-    if args.env_workers is not None:  # how the copies are stepped, not what they compute: any count resumes
-        hp_dict["env_workers"] = args.env_workers
-    hp = SelectorRunHyperparams.from_dict(hp_dict)
-    run = SelectorRun(
-        run_dir, Path(saved["skills"]), hp, saved["seed"], env_id, args.tensorboard_log, check_device(args.device)
-    )
-    if overrides != saved.get("overrides", []):
-        with RunLock(run_dir):  # record the longer budget only if nobody else is training here
-            atomic_write_text(
-                config_path,
-                yaml.safe_dump({**saved, "hyperparams": hp.to_dict(), "overrides": overrides}, sort_keys=False),
-            )
-    result = run.train(progress=not args.no_progress, resume=True)
-    if result["interrupted"]:
-        raise interrupted_message(result)
-    print(f"seed {result['seed']}: {result['episodes']} episodes, greedy {result['final_greedy']:.3f}")
-    return [run_dir]
 
 
 def selector_hyperparams(args: argparse.Namespace, env_id: str) -> dict[str, Any]:

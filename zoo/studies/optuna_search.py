@@ -15,7 +15,7 @@ from typing import Any
 import yaml
 
 from options_rl.zoo.runs.hyperparams import apply_overrides
-from options_rl.zoo.sweeps.jobs import JobRunner
+from options_rl.zoo.sweeps.runner import JobRunner
 
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "halving", "none")

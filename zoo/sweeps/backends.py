@@ -8,7 +8,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from options_rl.zoo.sweeps.jobs import BACKENDS, Job, JobRunner, SweepReport
+from options_rl.zoo.sweeps.jobs import BACKENDS, Job
+from options_rl.zoo.sweeps.runner import JobRunner, SweepReport
 from options_rl.zoo.sweeps.sweep_files import read_sweep
 
 

@@ -148,7 +148,7 @@ def train_seed_batch_job(
     device: str = "cpu",
 ) -> dict[str, Any]:
     """A job for options_rl.zoo.sweeps.jobs: the seeds' runs trained together; the result holds each seed's
-    result under "seed_results" (options_rl.zoo.sweeps.jobs.expand_results flattens them)."""
+    result under "seed_results" (options_rl.zoo.sweeps.runner.expand_results flattens them)."""
     hp = SelectorRunHyperparams.from_dict(hyperparams)
     runs = [
         SelectorRun(Path(d), Path(library), hp, seed, env_id, tensorboard_log, device)
