@@ -46,7 +46,7 @@ def test_termination_cuts_an_option_short():
 
 def test_action_masks_follow_initiation_sets():
     left_half = lambda obs: obs[0] < 0.5  # noqa: E731
-    env = OptionWrapper(Corridor(length=10), [push(1, 3), push(-1, 3, initiation=left_half)])
+    env = OptionWrapper(Corridor(length=10), [push(1, 3), push(-1, 3, initiation=left_half)], masked_choice="raise")
     _, info = env.reset(seed=0)
     assert info["action_mask"].tolist() == [1, 1]
     env.step(0)

@@ -151,3 +151,45 @@ def move_right(obs: np.ndarray) -> np.ndarray:
 
 
 move_right.batched = True  # type: ignore[attr-defined]
+
+
+class ImageGrid(gym.Env):
+    """A size x size room seen as an image obs [size, size, 2] uint8 (channel 0: the agent, 1:
+    the goal); Discrete(4) moves (0 right, 1 down, 2 left, 3 up). The agent starts at (0, 0),
+    the goal is the far corner: reaching it pays 1 and ends the episode; truncated after
+    `max_steps`."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, size: int = 5, max_steps: int = 40) -> None:
+        self.size, self.max_steps = size, max_steps
+        self.observation_space = gym.spaces.Box(0, 255, shape=(size, size, 2), dtype=np.uint8)
+        self.action_space = gym.spaces.Discrete(4)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.pos, self.t = (0, 0), 0
+        return self._obs(), {}
+
+    def step(self, action):
+        dr, dc = [(0, 1), (1, 0), (0, -1), (-1, 0)][int(action)]
+        r, c = self.pos
+        self.pos = (min(max(r + dr, 0), self.size - 1), min(max(c + dc, 0), self.size - 1))
+        self.t += 1
+        at_goal = self.pos == (self.size - 1, self.size - 1)
+        return self._obs(), float(at_goal), at_goal, self.t >= self.max_steps and not at_goal, {}
+
+    def _obs(self):
+        image = np.zeros((self.size, self.size, 2), dtype=np.uint8)
+        image[self.pos[0], self.pos[1], 0] = 255
+        image[-1, -1, 1] = 255
+        return image
+
+
+def agent_cell(image: np.ndarray) -> tuple[int, int]:
+    """(row, column) of the agent in one ImageGrid observation [size, size, 2]."""
+    row, col = np.argwhere(image[..., 0] > 0)[0]
+    return int(row), int(col)
+
+
+gym.register("ImageGrid-v0", entry_point="tests.tiny_envs:ImageGrid", max_episode_steps=40)

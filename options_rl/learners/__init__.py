@@ -1,7 +1,8 @@
 """Option selectors (DQN-style, from SB3 parts): `OptionSelectors` is the entry (train on an env
 with `learn`, act with `predict`, `save` / `load`), `evaluate_selectors` plays greedy episodes,
 `SeedBatch` trains several seeds of one config as one computation, and `OptionDQN` /
-`OptionReplayBuffer` make SB3's DQN learn semi-MDP values on an `OptionWrapper`.
+`OptionReplayBuffer` make SB3's DQN learn semi-MDP values on an `OptionWrapper` (initiation sets masked, budgets in
+env steps; `EnvStepBudget` gives any SB3 algorithm an env-step budget).
 
 The parts live in packages by layer: `acting` (controller, exploration, evaluation, callbacks),
 `data` (transitions, collector, buffers, replay log), `algorithms` (the independent and mixing
@@ -10,6 +11,7 @@ learners and their losses, SB3's DQN on options), `networks` (Q-networks, mixers
 
 from options_rl.learners.acting.callbacks import ProgressBarCallback, SelectorCallback
 from options_rl.learners.acting.evaluation import evaluate_selectors
+from options_rl.learners.algorithms.env_step_budget import EnvStepBudget
 from options_rl.learners.algorithms.learner_base import NonFiniteTrainingError
 from options_rl.learners.algorithms.option_dqn import OptionDQN
 from options_rl.learners.config import SelectorConfig
@@ -19,6 +21,7 @@ from options_rl.learners.seed_batching.seed_batch import SeedBatch
 from options_rl.learners.selectors import OptionSelectors
 
 __all__ = [
+    "EnvStepBudget",
     "NonFiniteTrainingError",
     "OptionDQN",
     "OptionReplayBuffer",

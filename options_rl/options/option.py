@@ -6,6 +6,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
+from gymnasium import spaces
 
 from options_rl.options.mlp import MLPPolicy
 from options_rl.validation import UserCodeError
@@ -72,12 +73,24 @@ class ThresholdTable:
 
 
 class Option:
-    """A temporally extended action.
+    """A temporally extended action: the options framework's (initiation set, policy, termination).
 
-    policy(obs) -> action on one observation; if the policy has `batched = True` (as
-    MLPPolicy does) it is also called on [..., obs_dim] arrays, otherwise `act_batch` loops.
-    termination(obs) -> bool ends the option early (None: only `max_steps` ends it);
-    initiation(obs) -> bool says where it may start (None: everywhere).
+    Every callable takes one observation in the env's own shape (a vector [D], an image
+    [H, W, C], a grid, or an int for a Discrete space). One marked `batched = True` (as
+    MLPPolicy is, or with the `batched` decorator) is instead called once on a batch
+    [M, *obs shape] and returns [M, ...]; otherwise `act_batch` loops over the batch.
+
+    Args:
+        policy: obs -> primitive action, in the env's action space.
+        name: the option's name (unique within a library; reports and traces use it).
+        max_steps: the most primitive steps one run of the option takes (an integer >= 1).
+        termination: obs -> bool, beta: whether the option ends at this observation (None: only
+            `max_steps` ends it). When it is tested is the wrappers' `termination_trigger`.
+        initiation: obs -> bool, the initiation set: whether the option may start here (None:
+            everywhere). The wrappers report it as `action_mask`.
+
+    Options that read the simulator (`env.unwrapped`) instead of the observation work the same,
+    as closures over the env, but cannot be saved in an OptionLibrary (which stores no code).
     """
 
     def __init__(
@@ -113,35 +126,52 @@ class Option:
 
     # ------------------------------------------------------------------ single observation
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The policy's action for one observation [obs_dim]."""
+        """The policy's action for one observation (in the env's observation shape)."""
         return np.asarray(self.policy(obs))
 
     def terminates(self, obs: np.ndarray) -> bool:
-        """Whether the option ends at this observation [obs_dim] (never, without a termination)."""
+        """Whether the option ends at this observation (never, without a termination)."""
         return False if self.termination is None else bool(self.termination(obs))
 
     def can_start(self, obs: np.ndarray) -> bool:
-        """Whether the option may start at this observation [obs_dim] (always, without an initiation set)."""
+        """Whether the option may start at this observation (always, without an initiation set)."""
         return True if self.initiation is None else bool(self.initiation(obs))
 
-    # ------------------------------------------------------------------ batches [..., obs_dim]
-    def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """Actions for observations [..., obs_dim] -> [..., *action shape], one call where the policy is `batched`."""
-        return _batched(self.policy, obs, lambda x: np.asarray(self.policy(x)))
+    # ------------------------------------------------------------------ batches [..., *obs shape]
+    # `obs_ndim` is the rank of one observation: 1 for vectors [D] (the default), 3 for images
+    # [H, W, C], 0 for Discrete observations; the leading axes are the batch.
+    def act_batch(self, obs: np.ndarray, obs_ndim: int = 1) -> np.ndarray:
+        """Actions for observations [..., *obs shape] -> [..., *action shape], one call where the policy is `batched`.
 
-    def terminates_batch(self, obs: np.ndarray) -> np.ndarray:
-        """[...] bool: the termination at each of observations [..., obs_dim]."""
+        Args:
+            obs: observations [..., *obs shape].
+            obs_ndim: the rank of one observation (1: vectors [D]; 3: images; 0: Discrete).
+        """
+        return _batched(self.policy, obs, lambda x: np.asarray(self.policy(x)), obs_ndim)
+
+    def terminates_batch(self, obs: np.ndarray, obs_ndim: int = 1) -> np.ndarray:
+        """[...] bool: the termination at each of observations [..., *obs shape].
+
+        Args:
+            obs: observations [..., *obs shape].
+            obs_ndim: the rank of one observation (1: vectors [D]; 3: images; 0: Discrete).
+        """
         if self.termination is None:
-            return np.zeros(np.shape(obs)[:-1], dtype=bool)
+            return np.zeros(_batch_shape(obs, obs_ndim), dtype=bool)
         termination = self.termination
-        return np.asarray(_batched(termination, obs, lambda x: bool(termination(x))), dtype=bool)
+        return np.asarray(_batched(termination, obs, lambda x: bool(termination(x)), obs_ndim), dtype=bool)
 
-    def can_start_batch(self, obs: np.ndarray) -> np.ndarray:
-        """[...] bool: the initiation set at each of observations [..., obs_dim]."""
+    def can_start_batch(self, obs: np.ndarray, obs_ndim: int = 1) -> np.ndarray:
+        """[...] bool: the initiation set at each of observations [..., *obs shape].
+
+        Args:
+            obs: observations [..., *obs shape].
+            obs_ndim: the rank of one observation (1: vectors [D]; 3: images; 0: Discrete).
+        """
         if self.initiation is None:
-            return np.ones(np.shape(obs)[:-1], dtype=bool)
+            return np.ones(_batch_shape(obs, obs_ndim), dtype=bool)
         initiation = self.initiation
-        return np.asarray(_batched(initiation, obs, lambda x: bool(initiation(x))), dtype=bool)
+        return np.asarray(_batched(initiation, obs, lambda x: bool(initiation(x)), obs_ndim), dtype=bool)
 
     # ------------------------------------------------------------------ adapters
     @classmethod
@@ -160,8 +190,8 @@ class Option:
             model: an SB3 algorithm or policy with `predict(obs, deterministic=True)`.
             name: the option's name.
             max_steps: the most primitive steps it runs.
-            termination: obs [obs_dim] -> bool, where it ends early (None: only max_steps).
-            initiation: obs [obs_dim] -> bool, where it may start (None: everywhere).
+            termination: obs -> bool, where it ends early (None: only max_steps).
+            initiation: obs -> bool, where it may start (None: everywhere).
 
         Returns:
             The option (saved by OptionLibrary with the policy's weights, never pickled).
@@ -188,19 +218,27 @@ class SB3Policy:
         self.model = model
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """obs [obs_dim] or [..., obs_dim] -> action [...action shape] or [..., ...action shape]."""
-        obs = np.asarray(obs, dtype=np.float32)
-        flat = obs.reshape(-1, obs.shape[-1])
+        """obs [*obs shape] or [..., *obs shape] (the model's observation space's shape) ->
+        action [*action shape] or [..., *action shape]."""
+        space = getattr(self.model, "observation_space", None)
+        shape = tuple(space.shape) if isinstance(space, spaces.Space) and space.shape is not None else None
+        obs = np.asarray(obs)
+        if shape is None:  # a model without a space: vectors [D]
+            shape = obs.shape[-1:]
+        if not isinstance(space, spaces.Discrete):
+            obs = obs.astype(np.float32, copy=False)
+        lead = obs.shape[: obs.ndim - len(shape)]
+        flat = obs.reshape((-1,) + shape)
         rows, block = len(flat), self.block_rows
         if rows == 0:  # no observation: one block of zeros gives the actions' shape and dtype
-            padded = np.zeros((block, flat.shape[-1]), np.float32)
+            padded = np.zeros((block,) + shape, flat.dtype)
         elif rows % block:
             padded = np.concatenate([flat, np.repeat(flat[-1:], -rows % block, axis=0)])
         else:
             padded = flat
         parts = [self.model.predict(padded[k : k + block], deterministic=True)[0] for k in range(0, len(padded), block)]
         action = np.concatenate([np.asarray(p) for p in parts])[:rows]
-        return action.reshape(obs.shape[:-1] + action.shape[1:]) if obs.ndim > 1 else action[0]
+        return action.reshape(lead + action.shape[1:]) if lead else action[0]
 
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -220,18 +258,27 @@ def batched(fn: F) -> F:
     return fn
 
 
-def _batched(fn: Callable, obs: np.ndarray, one: Callable[[np.ndarray], Any]) -> np.ndarray:
+def _batch_shape(obs: np.ndarray, obs_ndim: int) -> tuple[int, ...]:
+    """The leading (batch) axes of observations [..., *obs shape] whose one observation has rank obs_ndim."""
+    shape = np.shape(obs)
+    if len(shape) < obs_ndim:
+        raise ValueError(f"observations of shape {shape} have fewer axes than one observation (rank {obs_ndim})")
+    return shape[: len(shape) - obs_ndim]
+
+
+def _batched(fn: Callable, obs: np.ndarray, one: Callable[[np.ndarray], Any], obs_ndim: int = 1) -> np.ndarray:
     obs = np.asarray(obs)
+    lead = _batch_shape(obs, obs_ndim)
     try:
         if getattr(fn, "batched", False):
             return np.asarray(fn(obs))
-        flat = obs.reshape(-1, obs.shape[-1])
+        flat = obs.reshape((-1,) + obs.shape[len(lead) :])
         out = np.stack([np.asarray(one(x)) for x in flat])
     except Exception as err:
         if isinstance(fn, LIBRARY_CALLABLES) or isinstance(err, UserCodeError):  # named already
             raise
         raise UserCodeError(f"scripted {fn!r} raised {type(err).__name__}: {err}") from err
-    return out.reshape(obs.shape[:-1] + out.shape[1:])
+    return out.reshape(lead + out.shape[1:])
 
 
 # The library's own policies and predicates: their errors are the library's, not the user's code.

@@ -56,6 +56,18 @@ from options_rl.wrappers.protocol import (
 from options_rl.wrappers.running_options import RunningOptions
 
 
+def observation_rank(space: spaces.Space) -> int:
+    """The rank of one observation of `space`: 0 for Discrete, the Box's rank otherwise."""
+    if isinstance(space, spaces.Discrete):
+        return 0
+    if not isinstance(space, spaces.Box):
+        raise ValueError(
+            f"options need Box (of any rank) or Discrete observations, got {space}: flatten a Dict or Tuple "
+            "space with gymnasium.wrappers.FlattenObservation, or pick the part the options read"
+        )
+    return len(space.shape)
+
+
 class BatchedOptionRunner:
     """Runs options for B envs x N agents over an env with the batched protocol: `running` holds
     each agent's option (RunningOptions); `alive` and `needs_decision` are [B, N]; `done`,
@@ -89,6 +101,7 @@ class BatchedOptionRunner:
             period=period,
             termination_trigger=termination_trigger,
             sync_event=sync_event,
+            obs_ndim=observation_rank(agent_observation_space(env)),
         )
         check_group_options(self.running.options, getattr(env, "groups", None))
         self.needs_decision = np.ones(shape, dtype=bool)
@@ -112,7 +125,7 @@ class BatchedOptionRunner:
 
     @property
     def obs(self) -> np.ndarray:
-        """The agents' observations [B, N, D] now (after reset)."""
+        """The agents' observations [B, N, *obs shape] now (after reset)."""
         if self._obs is None:
             raise RuntimeError("the runner has not been reset")
         return self._obs

@@ -27,12 +27,15 @@ class GymBatch:
     n_agents = 1
 
     def __init__(self, env: gym.Env) -> None:
-        if not isinstance(env.observation_space, gym.spaces.Box):
-            raise ValueError(f"OptionWrapper needs a Box observation space, got {env.observation_space}")
+        if not isinstance(env.observation_space, (gym.spaces.Box, gym.spaces.Discrete)):
+            raise ValueError(
+                f"OptionWrapper needs a Box (of any rank) or Discrete observation space, got {env.observation_space}: "
+                "flatten a Dict or Tuple space with gymnasium.wrappers.FlattenObservation (or, for MiniGrid, "
+                "minigrid.wrappers.ImgObsWrapper) before OptionWrapper"
+            )
         self.env = env
         self.observation_space = env.observation_space
         self.action_space = env.action_space
-        self.obs_dim = int(np.prod(env.observation_space.shape))
         self.last_info: dict[str, Any] = {}
         self.rewards: list[float] = []
 
@@ -59,14 +62,46 @@ class GymBatch:
         )
 
 
-class OptionWrapper(gym.Wrapper):
-    """Action i runs options[i] until it ends (decision_points.py: by default, its termination
-    turns true, its `max_steps` pass, or the episode ends).
+MASKED_CHOICES = ("substitute", "raise")
 
-    The reward is the discounted return sum_j gamma^j r_j of the primitive rewards; `info`
-    holds `option_duration` (k), `option_rewards`, `option` (its name), `option_gamma` (the
-    gamma of that sum, which an `OptionReplayBuffer` checks against its own) and `action_mask`
-    (which options may start in the new state, from their initiation sets).
+
+class OptionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """A Gymnasium env with primitive actions as a semi-MDP over options: action i runs
+    options[i] until it ends (by default: its termination fires, its `max_steps` pass, or the
+    episode ends; decision_points.py), and the step returns where it ended.
+
+    The reward is the option's discounted return sum_j gamma^j r_j of its k primitive rewards.
+    `info` holds:
+    - `option_duration`: k, the primitive steps the option ran (a learner discounts by gamma^k);
+    - `option_rewards`: the k primitive rewards; `option_gamma`: the gamma of the sum;
+    - `option`: the name of the option that ran;
+    - `action_mask`: [K] int8, which options may start at the new observation (their initiation
+      sets; all ones without any), also returned by `action_masks()` as sb3-contrib's
+      MaskablePPO reads it;
+    - `episode_env_steps`: the primitive steps of this episode so far;
+    - `masked_choice`: True where the chosen option could not start and another ran (below).
+
+    Observations are the env's own: a Box of any rank (vectors, images, grids) or Discrete, and
+    every option's callables receive one observation in that shape. Dict and Tuple spaces are
+    refused: flatten them first (gymnasium.wrappers.FlattenObservation).
+
+    Args:
+        env: the Gymnasium env (primitive actions).
+        options: the K options; action i runs options[i].
+        gamma: the discount per primitive step inside an option (an SB3 learner on top must use
+            the same: OptionDQN checks it).
+        decision_mode: "termination" (choose again when the option ends) or "fixed" (every
+            `period` primitive steps).
+        period: the primitive steps between decisions in the fixed mode (None: the shortest
+            option's `max_steps`).
+        termination_trigger: "enter" (a termination fires when its predicate turns true: an
+            option started inside its own termination region runs on to `max_steps`) or "level"
+            (it fires whenever the predicate holds after a step, the textbook beta(s)).
+        masked_choice: what a choice outside its option's initiation set does. "substitute"
+            (default): the first option, in list order, that may start runs instead, and
+            `info["masked_choice"]` is True. Gymnasium requires every action of the action
+            space to be steppable (its and SB3's `check_env`, SB3's unmasked DQN); OptionDQN
+            never makes such a choice, as it masks. "raise": a ValueError names the option.
     """
 
     def __init__(
@@ -78,8 +113,20 @@ class OptionWrapper(gym.Wrapper):
         decision_mode: str = DEFAULT_DECISION_MODE,
         period: int | None = None,
         termination_trigger: str = DEFAULT_TERMINATION_TRIGGER,
+        masked_choice: str = "substitute",
     ) -> None:
-        super().__init__(env)
+        if masked_choice not in MASKED_CHOICES:
+            raise ValueError(f"masked_choice={masked_choice!r}: must be one of {MASKED_CHOICES}")
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            options=list(options),
+            gamma=gamma,
+            decision_mode=decision_mode,
+            period=period,
+            termination_trigger=termination_trigger,
+            masked_choice=masked_choice,
+        )
+        gym.Wrapper.__init__(self, env)
         self._batched = GymBatch(env)
         self.runner = BatchedOptionRunner(
             self._batched,
@@ -91,12 +138,31 @@ class OptionWrapper(gym.Wrapper):
         )
         self.options = self.runner.options
         self.gamma = self.runner.gamma
+        self.masked_choice = masked_choice
         self.action_space = gym.spaces.Discrete(len(self.options))
-        self._started = False
+        self._mask: np.ndarray | None = None
+        self._episode_env_steps = 0
+        self.env_steps = 0  # primitive steps over every episode (the run's env steps)
 
     def action_mask(self, obs: Any) -> np.ndarray:
         """[K] int8: which options may start at one observation."""
         return np.array([o.can_start(obs) for o in self.options], dtype=np.int8)
+
+    def action_masks(self) -> np.ndarray:
+        """[K] bool: which options may start now (sb3-contrib's MaskablePPO and OptionDQN read it)."""
+        if self._mask is None:
+            raise RuntimeError("action_masks() called before reset()")
+        return self._mask.astype(bool)
+
+    def _new_mask(self, obs: Any) -> np.ndarray:
+        mask = self.action_mask(obs)
+        if not mask.any():
+            raise ValueError(
+                "no option may start at this observation (every initiation set excludes it): "
+                "give at least one option that may start everywhere the episode can go"
+            )
+        self._mask = mask
+        return mask
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Gymnasium's reset.
@@ -106,35 +172,46 @@ class OptionWrapper(gym.Wrapper):
             options: the env's reset options.
 
         Returns:
-            (the first observation, info).
+            (the first observation, info with `action_mask`).
         """
         point = self.runner.reset(seed=seed, options=options)
-        self._started = True
         obs = point.obs[0, 0]
-        return obs, {**self._batched.last_info, "action_mask": self.action_mask(obs)}
+        self._episode_env_steps = 0
+        return obs, {**self._batched.last_info, "action_mask": self._new_mask(obs), "episode_env_steps": 0}
 
     def step(self, action):
-        """Run option `action` until it ends: (observation, the option's discounted reward, terminated,
-        truncated, info with `option_duration` k and `option_gamma`).
+        """Run option `action` until it ends.
+
+        Returns:
+            (observation, the option's discounted reward, terminated, truncated, info with
+            `option_duration` k, `option_gamma`, `action_mask` and `episode_env_steps`).
         """
-        if not self._started:
+        if self._mask is None:
             raise RuntimeError("step() called before reset()")
         k = option_index(action, len(self.options), "the agent")
+        substituted = not self._mask[k]
+        if substituted:
+            if self.masked_choice == "raise":
+                raise ValueError(
+                    f"option {self.options[k].name!r} (index {k}) cannot start here: the state is outside "
+                    "its initiation set (see info['action_mask'], or OptionWrapper(masked_choice='substitute'))"
+                )
+            k = int(np.argmax(self._mask))
         option = self.options[k]
-        if not option.can_start(self.runner.obs[0, 0]):
-            raise ValueError(
-                f"option {option.name!r} (index {k}) cannot start here: "
-                "the state is outside its initiation set (see info['action_mask'])"
-            )
         self._batched.mark()
         point = self.runner.step(np.array([[k]]))
         obs = point.obs[0, 0]
+        duration = int(point.option_duration[0, 0])
+        self._episode_env_steps += duration
+        self.env_steps += duration
         info = {
             **self._batched.last_info,
             "option": option.name,
-            "option_duration": int(point.option_duration[0, 0]),
+            "option_duration": duration,
             "option_rewards": list(self._batched.rewards),
             "option_gamma": self.gamma,
-            "action_mask": self.action_mask(obs),
+            "action_mask": self._new_mask(obs),
+            "episode_env_steps": self._episode_env_steps,
+            "masked_choice": substituted,
         }
         return obs, float(point.option_return[0, 0]), bool(point.terminated[0]), bool(point.truncated[0]), info

@@ -16,7 +16,8 @@ import numpy as np
 from gymnasium import spaces
 
 from options_rl.options import Option
-from options_rl.options.option import ThresholdTable
+from options_rl.options.mlp import MLPPolicy
+from options_rl.options.option import SensorThreshold, ThresholdTable
 from options_rl.wrappers.decision_points import DECISION_MODES, TERMINATION_TRIGGERS, SyncEvent
 from options_rl.wrappers.env_checks import check_actions_in_space
 from options_rl.wrappers.protocol import primitive_action_template
@@ -29,9 +30,29 @@ def any_initiation_set(options: Sequence[Option]) -> bool:
     return any(o.initiation is not None for o in options)
 
 
-def start_mask(options: Sequence[Option], obs: np.ndarray) -> np.ndarray:
-    """[B, N, K] bool: which of the K options may start at each agent's observation obs [B, N, D]."""
-    return np.stack([o.can_start_batch(obs) for o in options], axis=-1)
+def start_mask(options: Sequence[Option], obs: np.ndarray, obs_ndim: int = 1) -> np.ndarray:
+    """[B, N, K] bool: which of the K options may start at each agent's observation obs
+    [B, N, *obs shape] (one observation of rank obs_ndim)."""
+    return np.stack([o.can_start_batch(obs, obs_ndim) for o in options], axis=-1)
+
+
+def check_options_fit_observations(options: Sequence[Option], obs_ndim: int) -> None:
+    """The library's vector-only parts (MLP policies, sensor thresholds) refused, by name, on
+    observations that are not vectors (obs_ndim != 1)."""
+    if obs_ndim == 1:
+        return
+    for option in options:
+        for label, part in (
+            ("policy", option.policy),
+            ("termination", option.termination),
+            ("initiation", option.initiation),
+        ):
+            if isinstance(part, (MLPPolicy, SensorThreshold)):
+                raise ValueError(
+                    f"option {option.name!r}: its {label} ({type(part).__name__}) reads vector observations [D], "
+                    f"but one observation here has rank {obs_ndim}: flatten them "
+                    "(gymnasium.wrappers.FlattenObservation) or give the option callables of the env's shape"
+                )
 
 
 class RunningOptions:
@@ -55,8 +76,10 @@ class RunningOptions:
         period: int | None,
         termination_trigger: str,
         sync_event: SyncEvent | None,
+        obs_ndim: int = 1,
     ) -> None:
-        """shape: (B, N); period None: the shortest option's max_steps."""
+        """shape: (B, N); period None: the shortest option's max_steps; obs_ndim: the rank of
+        one agent's observation (1: vectors [D]; 3: images [H, W, C]; 0: Discrete)."""
         if len(options) == 0:
             raise ValueError("BatchedOptionRunner needs at least one option")
         if decision_mode not in DECISION_MODES:
@@ -66,10 +89,12 @@ class RunningOptions:
         if termination_trigger not in TERMINATION_TRIGGERS:
             raise ValueError(f"termination_trigger={termination_trigger!r}: must be 'enter' or 'level'")
         self.options = list(options)
+        check_options_fit_observations(self.options, obs_ndim)
+        self.obs_ndim = int(obs_ndim)
         self.gamma, self.decision_mode, self.termination_trigger = float(gamma), decision_mode, termination_trigger
         self.sync_event = sync_event
         self.max_steps = np.array([o.max_steps for o in self.options], dtype=np.int64)
-        self._threshold_table = ThresholdTable.of([o.termination for o in self.options])
+        self._threshold_table = ThresholdTable.of([o.termination for o in self.options]) if obs_ndim == 1 else None
         if period is None:
             period = int(self.max_steps.min())
         if isinstance(period, bool) or not isinstance(period, (int, np.integer)) or period < 1:
@@ -92,8 +117,8 @@ class RunningOptions:
         return any_initiation_set(self.options)
 
     def action_mask(self, obs: np.ndarray) -> np.ndarray:
-        """[B, N, K] bool: which options may start at each agent's observation obs [B, N, D]."""
-        return start_mask(self.options, obs)
+        """[B, N, K] bool: which options may start at each agent's observation obs [B, N, *obs shape]."""
+        return start_mask(self.options, obs, self.obs_ndim)
 
     def clear(self) -> None:
         """No agent runs an option (a reset)."""
@@ -102,7 +127,7 @@ class RunningOptions:
 
     def start(self, choices: np.ndarray, starting: np.ndarray, obs: np.ndarray, alive: np.ndarray) -> None:
         """Start choices[b, i] [B, N] where starting [B, N] (agents that left, alive False, run
-        none), at observations obs [B, N, D]; a clear error names a bad choice."""
+        none), at observations obs [B, N, *obs shape]; a clear error names a bad choice."""
         if choices.shape != self.current.shape:
             raise ValueError(f"choices: expected shape {self.current.shape} (envs, agents), got {choices.shape}")
         if not np.issubdtype(choices.dtype, np.integer):
@@ -116,7 +141,7 @@ class RunningOptions:
         for k, option in enumerate(self.options):
             sel = starting & (choices == k)
             if option.initiation is not None and sel.any():
-                allowed = option.can_start_batch(obs[sel])
+                allowed = option.can_start_batch(obs[sel], self.obs_ndim)
                 if not allowed.all():
                     b, i = np.argwhere(sel)[np.argmin(allowed)]
                     raise ValueError(
@@ -157,7 +182,7 @@ class RunningOptions:
         return ended
 
     def termination(self, obs: np.ndarray) -> np.ndarray:
-        """[B, N]: each agent's running option's termination predicate at obs [B, N, D]."""
+        """[B, N]: each agent's running option's termination predicate at obs [B, N, *obs shape]."""
         if self._threshold_table is not None:
             return self._threshold_table(obs, self.current)
         fired = np.zeros(self.current.shape, dtype=bool)
@@ -166,18 +191,18 @@ class RunningOptions:
                 continue
             sel = self.current == k
             if sel.any():
-                fired[sel] = option.terminates_batch(obs[sel])
+                fired[sel] = option.terminates_batch(obs[sel], self.obs_ndim)
         return fired
 
     def actions(self, obs: np.ndarray, running: np.ndarray | None, action_space: spaces.Space | None) -> np.ndarray:
-        """The running options applied to obs [B, N, D] for the agents `running` [B, N] (None:
+        """The running options applied to obs [B, N, *obs shape] for the agents `running` [B, N] (None:
         every agent); [B, N, *action shape] in action_space's dtype where one is given."""
         actions: np.ndarray | None = None
         for k, option in enumerate(self.options):
             sel = self.current == k if running is None else running & (self.current == k)
             if not sel.any():
                 continue
-            act = np.asarray(option.act_batch(obs[sel]))
+            act = np.asarray(option.act_batch(obs[sel], self.obs_ndim))
             if actions is None:
                 actions = primitive_action_template(action_space, self.current.shape, act.shape[1:])
             if actions.dtype.kind in "iu" and act.dtype.kind == "f":

@@ -3,14 +3,26 @@ and batched appends (one buffer per agent)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 from options_rl.learners.data.ring import ring_restore, ring_state
+
+
+class OptionReplayBufferSamples(NamedTuple):
+    """SB3's ReplayBufferSamples, plus the options allowed at each next observation."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    next_observations: th.Tensor
+    dones: th.Tensor
+    rewards: th.Tensor
+    discounts: th.Tensor | None = None
+    next_action_masks: th.Tensor | None = None  # [batch, K] bool; None: every option allowed
 
 
 class OptionReplayBuffer(ReplayBuffer):
@@ -19,7 +31,9 @@ class OptionReplayBuffer(ReplayBuffer):
     SB3's DQN target reads them: r + (1 - done) * discounts * max_a Q'(s', a). A Monte Carlo
     target is the same formula with done = 1 and r = the return to the episode's end.
     `extend` appends many transitions at once (the library's learners); `add` is SB3's form,
-    and reads each option's duration from OptionWrapper's `info["option_duration"]`.
+    and reads each option's duration from OptionWrapper's `info["option_duration"]` and the
+    options allowed where it ended from `info["action_mask"]` (then samples carry
+    `next_action_masks`, which OptionDQN's target max respects).
     """
 
     ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "durations")
@@ -58,6 +72,8 @@ class OptionReplayBuffer(ReplayBuffer):
         )
         self.gamma = float(gamma)
         self.durations = np.zeros((self.buffer_size, self.n_envs), dtype=np.int64)
+        # [buffer, n_envs, K] bool, made at the first `add` whose infos carry `action_mask`.
+        self.next_action_masks: np.ndarray | None = None
 
     def add(
         self,
@@ -96,6 +112,18 @@ class OptionReplayBuffer(ReplayBuffer):
         if duration is None:
             duration = [int(info.get("option_duration", 1)) for info in infos]
         self.durations[pos] = np.asarray(duration, dtype=np.int64).reshape(self.n_envs)
+        if any("action_mask" in info for info in infos):
+            n_options = int(self.action_space.n)  # type: ignore[attr-defined]
+            if self.next_action_masks is None:
+                self.next_action_masks = np.ones((self.buffer_size, self.n_envs, n_options), dtype=bool)
+            for env_index, info in enumerate(infos):
+                mask = np.asarray(info.get("action_mask", np.ones(n_options)), dtype=bool)
+                if mask.shape != (n_options,):
+                    raise ValueError(
+                        f"OptionReplayBuffer: info['action_mask'] of env {env_index} has shape {mask.shape}, "
+                        f"expected ({n_options},)"
+                    )
+                self.next_action_masks[pos, env_index] = mask
 
     def extend(  # type: ignore[override]  # batched: M transitions at once, returns their slots
         self,
@@ -159,18 +187,22 @@ class OptionReplayBuffer(ReplayBuffer):
             out["discounts"] = (self.gamma ** self.durations[inds, 0]).astype(np.float32)
         return out
 
-    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> ReplayBufferSamples:
+    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> OptionReplayBufferSamples:  # type: ignore[override]
         """SB3's sampling (ReplayBuffer._get_samples, written out to read each sample's own
-        duration at the env index it draws), with discounts = gamma ** k."""
+        duration and next mask at the env index it draws), with discounts = gamma ** k."""
         env_inds = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
         dones = self.dones[batch_inds, env_inds] * (1 - self.timeouts[batch_inds, env_inds])
-        return ReplayBufferSamples(
+        masks = None
+        if self.next_action_masks is not None:
+            masks = th.as_tensor(self.next_action_masks[batch_inds, env_inds], device=self.device)
+        return OptionReplayBufferSamples(
             observations=self.to_torch(self._normalize_obs(self.observations[batch_inds, env_inds, :], env)),  # type: ignore[arg-type]
             actions=self.to_torch(self.actions[batch_inds, env_inds, :]),
             next_observations=self.to_torch(self._normalize_obs(self.next_observations[batch_inds, env_inds, :], env)),  # type: ignore[arg-type]
             dones=self.to_torch(dones.reshape(-1, 1)),
             rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_inds].reshape(-1, 1), env)),
             discounts=self.to_torch((self.gamma ** self.durations[batch_inds, env_inds]).reshape(-1, 1)),
+            next_action_masks=masks,
         )
 
     def state(self, bootstrap: bool = True, rebuilt: bool = False) -> dict[str, np.ndarray]:
