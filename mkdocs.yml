@@ -43,6 +43,7 @@ nav:
       - Design notes: concepts/design.md
   - Guides:
       - Your env: guides/your-env.md
+      - One agent over options (Gymnasium, SB3): guides/single-agent.md
       - Skills: guides/skills.md
       - Checkpoints and resume: guides/checkpoints.md
       - Sweeps, local or on Ray: guides/sweeps.md

@@ -65,3 +65,34 @@ def test_functions_of_several_arguments_document_them(name, function):
         assert "Args:" in doc, f"{name}({', '.join(params)}) has no Args: section"
         missing = [p for p in params if not any(line.strip().lstrip("*").startswith(p) for line in doc.splitlines())]
         assert not missing, f"{name}: Args: does not name {missing}"
+
+
+def constructor_parameters(cls: type) -> list[str]:
+    """The named parameters of a class's constructor (not self, *args or **kwargs)."""
+    params = inspect.signature(cls.__init__).parameters.values()
+    return [p.name for p in params if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+
+
+def documents(doc: str, name: str) -> bool:
+    return any(line.strip().lstrip("*").startswith(f"{name}:") for line in doc.splitlines())
+
+
+CONSTRUCTOR_PACKAGES = ["options_rl.options", "options_rl.wrappers"]
+CONSTRUCTORS = [
+    (f"{package}.{name}", obj)
+    for package in CONSTRUCTOR_PACKAGES
+    for name, obj in vars(importlib.import_module(package)).items()
+    if name in importlib.import_module(package).__all__ and inspect.isclass(obj) and "__init__" in vars(obj)
+]
+CONSTRUCTORS += [
+    (f"options_rl.learners.{name}", getattr(importlib.import_module("options_rl.learners"), name))
+    for name in ("OptionDQN", "OptionReplayBuffer", "EnvStepBudget")
+]
+
+
+@pytest.mark.parametrize("name, cls", CONSTRUCTORS)
+def test_every_constructor_parameter_has_its_line_on_the_api_page(name, cls):
+    """The API page renders the class docstring and its __init__'s: together they name each parameter."""
+    doc = (inspect.getdoc(cls) or "") + "\n" + (inspect.getdoc(cls.__init__) or "")
+    missing = [p for p in constructor_parameters(cls) if not documents(doc, p)]
+    assert not missing, f"{name}: the docstring does not document {missing}"

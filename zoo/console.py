@@ -30,6 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "rollout": ("rollout", "roll out and draw the scripted split team"),
     "task-suite": ("task_suite", "the rover task suite and each task's scripted bounds"),
     "particle-study": ("particle_study", "the particle-spread study (mpe2 simple_spread_v3)"),
+    "classics": ("classics.study", "single-agent classics (four rooms, taxi): OptionDQN vs flat DQN vs random choice"),
     "readme-tables": ("readme_tables", "copy the generated result tables into README.md (--check)"),
 }
 

@@ -38,7 +38,16 @@ __all__ = ["FORMAT", "VERSION", "OptionLibrary", "space_from_spec", "space_to_sp
 
 
 class OptionLibrary(Sequence[Option]):
-    """Ordered options plus metadata: observation/action spaces, env config, training figures."""
+    """Ordered options plus metadata: observation/action spaces, env config, training figures.
+
+    Args:
+        options: the options, in the order a selector's choices index them (unique names).
+        observation_space: the space the options' callables read.
+        action_space: the space of their primitive actions.
+        env_config: the env's settings the options were made for (kept in the file, checked by
+            the zoo on load), or None.
+        training: figures of how the options were made (fitness, generations), or None.
+    """
 
     def __init__(
         self,

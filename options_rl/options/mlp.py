@@ -27,6 +27,13 @@ class MLPPolicy:
     `weights[l]` has shape [in_l, out_l] and `biases[l]` shape [out_l]. Hidden layers use
     `activation`, the last layer `output_activation`. Works on one observation or any batch;
     a row's action depends on that row alone, whatever rows share the call (options.dense).
+
+    Args:
+        weights: the layers' weight matrices [in_l, out_l].
+        biases: the layers' biases [out_l].
+        activation: the hidden layers' activation ("tanh", "relu", ...).
+        output_activation: the last layer's.
+        input_indices: the observation entries the net reads (None: all of them).
     """
 
     batched = True

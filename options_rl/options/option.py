@@ -20,6 +20,10 @@ class SensorThreshold:
 
     Rover skills end with it: their closest-sensor of the skill's type reaches 1 / obs_radius
     exactly when the rover is inside the radius of a POI of that type.
+
+    Args:
+        indices: the observation entries read (a non-empty list).
+        threshold: the value the largest of them must reach.
     """
 
     batched = True
@@ -209,6 +213,9 @@ class SB3Policy:
     depend on the rows beside it. The rows are therefore always predicted in blocks of exactly
     `block_rows` (the last one padded by repeating its final row): every row goes through the
     same product shape, and its action is a function of that row alone.
+
+    Args:
+        model: an SB3 algorithm or policy with `predict(obs, deterministic=True)`.
     """
 
     batched = True

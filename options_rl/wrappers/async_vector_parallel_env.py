@@ -122,9 +122,16 @@ class AsyncVectorParallelEnv:
         group_map: dict[str, list[str]] | None = None,
         parent_block: bool = False,
     ) -> None:
-        """env_fns: B factories of the same env; n_workers: the blocks stepped at once; horizon and
-        group_map: as VectorParallelEnv's; context: the multiprocessing start method; parent_block:
-        step block 0 in this process."""
+        """B envs in `n_workers` blocks.
+
+        Args:
+            env_fns: B factories of the same env.
+            n_workers: the blocks stepped at once (1 .. B).
+            horizon: primitive steps per episode where the env does not say (as VectorParallelEnv's).
+            context: the multiprocessing start method ("spawn", "forkserver", "fork").
+            group_map: group name -> its agents (as VectorParallelEnv's).
+            parent_block: step block 0 in this process instead of a subprocess.
+        """
         if len(env_fns) == 0:
             raise ValueError("AsyncVectorParallelEnv needs at least one env factory")
         if isinstance(n_workers, bool) or not isinstance(n_workers, int) or not 1 <= n_workers <= len(env_fns):

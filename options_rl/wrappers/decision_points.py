@@ -33,7 +33,11 @@ SyncEvent = Callable[[np.ndarray, np.ndarray, dict[str, Any]], np.ndarray]
 
 class ObservationChanged:
     """Sync event: fires for env b when obs[b, :, indices] changed in the last primitive step
-    (for the rover domain: the one-hot of the next type needed, i.e. the sequence advanced)."""
+    (for the rover domain: the one-hot of the next type needed, i.e. the sequence advanced).
+
+    Args:
+        indices: the observation entries watched.
+    """
 
     def __init__(self, indices: Sequence[int]) -> None:
         self.indices = np.asarray(indices, dtype=np.int64)
@@ -47,16 +51,23 @@ class ObservationChanged:
 class DecisionPoint:
     """Where the agents stand after `reset` or `step`.
 
-    obs [B, N, D]; ended [B, N]: options that ended at this point (a transition to record);
-    needs_decision [B, N]: agents that choose now (ended, alive, episode not over);
-    option_return [B, N] (discounted with gamma over the option) and option_duration [B, N]
-    for the ended options; alive [B, N]; done [B] = terminated | truncated: the env's
-    episode is over; terminated [B]: the task ended (no bootstrapping); truncated [B]: a time
-    limit cut it (bootstrap through it); agent_terminal [B, N]: an ended option's agent may
-    not be bootstrapped from (its task ended); next_obs [B, N, D]: where each ended option
-    ended (an env's final observation, before any auto-reset); episode_return [B]: the undiscounted team
-    reward (mean over agents) so far; team_return [B]: this call's team reward, discounted
-    from the call's start; info: the last primitive step's info; steps: primitive steps taken.
+    Attributes:
+        obs: [B, N, *obs shape] the agents' observations now.
+        needs_decision: [B, N] agents that choose now (their option ended, alive, episode not over).
+        option_return: [B, N] each ended option's return, discounted with gamma over the option.
+        option_duration: [B, N] each ended option's primitive steps k.
+        done: [B] terminated | truncated: the env's episode is over.
+        episode_return: [B] the undiscounted team reward (mean over agents) so far.
+        info: the last primitive step's info.
+        steps: primitive steps taken by this call.
+        terminated: [B] the task ended (no bootstrapping).
+        truncated: [B] a time limit cut it (bootstrap through it).
+        team_return: [B] this call's team reward, discounted from the call's start.
+        ended: [B, N] options that ended at this point (a transition to record).
+        alive: [B, N] agents still in their episode.
+        agent_terminal: [B, N] an ended option's agent may not be bootstrapped from (its task ended).
+        next_obs: [B, N, *obs shape] where each ended option ended (an env's final observation,
+            before any auto-reset).
     """
 
     obs: np.ndarray

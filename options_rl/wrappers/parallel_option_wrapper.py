@@ -31,7 +31,23 @@ from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
 
 class ParallelOptionWrapper(ParallelEnv):
-    """Each agent's action space becomes Discrete(len(options))."""
+    """A PettingZoo ParallelEnv as a semi-MDP over options: each agent's action space becomes
+    Discrete(len(options)), and a step runs the agents' options until one of them needs a
+    decision (the same BatchedOptionRunner as the selectors, B = 1).
+
+    Args:
+        env: the PettingZoo ParallelEnv (primitive actions).
+        options: the K options every agent chooses from.
+        gamma: the discount per primitive step (an option of k steps is discounted by gamma^k).
+        decision_mode: "termination" (an agent chooses again when its option ends) or "fixed"
+            (every agent chooses together every `period` primitive steps).
+        period: the primitive steps between decisions in the fixed mode (None: the shortest
+            option's `max_steps`).
+        sync_event: (prev_obs, obs, info) -> [B] bool: where it fires, every agent of that env
+            chooses again (None: never).
+        termination_trigger: "enter" (a termination fires when its predicate turns true) or
+            "level" (whenever it holds after a step, the textbook beta(s)); decision_points.py.
+    """
 
     def __init__(
         self,

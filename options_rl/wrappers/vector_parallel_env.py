@@ -58,9 +58,15 @@ class VectorParallelEnv:
         autoreset: bool = True,
         group_map: dict[str, list[str]] | None = None,
     ) -> None:
-        """env_fns: B factories of the same env; horizon: primitive steps per episode where the env
-        does not say; autoreset: reset an env as its episode ends; group_map: group name -> its
-        agents (default: agents with equal spaces together, AgentGroups.of_env)."""
+        """B envs stepped together.
+
+        Args:
+            env_fns: B factories of the same env.
+            horizon: primitive steps per episode where the env does not say.
+            autoreset: reset an env as its episode ends.
+            group_map: group name -> its agents (default: agents with equal spaces together,
+                AgentGroups.of_env).
+        """
         if len(env_fns) == 0:
             raise ValueError("VectorParallelEnv needs at least one env factory")
         self.envs = [fn() for fn in env_fns]

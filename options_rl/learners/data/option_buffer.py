@@ -50,8 +50,19 @@ class OptionReplayBuffer(ReplayBuffer):
         handle_timeout_termination: bool = True,
     ) -> None:
         """SB3's ReplayBuffer arguments (so that it serves as an SB3 algorithm's
-        `replay_buffer_class`), plus `gamma`, the algorithm's discount (required: the samples'
-        discounts are gamma ** k). OptionDQN passes its own."""
+        `replay_buffer_class`), plus `gamma`.
+
+        Args:
+            buffer_size: the transitions kept (per env).
+            observation_space: the observations' space.
+            action_space: Discrete(K), the options.
+            gamma: the algorithm's discount (required: the samples' discounts are gamma ** k).
+                OptionDQN passes its own.
+            device: where sampled tensors go.
+            n_envs: the envs of the VecEnv.
+            optimize_memory_usage: refused (True): next observations are kept.
+            handle_timeout_termination: SB3's: a time limit's end is bootstrapped through.
+        """
         if gamma is None or not 0.0 <= float(gamma) <= 1.0:
             raise ValueError(
                 f"OptionReplayBuffer: gamma={gamma!r}: give the algorithm's discount in [0, 1] "
