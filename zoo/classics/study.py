@@ -208,7 +208,7 @@ def table(classic: Classic, rows: list[dict[str, Any]], command: str, seeds: lis
     for method in dict.fromkeys(r["method"] for r in rows):
         mine = [r for r in rows if r["method"] == method]
 
-        def cell(key: str, digits: int) -> str:
+        def cell(key: str, digits: int, mine: list[dict[str, Any]] = mine) -> str:
             values = np.array([r[key] for r in mine])
             return f"{values.mean():.{digits}f} [{values.min():.{digits}f}, {values.max():.{digits}f}]"
 

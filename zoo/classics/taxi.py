@@ -14,7 +14,7 @@ Actions: 0 south, 1 north, 2 east, 3 west, 4 pickup, 5 dropoff.
 from __future__ import annotations
 
 from collections import deque
-from functools import lru_cache
+from functools import cache
 
 import gymnasium as gym
 import numpy as np
@@ -50,7 +50,7 @@ def can_move(row: int, col: int, action: int) -> bool:
     return True
 
 
-@lru_cache(maxsize=None)
+@cache
 def _distances(target: tuple[int, int]) -> np.ndarray:
     """[5, 5] moves from every cell to `target`."""
     dist = np.full((5, 5), 10**6, dtype=np.int64)
