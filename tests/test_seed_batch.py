@@ -21,11 +21,12 @@ from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.learners.seed_batching.seed_batch import SeedBatch
 from options_rl.options import OptionLibrary
-from options_rl.wrappers import VectorParallelEnv
+from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
 from options_rl.zoo.domains.registry import EnvSpec
 from options_rl.zoo.training.selector_jobs import seed_groups
 from options_rl.zoo.training.selector_settings import make_runner
 from tests.helpers import QMIX_ABOVE_MEDIAN, TINY, assert_same_training, same_models
+from tests.tiny_parallel_envs import LineWorld, line_options
 
 # Bit-identity across batching, replay and resume: CI runs these under several BLAS kernels too.
 pytestmark = pytest.mark.determinism
@@ -317,3 +318,38 @@ def test_a_killed_vectorized_group_resumes_by_its_printed_commands_and_seed_by_s
     for a, b in zip(straight, cut):
         same_models(a, b)
         assert (a / "progress.csv").read_text() == (b / "progress.csv").read_text()
+
+
+@pytest.mark.parametrize("target", ["smdp", "lambda"])
+def test_seeds_that_start_learning_at_different_batches_train_exactly_as_alone(target):
+    """Each seed's target network is copied on its own update count, not on the first seed's:
+    on the line world (random starts, agents that leave early) the seeds' buffers hold a batch
+    of 9 after different batches."""
+    config = SelectorConfig(
+        target=target,
+        td_lambda=0.8,
+        target_update_interval=3,
+        learning_starts=0,
+        gamma=0.9,
+        batch_size=9,
+        n_parallel_episodes=2,
+        mixer="none",
+    )
+    seeds = [0, 1, 2, 3]
+
+    def line_runner(copies: int) -> BatchedOptionRunner:
+        fns = [lambda: LineWorld(n_agents=2, length=4, max_cycles=6)] * copies
+        return BatchedOptionRunner(VectorParallelEnv(fns), line_options(max_steps=2), gamma=0.9)
+
+    def models() -> list[OptionSelectors]:
+        return [OptionSelectors(line_runner(2), config=config, seed=s) for s in seeds]
+
+    alone = models()
+    for m in alone:
+        m.learn(16)
+    interval = config.target_update_interval  # the seeds' copies fall at different batches:
+    assert len({m.updates_done % interval for m in alone}) > 1, "the seeds must become ready at different batches"
+    batched = models()
+    SeedBatch(batched, line_runner(2 * len(seeds))).learn(16)
+    for a, b in zip(alone, batched):
+        assert_same_training(a, b)

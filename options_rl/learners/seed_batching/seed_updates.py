@@ -106,10 +106,24 @@ class SeedUpdates:
                 out.append(learner.after_update(value, slots[s], td[s * n : (s + 1) * n], copy_target=False))
             else:
                 out.append(value)
-        cfg = self.config
-        if target_copy_due(cfg.target, self.models[0].learner.updates_done, cfg.target_update_interval):
-            stacks.q_target.load_state_dict(stacks.q_net.state_dict())
+        self._copy_due_targets()
         return out
+
+    def _copy_due_targets(self) -> None:
+        """Copy the target networks of the seeds whose own update count calls for it (seeds
+        become ready at different batches, so their counts differ): their rows of the stacks."""
+        cfg, n = self.config, self.n_agents
+        due = [
+            s
+            for s, m in enumerate(self.models)
+            if target_copy_due(cfg.target, m.learner.updates_done, cfg.target_update_interval)
+        ]
+        if not due:
+            return
+        with torch.no_grad():
+            for target, online in zip(self.stacks.q_target.parameters(), self.stacks.q_net.parameters()):
+                for s in due:
+                    target[s * n : (s + 1) * n] = online[s * n : (s + 1) * n]
 
     def _independent_losses(
         self, batch: dict[str, torch.Tensor], progress_remaining: float
