@@ -77,3 +77,10 @@ def test_the_classics_study_writes_its_table(tmp_path, env):
     for method in ("OptionDQN over options", "flat DQN (primitive actions)", "random option choice"):
         assert f"| {method} |" in text
     assert "Provenance: commit" in text and "--env-steps 300" in text
+
+
+def test_the_option_wrappers_page_block_runs_as_written():
+    page = GUIDE.parents[1] / "concepts" / "option-wrappers.md"
+    (block,) = re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)
+    scope, _ = run(block)
+    assert scope["model"].num_timesteps >= 500 and int(scope["choice"]) in (0, 1)
