@@ -11,8 +11,10 @@ from gymnasium import spaces
 from options_rl.options.mlp import MLPPolicy
 from options_rl.validation import UserCodeError
 
-Policy = Callable[[np.ndarray], np.ndarray]
-Predicate = Callable[[np.ndarray], Any]  # obs [D] -> bool; batched: obs [M, D] -> [M] bool
+# One observation (an array of the env's shape, or an int for a Discrete space) -> an action
+# (an array, or an int for a Discrete action space); batched: [M, *obs shape] -> [M, ...].
+Policy = Callable[[Any], Any]
+Predicate = Callable[[Any], Any]  # one observation -> bool; batched: [M, *obs shape] -> [M] bool
 
 
 class SensorThreshold:
