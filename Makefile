@@ -4,19 +4,26 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+RUN_STAMP := $(VENV)/.installed-run
 
 .PHONY: run test test-slow test-kernels lint docs bench install clean
 
-$(STAMP): pyproject.toml
+# What the main job needs: torch, the library and the zoo extra.
+$(RUN_STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[zoo]'
+	touch $(RUN_STAMP)
+
+# Everything the tests, the docs and the sweeps need besides.
+$(STAMP): $(RUN_STAMP)
 	$(PY) -m pip install --quiet -e '.[zoo,dev,docs,ray]'
 	touch $(STAMP)
 
 install: $(STAMP)
 
-run: $(STAMP)
+run: $(RUN_STAMP)
 	$(PY) -m options_rl.zoo.experiment quick -f logs
 
 # The fast tier (one test of each kind); test-slow: the long end-to-end, signal, sweep and
