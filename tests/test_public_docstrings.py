@@ -86,7 +86,7 @@ CONSTRUCTORS = [
 ]
 CONSTRUCTORS += [
     (f"options_rl.learners.{name}", getattr(importlib.import_module("options_rl.learners"), name))
-    for name in ("OptionDQN", "OptionReplayBuffer", "EnvStepBudget")
+    for name in ("OptionDQN", "OptionReplayBuffer", "EnvStepBudget", "SelectorConfig")
 ]
 
 

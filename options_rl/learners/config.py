@@ -26,9 +26,71 @@ MAX_UPDATES_PER_EPISODE = 1000.0
 
 @dataclass(frozen=True)
 class SelectorConfig:
-    """Defaults follow the thesis: hidden 15, Adam 1e-3, MSE, 100k replay, gamma 1, MC target,
+    """Every hyperparameter of the option selectors, validated on construction (a bad value
+    raises a ValueError that names the field).
+
+    Defaults follow the thesis: hidden 15, Adam 1e-3, MSE, 100k replay, gamma 1, MC target,
     epsilon 0.2 -> 0.05. Keys beyond the thesis (hysteresis, committed exploration, mixers)
-    default to the thesis' behaviour."""
+    default to the thesis' behaviour. A decision is one agent's option choice; an episode
+    counts once per env copy.
+
+    Attributes:
+        hidden_sizes: the hidden layers of each agent's Q-network.
+        activation: their activation, "relu" or "tanh".
+        learning_rate: Adam's step size.
+        learning_rate_final: None: constant; else linear from learning_rate to this over training.
+        loss: "mse" or "huber" (delta 1), on each TD or Monte Carlo error.
+        buffer_size: decisions kept per agent (the joint buffer's team decisions, with a mixer).
+        batch_size: decisions per gradient step.
+        gamma: the discount per primitive step (an option of k steps is discounted by gamma^k).
+        target: "mc" (the return to the episode's end), "smdp" (r + gamma^k max Q_target) or
+            "lambda" (lambda-returns over option decisions).
+        double_q: the online network picks the target's option, the target network values it.
+        target_update_interval: gradient steps between target-network copies (smdp, lambda).
+        exploration_initial_eps: epsilon at the start.
+        exploration_final_eps: epsilon after exploration_fraction of training.
+        exploration_fraction: the share of training over which epsilon decays (linearly).
+        n_parallel_episodes: episodes per batch: None takes the env's (a runner's or a batched
+            env's n_envs; 50 copies of an env built from a factory); a number must match what
+            the env runs.
+        updates_per_episode: gradient steps per episode (fractions accumulate across batches).
+        learning_starts: episodes before the first update.
+        replay: "uniform" or "prioritized" (proportional PER).
+        per_alpha: PER's priority exponent.
+        per_beta_initial: PER's importance-weight exponent at the start (annealed to 1).
+        per_eps: PER's floor added to each priority.
+        hysteretic_weight: the weight of errors where Q over-estimates the target (1 = plain).
+        hysteretic_weight_final: None: constant; else linear to this over training.
+        lenient: forgive (ignore) targets below Q with probability 1 - exp(-k T(s, o)), where
+            each state-option's temperature T starts at 1 and decays at every visit.
+        leniency_k: that k (higher: forgiving for longer).
+        leniency_decay: the factor T is multiplied by at every visit.
+        committed_exploration: per-episode probability that an agent explores by holding one
+            random option for the episode.
+        team_exploration: per-episode probability that a random group of agents holds one
+            option together.
+        mixer: "none" (independent learners), "vdn" (sum) or "qmix" (monotonic mixer of the
+            global state).
+        mixer_embed: QMIX's mixing-network width.
+        parameter_sharing: "none" (per-agent nets, the thesis), "full" (one net plus the agent
+            index) or "trunk" (shared hidden layers, per-agent heads).
+        committed_exploration_final: None: constant; else linear to this over exploration_fraction.
+        team_exploration_final: None: constant; else linear to this over exploration_fraction.
+        team_exploration_timing: "window" (a random window of the episode) or "joint_decisions"
+            (see ExplorationPlan).
+        sub_team_exploration: per point where all of an env's agents decide (after the start),
+            the probability that a sub-team (an agent and every agent whose last option was its
+            own) holds one random option to the next such point.
+        sub_team_exploration_final: None: constant; else linear to this over exploration_fraction.
+        above_median_replay: mixers: the share of each batch drawn from the team decisions whose
+            return beats the replay's median return (the rest, and every batch while none does,
+            uniform).
+        td_lambda: target "lambda": the lambda of the lambda-returns (1 = MC).
+        bootstrap_truncation: a truncated episode (Gymnasium's time limit) is bootstrapped
+            through, as a limit outside the task; False where the time limit is the task (a
+            fixed horizon the observation does not show, as mpe2's max_cycles with gamma 1):
+            a truncated episode then ends every return, as termination.
+    """
 
     hidden_sizes: tuple[int, ...] = (15,)
     activation: str = "relu"
