@@ -243,3 +243,25 @@ def test_enter_and_level_differ_for_an_option_started_inside_its_termination():
         _, _, _, _, info = env.step(0)  # left, whose termination already holds
         lengths[trigger] = info["option_duration"]
     assert lengths == {"enter": 6, "level": 1}
+
+
+def test_option_dqn_masks_every_env_of_a_vec_env():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    vec = make_vec_env(
+        lambda: OptionWrapper(ImageGrid(size=4), grid_options(), gamma=0.9, masked_choice="raise"), n_envs=2, seed=0
+    )
+    model = OptionDQN("MlpPolicy", vec, gamma=0.9, learning_starts=20, seed=0, policy_kwargs={"net_arch": [16]})
+    model.learn(200)  # a masked choice in either env would raise
+    assert model.decisions >= 200 and model.replay_buffer.next_action_masks.shape[1] == 2
+
+
+def test_maskable_ppo_reads_the_wrappers_action_masks():
+    from sb3_contrib import MaskablePPO
+
+    env = OptionWrapper(ImageGrid(size=4), grid_options(), gamma=0.9, masked_choice="raise")
+    model = MaskablePPO(
+        "MlpPolicy", env, gamma=0.9, n_steps=64, batch_size=32, seed=0, policy_kwargs={"net_arch": [16]}
+    )
+    model.learn(128)  # a masked choice would raise
+    assert model.num_timesteps >= 128
