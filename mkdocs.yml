@@ -54,6 +54,9 @@ nav:
       - How results are measured: results-pages/measuring.md
       - The thesis experiment: results-pages/thesis.md
       - The task suite: results-pages/task-suite.md
+      - The particle domains: results-pages/particle.md
+      - One agent over options: guides/single-agent.md#6-the-study-options-against-flat-dqn-and-random-choice
+      - How the presets were chosen: results-pages/presets.md
   - Reference:
       - Layout: layout.md
       - File formats: file-formats.md

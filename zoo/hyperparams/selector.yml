@@ -30,15 +30,15 @@ MultiRover-v0:
 # episodes: it tries fixed assignments) and hysteresis 0.2 (a team-mate's exploration does not
 # drag an agent's value down); 6,000 episodes with keep_best (the tests and model.zip are the
 # networks of the best validation). Once exploration ends most seeds' validation falls from its
-# peak (docs/results/particle_budget.md), while slow seeds peak only after 3,000 episodes: keeping
+# peak (docs/results-pages/presets.md), while slow seeds peak only after 3,000 episodes: keeping
 # the best-validated networks lets those train on without losing the others. Screened on
-# training seeds 0-4 (0.809 -> 0.865 normalised; docs/results/particle_keep_best_screen.md),
+# training seeds 0-4 (0.809 -> 0.865 normalised; docs/results-pages/presets.md),
 # confirmed on fresh seeds 520-529: normalised
 # IQM 0.880 [0.739, 0.956] against 0.826 for the 3,000-episode preset before
-# (docs/results/particle_keep_best.md; that preset: 0.894 on seeds 500-509, 0.826 on 510-519);
+# (docs/results-pages/presets.md; that preset: 0.894 on seeds 500-509, 0.826 on 510-519);
 # on its twenty fresh seeds 520-539, 0.918 [0.833, 0.961] (docs/results/particle_preset_20_seeds.md).
 # Hysteresis 0.5 screened better on seeds 0-4 (0.937 against 0.865) and level on 530-539
-# (0.937 against 0.935; docs/results/particle_optimism.md): not adopted.
+# (0.937 against 0.935; docs/results-pages/presets.md): not adopted.
 mpe2.simple_spread_v3:parallel_env:
   env_kwargs: {N: 3, max_cycles: 25, continuous_actions: false}
   n_episodes: 6000
