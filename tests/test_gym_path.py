@@ -265,3 +265,41 @@ def test_maskable_ppo_reads_the_wrappers_action_masks():
     )
     model.learn(128)  # a masked choice would raise
     assert model.num_timesteps >= 128
+
+
+def test_a_next_state_where_no_option_may_start_bootstraps_zero_by_hand():
+    env = OptionWrapper(ImageGrid(size=3), grid_options(), gamma=0.9)
+    model = quiet(OptionDQN("MlpPolicy", env, gamma=0.9, learning_rate=0.0, policy_kwargs={"net_arch": [4]}))
+    with th.no_grad():  # Q(s, .) = 0; the target's Q(s', .) = (10, 1)
+        for net, bias in ((model.q_net, (0.0, 0.0)), (model.q_net_target, (10.0, 1.0))):
+            for p in net.parameters():
+                p.zero_()
+            net.q_net[-1].bias.copy_(th.tensor(bias))
+    obs, _ = env.reset(seed=0)
+    image = obs.transpose(2, 0, 1)[None]
+    info = {"option_duration": 1, "action_mask": np.array([0, 0], dtype=np.int8)}
+    model.replay_buffer.add(image, image, np.array([[1]]), np.array([2.0]), np.array([False]), [info])
+    model.train(gradient_steps=1, batch_size=2)
+    assert model.logger.name_to_value["train/loss"] == pytest.approx(2.0 - 0.5)  # target 2 + 0.9 * 0
+
+
+def test_the_wrapper_refuses_a_step_where_no_option_may_start():
+    never = Option(lambda image: 0, name="never", initiation=lambda image: False)
+    env = OptionWrapper(ImageGrid(size=3), [never])
+    _, info = env.reset(seed=0)
+    assert info["action_mask"].tolist() == [0]
+    with pytest.raises(ValueError, match="no option may start"):
+        env.step(0)
+
+
+def test_a_wrapped_gym_make_env_keeps_its_spec_with_options_that_cannot_be_deep_copied():
+    class Unshareable:
+        def __deepcopy__(self, memo):
+            raise RuntimeError("a policy that cannot be copied (as an SB3 model's non-leaf tensors)")
+
+        def __call__(self, image):
+            return 0
+
+    env = OptionWrapper(gym.make("ImageGrid-v0"), [Option(Unshareable(), name="right", max_steps=3)])
+    rebuilt = env.spec.make()  # the same options, shared
+    assert isinstance(rebuilt, OptionWrapper) and rebuilt.options[0] is env.options[0]

@@ -124,6 +124,12 @@ class Option:
     def __repr__(self) -> str:
         return f"Option({self.name!r}, max_steps={self.max_steps})"
 
+    def __deepcopy__(self, memo: dict[int, Any]) -> Option:
+        """The option itself: a frozen skill is shared, never copied (Gymnasium deep-copies a
+        wrapper's constructor arguments into its spec, and an SB3 policy inside an option
+        cannot be deep-copied)."""
+        return self
+
     def with_max_steps(self, max_steps: int) -> Option:
         """The same option (policy, termination and initiation shared) ending after at most `max_steps`."""
         return Option(

@@ -117,8 +117,9 @@ class OptionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     ) -> None:
         if masked_choice not in MASKED_CHOICES:
             raise ValueError(f"masked_choice={masked_choice!r}: must be one of {MASKED_CHOICES}")
-        gym.utils.RecordConstructorArgs.__init__(
+        gym.utils.RecordConstructorArgs.__init__(  # what check_env rebuilds the env from
             self,
+            _disable_deepcopy=True,
             options=list(options),
             gamma=gamma,
             decision_mode=decision_mode,
@@ -155,14 +156,8 @@ class OptionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._mask.astype(bool)
 
     def _new_mask(self, obs: Any) -> np.ndarray:
-        mask = self.action_mask(obs)
-        if not mask.any():
-            raise ValueError(
-                "no option may start at this observation (every initiation set excludes it): "
-                "give at least one option that may start everywhere the episode can go"
-            )
-        self._mask = mask
-        return mask
+        self._mask = self.action_mask(obs)
+        return self._mask
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Gymnasium's reset.
@@ -189,6 +184,11 @@ class OptionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self._mask is None:
             raise RuntimeError("step() called before reset()")
         k = option_index(action, len(self.options), "the agent")
+        if not self._mask.any():
+            raise ValueError(
+                "no option may start at this observation (every initiation set excludes it): "
+                "give at least one option that may start everywhere the episode can go on"
+            )
         substituted = not self._mask[k]
         if substituted:
             if self.masked_choice == "raise":

@@ -171,7 +171,8 @@ class OptionDQN(DQN):
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         """SB3's DQN.train, with the target's max taken over the options allowed at the next
         observation (the replay's `next_action_masks`, where the env reports masks):
-        r + (1 - done) * gamma^k * max_{o' allowed at s'} Q_target(s', o').
+        r + (1 - done) * gamma^k * max_{o' allowed at s'} Q_target(s', o'), with 0 for the max
+        where no option may start at s'.
 
         Args:
             gradient_steps: the gradient steps to take.
@@ -187,8 +188,11 @@ class OptionDQN(DQN):
                 next_q_values = self.q_net_target(replay_data.next_observations)
                 next_masks = getattr(replay_data, "next_action_masks", None)
                 if next_masks is not None:
-                    next_q_values = next_q_values.masked_fill(~next_masks, -th.inf)
-                next_q_values = next_q_values.max(dim=1).values.reshape(-1, 1)
+                    # where no option may start (as at a terminal) the next value is 0
+                    best = next_q_values.masked_fill(~next_masks, -th.inf).max(dim=1).values
+                    next_q_values = th.where(next_masks.any(dim=1), best, th.zeros_like(best)).reshape(-1, 1)
+                else:
+                    next_q_values = next_q_values.max(dim=1).values.reshape(-1, 1)
                 target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
             current_q_values = th.gather(self.q_net(replay_data.observations), dim=1, index=replay_data.actions.long())
             loss = F.smooth_l1_loss(current_q_values, target_q_values)
