@@ -45,67 +45,27 @@ class Classic:
 
 
 def classics() -> dict[str, Classic]:
-    """The tasks by name (imported lazily: four rooms needs the `classics` extra)."""
+    """The tasks by name (imported lazily: four rooms needs the `classics` extra). Both tasks run
+    the same learner settings, screened on four rooms alone (training seeds 100 and 101)."""
     from options_rl.zoo.classics import four_rooms, taxi
 
-    grid_policy = {"net_arch": [256, 256], "normalize_images": False}
+    shared = {
+        "learning_rate": 5e-4,
+        "buffer_size": 50_000,
+        "learning_starts": 2_000,
+        "batch_size": 64,
+        "target_update_interval": 2_000,
+        "exploration_fraction": 0.3,
+        "exploration_final_eps": 0.02,
+        "policy_kwargs": {"net_arch": [256, 256], "normalize_images": False},
+    }
+    option_dqn = {**shared, "train_freq": 1}  # one update per option choice
+    flat_dqn = {**shared, "train_freq": 4}  # SB3's default: one update per 4 primitive steps
     return {
         "four-rooms": Classic(
-            "four-rooms",
-            four_rooms.ENV_ID,
-            four_rooms.make_env,
-            four_rooms.options,
-            option_dqn={
-                "learning_rate": 5e-4,
-                "buffer_size": 50_000,
-                "learning_starts": 2_000,
-                "batch_size": 64,
-                "train_freq": 1,
-                "target_update_interval": 2_000,
-                "exploration_fraction": 0.3,
-                "exploration_final_eps": 0.02,
-                "policy_kwargs": grid_policy,
-            },
-            flat_dqn={
-                "learning_rate": 5e-4,
-                "buffer_size": 50_000,
-                "learning_starts": 2_000,
-                "batch_size": 64,
-                "train_freq": 4,
-                "target_update_interval": 2_000,
-                "exploration_fraction": 0.3,
-                "exploration_final_eps": 0.02,
-                "policy_kwargs": grid_policy,
-            },
+            "four-rooms", four_rooms.ENV_ID, four_rooms.make_env, four_rooms.options, option_dqn, flat_dqn
         ),
-        "taxi": Classic(
-            "taxi",
-            taxi.ENV_ID,
-            taxi.make_env,
-            taxi.options,
-            option_dqn={
-                "learning_rate": 1e-3,
-                "buffer_size": 50_000,
-                "learning_starts": 2_000,
-                "batch_size": 64,
-                "train_freq": 1,
-                "target_update_interval": 2_000,
-                "exploration_fraction": 0.3,
-                "exploration_final_eps": 0.02,
-                "policy_kwargs": {"net_arch": [128, 128]},
-            },
-            flat_dqn={
-                "learning_rate": 1e-3,
-                "buffer_size": 50_000,
-                "learning_starts": 2_000,
-                "batch_size": 64,
-                "train_freq": 4,
-                "target_update_interval": 2_000,
-                "exploration_fraction": 0.3,
-                "exploration_final_eps": 0.02,
-                "policy_kwargs": {"net_arch": [128, 128]},
-            },
-        ),
+        "taxi": Classic("taxi", taxi.ENV_ID, taxi.make_env, taxi.options, option_dqn, flat_dqn),
     }
 
 
