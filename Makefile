@@ -59,7 +59,7 @@ lint: $(STAMP)
 # mkdocs in strict mode (a broken link or a docstring that does not parse fails it).
 docs: $(STAMP)
 	$(VENV)/bin/options-rl readme-tables --check
-	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict
 
 bench: $(STAMP)
 	$(PY) -m options_rl.zoo.bench env

@@ -55,10 +55,10 @@ nav:
       - The thesis experiment: results-pages/thesis.md
       - The task suite: results-pages/task-suite.md
       - The particle domains: results-pages/particle.md
-      - One agent over options: guides/single-agent.md#6-the-study-options-against-flat-dqn-and-random-choice
       - How the presets were chosen: results-pages/presets.md
   - Reference:
       - Layout: layout.md
+      - What the library reads from your env: env-contract.md
       - File formats: file-formats.md
       - Security: security.md
       - Benchmarks: benchmarks.md

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -102,7 +103,7 @@ class MLPPolicy:
         return out.reshape(*lead, out.shape[-1])
 
     @classmethod
-    def from_flat(cls, params: np.ndarray, layer_sizes: Sequence[int], **kwargs) -> MLPPolicy:
+    def from_flat(cls, params: np.ndarray, layer_sizes: Sequence[int], **kwargs: Any) -> MLPPolicy:
         """Build from a flat parameter vector laid out as [W0, b0, W1, b1, ...] (row-major).
 
         Args:

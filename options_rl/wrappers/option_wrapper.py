@@ -159,7 +159,7 @@ class OptionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._mask = self.action_mask(obs)
         return self._mask
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         """Gymnasium's reset.
 
         Args:
@@ -174,7 +174,7 @@ class OptionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._episode_env_steps = 0
         return obs, {**self._batched.last_info, "action_mask": self._new_mask(obs), "episode_env_steps": 0}
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Run option `action` until it ends.
 
         Returns:

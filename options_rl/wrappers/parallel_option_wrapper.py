@@ -89,7 +89,9 @@ class ParallelOptionWrapper(ParallelEnv):
         """Discrete(K): an agent's action is the index of an option."""
         return self._action_space
 
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
         """PettingZoo's reset.
 
         Args:
