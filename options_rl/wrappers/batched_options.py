@@ -90,15 +90,14 @@ class BatchedOptionRunner:
         Args:
             env: an env with the batched protocol (protocol.py).
             options: the K options every agent chooses from.
-        gamma: the discount per primitive step (an option of k steps is discounted by gamma^k).
-        decision_mode: "termination" (an agent chooses again when its option ends) or "fixed"
-            (every agent chooses together every `period` primitive steps).
-        period: the primitive steps between decisions in the fixed mode (None: the shortest
-            option's `max_steps`).
-        sync_event: (prev_obs, obs, info) -> [B] bool: where it fires, every agent of that env
-            chooses again (None: never).
-        termination_trigger: "enter" (a termination fires when its predicate turns true) or
-            "level" (whenever it holds after a step, the textbook beta(s)); decision_points.py.
+            gamma: the discount per primitive step (an option of k steps is discounted by gamma^k).
+            decision_mode: "termination" (an agent chooses again when its option ends) or "fixed"
+                (every agent chooses together every `period` primitive steps).
+            period: the primitive steps between decisions in the fixed mode (None: the shortest
+                option's `max_steps`).
+            sync_event: as ParallelOptionWrapper's: where it fires, every agent of that env
+                chooses again (None: never).
+            termination_trigger: "enter" or "level", as ParallelOptionWrapper's (decision_points.py).
             horizon: the episode length in primitive steps, where the env does not say (see `horizon`).
         """
         if horizon is not None and (
