@@ -1,6 +1,7 @@
 """The zoo's entry points end to end on tiny budgets: train, resume, enjoy (rerun), explain, experiment, plot."""
 
 import signal
+import subprocess
 from collections import Counter
 from pathlib import Path
 
@@ -295,3 +296,23 @@ def test_readme_tables_copies_the_generated_tables_and_checks_them(tmp_path):
     assert readme_tables.main(["--check", "--root", str(tmp_path)])
     with pytest.raises(ValueError, match="no README.md and docs/results/"):
         readme_tables.main(["--root", str(tmp_path / "elsewhere")])
+
+
+def test_readme_tables_check_refuses_a_provenance_commit_outside_the_history(tmp_path):
+    from options_rl.zoo import readme_tables
+
+    (tmp_path / "docs" / "results").mkdir(parents=True)
+    (tmp_path / "README.md").write_text("# r\n")
+    (tmp_path / "docs" / "index.md").write_text(readme_tables.site_index("# r\n"))
+    git = ["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(["git", "init", "-q", str(tmp_path)], check=True)
+    subprocess.run([*git, "add", "-A"], check=True)
+    subprocess.run([*git, "commit", "-qm", "first"], check=True)
+    head = subprocess.run([*git, "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout
+    table = tmp_path / "docs" / "results" / "t.md"
+    table.write_text(f"| a |\n\nProvenance: commit {head.strip()}; x86_64.\n")
+    assert readme_tables.main(["--check", "--root", str(tmp_path)]) is True
+    table.write_text("| a |\n\nProvenance: commit 0123456789abcdef; x86_64.\n")
+    with pytest.raises(SystemExit):
+        readme_tables.main(["--check", "--root", str(tmp_path)])
+    assert readme_tables.unknown_provenance(tmp_path) == ["docs/results/t.md (0123456789abcdef)"]

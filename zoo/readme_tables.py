@@ -1,7 +1,8 @@
 """Copy the generated result tables (docs/results/*.md) verbatim into README.md and the docs
 pages (docs/**/*.md outside docs/results), between the markers `<!-- NAME.md -->` and
 `<!-- /NAME.md -->`, and the docs site's front page (docs/index.md) from the README; `--check`
-exits 1 if any of them differs.
+exits 1 if any of them differs, or if a result file's provenance line ("Provenance: commit
+SHA; ...") names a commit that the checkout's git history does not hold.
 
     options-rl readme-tables [--check] [--root DIR]   (DIR: the project's checkout, default .)
 """
@@ -45,6 +46,31 @@ def pages(root: Path) -> list[Path]:
     return [root / "README.md", *docs]
 
 
+PROVENANCE = re.compile(r"^Provenance: commit ([0-9a-f]{7,40});", flags=re.M)
+
+
+def unknown_provenance(root: Path) -> list[str]:
+    """The result files whose provenance line names a commit that this checkout's history does
+    not hold ("file (commit)"); none where the checkout is not a git repository."""
+    import subprocess
+
+    try:
+        inside = subprocess.run(["git", "-C", str(root), "rev-parse", "--git-dir"], capture_output=True, check=False)
+    except OSError:  # no git on this machine: nothing to check the commits against
+        return []
+    if inside.returncode != 0:
+        return []
+    unknown = []
+    for path in sorted((root / "docs" / "results").rglob("*.md")):
+        for commit in PROVENANCE.findall(path.read_text()):
+            known = subprocess.run(
+                ["git", "-C", str(root), "cat-file", "-e", f"{commit}^{{commit}}"], capture_output=True, check=False
+            )
+            if known.returncode != 0:
+                unknown.append(f"{path.relative_to(root)} ({commit})")
+    return unknown
+
+
 def main(argv: list[str] | None = None) -> bool:
     parser = argparse.ArgumentParser(prog="options-rl readme-tables", description=command_summary(__doc__))
     parser.add_argument("--check", action="store_true", help="only check that the pages are in sync")
@@ -72,6 +98,10 @@ def main(argv: list[str] | None = None) -> bool:
     if args.check and stale:
         names = ", ".join(str(s) for s in stale)
         print(f"{names} differ from docs/results: run options-rl readme-tables", file=sys.stderr)
+        raise SystemExit(1)
+    unknown = unknown_provenance(args.root)
+    if args.check and unknown:
+        print(f"provenance names commits this history does not hold: {', '.join(unknown)}", file=sys.stderr)
         raise SystemExit(1)
     return True if args.check else bool(stale)
 
