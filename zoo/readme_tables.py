@@ -51,7 +51,8 @@ PROVENANCE = re.compile(r"^Provenance: commit ([0-9a-f]{7,40});", flags=re.M)
 
 def unknown_provenance(root: Path) -> list[str]:
     """The result files whose provenance line names a commit that this checkout's history does
-    not hold ("file (commit)"); none where the checkout is not a git repository."""
+    not hold ("file (commit)"); none where the checkout is not a git repository, or a shallow
+    clone (which holds too little history to tell)."""
     import subprocess
 
     try:
@@ -59,6 +60,11 @@ def unknown_provenance(root: Path) -> list[str]:
     except OSError:  # no git on this machine: nothing to check the commits against
         return []
     if inside.returncode != 0:
+        return []
+    shallow = subprocess.run(
+        ["git", "-C", str(root), "rev-parse", "--is-shallow-repository"], capture_output=True, text=True, check=False
+    )
+    if shallow.stdout.strip() == "true":  # a shallow clone holds too little history to tell
         return []
     unknown = []
     for path in sorted((root / "docs" / "results").rglob("*.md")):
