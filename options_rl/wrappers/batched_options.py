@@ -1,27 +1,19 @@
 """Batched semi-MDP rollouts: B envs x N agents, each agent running its chosen option.
 
 This is the one implementation of "run the chosen options until the next decision";
-ParallelOptionWrapper (PettingZoo) runs it with B = 1 through an adapter, and the
-selectors train on it directly over the batched core.
+ParallelOptionWrapper (PettingZoo, B = 1) and OptionWrapper (Gymnasium, B = N = 1) run it, and
+the selectors train on it directly over the batched core. The decision modes, the termination
+triggers and their defaults are defined once, in decision_points.py; `step` returns as soon as
+any agent needs a decision, and the choices of agents that do not need one are ignored.
 
-Decision modes (defaults and the semi-MDP's definition: decision_points.py)
-- "termination" (default): an agent chooses again when its option's termination fires, when its
-  option's `max_steps` have passed, or when `sync_event` fires for its env (then all of
-  that env's agents choose). With `termination_trigger="enter"` (default) a termination
-  fires when its predicate turns true (false one step before): a rover skill ends on
-  entering its POI's radius, while a rover that chose it already inside keeps it until
-  `max_steps` or the sync event, instead of deciding again at every step. "level" ends the
-  option whenever the predicate holds (the textbook beta(s)). `step` returns as soon as any
-  agent needs a decision; the choices of agents that do not need one are ignored.
-- "fixed" (the thesis): every agent chooses together every `period` primitive steps.
-An episode's end ends every option of that env. Envs end on their own: a batch is B
-episodes, one per env; an env whose episode ended is left alone until every env's episode has
-ended: not stepped where the env steps some copies only (`steps_active_only`, as
-VectorParallelEnv), its further steps ignored elsewhere. Rewards and observations are checked
-finite, actions in the env's space (env_checks.py). An agent
-that leaves its episode early (the env's `alive` mask) ends its option there and decides no
-more. Primitive actions follow the env's action space (Box of any dtype, Discrete,
-MultiDiscrete); `terminated` and `truncated` stay apart, per env and per agent.
+Envs end on their own: a batch is B episodes, one per env; an episode's end ends every option
+of that env, and an env whose episode ended is left alone until every env's episode has ended
+(not stepped where the env steps some copies only, `steps_active_only` as VectorParallelEnv;
+its further steps ignored elsewhere). An agent that leaves its episode early (the env's `alive`
+mask) ends its option there and decides no more. Rewards and observations are checked finite
+and actions in the env's space (env_checks.py); primitive actions follow the env's action space
+(Box of any dtype, Discrete, MultiDiscrete); `terminated` and `truncated` stay apart, per env
+and per agent.
 
 The runner owns the env and the episodes; each agent's running option (starting, accruing,
 ending, acting) is `RunningOptions` (running_options.py).
@@ -47,25 +39,16 @@ from options_rl.wrappers.decision_points import (
 from options_rl.wrappers.env_checks import check_finite_env_output
 from options_rl.wrappers.protocol import (
     agent_observation_space,
+    agents_terminated,
+    env_alive,
     env_has_state,
     env_obs_dim,
     env_state,
     env_state_dim,
     find_horizon,
+    observation_rank,
 )
 from options_rl.wrappers.running_options import RunningOptions
-
-
-def observation_rank(space: spaces.Space) -> int:
-    """The rank of one observation of `space`: 0 for Discrete, the Box's rank otherwise."""
-    if isinstance(space, spaces.Discrete):
-        return 0
-    if not isinstance(space, spaces.Box):
-        raise ValueError(
-            f"options need Box (of any rank) or Discrete observations, got {space}: flatten a Dict or Tuple "
-            "space with gymnasium.wrappers.FlattenObservation, or pick the part the options read"
-        )
-    return len(space.shape)
 
 
 class BatchedOptionRunner:
@@ -91,13 +74,10 @@ class BatchedOptionRunner:
             env: an env with the batched protocol (protocol.py).
             options: the K options every agent chooses from.
             gamma: the discount per primitive step (an option of k steps is discounted by gamma^k).
-            decision_mode: "termination" (an agent chooses again when its option ends) or "fixed"
-                (every agent chooses together every `period` primitive steps).
-            period: the primitive steps between decisions in the fixed mode (None: the shortest
-                option's `max_steps`).
-            sync_event: as ParallelOptionWrapper's: where it fires, every agent of that env
-                chooses again (None: never).
-            termination_trigger: "enter" or "level", as ParallelOptionWrapper's (decision_points.py).
+            decision_mode: "termination" or "fixed" (decision_points.py).
+            period: the primitive steps between decisions in the fixed mode (None: the shortest max_steps).
+            sync_event: where it fires for an env, every agent of that env chooses again (None: never).
+            termination_trigger: "enter" or "level" (decision_points.py).
             horizon: the episode length in primitive steps, where the env does not say (see `horizon`).
         """
         if horizon is not None and (
@@ -239,7 +219,7 @@ class BatchedOptionRunner:
         self._obs = np.asarray(self.env.reset(**reset_kwargs))
         self._env_has_alive = getattr(self.env, "alive", None) is not None
         self.running.clear()
-        self.alive[...] = self._env_alive()
+        self.alive[...] = env_alive(self.env, None, self.current.shape)
         self.needs_decision[...] = self.alive
         self.done[...] = False
         self.terminated[...] = False
@@ -351,10 +331,10 @@ class BatchedOptionRunner:
         terminated = terminated & active
         truncated = truncated & active & ~terminated
         finished_env = terminated | truncated
-        still_alive = self._env_alive(info) & ~finished_env[:, None]
+        still_alive = env_alive(self.env, info, self.current.shape) & ~finished_env[:, None]
         left = live & ~still_alive  # agents whose episode ended at this step
         if left.any():
-            seg.agent_terminal |= left & self._agent_terminated(info, terminated)
+            seg.agent_terminal |= left & agents_terminated(info, terminated, self.current.shape)
         ended = live & (self.running.ended(prev_obs, seg.obs, info) | left)
         self.alive &= still_alive | ~active[:, None]
         self._finish(terminated, truncated, finished_env)
@@ -411,23 +391,6 @@ class BatchedOptionRunner:
         self.terminated |= terminated
         self.truncated |= truncated
         self.done |= finished
-
-    def _env_alive(self, info: dict[str, Any] | None = None) -> np.ndarray:
-        """[B, N]: the env's alive mask (info["alive"] or env.alive), all True where it has none."""
-        alive = None if info is None else info.get("alive")
-        if alive is None:
-            alive = getattr(self.env, "alive", None)
-        if alive is None:
-            return np.ones(self.current.shape, dtype=bool)
-        return np.asarray(alive, dtype=bool)
-
-    def _agent_terminated(self, info: dict[str, Any], terminated: np.ndarray) -> np.ndarray:
-        """[B, N]: whether an agent that left did so by termination (info["terminations"] per
-        agent where given, else its env's `terminated`)."""
-        per_agent = info.get("terminations") if isinstance(info, dict) else None
-        if per_agent is not None:
-            return np.asarray(per_agent, dtype=bool)
-        return np.broadcast_to(terminated[:, None], self.current.shape)
 
 
 class _Segment:

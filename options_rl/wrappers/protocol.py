@@ -113,6 +113,38 @@ def agent_observation_space(env: Any) -> spaces.Space:
     return spaces.Box(-np.inf, np.inf, (env_obs_dim(env),), np.float32)
 
 
+def observation_rank(space: spaces.Space) -> int:
+    """The rank of one observation of `space`: 0 for Discrete, the Box's rank otherwise."""
+    if isinstance(space, spaces.Discrete):
+        return 0
+    if not isinstance(space, spaces.Box):
+        raise ValueError(
+            f"options need Box (of any rank) or Discrete observations, got {space}: flatten a Dict or Tuple "
+            "space with gymnasium.wrappers.FlattenObservation, or pick the part the options read"
+        )
+    return len(space.shape)
+
+
+def env_alive(env: Any, info: dict[str, Any] | None, shape: tuple[int, int]) -> np.ndarray:
+    """[B, N]: which agents are still in their episodes, by the env's alive mask (info["alive"]
+    or env.alive); all True where it has none."""
+    alive = None if info is None else info.get("alive")
+    if alive is None:
+        alive = getattr(env, "alive", None)
+    if alive is None:
+        return np.ones(shape, dtype=bool)
+    return np.asarray(alive, dtype=bool)
+
+
+def agents_terminated(info: dict[str, Any], terminated: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """[B, N]: whether an agent that left did so by termination: info["terminations"] per agent
+    where the env gives it, else its env's `terminated` [B]."""
+    per_agent = info.get("terminations") if isinstance(info, dict) else None
+    if per_agent is not None:
+        return np.asarray(per_agent, dtype=bool)
+    return np.broadcast_to(terminated[:, None], shape)
+
+
 def env_has_state(env: Any) -> bool:
     """Whether the env gives a global state (for QMIX's mixer)."""
     return callable(getattr(env, "state", None))
