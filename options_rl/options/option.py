@@ -283,10 +283,15 @@ def _batch_shape(obs: np.ndarray, obs_ndim: int) -> tuple[int, ...]:
 
 def _batched(fn: Callable, obs: np.ndarray, one: Callable[[np.ndarray], Any], obs_ndim: int = 1) -> np.ndarray:
     obs = np.asarray(obs)
+    if getattr(fn, "batched", False):  # the hot path (the rovers' MLPs): one call, nothing else
+        try:
+            return np.asarray(fn(obs))
+        except Exception as err:
+            if isinstance(fn, LIBRARY_CALLABLES) or isinstance(err, UserCodeError):  # named already
+                raise
+            raise UserCodeError(f"scripted {fn!r} raised {type(err).__name__}: {err}") from err
     lead = _batch_shape(obs, obs_ndim)
     try:
-        if getattr(fn, "batched", False):
-            return np.asarray(fn(obs))
         flat = obs.reshape((-1,) + obs.shape[len(lead) :])
         out = np.stack([np.asarray(one(x)) for x in flat])
     except Exception as err:

@@ -146,8 +146,8 @@ class OptionWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.env_steps = 0  # primitive steps over every episode (the run's env steps)
 
     def action_mask(self, obs: Any) -> np.ndarray:
-        """[K] int8: which options may start at one observation."""
-        return np.array([o.can_start(obs) for o in self.options], dtype=np.int8)
+        """[K] int8: which options may start at one observation (the runner's initiation sets)."""
+        return self.runner.action_mask(np.asarray(obs)[None, None])[0, 0].astype(np.int8)
 
     def action_masks(self) -> np.ndarray:
         """[K] bool: which options may start now (sb3-contrib's MaskablePPO and OptionDQN read it)."""

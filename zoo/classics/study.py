@@ -88,8 +88,9 @@ def evaluate(classic: Classic, act: Callable[[Any, Any], int], episodes: int, wi
         obs, _ = env.reset(seed=EVAL_SEED_BASE + episode)
         total, steps, done, terminated = 0.0, 0, False, False
         while not done:
-            obs, _, terminated, truncated, info = env.step(act(obs, env))
-            total += float(sum(info["option_rewards"])) if with_options else float(_)
+            obs, reward, terminated, truncated, info = env.step(act(obs, env))
+            # an option's reward is discounted inside it: the task's return is its primitive rewards' sum
+            total += float(sum(info["option_rewards"])) if with_options else float(reward)
             steps += int(info.get("option_duration", 1))
             done = terminated or truncated
         successes.append(float(terminated))

@@ -90,6 +90,8 @@ class OptionDQN(DQN):
         self.decisions = 0  # option choices made, whatever timestep_unit counts
         self._last_target_update = 0
         self.ep_env_steps_buffer: deque[int] = deque(maxlen=100)
+        self._masks_env: Any = None  # the env whose `action_masks` support was last looked up
+        self._env_has_masks = False
         super().__init__(policy, env, gamma=gamma, replay_buffer_kwargs=buffer_kwargs, **kwargs)
         wrapper_gammas = (
             set(self.env.get_attr("gamma")) if self.env is not None and self.env.has_attr("gamma") else set()
@@ -104,7 +106,11 @@ class OptionDQN(DQN):
     def _env_action_masks(self) -> np.ndarray | None:
         """[n_envs, K] bool: the options each env's agent may start now, or None where the env
         has no `action_masks()`."""
-        if self.env is None or not self.env.has_attr("action_masks"):
+        if self.env is None:
+            return None
+        if self._masks_env is not self.env:  # has_attr asks every env (a pipe each, in workers): once per env
+            self._masks_env, self._env_has_masks = self.env, self.env.has_attr("action_masks")
+        if not self._env_has_masks:
             return None
         return np.stack([np.asarray(m, dtype=bool) for m in self.env.env_method("action_masks")])
 
