@@ -228,9 +228,11 @@ def test_mixers_train_and_save_on_the_rover_domain(tmp_path):
         assert torch.allclose(model.mixer(q, state), loaded.mixer(q, state))
 
 
-def test_mixers_refuse_td_targets():
-    with pytest.raises(ValueError, match="mixer='qmix'"):
-        SelectorConfig(mixer="qmix", target="smdp")
+def test_mixers_refuse_lambda_targets_and_prioritized_replay():
+    with pytest.raises(ValueError, match="mixer='qmix'.*target: mc or smdp"):
+        SelectorConfig(mixer="qmix", target="lambda")
+    with pytest.raises(ValueError, match="mixer='vdn'.*replay: uniform"):
+        SelectorConfig(mixer="vdn", replay="prioritized")
 
 
 def test_building_a_qmix_mixer_leaves_the_global_torch_rng_alone():

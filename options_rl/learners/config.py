@@ -8,13 +8,13 @@ from typing import Any
 
 from options_rl.config_utils import dataclass_from_dict
 from options_rl.learners.acting.exploration import TEAM_TIMINGS
+from options_rl.learners.networks.mixers import MIXERS
 from options_rl.validation import bytes_text, check_bool, check_choice, check_int, check_int_list, check_real
 
 TARGETS = ("mc", "smdp", "lambda")
 SHARING = ("none", "full", "trunk")
 REPLAYS = ("uniform", "prioritized")
 LOSSES = ("mse", "huber")
-MIXERS = ("none", "vdn", "qmix")
 # Upper bounds that catch typos (1e10) before they become allocations or endless loops.
 MAX_HIDDEN = 4096
 MAX_BUFFER = 10_000_000
@@ -43,10 +43,15 @@ class SelectorConfig:
         buffer_size: decisions kept per agent (the joint buffer's team decisions, with a mixer).
         batch_size: decisions per gradient step.
         gamma: the discount per primitive step (an option of k steps is discounted by gamma^k).
-        target: "mc" (the return to the episode's end), "smdp" (r + gamma^k max Q_target) or
-            "lambda" (lambda-returns over option decisions).
+        target: "mc" (the return to the episode's end), "smdp" (r + gamma^k max Q_target; with a
+            mixer, the team's reward to its next decision point + gamma^k Q_tot of the target
+            networks and target mixer there) or "lambda" (lambda-returns over option
+            decisions; independent learners).
         double_q: the online network picks the target's option, the target network values it.
         target_update_interval: gradient steps between target-network copies (smdp, lambda).
+        max_grad_norm: the largest L2 norm of a gradient step (SB3's and EPyMARL's 10): each
+            independent agent's gradient is clipped on its own, a mixer's (every agent's
+            Q-network and the mixer) as one; None: no clipping.
         exploration_initial_eps: epsilon at the start.
         exploration_final_eps: epsilon after exploration_fraction of training.
         exploration_fraction: the share of training over which epsilon decays (linearly).
@@ -69,8 +74,10 @@ class SelectorConfig:
             random option for the episode.
         team_exploration: per-episode probability that a random group of agents holds one
             option together.
-        mixer: "none" (independent learners), "vdn" (sum) or "qmix" (monotonic mixer of the
-            global state).
+        mixer: "none" (independent learners), "vdn" (sum), "qmix" (monotonic mixer of the
+            global state) or a name given to `register_mixer`.
+        learner: "auto" (independent learners without a mixer, the mixing learner with one) or
+            a name given to `register_learner` (algorithms/registry.py).
         mixer_embed: QMIX's mixing-network width.
         parameter_sharing: "none" (per-agent nets, the thesis), "full" (one net plus the agent
             index) or "trunk" (shared hidden layers, per-agent heads).
@@ -103,6 +110,7 @@ class SelectorConfig:
     target: str = "mc"
     double_q: bool = False
     target_update_interval: int = 100  # gradient steps between target-network copies (smdp)
+    max_grad_norm: float | None = 10.0  # per independent agent, per team with a mixer; None: none
     exploration_initial_eps: float = 0.2
     exploration_final_eps: float = 0.05
     exploration_fraction: float = 0.5  # share of training over which epsilon decays
@@ -124,6 +132,7 @@ class SelectorConfig:
     committed_exploration: float = 0.0  # per-episode probability a rover explores by holding one option
     team_exploration: float = 0.0  # per-episode probability a random group of rovers holds one option together
     mixer: str = "none"  # none (independent), vdn or qmix (team value from the global state)
+    learner: str = "auto"  # auto: independent without a mixer, else mixing; or a registered learner
     mixer_embed: int = 32
     # sample efficiency (issue: the coordinated team at >= 0.90 after 5,000 episodes)
     parameter_sharing: str = "none"  # none (per-agent nets, the thesis), full (one net + agent index), trunk
@@ -163,12 +172,16 @@ class SelectorConfig:
             ("target", TARGETS),
             ("replay", REPLAYS),
             ("loss", LOSSES),
-            ("mixer", MIXERS),
+            ("mixer", ("none", *MIXERS)),
             ("activation", ("relu", "tanh")),
             ("parameter_sharing", SHARING),
             ("team_exploration_timing", TEAM_TIMINGS),
         ):
             check_choice(self._label(name), getattr(self, name), choices)
+        if not isinstance(self.learner, str) or not self.learner:
+            raise ValueError(
+                f"{self._label('learner')}={self.learner!r}: must be 'auto' or a registered learner's name"
+            )
         for name in ("double_q", "lenient", "bootstrap_truncation"):
             self._set(name, check_bool(self._label(name), getattr(self, name)))
 
@@ -215,10 +228,11 @@ class SelectorConfig:
             ("leniency_decay", 0.0, 1.0, True),
             ("per_alpha", 0.0, 10.0, False),
             ("per_eps", 0.0, 1.0, True),
+            ("max_grad_norm", 0.0, 1e12, True),
         )
         for name, low, high, low_open in bounds:
             value = getattr(self, name)
-            if value is None and name.endswith("_final"):
+            if value is None and (name.endswith("_final") or name == "max_grad_norm"):
                 continue
             self._set(name, check_real(self._label(name), value, low, high, low_open=low_open))
 
@@ -226,11 +240,11 @@ class SelectorConfig:
         def fail(name: str, why: str) -> None:
             raise ValueError(f"{self._label(name)}={getattr(self, name)!r}: {why}")
 
-        if self.mixer != "none" and (self.target != "mc" or self.replay != "uniform"):
+        if self.mixer != "none" and (self.target == "lambda" or self.replay != "uniform"):
             fail(
                 "mixer",
-                "the vdn/qmix mixers train on Monte Carlo team returns with uniform replay "
-                "(target: mc, replay: uniform)",
+                "the mixers train on Monte Carlo team returns or semi-MDP TD targets with uniform "
+                "replay (target: mc or smdp, replay: uniform)",
             )
         sub_team = self.sub_team_exploration > 0 or (self.sub_team_exploration_final or 0.0) > 0
         team = self.team_exploration > 0 or (self.team_exploration_final or 0.0) > 0

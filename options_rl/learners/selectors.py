@@ -35,7 +35,9 @@ from options_rl.learners import kept_networks
 from options_rl.learners.acting.callbacks import SelectorCallback, as_callback, with_progress_bar
 from options_rl.learners.acting.controller import MultiAgentController
 from options_rl.learners.algorithms.independent import IndependentLearner
+from options_rl.learners.algorithms.learner_base import LearnerContext
 from options_rl.learners.algorithms.mixing import MixingLearner
+from options_rl.learners.algorithms.registry import Learner, make_learner
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.collector import CollectedBatch, SemiMDPCollector, TeamValueFunction, ValueFunction
 from options_rl.learners.data.replay_log import ReplayLog, observation_digest
@@ -52,6 +54,7 @@ from options_rl.learners.files.formats import MODEL_FORMAT, MODEL_VERSION
 from options_rl.learners.files.model_files import ModelFiles
 from options_rl.learners.kept_networks import KeptNetworks
 from options_rl.learners.learner_parts import LearnerParts
+from options_rl.learners.networks.mixers import MIXERS
 from options_rl.learners.networks.q_networks import make_q_network
 from options_rl.learners.threads import torch_threads_for_training
 from options_rl.learners.training_schedule import HORIZON_NEEDED, TrainingSchedule
@@ -148,21 +151,27 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
         if cfg.needs_horizon and runner.horizon is None and not self.detached:
             raise ValueError(HORIZON_NEEDED)
         mask_fn = runner.action_mask if runner.has_initiation_sets else None
-        self.state_dim = runner.state_dim if cfg.mixer == "qmix" else 1
-        self.learner: IndependentLearner | MixingLearner
-        if cfg.mixer == "none":
-            obs_space = observation_space or spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)  # flat [D]
-            self.learner = IndependentLearner(
-                cfg, self.q_net, self.q_target, obs_space, self.rng, seed, mask_fn, device=self.device
-            )
-        else:
-            self.learner = MixingLearner(cfg, self.q_net, self.state_dim, self.rng, generator, device=self.device)
+        needs_state = cfg.mixer != "none" and MIXERS[cfg.mixer].needs_state
+        self.state_dim = runner.state_dim if needs_state else 1
+        context = LearnerContext(
+            config=cfg,
+            q_net=self.q_net,
+            q_target=self.q_target,
+            observation_space=observation_space or spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32),
+            state_dim=self.state_dim,
+            rng=self.rng,
+            generator=generator,
+            seed=seed,
+            mask_fn=mask_fn,
+            device=self.device,
+        )
+        self.learner: Learner = make_learner(context)
         self.collector = SemiMDPCollector(
             runner,
             cfg.gamma,
             cfg.target,
             team=cfg.mixer != "none",
-            team_state=cfg.mixer == "qmix",
+            team_state=needs_state,
             td_lambda=cfg.td_lambda,
             bootstrap_truncation=cfg.bootstrap_truncation,
         )
@@ -278,7 +287,7 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
 
     def train_step(self, progress_remaining: float) -> float | None:
         """The gradient steps due after a batch (progress_remaining 1 -> 0); the last loss, or None before learning starts."""
-        return self.learner.train_step(progress_remaining)
+        return self.learner.train(progress_remaining)
 
     def learn(
         self,

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from options_rl.learners.files.persistence import has_checkpoint
+from options_rl.learners.seed_batching.seed_batch import not_batched_reason
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID
 from options_rl.zoo.runs.digests import DIGESTS_KEY, input_digests
 from options_rl.zoo.runs.folders import write_run_metadata
@@ -165,8 +166,8 @@ def train_seed_batch_job(
 
 
 def batchable(hp: SelectorRunHyperparams) -> bool:
-    """Whether SeedBatch trains this config's seeds together (not with shared parameters or leniency)."""
-    return hp.selector.parameter_sharing == "none" and not hp.selector.lenient
+    """Whether SeedBatch trains this config's seeds together (seed_batch.not_batched_reason)."""
+    return not_batched_reason(hp.selector) is None
 
 
 def selector_jobs(
@@ -186,9 +187,7 @@ def selector_jobs(
     for d in dirs.values():
         d.mkdir(parents=True)
     if vectorize and not batchable(hp):
-        print(
-            f"--vectorize: {method} shares parameters or is lenient, which is not batched over seeds: one job per seed"
-        )
+        print(f"--vectorize: {method}: {not_batched_reason(hp.selector)}: one job per seed")
     if vectorize and batchable(hp):
         return [
             seed_batch_job([dirs[s] for s in group], skills, hp, group, method=method, **job_kwargs)

@@ -8,16 +8,25 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.utils import LinearSchedule
 
-from options_rl.learners.acting.exploration import masked_argmax, masked_max
-from options_rl.learners.algorithms.learner_base import GradientLearner
+from options_rl.learners.acting.exploration import masked_max
+from options_rl.learners.algorithms.learner_base import (
+    GradientLearner,
+    LearnerContext,
+    check_finite_loss,
+    clip_grad_norms_,
+)
 from options_rl.learners.algorithms.leniency import LeniencyTable
-from options_rl.learners.algorithms.losses import hysteretic_weights, mean_weighted_loss, target_copy_due
+from options_rl.learners.algorithms.losses import (
+    best_next_values,
+    hysteretic_weights,
+    mean_weighted_loss,
+    target_copy_due,
+)
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.option_buffer import OptionReplayBuffer
 from options_rl.learners.data.prioritized import PrioritizedOptionReplayBuffer
 from options_rl.learners.data.ring import stacked_rows
 from options_rl.learners.data.transitions import AgentTransitions, TeamTransitions
-from options_rl.learners.networks.q_networks import StackedQNetwork
 
 
 def share_storage(buffers: list[OptionReplayBuffer]) -> dict[str, np.ndarray]:
@@ -69,31 +78,13 @@ def td_targets(
     batch: dict[str, torch.Tensor],
     config: SelectorConfig,
     mask_fn=None,
-    device: torch.device | str = "cpu",
 ) -> torch.Tensor:
     """[G, M] targets of G stacked agents: MC (or lambda) returns, or the SMDP target
     r + (1 - terminal) * gamma^k * Q_target(s', best allowed o')."""
-    with torch.no_grad():
-        if config.target in ("mc", "lambda"):  # lambda-returns were computed at collection
-            return batch["rewards"]
-        nxt = batch["next_observations"]
-        next_q = q_target(nxt)
-        mask = None if mask_fn is None else torch.as_tensor(mask_fn(nxt.cpu().numpy()), device=device)
-        if config.double_q:
-            online = q_net(nxt)
-            mask_np = None if mask is None else mask.cpu().numpy()
-            best = torch.as_tensor(masked_argmax(online.cpu().numpy(), mask_np), device=device)[..., None]
-            next_value = next_q.gather(-1, best).squeeze(-1)
-        elif mask is not None:
-            next_value = next_q.masked_fill(~mask, -torch.inf).max(dim=-1).values
-        else:
-            next_value = next_q.max(dim=-1).values
-        if mask is not None:
-            # Where no option may start (as at a terminal state) there is nothing to bootstrap
-            # from: the value is 0, not the -inf of an empty max (0 * -inf was NaN) nor the
-            # value of a forbidden option (the masked argmax of an empty set).
-            next_value = torch.where(mask.any(dim=-1), next_value, torch.zeros_like(next_value))
-        return batch["rewards"] + (1 - batch["dones"]) * batch["discounts"] * next_value
+    if config.target in ("mc", "lambda"):  # lambda-returns were computed at collection
+        return batch["rewards"]
+    next_value = best_next_values(q_net, q_target, batch["next_observations"], mask_fn, config.double_q)
+    return batch["rewards"] + (1 - batch["dones"]) * batch["discounts"] * next_value
 
 
 def weighted_td(
@@ -107,42 +98,42 @@ def weighted_td(
     """TD errors td [G, M] of G stacked agents' Q(o, a) against their targets, and each error's
     weight [G, M] (importance weights x hysteresis)."""
     q = q_net(batch["observations"]).gather(-1, batch["actions"][..., None]).squeeze(-1)
-    td = td_targets(q_net, q_target, batch, config, mask_fn, q.device) - q
+    td = td_targets(q_net, q_target, batch, config, mask_fn) - q
     return td, batch["weights"] * hysteretic_weights(td.detach(), hysteresis)
 
 
 class IndependentLearner(GradientLearner):
     """Per agent: its decisions in its own buffer, the mean of its (weighted) errors as its loss.
 
-    The stacked network's loss is the sum of the agents' losses and Adam is elementwise, so the
-    agents learn exactly as N separate learners would.
+    The stacked network's loss is the sum of the agents' losses, each agent's gradient is
+    clipped on its own and Adam is elementwise, so the agents learn exactly as N separate
+    learners would.
     """
 
-    def __init__(
-        self,
-        config: SelectorConfig,
-        q_net: StackedQNetwork,
-        q_target: StackedQNetwork,
-        observation_space: spaces.Space,
-        rng: np.random.Generator,
-        seed: int,
-        mask_fn=None,
-        device: torch.device | str = "cpu",
-    ) -> None:
+    def __init__(self, context: LearnerContext) -> None:
+        config, q_net = context.config, context.q_net
         super().__init__(config, q_net.parameters())
-        self.device = torch.device(device)
-        self.q_net, self.q_target, self.rng = q_net, q_target, rng
+        self.device = torch.device(context.device)
+        self.q_net, self.q_target, self.rng = q_net, context.q_target, context.rng
         self.n_agents = q_net.n_agents
-        self.mask_fn = mask_fn  # obs [..., D] -> allowed options [..., K], for the max of SMDP targets
+        self.mask_fn = context.mask_fn  # obs [..., D] -> allowed options [..., K], for the max of SMDP targets
+        # Per-agent networks clip per agent; a shared network is one learner's (SB3's one norm).
+        self.clip_groups = self.n_agents if config.parameter_sharing == "none" else 1
         self.beta_schedule = LinearSchedule(config.per_beta_initial, 1.0, 1.0)
         self.leniency = (
             LeniencyTable(
-                self.n_agents, q_net.n_options, q_net.obs_dim, config.leniency_k, config.leniency_decay, seed=seed
+                self.n_agents,
+                q_net.n_options,
+                q_net.obs_dim,
+                config.leniency_k,
+                config.leniency_decay,
+                seed=context.seed,
             )
             if config.lenient
             else None
         )
         act_space = spaces.Discrete(q_net.n_options)
+        observation_space = context.observation_space
 
         def make_buffer() -> OptionReplayBuffer:
             if config.replay == "prioritized":
@@ -161,6 +152,66 @@ class IndependentLearner(GradientLearner):
         self.buffers = [make_buffer() for _ in range(self.n_agents)]
         self.storage = share_storage(self.buffers)
 
+    # ------------------------------------------------------------------ the update
+    def train(self, progress_remaining: float, drawn: tuple[np.ndarray, np.ndarray] | None = None) -> float | None:
+        """One gradient step of every agent, as SB3's DQN.train: sample, targets, loss, clip,
+        step, priorities, target copy.
+
+        Args:
+            progress_remaining: 1 at the start of training, 0 at its end (the schedules).
+            drawn: the slots [N, M] and importance weights [N, M] already sampled (a SeedBatch
+                draws every seed's first); None: sampled here.
+
+        Returns:
+            The mean of the agents' losses, or None while a buffer holds less than a batch.
+        """
+        cfg = self.config
+        self.set_learning_rate(progress_remaining)
+        drawn = self.sample_indices(progress_remaining) if drawn is None else drawn
+        if drawn is None:
+            return None
+        indices, weights = drawn
+        batch = self.batch_at(indices, weights)
+        loss, td = self.loss(batch, progress_remaining)  # targets and TD errors td [N, M] inside
+        value = loss.item()
+        check_finite_loss(value, self.updates_done + 1)
+        self.optimizer.zero_grad()
+        loss.backward()
+        clip_grad_norms_(self.parameters, self.clip_groups, cfg.max_grad_norm)
+        self.optimizer.step()
+        self.updates_done += 1
+        self.update_priorities(indices, td)
+        if target_copy_due(cfg.target, self.updates_done, cfg.target_update_interval):
+            self.q_target.load_state_dict(self.q_net.state_dict())
+        return value / self.n_agents
+
+    def loss(
+        self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The loss `train` steps on: the sum over agents of each agent's mean loss, weighted by
+        importance weights, hysteresis and leniency, of its TD errors against MC / lambda
+        returns or r + (1 - terminal) gamma^k max Q_target(s', o'); and the errors [N, M]."""
+        td, weight = weighted_td(
+            self.q_net, self.q_target, batch, self.config, self.hysteresis_schedule(progress_remaining), self.mask_fn
+        )
+        if self.leniency is not None:
+            weight = weight * self.not_forgiven(batch, td.detach())
+        return mean_weighted_loss(td, weight, self.config.loss).sum(), td.detach()
+
+    def not_forgiven(self, batch: dict[str, torch.Tensor], td: torch.Tensor) -> torch.Tensor:
+        """Lenient learners: 0 where a target below Q is forgiven (probability 1 - exp(-k T(s, o))), else 1 [N, M]."""
+        assert self.leniency is not None
+        agents = np.repeat(np.arange(self.n_agents)[:, None], td.shape[1], axis=1)
+        lenient = self.leniency.leniency(agents, batch["observations"].cpu().numpy(), batch["actions"].cpu().numpy())
+        forgiven = (td.cpu().numpy() < 0) & (self.rng.random(td.shape) < lenient)
+        return torch.as_tensor(~forgiven, dtype=torch.float32, device=self.device)
+
+    def update_priorities(self, indices: np.ndarray, td: torch.Tensor) -> None:
+        """PER: each agent's sampled slots indices [N, M] get their new TD errors td [N, M]."""
+        for a, buffer in enumerate(self.buffers):
+            if isinstance(buffer, PrioritizedOptionReplayBuffer):
+                buffer.update_priorities(np.asarray(indices[a]), td[a].cpu().numpy())
+
     # ------------------------------------------------------------------ data
     def store(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> None:
         if self.leniency is not None:
@@ -175,14 +226,6 @@ class IndependentLearner(GradientLearner):
                 mine.terminal.astype(np.float32),
                 mine.durations,
             )
-
-    def sample(self, progress_remaining: float) -> dict[str, torch.Tensor] | None:
-        """A batch per agent, stacked: observations [N, M, D], actions [N, M], rewards [N, M], ...
-        (None until every agent's buffer holds a batch)."""
-        drawn = self.sample_indices(progress_remaining)
-        if drawn is None:
-            return None
-        return self.batch_at(*drawn)
 
     def batch_at(self, indices: np.ndarray, weights: np.ndarray) -> dict[str, torch.Tensor]:
         """The batch of tensors at the agents' slots indices [N, M], with importance weights [N, M]."""
@@ -219,46 +262,6 @@ class IndependentLearner(GradientLearner):
         seed's), which must already hold their contents."""
         self.storage = storage
         back_buffers(self.buffers, storage)
-
-    # ------------------------------------------------------------------ loss
-    def td_targets(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """[N, M] targets: MC returns, or r + (1 - terminal) * gamma^k * Q_target(s', best allowed o')."""
-        return td_targets(self.q_net, self.q_target, batch, self.config, self.mask_fn, self.device)
-
-    def loss(
-        self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Sum over agents of each agent's weighted mean loss; also the TD errors [N, M]."""
-        td, weight = weighted_td(
-            self.q_net, self.q_target, batch, self.config, self.hysteresis_schedule(progress_remaining), self.mask_fn
-        )
-        if self.leniency is not None:
-            agents = np.repeat(np.arange(self.n_agents)[:, None], td.shape[1], axis=1)
-            lenient = self.leniency.leniency(
-                agents, batch["observations"].cpu().numpy(), batch["actions"].cpu().numpy()
-            )
-            forgiven = (td.detach().cpu().numpy() < 0) & (self.rng.random(td.shape) < lenient)
-            weight = weight * torch.as_tensor(~forgiven, dtype=weight.dtype, device=self.device)
-        return mean_weighted_loss(td, weight, self.config.loss).sum(), td.detach()
-
-    def update(self, batch: dict[str, torch.Tensor], progress_remaining: float) -> float:
-        """One gradient step on a sampled batch; the mean per-agent loss."""
-        loss, td = self.loss(batch, progress_remaining)
-        return self.after_update(self.apply(loss), batch, td)
-
-    def after_update(
-        self, loss_value: float, batch: dict[str, torch.Tensor], td: torch.Tensor, copy_target: bool = True
-    ) -> float:
-        """What follows a gradient step (counted in updates_done): PER priorities from the TD
-        errors td [N, M], the target network's copy when due (unless the caller copies it);
-        returns the mean per-agent loss."""
-        for a, buffer in enumerate(self.buffers):
-            if isinstance(buffer, PrioritizedOptionReplayBuffer):
-                buffer.update_priorities(batch["indices"][a].numpy(), td[a].cpu().numpy())
-        cfg = self.config
-        if copy_target and target_copy_due(cfg.target, self.updates_done, cfg.target_update_interval):
-            self.q_target.load_state_dict(self.q_net.state_dict())
-        return loss_value / self.n_agents
 
     @torch.no_grad()
     def bootstrap_values(self, agent: np.ndarray, next_obs: np.ndarray) -> np.ndarray:

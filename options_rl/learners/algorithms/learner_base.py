@@ -1,15 +1,52 @@
-"""What both learner families share: the optimiser, its schedules, and the finite checks."""
+"""What every learner shares: how it is built (LearnerContext), the optimiser with its
+schedules, gradient clipping, and the finite checks."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
-from typing import Any
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 
+import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3.common.utils import LinearSchedule
 
 from options_rl.learners.config import SelectorConfig
+from options_rl.learners.networks.q_networks import StackedQNetwork
+
+# observations [..., D] -> the options allowed there [..., K] (bool)
+MaskFunction = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class LearnerContext:
+    """Everything a learner is built from (the learner registry builds `cls(context)`).
+
+    Attributes:
+        config: the selector's hyperparameters.
+        q_net: the agents' Q-networks, obs [N, M, D] -> [N, M, K] (a StackedQNetwork).
+        q_target: their target copy (the learner copies q_net into it when due).
+        observation_space: one agent's observation space (for SB3-style replay buffers).
+        state_dim: S, the global state's size (1 where the mixer reads no state).
+        rng: the model's numpy generator (replay sampling, leniency draws).
+        generator: the model's torch generator (a mixer's initial weights).
+        seed: the model's seed.
+        mask_fn: the options' initiation sets at observations, or None where every option
+            may always start (the max of TD targets runs over the allowed ones).
+        device: where the networks and the sampled batches live.
+    """
+
+    config: SelectorConfig
+    q_net: StackedQNetwork
+    q_target: StackedQNetwork
+    observation_space: spaces.Space
+    state_dim: int
+    rng: np.random.Generator
+    generator: torch.Generator
+    seed: int
+    mask_fn: MaskFunction | None
+    device: torch.device
 
 
 class NonFiniteTrainingError(RuntimeError):
@@ -24,8 +61,32 @@ def check_finite_loss(value: float, update: int, who: str = "") -> None:
         )
 
 
+@torch.no_grad()
+def clip_grad_norms_(parameters: Sequence[torch.Tensor], n_groups: int, max_norm: float | None) -> torch.Tensor:
+    """Scale the gradients of each of `n_groups` groups so that the group's L2 norm is at most
+    max_norm (torch's clip_grad_norm_, per group): every parameter's leading dimension holds the
+    groups' blocks in order (N agents of a StackedQNetwork; 1 group: all parameters as one, as
+    SB3 clips). The norms sum in float64, so a group's norm does not depend on the other groups
+    beside it. Returns the groups' norms [n_groups] before clipping (None max_norm: no clipping).
+    """
+    grads = [p.grad for p in parameters if p.grad is not None]
+    if not grads:
+        return torch.zeros(n_groups, dtype=torch.float64)
+    squares = sum(g.reshape(n_groups, -1).double().square().sum(dim=1) for g in grads)
+    norms = torch.as_tensor(squares).sqrt()
+    if max_norm is None:
+        return norms
+    coefficients = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    if bool((coefficients < 1.0).any()):  # (a factor of 1 leaves the gradient as it is)
+        scale = coefficients.to(grads[0].dtype)
+        for g in grads:
+            g.view(n_groups, -1).mul_(scale.to(g.device)[:, None])
+    return norms
+
+
 class GradientLearner:
-    """Adam over the given parameters, with the config's learning-rate and hysteresis schedules."""
+    """Adam over the given parameters, with the config's learning-rate and hysteresis schedules,
+    and the members every learner has (see the Learner protocol in algorithms/registry.py)."""
 
     def __init__(self, config: SelectorConfig, parameters: Iterable[torch.nn.Parameter]) -> None:
         self.config = config
@@ -38,35 +99,9 @@ class GradientLearner:
         self.updates_done = 0
 
     def set_learning_rate(self, progress_remaining: float) -> None:
+        """The learning rate of the schedule at this point (1: the start of training, 0: its end)."""
         for group in self.optimizer.param_groups:
             group["lr"] = self.lr_schedule(progress_remaining)
-
-    def sample(self, progress_remaining: float) -> Any:
-        """A training batch, or None while the buffers are too small (each family's own)."""
-        raise NotImplementedError
-
-    def update(self, batch: Any, progress_remaining: float) -> float:
-        """One gradient step on a sampled batch; the loss to report (each family's own)."""
-        raise NotImplementedError
-
-    def train_step(self, progress_remaining: float) -> float | None:
-        """One update: the schedules' learning rate, a sampled batch and a gradient step on it;
-        the loss, or None while the buffers are too small."""
-        self.set_learning_rate(progress_remaining)
-        batch = self.sample(progress_remaining)
-        if batch is None:
-            return None
-        return self.update(batch, progress_remaining)
-
-    def apply(self, loss: torch.Tensor) -> float:
-        """One gradient step on `loss`; refuses a non-finite loss before touching the parameters."""
-        value = loss.item()
-        check_finite_loss(value, self.updates_done + 1)
-        self.optimizer.zero_grad()
-        loss.backward()
-        self.optimizer.step()
-        self.updates_done += 1
-        return value
 
     def check_parameters(self) -> None:
         """Raise NonFiniteTrainingError if any parameter is NaN or infinite."""

@@ -99,7 +99,9 @@ class BatchRecord:
             envs = np.flatnonzero(nd.any(axis=1))
             state = states[envs] if states is not None else np.zeros((len(envs), 1))
             here = np.ones((len(envs), nd.shape[1]), dtype=bool) if alive is None else alive[envs]
-            self.team_points.append((envs, self.pending_obs[envs].copy(), self.pending_act[envs].copy(), state, here))
+            self.team_points.append(
+                (envs, self.pending_obs[envs].copy(), self.pending_act[envs].copy(), state, here, nd[envs].copy())
+            )
 
     def advance(self, point: DecisionPoint, block: slice = slice(None), final_states: np.ndarray | None = None) -> bool:
         """Record the runner's step to `point` for this batch's envs (`block` of the runner's;
@@ -322,27 +324,77 @@ class SemiMDPCollector:
         return AgentTransitions(agent, obs, act, ret, dur, nxt, terminal.astype(bool))
 
     def _team_transitions(self, record: BatchRecord, team_value_fn: TeamValueFunction | None) -> TeamTransitions:
-        """The team's return from each decision point on, discounted from that point's own time;
-        an env truncated at the end of segment c starts from the team's value there."""
+        """The team's return from each decision point on, discounted from that point's own time
+        (an env truncated at the end of segment c starts from the team's value there), and each
+        point's step to the env's next team point, for TD targets: the discounted reward and
+        the primitive steps in between, and the next point's joint observations, options,
+        deciding agents, alive agents and state (a truncation is a next point where every
+        staying agent decides; the end of an episode is terminal)."""
         points, segments = record.team_points, record.segments
+        n_envs, n_agents = record.shape
         starts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        truncated_at: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         for c, envs, obs, staying, states in record.truncations:
             if team_value_fn is None:
                 raise ValueError("team returns of truncated episodes need a team value function to bootstrap from")
             starts[c] = (envs, np.where(staying.any(axis=1), team_value_fn(obs, staying, states), 0.0))
-        future = np.zeros(record.shape[0])
+            truncated_at[c] = (envs, obs, staying, states)
+        obs_dim = points[0][1].shape[-1] if points else 1
+        state_dim = points[0][3].shape[-1] if points else 1
+        # The next team point of every env, seen from the points before it (backwards).
+        nxt_obs = np.zeros((n_envs, n_agents, obs_dim), dtype=np.float32)
+        nxt_options = np.zeros((n_envs, n_agents), dtype=np.int64)
+        nxt_deciding = np.zeros((n_envs, n_agents), dtype=bool)
+        nxt_alive = np.zeros((n_envs, n_agents), dtype=bool)
+        nxt_states = np.zeros((n_envs, state_dim), dtype=np.float32)
+        terminal = np.ones(n_envs, dtype=bool)
+        reward, steps = np.zeros(n_envs), np.zeros(n_envs, dtype=np.int64)
+        future = np.zeros(n_envs)
         returns = [np.zeros(0)] * len(points)
+        step_rows: list[tuple[np.ndarray, ...]] = [()] * len(points)
         for c in range(len(points) - 1, -1, -1):
             if c in starts:
                 envs, values = starts[c]
                 future[envs] = values
+                envs, obs, staying, states = truncated_at[c]
+                nxt_obs[envs], nxt_deciding[envs], nxt_alive[envs] = obs, staying, staying
+                nxt_states[envs], terminal[envs] = states, ~staying.any(axis=1)
+                reward[envs], steps[envs] = 0.0, 0
             seg_return, seg_steps = segments[c]
             future = seg_return + (self.gamma**seg_steps) * future
-            returns[c] = future[points[c][0]]
+            reward = seg_return + (self.gamma**seg_steps) * reward
+            steps = steps + seg_steps
+            envs, obs, options, states, alive, deciding = points[c]
+            returns[c] = future[envs]
+            step_rows[c] = (
+                reward[envs],
+                steps[envs],
+                nxt_obs[envs].copy(),
+                nxt_options[envs].copy(),
+                nxt_deciding[envs].copy(),
+                nxt_alive[envs].copy(),
+                nxt_states[envs].copy(),
+                terminal[envs].copy(),
+            )
+            nxt_obs[envs], nxt_options[envs], nxt_deciding[envs] = obs, options, deciding
+            nxt_alive[envs], nxt_states[envs], terminal[envs] = alive, states, False
+            reward[envs], steps[envs] = 0.0, 0
+
+        def joined(k: int) -> np.ndarray:
+            return np.concatenate([row[k] for row in step_rows])
+
         return TeamTransitions(
             np.concatenate([p[1] for p in points]),
             np.concatenate([p[2] for p in points]),
             np.concatenate([p[3] for p in points]),
             np.concatenate(returns),
             np.concatenate([p[4] for p in points]),
+            rewards=joined(0),
+            durations=joined(1),
+            next_observations=joined(2),
+            next_options=joined(3),
+            next_deciding=joined(4),
+            next_alive=joined(5),
+            next_states=joined(6),
+            terminal=joined(7),
         )

@@ -42,6 +42,13 @@ class TeamTransitions:
     returns [M]: the team's return from this decision point on, discounted from its own time;
     alive [M, N] bool: which agents were still in the episode (the mixers give a departed
     agent's Q-value zero weight, as PyMARL feeds dead agents zeros).
+
+    The step to the env's next team point (for TD targets; None where not collected):
+    rewards [M] the team's reward in between, discounted from this point's time; durations
+    [M] its primitive steps; next_observations [M, N, D], next_options [M, N], next_alive
+    [M, N] and next_states [M, S] as above at the next point; next_deciding [M, N] bool the
+    agents that choose there (the others go on with their options); terminal [M] bool:
+    nothing follows (the episode ended, or was cut where truncation is the task's end).
     """
 
     observations: np.ndarray
@@ -49,6 +56,14 @@ class TeamTransitions:
     states: np.ndarray
     returns: np.ndarray
     alive: np.ndarray
+    rewards: np.ndarray | None = None
+    durations: np.ndarray | None = None
+    next_observations: np.ndarray | None = None
+    next_options: np.ndarray | None = None
+    next_deciding: np.ndarray | None = None
+    next_alive: np.ndarray | None = None
+    next_states: np.ndarray | None = None
+    terminal: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.returns)

@@ -6,6 +6,9 @@ Q-network is also greedy for the team value: execution stays per agent.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import torch
 from torch import nn
 
@@ -86,3 +89,70 @@ class QMixer(nn.Module):
         w1, w2 = self.mixing_weights(state)
         hidden = nn.functional.elu(weighted_agent_sum(agent_qs, w1) + self.hyper_b1(state))
         return (hidden * w2).sum(dim=-1) + self.hyper_b2(state).squeeze(-1)
+
+
+@dataclass(frozen=True)
+class MixerSpec:
+    """What a mixer is built from.
+
+    Attributes:
+        n_agents: N, the agents whose Q-values it mixes.
+        state_dim: S, the global state's size (1 where the mixer takes no state).
+        embed_dim: the config's mixer_embed (a mixing network's width).
+        generator: the model's torch generator: draw initial weights from it (or seed a fork
+            of torch's global RNG from it, as QMixer does), so the model stays reproducible.
+    """
+
+    n_agents: int
+    state_dim: int
+    embed_dim: int
+    generator: torch.Generator
+
+
+@dataclass(frozen=True)
+class MixerEntry:
+    """A registered mixer: `factory(spec)` builds the module (agent_qs [M, N], states [M, S]
+    -> Q_tot [M], monotonic in every agent's Q-value so execution stays per agent), and
+    `needs_state` says whether it reads the env's global state (else states are zeros [M, 1])."""
+
+    factory: Callable[[MixerSpec], nn.Module]
+    needs_state: bool
+
+
+# EPyMARL's mixer REGISTRY: a new mixer is a module and one entry (register_mixer).
+MIXERS: dict[str, MixerEntry] = {
+    "vdn": MixerEntry(lambda spec: VDNMixer(), needs_state=False),
+    "qmix": MixerEntry(
+        lambda spec: QMixer(spec.n_agents, spec.state_dim, spec.embed_dim, generator=spec.generator), needs_state=True
+    ),
+}
+
+
+def register_mixer(
+    name: str, factory: Callable[[MixerSpec], nn.Module], needs_state: bool = False, replace: bool = False
+) -> None:
+    """Make `SelectorConfig(mixer=name)` build `factory(spec)` (see MixerEntry).
+
+    Args:
+        name: the config's value; "none" means independent learners and cannot be taken.
+        factory: MixerSpec -> the mixer module.
+        needs_state: whether the mixer reads the global state (the env's `state()`).
+        replace: allow replacing a registered mixer (else a repeated name is refused).
+    """
+    if not isinstance(name, str) or not name or name == "none":
+        raise ValueError(f"register_mixer: name={name!r} must be a non-empty string other than 'none'")
+    if name in MIXERS and not replace:
+        raise ValueError(f"register_mixer: {name!r} is already registered (replace=True replaces it)")
+    if not callable(factory):
+        raise TypeError(f"register_mixer({name!r}): factory {factory!r} is not callable")
+    MIXERS[name] = MixerEntry(factory, bool(needs_state))
+
+
+def make_mixer(name: str, spec: MixerSpec) -> nn.Module:
+    """The registered mixer `name` built for `spec`; ValueError naming the known ones."""
+    if name not in MIXERS:
+        raise ValueError(f"mixer={name!r} is not registered: one of {sorted(MIXERS)} (register_mixer adds one)")
+    mixer = MIXERS[name].factory(spec)
+    if not isinstance(mixer, nn.Module):
+        raise TypeError(f"mixer {name!r}: its factory returned {type(mixer).__name__}, not a torch.nn.Module")
+    return mixer

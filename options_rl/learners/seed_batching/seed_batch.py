@@ -40,7 +40,22 @@ from options_rl.learners.selectors import OptionSelectors
 from options_rl.learners.threads import torch_threads_for_training
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
-__all__ = ["SeedBatch"]
+__all__ = ["SeedBatch", "not_batched_reason"]
+
+
+def not_batched_reason(config: Any) -> str | None:
+    """Why the seeds of `config` (a SelectorConfig) cannot train as one SeedBatch, or None."""
+    if config.parameter_sharing != "none":
+        return f"parameter_sharing={config.parameter_sharing!r} is not batched over seeds"
+    if config.lenient:
+        return "lenient learners are not batched over seeds"
+    if config.learner != "auto":
+        return f"learner={config.learner!r}: only the built-in learners are batched over seeds"
+    if config.mixer not in ("none", "vdn", "qmix"):
+        return f"mixer={config.mixer!r}: only the vdn and qmix mixers are batched over seeds"
+    if config.mixer != "none" and config.target != "mc":
+        return f"mixers with target={config.target!r} are not batched over seeds (their target mixer)"
+    return None
 
 
 class SeedBatch:
@@ -69,13 +84,9 @@ class SeedBatch:
                 raise ValueError(f"SeedBatch: seed {m.seed}'s agents, options or batch differ from seed {first.seed}'s")
             if m.device != first.device:
                 raise ValueError(f"SeedBatch: seed {m.seed} is on {m.device}, seed {first.seed} on {first.device}")
-        if cfg.parameter_sharing != "none":
-            raise ValueError(
-                f"SeedBatch: parameter_sharing={cfg.parameter_sharing!r} is not batched over seeds "
-                "(train those seeds one by one)"
-            )
-        if cfg.lenient:
-            raise ValueError("SeedBatch: lenient learners are not batched over seeds (train them one by one)")
+        why = not_batched_reason(cfg)
+        if why is not None:
+            raise ValueError(f"SeedBatch: {why} (train those seeds one by one)")
         self.n_seeds, self.block = len(self.models), first.runner.n_envs
         if runner.n_envs != self.n_seeds * self.block or runner.n_agents != first.n_agents:
             raise ValueError(

@@ -15,8 +15,8 @@ import numpy as np
 import torch
 
 from options_rl.learners.algorithms.independent import IndependentLearner
+from options_rl.learners.algorithms.learner_base import clip_grad_norms_
 from options_rl.learners.algorithms.mixing import MixingLearner
-from options_rl.learners.data.joint_buffer import JointReplayBuffer
 from options_rl.learners.networks.mixers import QMixer
 from options_rl.learners.networks.q_networks import StackedQNetwork
 from options_rl.learners.seed_batching.seed_stacking import (
@@ -45,7 +45,7 @@ class SeedStacks:
     """
 
     def __init__(self, models: Sequence[OptionSelectors], independent: bool, device: torch.device) -> None:
-        self.models = list(models)
+        self.models, self.independent = list(models), independent
         self.q_net = stack_q_networks([m.q_net for m in self.models])
         self.q_target = stack_q_networks([m.q_target for m in self.models])
         pairs = self._network_pairs(self.q_net, [m.q_net for m in self.models])
@@ -78,7 +78,7 @@ class SeedStacks:
         """Every seed's joint replay arrays as one array per field, [S, capacity, ...], each
         seed's buffer working on its own slice from here on."""
         buffers = [m.learner.joint_buffer for m in self.models]  # type: ignore[union-attr]
-        joint = {k: np.stack([getattr(b, k) for b in buffers]) for k in JointReplayBuffer.ARRAYS}
+        joint = {k: np.stack([getattr(b, k) for b in buffers]) for k in buffers[0].ARRAYS}
         for s, buffer in enumerate(buffers):
             buffer.adopt({k: v[s] for k, v in joint.items()})
         return joint
@@ -90,6 +90,13 @@ class SeedStacks:
             pairs.append((stacked.weights[layer], [n.weights[layer] for n in nets], "cat"))
             pairs.append((stacked.biases[layer], [n.biases[layer] for n in nets], "cat"))
         return pairs
+
+    def clip_grad_norms(self, max_norm: float | None) -> None:
+        """Clip each seed's gradient as its own learner clips it: per (seed, agent) for
+        independent learners, per seed over its Q-networks and its mixer for mixing ones."""
+        leaves = [stacked for stacked, _, _ in self.parameters.pairs]
+        n_groups = len(self.models) * (self.models[0].n_agents if self.independent else 1)
+        clip_grad_norms_(leaves, n_groups, max_norm)
 
     @property
     def _optimizers(self) -> list[torch.optim.Optimizer]:

@@ -59,18 +59,9 @@ class SeedUpdates:
         return learner.sample_indices()
 
     def _seed_by_seed(self, drawn: list[Any], progress_remaining: float) -> list[float | None]:
-        """Each ready seed's update on its own modules and optimiser (exactly its own train_step)."""
+        """Each ready seed's update on its own modules and optimiser (exactly its own train)."""
         self.stacks.store_into_seeds()
-        out: list[float | None] = []
-        for m, d in zip(self.models, drawn):
-            learner = m.learner
-            if d is None:
-                out.append(None)
-            elif isinstance(learner, IndependentLearner):
-                out.append(learner.update(learner.batch_at(*d), progress_remaining))
-            else:
-                assert isinstance(learner, MixingLearner)
-                out.append(learner.update(learner.batch_at(d), progress_remaining))
+        out = [None if d is None else m.learner.train(progress_remaining, d) for m, d in zip(self.models, drawn)]
         self.stacks.load_from_seeds()
         return out
 
@@ -81,11 +72,10 @@ class SeedUpdates:
         rows = gather_rows(self.stacks.storage, np.concatenate(indices), self.config.target, self.config.gamma)
         batch = {k: torch.as_tensor(v, device=self.device) for k, v in rows.items()}
         batch["weights"] = torch.as_tensor(np.concatenate([d[1] for d in drawn]), device=self.device)
-        per_seed = [{"indices": torch.as_tensor(inds)} for inds in indices]
-        return self._fused_step(self._independent_losses(batch, progress_remaining), per_seed)
+        return self._fused_step(self._independent_losses(batch, progress_remaining), indices)
 
     def _fused_step(
-        self, losses_td: tuple[torch.Tensor, torch.Tensor], slots: list[dict[str, torch.Tensor]] | None = None
+        self, losses_td: tuple[torch.Tensor, torch.Tensor], slots: list[np.ndarray] | None = None
     ) -> list[float | None]:
         """One Adam step on the sum of the seeds' losses [S]; then each seed's bookkeeping
         (independent learners: PER priorities at each seed's sampled `slots`)."""
@@ -96,6 +86,7 @@ class SeedUpdates:
         stacks = self.stacks
         stacks.optimizer.zero_grad()
         losses.sum().backward()
+        stacks.clip_grad_norms(self.config.max_grad_norm)
         stacks.optimizer.step(self.models[0].learner.optimizer.param_groups[0]["lr"])
         out: list[float | None] = []
         n = self.n_agents
@@ -103,7 +94,8 @@ class SeedUpdates:
             learner = m.learner
             learner.updates_done += 1
             if isinstance(learner, IndependentLearner) and slots is not None:
-                out.append(learner.after_update(value, slots[s], td[s * n : (s + 1) * n], copy_target=False))
+                learner.update_priorities(slots[s], td[s * n : (s + 1) * n])
+                out.append(value / n)
             else:
                 out.append(value)
         self._copy_due_targets()
