@@ -172,8 +172,22 @@ def reference(e: Episodes, b: int, thresholds: list[float], max_steps: list[int]
                 alive=[bool(e.leave[b, i] > s) for i in range(n)],
                 options=[r["option"] for r in running],
                 obs=np.stack([e.obs(b, i, r["s0"]) for i, r in enumerate(running)]),
+                deciding=[s in decide_at[i] for i in range(n)],
             )
         )
+    # The step of each team point to the next one (the mixers' TD targets): the team's reward in
+    # between, its steps, and the next point; after the last one, the truncated end where every
+    # staying agent decides, or nothing (terminal).
+    ends = [p["s"] for p in team[1:]] + [horizon]
+    for p, s1, nxt in zip(team, ends, team[1:] + [None]):
+        p["reward"] = sum(gamma ** (t - p["s"]) * team_reward[t] for t in range(p["s"], s1))
+        p["steps"] = s1 - p["s"]
+        if nxt is not None:
+            p["next"] = dict(obs=nxt["obs"], options=nxt["options"], deciding=nxt["deciding"], alive=nxt["alive"])
+        elif not e.end_terminated[b] and staying.any():
+            p["next"] = dict(obs=final_obs, options=None, deciding=staying.tolist(), alive=staying.tolist())
+        else:
+            p["next"] = None
     return runs, team
 
 
@@ -318,6 +332,67 @@ def test_targets_equal_the_reference_on_random_semi_mdps(monkeypatch, seed, gamm
             m for m in matches if team.alive[m].tolist() == p["alive"] and team.options[m].tolist() == p["options"]
         )
         np.testing.assert_allclose(team.returns[m], p["ret"], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(team.rewards[m], p["reward"], rtol=1e-9, atol=1e-9)
+        if p["next"] is None:
+            assert team.terminal[m]
+            continue
+        assert not team.terminal[m] and team.durations[m] == p["steps"]
+        nxt = p["next"]
+        assert team.next_deciding[m].tolist() == nxt["deciding"] and team.next_alive[m].tolist() == nxt["alive"]
+        np.testing.assert_allclose(team.next_observations[m], nxt["obs"], rtol=1e-6)
+        going_on = ~np.asarray(nxt["deciding"])
+        if nxt["options"] is not None:
+            assert team.next_options[m][going_on].tolist() == np.asarray(nxt["options"])[going_on].tolist()
+    check_team_td_targets(team_batch, expected_points, thresholds, gamma, runner)
+
+
+def check_team_td_targets(batch, expected_points, thresholds, gamma: float, runner) -> None:
+    """A VDN mixer's semi-MDP target at every stored team point: r + (1 - terminal) gamma^k sum
+    over the next point's alive agents of max over allowed Q(s', .) for those that decide there,
+    Q(s', running option) for those that go on."""
+    from gymnasium import spaces
+
+    from options_rl.learners.algorithms.learner_base import LearnerContext
+    from options_rl.learners.algorithms.mixing import MixingLearner
+    from options_rl.learners.networks.q_networks import StackedQNetwork
+
+    n_options = len(thresholds)
+    q_fixed = np.array([1.0, -2.0, 4.0])[:n_options]
+    n_agents = batch.team.observations.shape[1]
+    net = StackedQNetwork(n_agents, 2, n_options, hidden_sizes=())
+    with torch.no_grad():
+        net.weights[0].zero_()
+        net.biases[0].copy_(torch.as_tensor(q_fixed, dtype=torch.float32).expand_as(net.biases[0]))
+    config = SelectorConfig(mixer="vdn", target="smdp", gamma=gamma, buffer_size=1000)
+    context = LearnerContext(
+        config, net, net, spaces.Box(-np.inf, np.inf, (2,)), 1, np.random.default_rng(0),
+        torch.Generator().manual_seed(0), 0, runner.action_mask, torch.device("cpu"),
+    )  # fmt: skip
+    learner = MixingLearner(context)
+    learner.store(batch.agents, batch.team)
+    team = batch.team
+    targets = learner.team_targets(learner.batch_at(np.arange(len(team)))).numpy()
+    for _, p in expected_points:
+        m = next(
+            m
+            for m in range(len(team))
+            if np.allclose(team.observations[m], p["obs"])
+            and team.alive[m].tolist() == p["alive"]
+            and team.options[m].tolist() == p["options"]
+        )
+        want = p["reward"]
+        if p["next"] is not None:
+            nxt, total = p["next"], 0.0
+            for i in range(n_agents):
+                if not nxt["alive"][i]:
+                    continue
+                if nxt["deciding"][i]:
+                    allowed = [q for q, th in zip(q_fixed, thresholds) if nxt["obs"][i][1] >= th]
+                    total += max(allowed) if allowed else 0.0
+                else:
+                    total += q_fixed[nxt["options"][i]]
+            want += gamma ** p["steps"] * total
+        np.testing.assert_allclose(targets[m], want, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("seed", [0, 1])

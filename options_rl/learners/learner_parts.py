@@ -7,12 +7,13 @@ import torch
 
 from options_rl.learners.algorithms.independent import IndependentLearner
 from options_rl.learners.algorithms.mixing import MixingLearner
+from options_rl.learners.algorithms.registry import Learner
 
 
 class LearnerParts:
     """Read-only views of a model's `learner` (an IndependentLearner or a MixingLearner)."""
 
-    learner: IndependentLearner | MixingLearner
+    learner: Learner
 
     @property
     def mixer(self) -> torch.nn.Module | None:
@@ -51,4 +52,7 @@ class LearnerParts:
             batch: a sampled batch of tensors by field (see the learner's `batch_at`).
             progress_remaining: 1 at the start of training, 0 at its end (for the schedules).
         """
-        return self.learner.loss(batch, progress_remaining)
+        loss = getattr(self.learner, "loss", None)
+        if loss is None:
+            raise AttributeError(f"the {type(self.learner).__name__} learner has no loss to inspect")
+        return loss(batch, progress_remaining)

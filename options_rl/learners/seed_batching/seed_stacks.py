@@ -32,6 +32,14 @@ __all__ = ["SeedStacks"]
 Pairs = list[tuple[torch.Tensor, list[torch.Tensor], str]]
 
 
+def builtin_learner(model: OptionSelectors) -> IndependentLearner | MixingLearner:
+    """The model's learner, one of the two built-in ones (SeedBatch refuses registered others)."""
+    learner = model.learner
+    if not isinstance(learner, (IndependentLearner, MixingLearner)):
+        raise TypeError(f"SeedBatch: seed {model.seed}'s learner {type(learner).__name__} is not batched over seeds")
+    return learner
+
+
 class SeedStacks:
     """The stacked leaves of `models` (S seeds, one config, already checked alike by SeedBatch).
 
@@ -50,10 +58,11 @@ class SeedStacks:
         self.q_target = stack_q_networks([m.q_target for m in self.models])
         pairs = self._network_pairs(self.q_net, [m.q_net for m in self.models])
         self.mixer: StackedQMixer | None = None
-        mixers = [m.learner.mixer for m in self.models if isinstance(m.learner, MixingLearner)]
-        if mixers and isinstance(mixers[0], QMixer):
-            self.mixer = StackedQMixer(mixers).to(device)  # type: ignore[arg-type]
-            own = [StackedQMixer.linear_layers(mx) for mx in mixers]  # type: ignore[arg-type]
+        learners = [builtin_learner(m) for m in self.models]
+        mixers = [lr.mixer for lr in learners if isinstance(lr, MixingLearner) and isinstance(lr.mixer, QMixer)]
+        if mixers:
+            self.mixer = StackedQMixer(mixers).to(device)
+            own = [StackedQMixer.linear_layers(mx) for mx in mixers]
             for k in range(len(self.mixer.weights)):
                 pairs.append((self.mixer.weights[k], [layers[k].weight for layers in own], self.mixer.layouts[k]))
                 pairs.append((self.mixer.biases[k], [layers[k].bias for layers in own], "stack"))
@@ -67,7 +76,8 @@ class SeedStacks:
         """Every seed's per-agent replay arrays as one array per field, [S * N, capacity, ...]
         (seed-major), each seed's learner working on its own slices of it from here on: a batch
         for every seed is then one gather per field."""
-        learners = [m.learner for m in self.models]
+        learners = [builtin_learner(m) for m in self.models]
+        assert all(isinstance(lr, IndependentLearner) for lr in learners)
         joint = {k: np.stack([lr.storage[k] for lr in learners]) for k in learners[0].storage}  # type: ignore[union-attr]
         for s, learner in enumerate(learners):
             assert isinstance(learner, IndependentLearner)
@@ -77,7 +87,7 @@ class SeedStacks:
     def _join_joint_buffers(self) -> dict[str, np.ndarray]:
         """Every seed's joint replay arrays as one array per field, [S, capacity, ...], each
         seed's buffer working on its own slice from here on."""
-        buffers = [m.learner.joint_buffer for m in self.models]  # type: ignore[union-attr]
+        buffers = [builtin_learner(m).joint_buffer for m in self.models]  # type: ignore[union-attr]
         joint = {k: np.stack([getattr(b, k) for b in buffers]) for k in buffers[0].ARRAYS}
         for s, buffer in enumerate(buffers):
             buffer.adopt({k: v[s] for k, v in joint.items()})

@@ -22,7 +22,7 @@ from options_rl.learners.algorithms.losses import mean_weighted_loss, target_cop
 from options_rl.learners.algorithms.mixing import MixingLearner, team_losses, team_td
 from options_rl.learners.data.ring import stacked_rows
 from options_rl.learners.networks.mixers import VDNMixer
-from options_rl.learners.seed_batching.seed_stacks import SeedStacks
+from options_rl.learners.seed_batching.seed_stacks import SeedStacks, builtin_learner
 from options_rl.learners.selectors import OptionSelectors
 
 __all__ = ["SeedUpdates"]
@@ -41,7 +41,7 @@ class SeedUpdates:
         """One update of every seed; each seed's loss, None for a seed whose buffer is still too
         small."""
         for m in self.models:
-            m.learner.set_learning_rate(progress_remaining)
+            builtin_learner(m).set_learning_rate(progress_remaining)
         drawn = [self._draw(m, progress_remaining) for m in self.models]
         if any(d is None for d in drawn):  # the first batches: the ready seeds one by one
             return self._seed_by_seed(drawn, progress_remaining)
@@ -52,7 +52,7 @@ class SeedUpdates:
     @staticmethod
     def _draw(model: OptionSelectors, progress_remaining: float) -> Any:
         """The seed's sampled slots and weights (independent) or slots (mixing); None: not ready."""
-        learner = model.learner
+        learner = builtin_learner(model)
         if isinstance(learner, IndependentLearner):
             return learner.sample_indices(progress_remaining)
         assert isinstance(learner, MixingLearner)
@@ -61,7 +61,9 @@ class SeedUpdates:
     def _seed_by_seed(self, drawn: list[Any], progress_remaining: float) -> list[float | None]:
         """Each ready seed's update on its own modules and optimiser (exactly its own train)."""
         self.stacks.store_into_seeds()
-        out = [None if d is None else m.learner.train(progress_remaining, d) for m, d in zip(self.models, drawn)]
+        out = [
+            None if d is None else builtin_learner(m).train(progress_remaining, d) for m, d in zip(self.models, drawn)
+        ]
         self.stacks.load_from_seeds()
         return out
 
@@ -141,7 +143,7 @@ class SeedUpdates:
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Each seed's team loss [S] (as MixingLearner.loss) and the team TD errors [S, M], from
         the seeds' batches stacked over seeds (see _team_batch)."""
-        hysteresis = self.models[0].learner.hysteresis_schedule(progress_remaining)
+        hysteresis = builtin_learner(self.models[0]).hysteresis_schedule(progress_remaining)
         n_seeds, n = self.n_seeds, self.n_agents
         obs = batch["observations"]  # [S, M, N, D]
         m = obs.shape[1]
