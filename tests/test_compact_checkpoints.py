@@ -12,7 +12,7 @@ import pytest
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.learners.data.replay_log import ReplayLog
 from options_rl.learners.files.persistence import read_pointer
-from options_rl.learners.seed_batching.seed_batch import SeedBatch
+from options_rl.learners.seed_batch import SeedBatch
 from options_rl.options import OptionLibrary
 from options_rl.zoo.domains.registry import EnvSpec
 from options_rl.zoo.training.selector_settings import make_runner

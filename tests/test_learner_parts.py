@@ -14,7 +14,7 @@ from options_rl.learners.algorithms.independent import IndependentLearner
 from options_rl.learners.algorithms.learner_base import clip_grad_norms_
 from options_rl.learners.algorithms.registry import LEARNERS, register_learner
 from options_rl.learners.networks.mixers import MIXERS, MixerSpec, register_mixer
-from options_rl.learners.seed_batching.seed_batch import SeedBatch
+from options_rl.learners.seed_batch import SeedBatch
 from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
 from tests.helpers import assert_same_training
 from tests.tiny_parallel_envs import LineWorld, line_options
@@ -140,9 +140,9 @@ def test_an_unknown_mixer_or_learner_is_refused_by_name():
 class CountingLearner(IndependentLearner):
     """An independent learner that counts its train calls."""
 
-    def train(self, progress_remaining: float, drawn=None) -> float | None:
+    def train(self, progress_remaining: float) -> float | None:
         self.calls = getattr(self, "calls", 0) + 1
-        return super().train(progress_remaining, drawn)
+        return super().train(progress_remaining)
 
 
 def test_a_learner_registered_here_is_the_one_that_trains():

@@ -19,7 +19,7 @@ import torch
 
 from options_rl.envs.multi_rover import BatchedRoverCore, RoverConfig
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.learners.seed_batching.seed_batch import SeedBatch
+from options_rl.learners.seed_batch import SeedBatch
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
 from options_rl.zoo.domains.registry import EnvSpec

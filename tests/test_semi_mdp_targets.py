@@ -52,7 +52,7 @@ def test_a_masked_target_is_finite_where_no_option_may_start(double_q):
 @pytest.mark.parametrize("batched", [False, True])
 def test_committed_exploration_runs_with_epsilon_zero(library, batched):
     from options_rl.learners import OptionSelectors
-    from options_rl.learners.seed_batching.seed_batch import SeedBatch
+    from options_rl.learners.seed_batch import SeedBatch
     from options_rl.options import OptionLibrary
     from options_rl.zoo.domains.registry import EnvSpec
     from options_rl.zoo.training.selector_settings import make_runner

@@ -17,7 +17,7 @@ from options_rl.learners.algorithms.option_dqn import OptionDQN
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.option_buffer import OptionReplayBuffer
 from options_rl.learners.data.prioritized import PrioritizedOptionReplayBuffer
-from options_rl.learners.seed_batching.seed_batch import SeedBatch
+from options_rl.learners.seed_batch import SeedBatch
 from options_rl.learners.selectors import OptionSelectors
 
 __all__ = [

@@ -90,7 +90,7 @@ def bench_selector(
 def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str, float]:
     """One timing row: S seeds (0 .. S-1) of the config `yml`, alone for S = 1, else a SeedBatch."""
     from options_rl.learners import OptionSelectors
-    from options_rl.learners.seed_batching.seed_batch import SeedBatch
+    from options_rl.learners.seed_batch import SeedBatch
     from options_rl.zoo.domains.registry import EnvSpec
     from options_rl.zoo.runs.hyperparams import load_hyperparams
     from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, make_runner

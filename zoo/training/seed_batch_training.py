@@ -1,6 +1,6 @@
 """Several seeds' selector runs trained as one computation (`--vectorize`): each seed keeps its
 own run folder, exactly as a separate run writes it (config.yml, progress.csv, evaluations,
-tests, model, checkpoints), and gives the same results (options_rl.learners.seed_batching.seed_batch).
+tests, model, checkpoints), and gives the same results (options_rl.learners.seed_batch).
 
 The seeds' folders are locked together; SIGINT and SIGTERM checkpoint every seed at the end of
 the current batch and stop. A resumed batch continues each seed from its own checkpoint;
@@ -18,7 +18,7 @@ from typing import Any
 from options_rl.common_io import remove_stale_temp_files
 from options_rl.learners import NonFiniteTrainingError
 from options_rl.learners.files.persistence import has_checkpoint
-from options_rl.learners.seed_batching.seed_batch import SeedBatch
+from options_rl.learners.seed_batch import SeedBatch
 from options_rl.zoo.runs.folders import RunLock
 from options_rl.zoo.runs.stop_signals import listening_for_stops
 from options_rl.zoo.sweeps.jobs import one_core

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from options_rl.learners.files.persistence import has_checkpoint
-from options_rl.learners.seed_batching.seed_batch import not_batched_reason
+from options_rl.learners.seed_batch import not_batched_reason
 from options_rl.zoo.domains.registry import DEFAULT_ENV_ID
 from options_rl.zoo.runs.digests import DIGESTS_KEY, input_digests
 from options_rl.zoo.runs.folders import write_run_metadata

@@ -22,6 +22,7 @@ from options_rl.learners.algorithms.losses import (
     mean_weighted_loss,
     target_copy_due,
 )
+from options_rl.learners.algorithms.seed_stack import SeedStack
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.option_buffer import OptionReplayBuffer
 from options_rl.learners.data.prioritized import PrioritizedOptionReplayBuffer
@@ -102,6 +103,80 @@ def weighted_td(
     return td, batch["weights"] * hysteretic_weights(td.detach(), hysteresis)
 
 
+def independent_batch(
+    storage: dict[str, np.ndarray],
+    indices: np.ndarray,
+    weights: np.ndarray,
+    config: SelectorConfig,
+    device: torch.device,
+) -> dict[str, torch.Tensor]:
+    """The tensors of G stacked agents' transitions at their slots indices [G, M] (see
+    gather_rows), with importance weights [G, M]."""
+    rows = gather_rows(storage, indices, config.target, config.gamma)
+    batch = {k: torch.as_tensor(v, device=device) for k, v in rows.items()}
+    batch["weights"] = torch.as_tensor(weights, device=device)
+    return batch
+
+
+def independent_losses(
+    stack: SeedStack, batch: dict[str, torch.Tensor], progress_remaining: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each seed's loss [S] (the sum over its agents of each agent's mean loss, weighted by
+    importance weights, hysteresis and leniency, of its TD errors against MC / lambda returns or
+    r + (1 - terminal) gamma^k max Q_target(s', o')), and the errors [S * N, M]."""
+    first = stack.learners[0]
+    cfg = first.config
+    hysteresis = first.hysteresis_schedule(progress_remaining)
+    td, weight = weighted_td(stack.q_net, stack.q_target, batch, cfg, hysteresis, first.mask_fn)
+    if first.leniency is not None:  # (a lone seed: SeedBatch refuses lenient learners)
+        weight = weight * first.not_forgiven(batch, td.detach())
+    per_agent = mean_weighted_loss(td, weight, cfg.loss)  # [S * N]
+    return per_agent.view(stack.n_seeds, -1).sum(dim=1), td.detach()
+
+
+def train_independent(stack: SeedStack, progress_remaining: float) -> list[float | None]:
+    """One gradient step of every seed whose buffers hold a batch, as SB3's DQN.train: sample
+    (each seed with its own generator), targets and loss, clip, step, PER priorities, target copy.
+
+    Args:
+        stack: the seeds' learners and what they train (one learner: its own modules).
+        progress_remaining: 1 at the start of training, 0 at its end (the schedules).
+
+    Returns:
+        Per seed, the mean of its agents' losses, or None while a buffer holds less than a batch.
+    """
+    learners, n_seeds = stack.learners, stack.n_seeds
+    cfg, n_agents = learners[0].config, learners[0].n_agents
+    for learner in learners:
+        learner.set_learning_rate(progress_remaining)
+    drawn = [learner.sample_indices(progress_remaining) for learner in learners]
+    ready = [d is not None for d in drawn]
+    if not any(ready):
+        return [None] * n_seeds
+    idle = (np.zeros((n_agents, cfg.batch_size), np.int64), np.ones((n_agents, cfg.batch_size), np.float32))
+    indices = np.concatenate([(d or idle)[0] for d in drawn])  # [S * N, M]; an idle seed's rows go unused
+    weights = np.concatenate([(d or idle)[1] for d in drawn])
+    batch = independent_batch(stack.storage, indices, weights, cfg, learners[0].device)
+    losses, td = independent_losses(stack, batch, progress_remaining)
+    values = losses.detach().cpu().tolist()
+    for learner, value, is_ready in zip(learners, values, ready):
+        if is_ready:
+            check_finite_loss(value, learner.updates_done + 1, "" if n_seeds == 1 else f"seed {learner.seed}: ")
+    stack.zero_grad()
+    losses[torch.as_tensor(ready, device=losses.device)].sum().backward()
+    clip_grad_norms_(stack.parameters, stack.clip_groups, cfg.max_grad_norm)
+    stack.step(ready)
+    due = []
+    for s, learner in enumerate(learners):
+        if ready[s]:
+            learner.updates_done += 1
+            learner.update_priorities(drawn[s][0], td[s * n_agents : (s + 1) * n_agents])
+            if target_copy_due(cfg.target, learner.updates_done, cfg.target_update_interval):
+                due.append(s)
+    stack.copy_targets(due)
+    return [value / n_agents if is_ready else None for value, is_ready in zip(values, ready)]
+
+
 class IndependentLearner(GradientLearner):
     """Per agent: its decisions in its own buffer, the mean of its (weighted) errors as its loss.
 
@@ -151,52 +226,22 @@ class IndependentLearner(GradientLearner):
 
         self.buffers = [make_buffer() for _ in range(self.n_agents)]
         self.storage = share_storage(self.buffers)
+        self.seed = context.seed
+        self.stack = SeedStack([self], independent=True)  # what train() steps: this learner's own parts
 
     # ------------------------------------------------------------------ the update
-    def train(self, progress_remaining: float, drawn: tuple[np.ndarray, np.ndarray] | None = None) -> float | None:
-        """One gradient step of every agent, as SB3's DQN.train: sample, targets, loss, clip,
-        step, priorities, target copy.
-
-        Args:
-            progress_remaining: 1 at the start of training, 0 at its end (the schedules).
-            drawn: the slots [N, M] and importance weights [N, M] already sampled (a SeedBatch
-                draws every seed's first); None: sampled here.
-
-        Returns:
-            The mean of the agents' losses, or None while a buffer holds less than a batch.
-        """
-        cfg = self.config
-        self.set_learning_rate(progress_remaining)
-        drawn = self.sample_indices(progress_remaining) if drawn is None else drawn
-        if drawn is None:
-            return None
-        indices, weights = drawn
-        batch = self.batch_at(indices, weights)
-        loss, td = self.loss(batch, progress_remaining)  # targets and TD errors td [N, M] inside
-        value = loss.item()
-        check_finite_loss(value, self.updates_done + 1)
-        self.optimizer.zero_grad()
-        loss.backward()
-        clip_grad_norms_(self.parameters, self.clip_groups, cfg.max_grad_norm)
-        self.optimizer.step()
-        self.updates_done += 1
-        self.update_priorities(indices, td)
-        if target_copy_due(cfg.target, self.updates_done, cfg.target_update_interval):
-            self.q_target.load_state_dict(self.q_net.state_dict())
-        return value / self.n_agents
+    def train(self, progress_remaining: float) -> float | None:
+        """One gradient step of every agent (train_independent on this learner alone); the mean
+        of the agents' losses, or None while a buffer holds less than a batch."""
+        return train_independent(self.stack, progress_remaining)[0]
 
     def loss(
         self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The loss `train` steps on: the sum over agents of each agent's mean loss, weighted by
-        importance weights, hysteresis and leniency, of its TD errors against MC / lambda
-        returns or r + (1 - terminal) gamma^k max Q_target(s', o'); and the errors [N, M]."""
-        td, weight = weighted_td(
-            self.q_net, self.q_target, batch, self.config, self.hysteresis_schedule(progress_remaining), self.mask_fn
-        )
-        if self.leniency is not None:
-            weight = weight * self.not_forgiven(batch, td.detach())
-        return mean_weighted_loss(td, weight, self.config.loss).sum(), td.detach()
+        """The loss `train` steps on for a batch of `batch_at` (independent_losses), and the TD
+        errors [N, M]."""
+        losses, td = independent_losses(self.stack, batch, progress_remaining)
+        return losses.sum(), td
 
     def not_forgiven(self, batch: dict[str, torch.Tensor], td: torch.Tensor) -> torch.Tensor:
         """Lenient learners: 0 where a target below Q is forgiven (probability 1 - exp(-k T(s, o))), else 1 [N, M]."""
@@ -229,10 +274,7 @@ class IndependentLearner(GradientLearner):
 
     def batch_at(self, indices: np.ndarray, weights: np.ndarray) -> dict[str, torch.Tensor]:
         """The batch of tensors at the agents' slots indices [N, M], with importance weights [N, M]."""
-        batch = {k: torch.as_tensor(v, device=self.device) for k, v in self.gather(indices).items()}
-        batch["weights"] = torch.as_tensor(weights, device=self.device)
-        batch["indices"] = torch.as_tensor(indices)  # stays on the CPU: it indexes the numpy buffers
-        return batch
+        return independent_batch(self.storage, indices, weights, self.config, self.device)
 
     def sample_indices(self, progress_remaining: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Each agent's sampled slots [N, M] (uniform, or by priority) and importance weights
@@ -252,10 +294,6 @@ class IndependentLearner(GradientLearner):
             indices.append(inds)
             weights.append(w)
         return np.stack(indices), np.stack(weights)
-
-    def gather(self, indices: np.ndarray) -> dict[str, np.ndarray]:
-        """Every agent's transitions at its slots indices [N, M] (see gather_rows)."""
-        return gather_rows(self.storage, indices, self.config.target, self.config.gamma)
 
     def adopt_storage(self, storage: dict[str, np.ndarray]) -> None:
         """Hold the buffers in `storage` [N, capacity, ...] (views of a larger array, e.g. every

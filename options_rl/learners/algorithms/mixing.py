@@ -24,7 +24,10 @@ from options_rl.learners.algorithms.losses import (
     mean_weighted_loss,
     target_copy_due,
 )
+from options_rl.learners.algorithms.seed_stack import SeedStack
+from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.joint_buffer import JointReplayBuffer
+from options_rl.learners.data.ring import stacked_rows
 from options_rl.learners.data.transitions import AgentTransitions, TeamTransitions
 from options_rl.learners.networks.mixers import MixerSpec, make_mixer
 
@@ -54,6 +57,112 @@ def team_losses(td: torch.Tensor, hysteresis: float, loss: str) -> torch.Tensor:
     return mean_weighted_loss(td, weight, loss)
 
 
+def mixing_batch(
+    storage: dict[str, np.ndarray], indices: np.ndarray, config: SelectorConfig, device: torch.device
+) -> dict[str, torch.Tensor]:
+    """The tensors of S seeds' joint decisions at their slots indices [S, M] from storage
+    {name: [S, capacity, ...]}: observations [S, M, N, D], actions [S, M, N], states [S, M, S_dim],
+    returns [S, M], alive [S, M, N]; with TD targets also the next point's fields and
+    discounts [S, M] = gamma^k."""
+    rows = stacked_rows(storage, indices)
+    if "durations" in rows:
+        rows["discounts"] = (config.gamma ** rows["durations"]).astype(np.float32)
+    return {k: torch.as_tensor(v, device=device) for k, v in rows.items()}
+
+
+def seed_agent_q(q_net: torch.nn.Module, obs: torch.Tensor, options: torch.Tensor) -> torch.Tensor:
+    """Every seed's agents' Q-values of the given options: obs [S, M, N, D], options [S, M, N]
+    -> [S, M, N], from the networks of S * N stacked agents (seed-major)."""
+    n_seeds, m, n = options.shape
+    per_agent_obs = obs.transpose(1, 2).reshape(n_seeds * n, m, -1)  # [S * N, M, D]
+    per_agent_options = options.transpose(1, 2).reshape(n_seeds * n, m)
+    q = q_net(per_agent_obs).gather(-1, per_agent_options[..., None]).squeeze(-1)  # [S * N, M]
+    return q.view(n_seeds, n, m).transpose(1, 2)
+
+
+@torch.no_grad()
+def team_targets(stack: SeedStack, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The semi-MDP team targets [S, M]: y = r + (1 - terminal) gamma^k Q_tot'(next point), where
+    Q_tot' is the target mixer (at the next state) of each next-alive agent's target value:
+    max over its allowed options (double_q: the online network's pick) for an agent that
+    decides there, the target Q-value of its running option for one that goes on with it.
+
+    batch: rewards [S, M], discounts [S, M] (gamma^k), next_observations [S, M, N, D],
+    next_options, next_deciding, next_alive [S, M, N], next_states [S, M, S_dim], terminal [S, M].
+    """
+    assert stack.target_mix is not None
+    first = stack.learners[0]
+    nxt = batch["next_observations"]
+    n_seeds, m, n = batch["next_options"].shape
+    running = seed_agent_q(stack.q_target, nxt, batch["next_options"])  # [S, M, N]
+    per_agent_next = nxt.transpose(1, 2).reshape(n_seeds * n, m, -1)
+    best = best_next_values(stack.q_net, stack.q_target, per_agent_next, first.mask_fn, first.config.double_q)
+    best = best.view(n_seeds, n, m).transpose(1, 2)  # [S, M, N]
+    agent_values = torch.where(batch["next_deciding"], best, running)
+    alive = batch["next_alive"]
+    next_value = stack.target_mix(
+        torch.where(alive, agent_values, torch.zeros_like(agent_values)), batch["next_states"]
+    )
+    return batch["rewards"] + (~batch["terminal"]).float() * batch["discounts"] * next_value
+
+
+def mixing_losses(
+    stack: SeedStack, batch: dict[str, torch.Tensor], progress_remaining: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each seed's team loss [S] (the hysteretic mean loss of y - Q_tot, Q_tot the mixer of its
+    agents' Q-values, y the team's MC return or its TD target) and the team errors [S, M]."""
+    first = stack.learners[0]
+    assert stack.mix is not None
+    agent_qs = seed_agent_q(stack.q_net, batch["observations"], batch["actions"])  # [S, M, N]
+    targets = batch["returns"] if stack.target_mix is None else team_targets(stack, batch)
+    td = team_td(agent_qs, batch["alive"], batch["states"], targets, stack.mix)
+    return team_losses(td, first.hysteresis_schedule(progress_remaining), first.config.loss), td.detach()
+
+
+def train_mixing(stack: SeedStack, progress_remaining: float) -> list[float | None]:
+    """One gradient step of the agents' Q-networks and the mixer of every seed whose buffer holds
+    a batch, as EPyMARL's QLearner.train: sample (each seed with its own generator), targets and
+    team loss, clip (one norm per seed over its Q-networks and its mixer), step, target copy.
+
+    Args:
+        stack: the seeds' learners and what they train (one learner: its own modules).
+        progress_remaining: 1 at the start of training, 0 at its end (the schedules).
+
+    Returns:
+        Per seed, its team loss, or None while its buffer holds less than a batch.
+    """
+    learners, n_seeds = stack.learners, stack.n_seeds
+    cfg = learners[0].config
+    for learner in learners:
+        learner.set_learning_rate(progress_remaining)
+    drawn = [learner.sample_indices() for learner in learners]
+    ready = [d is not None for d in drawn]
+    if not any(ready):
+        return [None] * n_seeds
+    idle = np.zeros(cfg.batch_size, np.int64)  # an idle seed's rows go unused
+    indices = np.stack([idle if d is None else d for d in drawn])  # [S, M]
+    batch = mixing_batch(stack.storage, indices, cfg, learners[0].device)
+    losses, _ = mixing_losses(stack, batch, progress_remaining)
+    values = losses.detach().cpu().tolist()
+    for learner, value, is_ready in zip(learners, values, ready):
+        if is_ready:
+            check_finite_loss(value, learner.updates_done + 1, "" if n_seeds == 1 else f"seed {learner.seed}: ")
+    stack.zero_grad()
+    losses[torch.as_tensor(ready, device=losses.device)].sum().backward()
+    clip_grad_norms_(stack.parameters, stack.clip_groups, cfg.max_grad_norm)
+    stack.step(ready)
+    due = []
+    for s, learner in enumerate(learners):
+        if ready[s]:
+            learner.updates_done += 1
+            if stack.target_mix is not None and target_copy_due(
+                cfg.target, learner.updates_done, cfg.target_update_interval
+            ):
+                due.append(s)
+    stack.copy_targets(due)
+    return [value if is_ready else None for value, is_ready in zip(values, ready)]
+
+
 class MixingLearner(GradientLearner):
     """Team loss (y - Q_tot)^2, Q_tot = mixer(Q_i(o_i, a_i) for all i, s), hysteretic on the team
     error; y is the team's Monte Carlo return ("mc") or its reward to the next team point plus
@@ -70,6 +179,8 @@ class MixingLearner(GradientLearner):
         td = config.target == "smdp"
         self.target_mixer: torch.nn.Module | None = copy.deepcopy(self.mixer) if td else None
         self.joint_buffer = JointReplayBuffer(config.buffer_size, q_net.n_agents, q_net.obs_dim, context.state_dim, td)
+        self.seed = context.seed
+        self.stack = SeedStack([self], independent=False)  # what train() steps: this learner's own parts
 
     def store(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> None:
         if team is None:
@@ -82,66 +193,19 @@ class MixingLearner(GradientLearner):
         self.joint_buffer.extend(team.observations, team.options, team.states, team.returns, team.alive, td_fields)
 
     # ------------------------------------------------------------------ the update
-    def train(self, progress_remaining: float, drawn: np.ndarray | None = None) -> float | None:
-        """One gradient step of the agents' Q-networks and the mixer on the team loss, as
-        EPyMARL's QLearner.train: sample, targets, loss, clip (one norm over every parameter),
-        step, target copy.
-
-        Args:
-            progress_remaining: 1 at the start of training, 0 at its end (the schedules).
-            drawn: the joint buffer's slots [M] already sampled (a SeedBatch draws every
-                seed's first); None: sampled here.
-
-        Returns:
-            The team loss, or None while the buffer holds less than a batch.
-        """
-        cfg = self.config
-        self.set_learning_rate(progress_remaining)
-        drawn = self.sample_indices() if drawn is None else drawn
-        if drawn is None:
-            return None
-        loss = self.loss(self.batch_at(drawn), progress_remaining)
-        value = loss.item()
-        check_finite_loss(value, self.updates_done + 1)
-        self.optimizer.zero_grad()
-        loss.backward()
-        clip_grad_norms_(self.parameters, 1, cfg.max_grad_norm)
-        self.optimizer.step()
-        self.updates_done += 1
-        if self.target_mixer is not None and target_copy_due(cfg.target, self.updates_done, cfg.target_update_interval):
-            self.q_target.load_state_dict(self.q_net.state_dict())
-            self.target_mixer.load_state_dict(self.mixer.state_dict())
-        return value
+    def train(self, progress_remaining: float) -> float | None:
+        """One gradient step of the Q-networks and the mixer (train_mixing on this learner
+        alone); the team loss, or None while the buffer holds less than a batch."""
+        return train_mixing(self.stack, progress_remaining)[0]
 
     def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> torch.Tensor:
-        """batch: observations [M, N, D], actions [M, N], states [M, S], returns [M], alive
-        [M, N] (and for "smdp" the next point's fields, see team_targets) -> scalar loss."""
-        obs = batch["observations"].transpose(0, 1)  # [N, M, D]
-        q = self.q_net(obs).gather(-1, batch["actions"].T[..., None]).squeeze(-1).T  # [M, N]
-        targets = batch["returns"] if self.target_mixer is None else self.team_targets(batch)
-        td = team_td(q, batch["alive"], batch["states"], targets, self.mixer)
-        return team_losses(td, self.hysteresis_schedule(progress_remaining), self.config.loss)
+        """The team loss `train` steps on for a batch of `batch_at` (observations [M, N, D],
+        actions [M, N], states [M, S], returns [M], alive [M, N], ...): mixing_losses."""
+        return mixing_losses(self.stack, {k: v[None] for k, v in batch.items()}, progress_remaining)[0][0]
 
-    @torch.no_grad()
     def team_targets(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """The semi-MDP team targets [M]: y = r + (1 - terminal) gamma^k Q_tot'(next point), where
-        Q_tot' is the target mixer (at the next state) of each next-alive agent's target value:
-        max over its allowed options (double_q: the online network's pick) for an agent that
-        decides there, the target Q-value of its running option for one that goes on with it.
-
-        batch: rewards [M], discounts [M] (gamma^k), next_observations [M, N, D], next_options
-        [M, N], next_deciding [M, N], next_alive [M, N], next_states [M, S], terminal [M].
-        """
-        assert self.target_mixer is not None
-        nxt = batch["next_observations"].transpose(0, 1)  # [N, M, D]
-        running = self.q_target(nxt).gather(-1, batch["next_options"].T[..., None]).squeeze(-1)  # [N, M]
-        best = best_next_values(self.q_net, self.q_target, nxt, self.mask_fn, self.config.double_q)  # [N, M]
-        agent_values = torch.where(batch["next_deciding"].T, best, running).T  # [M, N]
-        alive = batch["next_alive"]
-        next_value = self.target_mixer(
-            torch.where(alive, agent_values, torch.zeros_like(agent_values)), batch["next_states"]
-        )
-        return batch["rewards"] + (~batch["terminal"]).float() * batch["discounts"] * next_value
+        """The TD targets [M] of a batch of `batch_at` (see the module's team_targets)."""
+        return team_targets(self.stack, {k: v[None] for k, v in batch.items()})[0]
 
     @torch.no_grad()
     def team_values(
@@ -170,13 +234,11 @@ class MixingLearner(GradientLearner):
 
     # ------------------------------------------------------------------ data
     def batch_at(self, inds: np.ndarray) -> dict[str, torch.Tensor]:
-        """The batch of tensors at the joint buffer's slots inds [M]: observations [M, N, D],
-        actions [M, N], states [M, S], returns [M], alive [M, N]; for "smdp" also the next
-        point's fields and discounts [M] = gamma^k."""
-        arrays = self.joint_buffer.arrays(inds)
-        if self.joint_buffer.td:
-            arrays["discounts"] = (self.config.gamma ** arrays["durations"]).astype(np.float32)
-        return {k: torch.as_tensor(v, device=self.device) for k, v in arrays.items()}
+        """The batch of tensors at the joint buffer's slots inds [M] (mixing_batch for one seed,
+        without its seed axis): observations [M, N, D], actions [M, N], states [M, S], returns
+        [M], alive [M, N]; with TD targets also the next point's fields and discounts [M]."""
+        batch = mixing_batch(self.stack.storage, np.asarray(inds)[None], self.config, self.device)
+        return {k: v[0] for k, v in batch.items()}
 
     def sample_indices(self) -> np.ndarray | None:
         """The slots [M] of the next batch, or None while the buffer holds fewer than batch_size:

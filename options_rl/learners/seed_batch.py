@@ -17,8 +17,8 @@ bit-identical results (tested). The one exception: with gamma < 1 the team retur
 that another seed's decision split in two is summed in another order (rounding only).
 
 This module validates the seeds, acts and collects for all of them and runs the training loop;
-the shared tensors are `SeedStacks` (seed_stacks.py) and the updates `SeedUpdates`
-(seed_updates.py).
+the shared tensors are a `SeedStack` (algorithms/seed_stack.py) and each update is the
+learner's own (`train_independent`, `train_mixing`), run over the stack of S seeds.
 """
 
 from __future__ import annotations
@@ -32,10 +32,10 @@ from stable_baselines3.common.logger import Logger
 
 from options_rl.learners.acting.callbacks import SelectorCallback, as_callback
 from options_rl.learners.acting.exploration import epsilon_greedy
-from options_rl.learners.algorithms.independent import IndependentLearner
+from options_rl.learners.algorithms.independent import IndependentLearner, train_independent
+from options_rl.learners.algorithms.mixing import MixingLearner, train_mixing
+from options_rl.learners.algorithms.seed_stack import SeedStack
 from options_rl.learners.data.collector import BatchRecord
-from options_rl.learners.seed_batching.seed_stacks import SeedStacks
-from options_rl.learners.seed_batching.seed_updates import SeedUpdates
 from options_rl.learners.selectors import OptionSelectors
 from options_rl.learners.threads import torch_threads_for_training
 from options_rl.wrappers.batched_options import BatchedOptionRunner
@@ -96,11 +96,13 @@ class SeedBatch:
         if [o.name for o in runner.options] != [o.name for o in first.runner.options]:
             raise ValueError("SeedBatch: the runner's options differ from the models'")
         self.runner, self.config, self.device = runner, cfg, first.device
-        independent = isinstance(first.learner, IndependentLearner)
+        learners = [m.learner for m in self.models]
+        if not all(isinstance(lr, (IndependentLearner, MixingLearner)) for lr in learners):
+            raise ValueError("SeedBatch: only the built-in learners are batched over seeds")
+        self.independent = isinstance(first.learner, IndependentLearner)
         # The stacked leaves that acting and the updates use; the seeds' modules get copies
         # after every batch (before the callbacks read them).
-        self.stacks = SeedStacks(self.models, independent, self.device)
-        self.updates = SeedUpdates(self.models, self.stacks, independent)
+        self.stack = SeedStack(learners, self.independent)
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
@@ -109,7 +111,7 @@ class SeedBatch:
         s, b, n = self.n_seeds, self.block, self.models[0].n_agents
         per_agent = np.swapaxes(obs.reshape(s, b, n, -1), 1, 2).reshape(s * n, b, -1)
         x = torch.as_tensor(np.ascontiguousarray(per_agent), dtype=torch.float32, device=self.device)
-        q = self.stacks.q_net(x).cpu().numpy()
+        q = self.stack.q_net(x).cpu().numpy()
         return np.swapaxes(q.reshape(s, n, b, -1), 1, 2)
 
     def _block(self, s: int) -> slice:
@@ -185,9 +187,11 @@ class SeedBatch:
 
     # ------------------------------------------------------------------ training
     def train_step(self, progress_remaining: float) -> list[float | None]:
-        """One update of every seed (each on its own sampled batch; see SeedUpdates); each
-        seed's loss, None for a seed whose buffer is still too small."""
-        return self.updates.train_step(progress_remaining)
+        """One update of every seed whose buffer holds a batch (each on its own sampled batch,
+        the learner's own update over the seeds' stack); each seed's loss, None for a seed whose
+        buffer is still too small."""
+        train = train_independent if self.independent else train_mixing
+        return train(self.stack, progress_remaining)
 
     def learn(
         self,
@@ -234,7 +238,7 @@ class SeedBatch:
         for m in self.models:
             m.set_total_episodes(total_episodes, reset_num_episodes)
             m.check_trains(m.total_episodes - m.episodes_done)
-        self.stacks.load_from_seeds()
+        self.stack.load_from_seeds()
         for m, h in zip(self.models, hooks):
             if h is not None:
                 h.init_callback(m)
@@ -251,7 +255,7 @@ class SeedBatch:
                     for s, loss in enumerate(self.train_step(progress_remaining)):
                         if loss is not None:
                             losses[s].append(loss)
-                self.stacks.store_into_seeds()
+                self.stack.store_into_seeds()
                 go_on = True
                 for m, r, lo, log, h in zip(self.models, rewards, losses, logs, hooks):
                     m.record_losses(lo)

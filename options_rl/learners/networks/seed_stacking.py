@@ -143,7 +143,8 @@ class SeedSlicedAdam:
     whole would put a seed's tail elements (e.g. QMIX's one-element output bias) in vector
     lanes and round them unlike the seed's own optimiser does.
 
-    Every seed's parameters share one step count (they are all stepped at every update). The
+    Every parameter of a seed shares the seed's step count (its parameters are stepped
+    together; a seed whose buffer is still too small is not stepped). The
     slices are views made once; the gradients stay allocated between updates (zeroed in place,
     so backward accumulates into the same storage) and their slices are made again only when a
     leaf's gradient tensor changes. Re-slicing and regrouping some 300 tensors at every step
@@ -181,7 +182,9 @@ class SeedSlicedAdam:
             torch._foreach_zero_(grads)
 
     @torch.no_grad()
-    def step(self, lr: float) -> None:
+    def step(self, lr: float, ready: Sequence[bool] | None = None) -> None:
+        """One Adam step of the seeds that are `ready` (None: every seed); the others' slices,
+        moments and step counts stay as they are, as their own optimisers would leave them."""
         grads = [stacked.grad for stacked, _, _ in self.stack.pairs]
         if any(g is None for g in grads):
             # A seed's own Adam would leave such a parameter (and its step count) alone.
@@ -189,17 +192,25 @@ class SeedSlicedAdam:
         if any(g is not mine for g, mine in zip(grads, self._grads)):
             self._grads = grads
             self._grad_slices = self._flat(grads)  # type: ignore[arg-type]
+        lists = (self._param_slices, self._grad_slices, self._avg_slices, self._avg_sq_slices, self._step_list)
+        steps = self.seed_steps
+        if ready is not None and not all(ready):
+            # The flat lists run over (leaf, seed): keep the ready seeds' slices of every leaf.
+            keep = [k for k in range(len(self._param_slices)) if ready[k % self.n_seeds]]
+            lists = tuple([items[k] for k in keep] for items in lists)  # type: ignore[assignment]
+            steps = [step for step, r in zip(self.seed_steps, ready) if r]
+        params, grad_slices, avg, avg_sq, step_list = lists
         beta1, beta2 = self.betas
         # What torch.optim.adam's fused path runs after regrouping the lists by device and dtype
         # (they are all on one device, in float32): count the step, then the fused kernel.
-        torch._foreach_add_(self.seed_steps, 1)
+        torch._foreach_add_(steps, 1)
         torch._fused_adam_(
-            self._param_slices,
-            self._grad_slices,
-            self._avg_slices,
-            self._avg_sq_slices,
+            params,
+            grad_slices,
+            avg,
+            avg_sq,
             [],
-            self._step_list,
+            step_list,
             amsgrad=False,
             lr=lr,
             beta1=beta1,
