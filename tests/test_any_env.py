@@ -183,7 +183,7 @@ def test_exploration_windows_use_the_env_horizon():
     runner = BatchedOptionRunner(VectorParallelEnv([lambda: LineWorld(max_cycles=7)] * 2), line_options())
     config = SelectorConfig(committed_exploration=1.0, **{**FAST, "n_parallel_episodes": 2})
     model = OptionSelectors(runner, config=config, seed=0)
-    plan = model.exploration_plan((400, 2))
+    plan = model.schedule.exploration_plan(model.rng, (400, 2))
     assert plan.start.max() == 6 and plan.end.max() <= 14
 
 

@@ -116,7 +116,7 @@ def test_lenient_loss_ignores_forgiven_negative_errors():
 def test_team_exploration_holds_one_option_across_a_group():
     runner = BatchedOptionRunner(BatchedRoverCore(RoverConfig(), n_envs=200), rover_skills())
     model = OptionSelectors(runner, config=SelectorConfig(team_exploration=1.0), seed=0)
-    plan = model.exploration_plan((200, 8))
+    plan = model.schedule.exploration_plan(model.rng, (200, 8))
     for b in range(200):
         group = plan.explorer[b]
         assert group.sum() >= 2

@@ -131,11 +131,13 @@ def test_exploration_schedules_at_the_start_middle_and_end_of_training():
         exploration_fraction=0.5,
     )
     model = OptionSelectors(runner, config=config, seed=0)
-    assert model.exploration_probabilities(1.0) == pytest.approx((0.6, 0.3, 0.4))  # start
-    assert model.exploration_probabilities(0.75) == pytest.approx((0.3, 0.2, 0.3))  # half-way through the decay
-    assert model.exploration_probabilities(0.5) == pytest.approx((0.0, 0.1, 0.2))  # decay over
-    assert model.exploration_probabilities(0.0) == pytest.approx((0.0, 0.1, 0.2))  # end
+    assert model.schedule.exploration_probabilities(1.0) == pytest.approx((0.6, 0.3, 0.4))  # start
+    assert model.schedule.exploration_probabilities(0.75) == pytest.approx(
+        (0.3, 0.2, 0.3)
+    )  # half-way through the decay
+    assert model.schedule.exploration_probabilities(0.5) == pytest.approx((0.0, 0.1, 0.2))  # decay over
+    assert model.schedule.exploration_probabilities(0.0) == pytest.approx((0.0, 0.1, 0.2))  # end
     constant = OptionSelectors(runner, config=SelectorConfig(committed_exploration=0.6), seed=0)
-    assert constant.exploration_probabilities(0.0) == (0.6, 0.0, 0.0)
+    assert constant.schedule.exploration_probabilities(0.0) == (0.6, 0.0, 0.0)
     with pytest.raises(ValueError, match="committed_exploration_final"):
         SelectorConfig(committed_exploration_final=1.5)

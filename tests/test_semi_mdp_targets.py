@@ -67,13 +67,13 @@ def test_committed_exploration_runs_with_epsilon_zero(library, batched):
     runner = make_runner(EnvSpec("MultiRover-v0"), OptionLibrary.load(library), "fixed", 4)
     model = OptionSelectors(runner, config=config, seed=0)
     plans = []
-    original = model.exploration_plan
+    original = model.schedule.exploration_plan
 
     def spy(*args, **kwargs):
         plans.append(original(*args, **kwargs))
         return plans[-1]
 
-    model.exploration_plan = spy  # type: ignore[method-assign]
+    model.schedule.exploration_plan = spy  # type: ignore[method-assign]
     if batched:
         fused = make_runner(EnvSpec("MultiRover-v0"), OptionLibrary.load(library), "fixed", 4)
         SeedBatch([model], fused).learn(8)

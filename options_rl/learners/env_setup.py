@@ -12,19 +12,17 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from options_rl.learners.config import SelectorConfig
 from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DEFAULT_DECISION_MODE, DEFAULT_TERMINATION_TRIGGER, SyncEvent
 from options_rl.wrappers.parallel_option_wrapper import ParallelOptionWrapper
 from options_rl.wrappers.running_options import any_initiation_set, start_mask
 from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
-
-if TYPE_CHECKING:
-    from options_rl.learners.config import SelectorConfig
 
 DETACHED = (
     "this model was loaded without an env (OptionSelectors.load(path)): it acts on observations; "

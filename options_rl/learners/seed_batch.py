@@ -135,7 +135,7 @@ class SeedBatch:
         """
         runner, models = self.runner, self.models
         shape = (self.block, models[0].n_agents)
-        plans = [m.exploration_plan(shape, progress_remaining) for m in models]  # also with epsilon 0
+        plans = [m.schedule.exploration_plan(m.rng, shape, progress_remaining) for m in models]  # also with epsilon 0
         point = runner.reset(seed=[m.batch_seed(m.batches_done) for m in models])
         collectors = [m.collector for m in models]
         records = [BatchRecord(shape, point.obs.shape[-1], c.gamma, c.team, c.bootstrap_truncation) for c in collectors]
@@ -236,8 +236,8 @@ class SeedBatch:
         if len(done) != 1 and not reset_num_episodes:
             raise ValueError(f"SeedBatch.learn: the seeds are at different episodes {sorted(done)}")
         for m in self.models:
-            m.set_total_episodes(total_episodes, reset_num_episodes)
-            m.check_trains(m.total_episodes - m.episodes_done)
+            m.schedule.set_total_episodes(total_episodes, reset_num_episodes)
+            m.schedule.check_trains(m.total_episodes - m.episodes_done)
         self.stack.load_from_seeds()
         for m, h in zip(self.models, hooks):
             if h is not None:
@@ -246,20 +246,22 @@ class SeedBatch:
         try:
             first = self.models[0]
             while first.episodes_done < first.total_episodes:
-                progress_remaining, epsilon = first.schedule_point()
+                progress_remaining, epsilon = first.schedule.schedule_point()
                 rewards = self.collect(epsilon, progress_remaining)
                 for s, (m, r) in enumerate(zip(self.models, rewards)):
-                    m.record_batch(r, int(self.runner.episode_steps[self._block(s)].sum()))
+                    m.schedule.record_batch(r, int(self.runner.episode_steps[self._block(s)].sum()))
                 losses: list[list[float]] = [[] for _ in self.models]
-                for _ in range(first.updates_due()):
+                for _ in range(first.schedule.updates_due()):
                     for s, loss in enumerate(self.train_step(progress_remaining)):
                         if loss is not None:
                             losses[s].append(loss)
                 self.stack.store_into_seeds()
                 go_on = True
                 for m, r, lo, log, h in zip(self.models, rewards, losses, logs, hooks):
-                    m.record_losses(lo)
-                    m.log_batch(log, r, epsilon)
+                    m.schedule.record_losses(lo)
+                    if lo:
+                        m.learner.check_parameters()
+                    m.schedule.log_batch(log, r, epsilon)
                     if h is not None and h.on_batch_end() is False:
                         go_on = False
                 if not go_on:

@@ -1,20 +1,19 @@
 """OptionSelectors: per-agent Q-networks choosing options (thesis Algorithm 2), and its
 coordinated variants; the user's one entry, SB3-style (`learn`, `predict`, `save`, `load`).
 
-The parts, each in its own module:
-- controller (`MultiAgentController`): the stacked Q-networks and how agents choose;
-- exploration: epsilon-greedy and committed / team exploration plans;
-- collector (`SemiMDPCollector`): one batch of episodes through a BatchedOptionRunner,
-  turned into typed transitions (MC, SMDP or lambda targets; the mixers' team returns);
-- learners: `IndependentLearner` (a buffer, loss and Adam state per agent; hysteretic,
-  lenient, PER, SMDP + double-DQN) or `MixingLearner` (VDN / QMIX team value);
-- model_files (`ModelFiles`): save, load and checkpoints; selector_files: what the model zip
-  and the checkpoint hold (persistence: their formats); kept_networks: the best-validated copy;
-- env_setup: the runner built from the env the user gives (`as_runner`);
-- training_schedule (`TrainingSchedule`): epsilon and exploration schedules, the counters,
-  and the steps of one training batch;
-- learner_parts (`LearnerParts`): the learner's mixer, buffers, optimiser and loss, for
-  inspection; devices: where the networks live.
+It holds its parts, each an object of its own module:
+- `controller` (acting/controller.py): the stacked Q-networks and how agents choose, with
+  the exploration of acting/exploration.py;
+- `collector` (data/collector.py): one batch of episodes through a BatchedOptionRunner,
+  turned into typed transitions (MC, SMDP or lambda targets; the mixers' team steps);
+- `learner` (algorithms/registry.py builds it): `IndependentLearner` (a buffer and loss per
+  agent; hysteretic, lenient, PER, SMDP + double-DQN) or `MixingLearner` (a registered mixer,
+  MC or TD team targets); each update is one function (`train_independent`, `train_mixing`);
+- `schedule` (training_schedule.py): epsilon and exploration schedules, the counters, and the
+  bookkeeping of one training batch;
+- `kept` (kept_networks.py): the best-validated Q-networks.
+Files go through files/selector_files.py (what the model zip and the checkpoint hold;
+persistence.py: their formats); env_setup.py builds the runner from the env the user gives.
 Training runs `n_parallel_episodes` episodes at a time, stores every decision, then takes
 `updates_per_episode` gradient steps per finished episode.
 """
@@ -24,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import copy
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -36,10 +36,13 @@ from options_rl.learners.acting.callbacks import SelectorCallback, as_callback, 
 from options_rl.learners.acting.controller import MultiAgentController
 from options_rl.learners.algorithms.independent import IndependentLearner
 from options_rl.learners.algorithms.learner_base import LearnerContext
+from options_rl.learners.algorithms.leniency import LeniencyTable
 from options_rl.learners.algorithms.mixing import MixingLearner
 from options_rl.learners.algorithms.registry import Learner, make_learner
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.collector import CollectedBatch, SemiMDPCollector, TeamValueFunction, ValueFunction
+from options_rl.learners.data.joint_buffer import JointReplayBuffer
+from options_rl.learners.data.option_buffer import OptionReplayBuffer
 from options_rl.learners.data.replay_log import ReplayLog, observation_digest
 from options_rl.learners.devices import resolve_device
 from options_rl.learners.env_setup import (
@@ -50,10 +53,10 @@ from options_rl.learners.env_setup import (
     as_runner,
     with_batch,
 )
-from options_rl.learners.files.formats import MODEL_FORMAT, MODEL_VERSION
-from options_rl.learners.files.model_files import ModelFiles
+from options_rl.learners.files import selector_files
+from options_rl.learners.files.formats import MODEL_FORMAT, MODEL_VERSION, TrainingState
+from options_rl.learners.files.persistence import read_model
 from options_rl.learners.kept_networks import KeptNetworks
-from options_rl.learners.learner_parts import LearnerParts
 from options_rl.learners.networks.mixers import MIXERS
 from options_rl.learners.networks.q_networks import make_q_network
 from options_rl.learners.threads import torch_threads_for_training
@@ -65,7 +68,7 @@ from options_rl.wrappers.decision_points import DEFAULT_DECISION_MODE, DEFAULT_T
 __all__ = ["OptionSelectors", "MODEL_FORMAT", "MODEL_VERSION"]
 
 
-class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
+class OptionSelectors:
     """Option selectors for N agents: each agent's Q-network chooses among K options.
 
     Args:
@@ -175,7 +178,7 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
             td_lambda=cfg.td_lambda,
             bootstrap_truncation=cfg.bootstrap_truncation,
         )
-        self.init_schedules(cfg)
+        self.schedule = TrainingSchedule(cfg, runner.n_envs, runner.horizon, self.n_options)
         # Where the env's episodes can be replayed, checkpoints store the choices, not the observations.
         self.replay_log = self.new_replay_log()
         self.replay_refused = False  # set once a logged batch did not replay (selector_files.replay_verified)
@@ -238,7 +241,7 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
             [B] each episode's undiscounted team return.
         """
         shape = (self.runner.n_envs, self.n_agents)
-        plan = self.exploration_plan(shape, progress_remaining)  # also with epsilon 0
+        plan = self.schedule.exploration_plan(self.rng, shape, progress_remaining)  # also with epsilon 0
         batch = self.collector.collect(
             self.controller,
             epsilon,
@@ -319,8 +322,9 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
         """
         if self.detached:
             raise RuntimeError(DETACHED)
-        self.set_total_episodes(total_episodes, reset_num_episodes)
-        self.check_trains(self.total_episodes - self.episodes_done)
+        schedule = self.schedule
+        schedule.set_total_episodes(total_episodes, reset_num_episodes)
+        schedule.check_trains(schedule.total_episodes - schedule.episodes_done)
         hooks = as_callback(with_progress_bar(callback, progress_bar))
         if hooks is not None:
             hooks.init_callback(self)
@@ -335,15 +339,18 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
 
     def _train_batches(self, hooks: SelectorCallback | None, logger: Logger | None) -> None:
         """learn()'s loop: collect a batch, take the updates due, log, and ask the callback."""
-        while self.episodes_done < self.total_episodes:
-            progress_remaining, epsilon = self.schedule_point()
+        schedule = self.schedule
+        while schedule.episodes_done < schedule.total_episodes:
+            progress_remaining, epsilon = schedule.schedule_point()
             rewards = self.collect(epsilon, progress_remaining)
-            self.record_batch(rewards)
+            schedule.record_batch(rewards, int(self.runner.episode_steps.sum()))
             losses = [
-                loss for _ in range(self.updates_due()) if (loss := self.train_step(progress_remaining)) is not None
+                loss for _ in range(schedule.updates_due()) if (loss := self.train_step(progress_remaining)) is not None
             ]
-            self.record_losses(losses)
-            self.log_batch(logger, rewards, epsilon)
+            schedule.record_losses(losses)
+            if losses:
+                self.learner.check_parameters()
+            schedule.log_batch(logger, rewards, epsilon)
             if hooks is not None and hooks.on_batch_end() is False:
                 break
 
@@ -363,6 +370,152 @@ class OptionSelectors(LearnerParts, TrainingSchedule, ModelFiles):
         while not point.done.all():
             point = runner.step(self.predict(point.obs, runner.initiation_mask(point.obs)))
         return point.episode_return
+
+    # ------------------------------------------------------------------ where training stands
+    @property
+    def episodes_done(self) -> int:
+        """Training episodes so far (schedule.episodes_done)."""
+        return self.schedule.episodes_done
+
+    @episodes_done.setter
+    def episodes_done(self, value: int) -> None:
+        self.schedule.episodes_done = int(value)
+
+    @property
+    def batches_done(self) -> int:
+        """Training batches so far."""
+        return self.schedule.batches_done
+
+    @property
+    def env_steps_done(self) -> int:
+        """Primitive env steps of the training episodes so far, over every env copy."""
+        return self.schedule.env_steps_done
+
+    @property
+    def total_episodes(self) -> int:
+        """Where the current (or last) `learn` ends, in episodes."""
+        return self.schedule.total_episodes
+
+    @property
+    def last_loss(self) -> float:
+        """The mean loss of the last batch's updates (NaN before the first)."""
+        return self.schedule.last_loss
+
+    @property
+    def episode_rewards(self) -> list[float]:
+        """Every training episode's team return, in order."""
+        return self.schedule.episode_rewards
+
+    def training_state(self) -> TrainingState:
+        """The counters, rewards and RNG state a checkpoint keeps."""
+        return self.schedule.training_state(self.learner.updates_done, self.rng)
+
+    def restore_training_state(self, state: TrainingState, episodes_done: int) -> None:
+        """Go on from a checkpoint's state (counters, the learner's update count, the generator).
+
+        Args:
+            state: the counters, rewards and RNG state the checkpoint kept.
+            episodes_done: the episodes trained when it was written.
+        """
+        self.schedule.restore(state, episodes_done, self.rng)
+        self.learner.updates_done = state.updates_done
+
+    # ------------------------------------------------------------------ the learner's parts
+    @property
+    def mixer(self) -> torch.nn.Module | None:
+        """The mixing learner's mixer (VDN, QMIX or a registered one), or None."""
+        return self.learner.mixer if isinstance(self.learner, MixingLearner) else None
+
+    @property
+    def joint_buffer(self) -> JointReplayBuffer | None:
+        """The mixers' joint replay buffer (one row per joint decision), or None."""
+        return self.learner.joint_buffer if isinstance(self.learner, MixingLearner) else None
+
+    @property
+    def buffers(self) -> list[OptionReplayBuffer]:
+        """The independent learners' replay buffers, one per agent (empty for mixers)."""
+        return self.learner.buffers if isinstance(self.learner, IndependentLearner) else []
+
+    @property
+    def leniency(self) -> LeniencyTable | None:
+        """The lenient learners' temperature table, or None."""
+        return self.learner.leniency if isinstance(self.learner, IndependentLearner) else None
+
+    @property
+    def optimizer(self) -> torch.optim.Optimizer:
+        """The learner's Adam optimiser (SB3's model.policy.optimizer)."""
+        return self.learner.optimizer
+
+    @property
+    def updates_done(self) -> int:
+        """Gradient steps taken so far."""
+        return self.learner.updates_done
+
+    def loss(self, batch: dict[str, torch.Tensor], progress_remaining: float = 1.0) -> Any:
+        """The learner's loss on a batch of its `batch_at`, for inspection (IndependentLearner.loss,
+        MixingLearner.loss).
+
+        Args:
+            batch: a batch of tensors by field.
+            progress_remaining: 1 at the start of training, 0 at its end (for the schedules).
+        """
+        loss = getattr(self.learner, "loss", None)
+        if loss is None:
+            raise AttributeError(f"the {type(self.learner).__name__} learner has no loss to inspect")
+        return loss(batch, progress_remaining)
+
+    # ------------------------------------------------------------------ files (files/selector_files.py)
+    def save(self, path: str | Path) -> Path:
+        """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent
+        (and, for a shared network, its own state dict, which loading uses)."""
+        return selector_files.save_model(self, path)
+
+    @staticmethod
+    def read_model(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
+        """(data, params) of a saved model or checkpoint zip, loading tensors with weights_only."""
+        return read_model(path)
+
+    @classmethod
+    def load(
+        cls,
+        path: str | Path,
+        env: Any = None,
+        options: Sequence[Option] | None = None,
+        kept_networks: bool = False,
+        **kwargs: Any,
+    ) -> OptionSelectors:
+        """A model saved by `save`, or the networks of a checkpoint (`save_checkpoint`).
+
+        Args:
+            path: the model zip, or a checkpoint's (`checkpoint_model_path(folder)`).
+            env: what to act and train on (anything the constructor takes: a runner, or an env
+                with `options`); None: the model acts on observations alone (`predict`,
+                `q_values`), with the options' initiation sets where `options` are given.
+            options: the options, as for the constructor (their names must be the model's).
+            kept_networks: from a checkpoint, its kept networks (`keep_if_best`) instead of
+                the last ones.
+            kwargs: the constructor's keyword arguments (device, decision_mode, ...).
+        """
+        return selector_files.load_model(cls, path, env, options, kept_networks, **kwargs)
+
+    def save_checkpoint(self, folder: str | Path, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Everything needed to resume, as one consistent unit (files/persistence.py): networks,
+        optimiser, buffers (or the replay log that rebuilds them), counters, RNG state and the
+        kept networks.
+
+        Args:
+            folder: the run folder; older checkpoints there go once the new one is complete.
+            metadata: the caller's JSON data, returned by `load_checkpoint`.
+
+        Returns:
+            The checkpoint pointer (file names, sha256 and sizes in bytes).
+        """
+        return selector_files.save_checkpoint(self, folder, metadata)
+
+    def load_checkpoint(self, folder: str | Path) -> dict[str, Any]:
+        """Restore the folder's newest complete checkpoint; refuses one of another config or seed.
+        Returns the metadata saved with it."""
+        return selector_files.load_checkpoint(self, folder)
 
     # ------------------------------------------------------------------ the kept networks
     def keep_if_best(self, score: float) -> bool:

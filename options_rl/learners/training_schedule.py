@@ -1,12 +1,11 @@
-"""Where an OptionSelectors' training stands: its schedules (epsilon, committed and team
-exploration, over exploration_fraction), its counters (episodes, batches, the last loss,
-every episode's training reward), and the steps of one training batch, which SeedBatch runs
-for several seeds at once."""
+"""TrainingSchedule: where a model's training stands (an object the model holds): its schedules
+(epsilon, committed and team exploration, over exploration_fraction), its counters (episodes,
+batches, env steps, the last loss, every episode's training reward), and the bookkeeping steps
+of one training batch, which OptionSelectors.learn and SeedBatch.learn both run."""
 
 from __future__ import annotations
 
 import warnings
-from typing import Any
 
 import numpy as np
 from stable_baselines3.common.logger import Logger
@@ -23,17 +22,19 @@ HORIZON_NEEDED = (
 
 
 class TrainingSchedule:
-    """The schedules and counters of a model with `config`, `runner` (n_envs, horizon),
-    `learner`, `rng` and `n_options`."""
+    """The schedules and counters of one model's training.
 
-    config: SelectorConfig
-    runner: Any
-    learner: Any
-    rng: np.random.Generator
-    n_options: int
+    Args:
+        config: the selector's hyperparameters.
+        n_envs: B, the episodes of one batch.
+        horizon: the env's primitive steps per episode, or None (committed and team
+            exploration need it).
+        n_options: K, the options the agents choose among.
+    """
 
-    def init_schedules(self, cfg: SelectorConfig) -> None:
-        """The schedules from the config, and the counters at their start."""
+    def __init__(self, config: SelectorConfig, n_envs: int, horizon: int | None, n_options: int) -> None:
+        cfg = self.config = config
+        self.n_envs, self.horizon, self.n_options = int(n_envs), horizon, int(n_options)
         self.epsilon_schedule = LinearSchedule(
             cfg.exploration_initial_eps, cfg.exploration_final_eps, cfg.exploration_fraction
         )
@@ -52,29 +53,30 @@ class TrainingSchedule:
         self.last_loss = float("nan")
         self.episode_rewards: list[float] = []
 
-    def training_state(self) -> TrainingState:
-        """The counters, rewards and RNG state a checkpoint keeps."""
+    def training_state(self, updates_done: int, rng: np.random.Generator) -> TrainingState:
+        """The counters, rewards and RNG state a checkpoint keeps (with the learner's update count)."""
         return TrainingState(
             batches_done=int(self.batches_done),
-            updates_done=int(self.learner.updates_done),
+            updates_done=int(updates_done),
             total_episodes=int(self.total_episodes),
             last_loss=float(self.last_loss),
             episode_rewards=list(self.episode_rewards),
-            rng_state=dict(self.rng.bit_generator.state),
+            rng_state=dict(rng.bit_generator.state),
             env_steps=int(self.env_steps_done),
         )
 
-    def restore_training_state(self, state: TrainingState, episodes_done: int) -> None:
-        """Go on from a checkpoint's state.
+    def restore(self, state: TrainingState, episodes_done: int, rng: np.random.Generator) -> None:
+        """Go on from a checkpoint's state (the learner's update count is the caller's).
 
         Args:
             state: the counters, rewards and RNG state the checkpoint kept.
             episodes_done: the episodes trained when it was written.
+            rng: the model's generator, set to the checkpoint's state.
         """
         self.episodes_done, self.batches_done = int(episodes_done), state.batches_done
-        self.learner.updates_done, self.total_episodes = state.updates_done, state.total_episodes
+        self.total_episodes = state.total_episodes
         self.last_loss, self.episode_rewards = state.last_loss, list(state.episode_rewards)
-        self.rng.bit_generator.state = state.rng_state
+        rng.bit_generator.state = state.rng_state
         self.env_steps_done = state.env_steps
 
     def exploration_probabilities(self, progress_remaining: float = 1.0) -> tuple[float, float, float]:
@@ -84,23 +86,26 @@ class TrainingSchedule:
         committed, team, sub_team = (float(schedule(progress_remaining)) for schedule in schedules)
         return committed, team, sub_team
 
-    def exploration_plan(self, shape: tuple[int, int], progress_remaining: float = 1.0) -> ExplorationPlan | None:
+    def exploration_plan(
+        self, rng: np.random.Generator, shape: tuple[int, int], progress_remaining: float = 1.0
+    ) -> ExplorationPlan | None:
         """This batch's committed / team exploration plan (None: none).
 
         Args:
+            rng: the model's generator (the plan's draws).
             shape: (B, N), the batch's envs and agents.
             progress_remaining: 1 at the start of training, 0 at its end.
         """
         p, p_team, p_sub_team = self.exploration_probabilities(progress_remaining)
         if p <= 0 and p_team <= 0 and p_sub_team <= 0:
             return None
-        horizon = self.runner.horizon
+        horizon = self.horizon
         if horizon is None:
             raise ValueError(HORIZON_NEEDED)
         timing = self.config.team_exploration_timing
-        return committed_plan(self.rng, shape, self.n_options, horizon, p, p_team, timing, p_sub_team)
+        return committed_plan(rng, shape, self.n_options, horizon, p, p_team, timing, p_sub_team)
 
-    # The steps of one training batch, shared with SeedBatch (which runs them for several seeds).
+    # The bookkeeping of one training batch, shared with SeedBatch (which runs it for several seeds).
     def set_total_episodes(self, total_episodes: int, reset_num_episodes: bool = True) -> None:
         """Where this `learn` ends.
 
@@ -110,7 +115,7 @@ class TrainingSchedule:
         """
         if isinstance(total_episodes, bool) or not isinstance(total_episodes, (int, np.integer)) or total_episodes < 0:
             raise ValueError(f"total_episodes={total_episodes!r}: must be an integer >= 0")
-        batch = self.runner.n_envs
+        batch = self.n_envs
         if total_episodes % batch:
             warnings.warn(
                 f"learn({total_episodes}): training runs whole batches of {batch} episodes, so "
@@ -126,17 +131,16 @@ class TrainingSchedule:
         progress_remaining = 1.0 - self.episodes_done / self.total_episodes
         return progress_remaining, float(self.epsilon_schedule(progress_remaining))
 
-    def record_batch(self, rewards: np.ndarray, env_steps: int | None = None) -> None:
+    def record_batch(self, rewards: np.ndarray, env_steps: int) -> None:
         """Count a collected batch and keep its episodes' training rewards.
 
         Args:
             rewards: [B] the batch's episode returns.
-            env_steps: the primitive steps of its episodes, over its env copies (None: the
-                runner's episode lengths summed).
+            env_steps: the primitive steps of its episodes, over its env copies.
         """
         self.batches_done += 1
-        self.episodes_done += self.runner.n_envs
-        self.env_steps_done += int(self.runner.episode_steps.sum()) if env_steps is None else int(env_steps)
+        self.episodes_done += self.n_envs
+        self.env_steps_done += int(env_steps)
         self.episode_rewards.extend(rewards.tolist())
 
     def updates_due(self) -> int:
@@ -146,15 +150,13 @@ class TrainingSchedule:
         episodes; a rate whose product with the batch is whole gives that product every batch."""
         if self.episodes_done < self.config.learning_starts:
             return 0
-        return updates_between(
-            self.config.updates_per_episode, self.episodes_done - self.runner.n_envs, self.episodes_done
-        )
+        return updates_between(self.config.updates_per_episode, self.episodes_done - self.n_envs, self.episodes_done)
 
     def check_trains(self, total_episodes: int) -> None:
         """Refuse a `learn(total_episodes)` that would take no gradient step at all."""
         if total_episodes <= 0:
             return
-        batch = self.runner.n_envs
+        batch = self.n_envs
         first = max(self.episodes_done + batch, -(-self.config.learning_starts // batch) * batch)
         end = self.episodes_done + -(-total_episodes // batch) * batch
         if first > end or updates_between(self.config.updates_per_episode, first - batch, end) == 0:
@@ -165,10 +167,9 @@ class TrainingSchedule:
             )
 
     def record_losses(self, losses: list[float]) -> None:
-        """Keep the batch's mean loss and check that the parameters stayed finite."""
+        """Keep the batch's mean loss (the caller checks that the parameters stayed finite)."""
         if losses:
             self.last_loss = float(np.mean(losses))
-            self.learner.check_parameters()
 
     def log_batch(self, logger: Logger | None, rewards: np.ndarray, epsilon: float) -> None:
         """One dump per batch (SB3's rollout-level logging).

@@ -116,7 +116,7 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
         trainer = SeedBatch(models, batched)
     trainer.train_step = _Timed(trainer.train_step, totals, "updates")  # type: ignore[method-assign]
     batched.env.step = _Timed(batched.env.step, totals, "env")
-    batched.primitive_actions = _Timed(batched.primitive_actions, totals, "acting")
+    batched.primitive_actions = _Timed(batched.primitive_actions, totals, "acting")  # type: ignore[method-assign]
     start = time.perf_counter()
     trainer.learn(n_episodes)
     wall = time.perf_counter() - start

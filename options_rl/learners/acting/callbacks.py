@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    from options_rl.learners.selectors import OptionSelectors
+# The model a callback watches (an OptionSelectors; typed loosely here so that this module,
+# which the model imports, does not import it back).
+Model = Any
 
 
 class SelectorCallback:
@@ -14,9 +15,9 @@ class SelectorCallback:
     `on_batch_end` runs after each batch of episodes and its updates; returning False stops
     training there (a consistent point: the batch is stored and learned from)."""
 
-    model: OptionSelectors
+    model: Model  # the OptionSelectors it watches
 
-    def init_callback(self, model: OptionSelectors) -> None:
+    def init_callback(self, model: Model) -> None:
         """Bind the callback to the model it watches (called by `learn`)."""
         self.model = model
 
@@ -34,14 +35,14 @@ class SelectorCallback:
 class FunctionCallback(SelectorCallback):
     """A plain `fn(model) -> bool | None` as a callback (False stops training)."""
 
-    def __init__(self, fn: Callable[[OptionSelectors], Any]) -> None:
+    def __init__(self, fn: Callable[[Model], Any]) -> None:
         self.fn = fn
 
     def on_batch_end(self) -> bool:
         return self.fn(self.model) is not False
 
 
-def as_callback(callback: SelectorCallback | Callable[[OptionSelectors], Any] | None) -> SelectorCallback | None:
+def as_callback(callback: SelectorCallback | Callable[[Model], Any] | None) -> SelectorCallback | None:
     if callback is None or isinstance(callback, SelectorCallback):
         return callback
     if callable(callback):
@@ -55,7 +56,7 @@ class CallbackList(SelectorCallback):
     def __init__(self, callbacks: list[SelectorCallback]) -> None:
         self.callbacks = callbacks
 
-    def init_callback(self, model: OptionSelectors) -> None:
+    def init_callback(self, model: Model) -> None:
         super().init_callback(model)
         for c in self.callbacks:
             c.init_callback(model)
@@ -97,8 +98,8 @@ class ProgressBarCallback(SelectorCallback):
 
 
 def with_progress_bar(
-    callback: SelectorCallback | Callable[[OptionSelectors], Any] | None, progress_bar: bool
-) -> SelectorCallback | Callable[[OptionSelectors], Any] | None:
+    callback: SelectorCallback | Callable[[Model], Any] | None, progress_bar: bool
+) -> SelectorCallback | Callable[[Model], Any] | None:
     """The callback, followed by a progress bar where asked."""
     if not progress_bar:
         return callback

@@ -12,12 +12,41 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from options_rl.learners.config import SelectorConfig
 
-if TYPE_CHECKING:
-    from options_rl.learners.selectors import OptionSelectors
+
+class HeaderSource(Protocol):
+    """What a model header is read from (an OptionSelectors)."""
+
+    @property
+    def config(self) -> SelectorConfig: ...
+
+    @property
+    def n_agents(self) -> int: ...
+
+    @property
+    def n_options(self) -> int: ...
+
+    @property
+    def obs_dim(self) -> int: ...
+
+    @property
+    def option_names(self) -> list[str]: ...
+
+    @property
+    def agent_names(self) -> list[str] | None: ...
+
+    @property
+    def state_dim(self) -> int | None: ...
+
+    @property
+    def seed(self) -> int: ...
+
+    @property
+    def episodes_done(self) -> int: ...
+
 
 MODEL_FORMAT = "options-rl/option-selectors"
 MODEL_VERSION = 1
@@ -60,7 +89,7 @@ class ModelHeader:
     episodes_done: int
 
     @classmethod
-    def of(cls, model: OptionSelectors) -> ModelHeader:
+    def of(cls, model: HeaderSource) -> ModelHeader:
         """The header of `model` as it is now."""
         return cls(
             config=model.config,

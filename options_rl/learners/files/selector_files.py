@@ -6,23 +6,68 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
+import torch
 
+from options_rl.learners.algorithms.registry import Learner
+from options_rl.learners.config import SelectorConfig
+from options_rl.learners.data.collector import SemiMDPCollector
 from options_rl.learners.data.replay_log import ReplayLog, replay_into, replays_as_logged
 from options_rl.learners.env_setup import DetachedRunner, is_batched
 from options_rl.learners.files.formats import ModelHeader, TrainingState
 from options_rl.learners.files.persistence import load_checkpoint_unit, read_model, save_checkpoint_unit, write_zip
 from options_rl.learners.kept_networks import KeptNetworks
+from options_rl.learners.networks.q_networks import StackedQNetwork
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
-if TYPE_CHECKING:
-    from options_rl.learners.selectors import OptionSelectors
+
+class SelectorModel(Protocol):
+    """What the files read from and restore into a model (OptionSelectors is one; typed here so
+    that this module, which the model imports, does not import it back)."""
+
+    config: SelectorConfig
+    seed: int
+    n_agents: int
+    n_options: int
+    obs_dim: int
+    state_dim: int
+    option_names: list[str]
+    q_net: StackedQNetwork
+    q_target: StackedQNetwork
+    learner: Learner
+    runner: Any
+    collector: SemiMDPCollector
+    replay_log: ReplayLog | None
+    replay_refused: bool
+    kept: KeptNetworks | None
+    episodes_done: int
+
+    @property
+    def agent_names(self) -> list[str] | None: ...
+
+    @property
+    def total_episodes(self) -> int: ...
+
+    @property
+    def optimizer(self) -> torch.optim.Optimizer: ...
+
+    def batch_seed(self, batch: int) -> int: ...
+
+    def new_replay_log(self) -> ReplayLog | None: ...
+
+    def training_state(self) -> TrainingState: ...
+
+    def restore_training_state(self, state: TrainingState, episodes_done: int) -> None: ...
 
 
-def save_model(model: OptionSelectors, path: str | Path) -> Path:
+Model = TypeVar("Model", bound=SelectorModel)
+
+
+def save_model(model: SelectorModel, path: str | Path) -> Path:
     """The model zip (SB3 save_util layout): JSON data + one SB3-QNetwork state dict per agent
     (and, for a shared network, its own state dict, which loading uses)."""
     params = {f"agent_{a}": model.q_net.agent_state_dict(a) for a in range(model.n_agents)}
@@ -33,13 +78,13 @@ def save_model(model: OptionSelectors, path: str | Path) -> Path:
 
 
 def load_model(
-    cls: type[OptionSelectors],
+    cls: Callable[..., Model],
     path: str | Path,
     env: Any = None,
     options: Any = None,
     kept_networks: bool = False,
     **kwargs: Any,
-) -> OptionSelectors:
+) -> Model:
     """A model saved by `save` or the networks of a checkpoint (`save_checkpoint`'s zip; with
     `kept_networks`, its kept ones instead of the last), over `env` (anything OptionSelectors
     takes), or detached (env None: it acts on observations, with the initiation sets of
@@ -88,7 +133,7 @@ def load_model(
     return model
 
 
-def load_agent_networks(model: OptionSelectors, params: dict[str, Any], path: str | Path) -> None:
+def load_agent_networks(model: SelectorModel, params: dict[str, Any], path: str | Path) -> None:
     """The Q-networks of a model zip: one state dict per agent, or the shared network's."""
     if model.config.parameter_sharing != "none":
         if "shared_q_net" not in params:
@@ -101,9 +146,7 @@ def load_agent_networks(model: OptionSelectors, params: dict[str, Any], path: st
             model.q_net.load_agent_state_dict(a, params[f"agent_{a}"])
 
 
-def save_checkpoint(
-    model: OptionSelectors, folder: str | Path, metadata: dict[str, Any] | None = None
-) -> dict[str, Any]:
+def save_checkpoint(model: SelectorModel, folder: str | Path, metadata: dict[str, Any] | None = None) -> dict[str, Any]:
     """Everything needed to resume (networks, optimiser, buffers, counters, RNG state), as one
     consistent unit, with the caller's JSON `metadata`; returns the checkpoint pointer (file
     names, sha256 and sizes in bytes). Where the replay log covers the buffers, it stands in
@@ -132,7 +175,7 @@ def save_checkpoint(
     return save_checkpoint_unit(folder, model.episodes_done, data, params, arrays)
 
 
-def replay_verified(model: OptionSelectors) -> bool:
+def replay_verified(model: SelectorModel) -> bool:
     """Whether the replay log's newest batch replays to the observations it logged (a compact
     checkpoint restores only where it does). Checked by replaying it now, with the model's own
     runner; the answer is kept once it is False (the model then writes full checkpoints)."""
@@ -154,7 +197,7 @@ def replay_verified(model: OptionSelectors) -> bool:
     return False
 
 
-def load_checkpoint(model: OptionSelectors, folder: str | Path) -> dict[str, Any]:
+def load_checkpoint(model: SelectorModel, folder: str | Path) -> dict[str, Any]:
     """Restore the folder's newest complete checkpoint; refuses one of another config or seed.
     Returns the metadata saved with it."""
     data, params, arrays = load_checkpoint_unit(folder)
@@ -181,7 +224,7 @@ def load_checkpoint(model: OptionSelectors, folder: str | Path) -> dict[str, Any
     return dict(data.get("metadata", {}))
 
 
-def restore_buffers(model: OptionSelectors, arrays: dict[str, np.ndarray], compact: bool) -> None:
+def restore_buffers(model: SelectorModel, arrays: dict[str, np.ndarray], compact: bool) -> None:
     """The checkpoint's buffers; a compact one's observations replayed from its log (the
     stored fields are put back over the replayed ones)."""
     model.learner.restore_buffers(arrays, rebuilt=compact)

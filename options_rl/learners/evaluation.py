@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from options_rl.learners.env_setup import RunnerSettings, as_runner
+from options_rl.learners.selectors import OptionSelectors
 from options_rl.options import Option
 from options_rl.validation import check_int
 from options_rl.wrappers import BatchedOptionRunner, ParallelOptionWrapper
-
-if TYPE_CHECKING:
-    from options_rl.learners.selectors import OptionSelectors
 
 MAX_EVAL_EPISODES = 1_000_000
 
