@@ -27,17 +27,14 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-import torch
 from stable_baselines3.common.logger import Logger
 
 from options_rl.learners.acting.callbacks import SelectorCallback, as_callback
-from options_rl.learners.acting.exploration import epsilon_greedy
 from options_rl.learners.algorithms.independent import IndependentLearner, train_independent
 from options_rl.learners.algorithms.mixing import MixingLearner, train_mixing
 from options_rl.learners.algorithms.seed_stack import SeedStack
-from options_rl.learners.data.collector import BatchRecord
 from options_rl.learners.selectors import OptionSelectors
-from options_rl.learners.threads import torch_threads_for_training
+from options_rl.learners.training_loop import collect_seeds, learn_seeds, seed_q_values
 from options_rl.wrappers.batched_options import BatchedOptionRunner
 
 __all__ = ["SeedBatch", "not_batched_reason"]
@@ -105,85 +102,20 @@ class SeedBatch:
         self.stack = SeedStack(learners, self.independent)
 
     # ------------------------------------------------------------------ acting
-    @torch.no_grad()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q-values [S, B, N, K] of each seed's agents at obs [S * B, N, D] (block s: seed s)."""
-        s, b, n = self.n_seeds, self.block, self.models[0].n_agents
-        per_agent = np.swapaxes(obs.reshape(s, b, n, -1), 1, 2).reshape(s * n, b, -1)
-        x = torch.as_tensor(np.ascontiguousarray(per_agent), dtype=torch.float32, device=self.device)
-        q = self.stack.q_net(x).cpu().numpy()
-        return np.swapaxes(q.reshape(s, n, b, -1), 1, 2)
-
-    def _block(self, s: int) -> slice:
-        return slice(s * self.block, (s + 1) * self.block)
+        return seed_q_values(self.stack.q_net, obs, self.n_seeds, self.device)
 
     # ------------------------------------------------------------------ collection
     def collect(self, epsilon: float, progress_remaining: float) -> list[np.ndarray]:
-        """One batch for every seed (its B envs, its exploration draws, its start seed); stores each
-        seed's transitions in its learner.
-
-        Seed s makes its draws at the decision points of its own envs: those where one of its
-        agents' options ended, as when it runs alone; the team return between two of its points
-        is the sum of the shorter segments that other seeds' points cut it into.
+        """One batch for every seed, stored in its learner (training_loop.collect_seeds); per
+        seed, [B] its episodes' returns.
 
         Args:
             epsilon: the exploration rate of this batch (the same for every seed).
             progress_remaining: 1 at the start of training, 0 at its end.
-
-        Returns:
-            Per seed, [B] its episodes' returns.
         """
-        runner, models = self.runner, self.models
-        shape = (self.block, models[0].n_agents)
-        plans = [m.schedule.exploration_plan(m.rng, shape, progress_remaining) for m in models]  # also with epsilon 0
-        point = runner.reset(seed=[m.batch_seed(m.batches_done) for m in models])
-        collectors = [m.collector for m in models]
-        records = [BatchRecord(shape, point.obs.shape[-1], c.gamma, c.team, c.bootstrap_truncation) for c in collectors]
-        deciding = [True] * self.n_seeds  # at a decision point of the seed's own run
-        t = 0
-        while True:
-            q = self.q_values(point.obs)
-            mask = runner.initiation_mask(point.obs)
-            states = collectors[0].states(runner)
-            choices = np.zeros(point.needs_decision.shape, dtype=np.int64)
-            for s, (m, record) in enumerate(zip(models, records)):
-                if not deciding[s]:
-                    continue
-                block = self._block(s)
-                c = epsilon_greedy(
-                    q[s],
-                    epsilon,
-                    m.rng,
-                    plans[s],
-                    t,
-                    None if mask is None else mask[block],
-                    point.needs_decision[block],
-                )
-                record.choose(
-                    point.obs[block],
-                    point.needs_decision[block],
-                    c,
-                    None if states is None else states[block],
-                    point.alive[block],
-                )
-                choices[block] = c
-            point = runner.step(choices)
-            t += point.steps
-            final_states = collectors[0].final_states(runner, point)
-            for s, record in enumerate(records):
-                block = self._block(s)
-                finals = None if final_states is None else final_states[block]
-                deciding[s] = record.advance(point, block, finals) and not point.done[block].all()
-            if point.done.all():
-                break
-        returns = []
-        for s, (m, record) in enumerate(zip(models, records)):
-            batch = m.collector.transitions(
-                record, point.episode_return[self._block(s)], m.bootstrap_value_fn(), m.team_value_fn()
-            )
-            m.store(batch)
-            returns.append(batch.episode_returns)
-        return returns
+        return collect_seeds(self.models, self.runner, self.stack.q_net, epsilon, progress_remaining, self.device)
 
     # ------------------------------------------------------------------ training
     def train_step(self, progress_remaining: float) -> list[float | None]:
@@ -200,7 +132,8 @@ class SeedBatch:
         loggers: Sequence[Logger | None] | None = None,
         reset_num_episodes: bool = True,
     ) -> SeedBatch:
-        """Train every seed on `total_episodes` more episodes, as each model's own `learn` would.
+        """Train every seed on `total_episodes` more episodes, as each model's own `learn` would
+        (training_loop.learn_seeds).
 
         A callback that returns False stops every seed at that batch's end (the seeds stay in
         lockstep).
@@ -216,17 +149,6 @@ class SeedBatch:
 
         Training runs with one torch thread unless the user chose (as OptionSelectors.learn).
         """
-        with torch_threads_for_training():
-            return self._learn(total_episodes, callbacks, loggers, reset_num_episodes)
-
-    def _learn(
-        self,
-        total_episodes: int,
-        callbacks: Sequence[SelectorCallback | Callable[[OptionSelectors], Any] | None] | None,
-        loggers: Sequence[Logger | None] | None,
-        reset_num_episodes: bool,
-    ) -> SeedBatch:
-        """learn() with the threads set."""
         n_seeds = self.n_seeds
         hooks = [as_callback(c) for c in (callbacks or [None] * n_seeds)]
         logs = list(loggers or [None] * n_seeds)
@@ -235,39 +157,15 @@ class SeedBatch:
         done = {m.episodes_done for m in self.models}
         if len(done) != 1 and not reset_num_episodes:
             raise ValueError(f"SeedBatch.learn: the seeds are at different episodes {sorted(done)}")
-        for m in self.models:
-            m.schedule.set_total_episodes(total_episodes, reset_num_episodes)
-            m.schedule.check_trains(m.total_episodes - m.episodes_done)
-        self.stack.load_from_seeds()
-        for m, h in zip(self.models, hooks):
-            if h is not None:
-                h.init_callback(m)
-                h.on_training_start()
-        try:
-            first = self.models[0]
-            while first.episodes_done < first.total_episodes:
-                progress_remaining, epsilon = first.schedule.schedule_point()
-                rewards = self.collect(epsilon, progress_remaining)
-                for s, (m, r) in enumerate(zip(self.models, rewards)):
-                    m.schedule.record_batch(r, int(self.runner.episode_steps[self._block(s)].sum()))
-                losses: list[list[float]] = [[] for _ in self.models]
-                for _ in range(first.schedule.updates_due()):
-                    for s, loss in enumerate(self.train_step(progress_remaining)):
-                        if loss is not None:
-                            losses[s].append(loss)
-                self.stack.store_into_seeds()
-                go_on = True
-                for m, r, lo, log, h in zip(self.models, rewards, losses, logs, hooks):
-                    m.schedule.record_losses(lo)
-                    if lo:
-                        m.learner.check_parameters()
-                    m.schedule.log_batch(log, r, epsilon)
-                    if h is not None and h.on_batch_end() is False:
-                        go_on = False
-                if not go_on:
-                    break
-        finally:
-            for h in hooks:
-                if h is not None:
-                    h.on_training_end()
+        learn_seeds(
+            self.models,
+            self.runner,
+            self.stack,
+            self.train_step,
+            total_episodes,
+            hooks,
+            logs,
+            reset_num_episodes,
+            self.device,
+        )
         return self

@@ -59,7 +59,7 @@ from options_rl.learners.files.persistence import read_model
 from options_rl.learners.kept_networks import KeptNetworks
 from options_rl.learners.networks.mixers import MIXERS
 from options_rl.learners.networks.q_networks import make_q_network
-from options_rl.learners.threads import torch_threads_for_training
+from options_rl.learners.training_loop import collect_seeds, learn_seeds
 from options_rl.learners.training_schedule import HORIZON_NEEDED, TrainingSchedule
 from options_rl.options import Option
 from options_rl.wrappers.batched_options import BatchedOptionRunner
@@ -240,19 +240,7 @@ class OptionSelectors:
         Returns:
             [B] each episode's undiscounted team return.
         """
-        shape = (self.runner.n_envs, self.n_agents)
-        plan = self.schedule.exploration_plan(self.rng, shape, progress_remaining)  # also with epsilon 0
-        batch = self.collector.collect(
-            self.controller,
-            epsilon,
-            self.rng,
-            self.batch_seed(self.batches_done),
-            plan,
-            self.bootstrap_value_fn(),
-            self.team_value_fn(),
-        )
-        self.store(batch)
-        return batch.episode_returns
+        return collect_seeds([self], self.runner, self.q_net, epsilon, progress_remaining, self.device)[0]
 
     def store(self, batch: CollectedBatch) -> None:
         """Put the next batch (number `batches_done`) into the learner's buffers, and log it for
@@ -322,37 +310,19 @@ class OptionSelectors:
         """
         if self.detached:
             raise RuntimeError(DETACHED)
-        schedule = self.schedule
-        schedule.set_total_episodes(total_episodes, reset_num_episodes)
-        schedule.check_trains(schedule.total_episodes - schedule.episodes_done)
         hooks = as_callback(with_progress_bar(callback, progress_bar))
-        if hooks is not None:
-            hooks.init_callback(self)
-            hooks.on_training_start()
-        try:
-            with torch_threads_for_training():  # one torch thread unless the user chose (threads.py)
-                self._train_batches(hooks, logger)
-        finally:
-            if hooks is not None:
-                hooks.on_training_end()
+        learn_seeds(
+            [self],
+            self.runner,
+            None,
+            lambda progress_remaining: [self.train_step(progress_remaining)],
+            total_episodes,
+            [hooks],
+            [logger],
+            reset_num_episodes,
+            self.device,
+        )
         return self
-
-    def _train_batches(self, hooks: SelectorCallback | None, logger: Logger | None) -> None:
-        """learn()'s loop: collect a batch, take the updates due, log, and ask the callback."""
-        schedule = self.schedule
-        while schedule.episodes_done < schedule.total_episodes:
-            progress_remaining, epsilon = schedule.schedule_point()
-            rewards = self.collect(epsilon, progress_remaining)
-            schedule.record_batch(rewards, int(self.runner.episode_steps.sum()))
-            losses = [
-                loss for _ in range(schedule.updates_due()) if (loss := self.train_step(progress_remaining)) is not None
-            ]
-            schedule.record_losses(losses)
-            if losses:
-                self.learner.check_parameters()
-            schedule.log_batch(logger, rewards, epsilon)
-            if hooks is not None and hooks.on_batch_end() is False:
-                break
 
     @torch.no_grad()
     def evaluate(self, runner: BatchedOptionRunner | None = None, seed: int = 10_000) -> np.ndarray:

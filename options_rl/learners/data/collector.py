@@ -30,6 +30,8 @@ class CollectedBatch:
 
 # agent indices [M], next observations [M, D] -> bootstrap values [M] (max over allowed options)
 ValueFunction = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# (point, t, which blocks decide) -> choices [B, N] (see SemiMDPCollector.run_blocks)
+BlockChooser = Callable[[DecisionPoint, int, list[bool]], np.ndarray]
 # observations [E, N, D], alive [E, N], states [E, S] -> the team's values [E] (mixer of the agents' best)
 TeamValueFunction = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
@@ -243,21 +245,62 @@ class SemiMDPCollector:
         """Run one batch from reset seed `seed`, `choose(point, t)` giving the choices [B, N]."""
         if self.target == "lambda" and value_fn is None:
             raise ValueError("lambda targets need a value function to bootstrap from")
-        runner = self.runner
-        point = runner.reset(seed=seed)
-        record = BatchRecord(
-            point.needs_decision.shape, point.obs.shape[-1], self.gamma, self.team, self.bootstrap_truncation
+        point, (record,) = self.run_blocks(
+            self.runner, seed, [slice(None)], lambda point, t, deciding: choose(point, t)
         )
+        return self.transitions(record, point.episode_return, value_fn, team_value_fn)
+
+    def run_blocks(
+        self, runner: BatchedOptionRunner, seed: int | list[int], blocks: list[slice], choose: BlockChooser
+    ) -> tuple[DecisionPoint, list[BatchRecord]]:
+        """Run one batch of the runner's envs, split into blocks that make their decisions apart
+        (the seeds of a SeedBatch; one block: the whole batch), to the end of every episode.
+
+        A block decides at its own decision points: those where one of its agents' options
+        ended, as when it runs alone; its segment between two of them is the sum of the shorter
+        segments that other blocks' points cut it into.
+
+        Args:
+            runner: the runner to play (a SeedBatch's holds every seed's envs; else this
+                collector's own).
+            seed: the reset seed (a list: one per block, the block seeds of the batched protocol).
+            blocks: each block's slice of the runner's B envs.
+            choose: (point, t, deciding) -> choices [B, N] at a decision point, for the blocks
+                whose `deciding[s]` is True (the others' entries are ignored).
+
+        Returns:
+            The final decision point and each block's raw records.
+        """
+        point = runner.reset(seed=seed)
+        n_agents, obs_dim = point.needs_decision.shape[1], point.obs.shape[-1]
+        records = [
+            BatchRecord(
+                (len(range(runner.n_envs)[block]), n_agents), obs_dim, self.gamma, self.team, self.bootstrap_truncation
+            )
+            for block in blocks
+        ]
+        deciding = [True] * len(blocks)  # at a decision point of the block's own run
         t = 0
         while True:
-            choices = choose(point, t)
-            record.choose(point.obs, point.needs_decision, choices, self.states(runner), point.alive)
+            choices = choose(point, t, deciding)
+            states = self.states(runner)
+            for block, record, is_deciding in zip(blocks, records, deciding):
+                if is_deciding:
+                    record.choose(
+                        point.obs[block],
+                        point.needs_decision[block],
+                        choices[block],
+                        None if states is None else states[block],
+                        point.alive[block],
+                    )
             point = runner.step(choices)
             t += point.steps
-            record.advance(point, final_states=self.final_states(runner, point))
+            final_states = self.final_states(runner, point)
+            for s, (block, record) in enumerate(zip(blocks, records)):
+                finals = None if final_states is None else final_states[block]
+                deciding[s] = record.advance(point, block, finals) and not point.done[block].all()
             if point.done.all():
-                break
-        return self.transitions(record, point.episode_return, value_fn, team_value_fn)
+                return point, records
 
     def states(self, runner: BatchedOptionRunner) -> np.ndarray | None:
         """`runner`'s global states [B, S] where the team transitions keep them, else None."""
