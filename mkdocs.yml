@@ -39,6 +39,7 @@ nav:
   - Concepts:
       - Options and the semi-MDP: concepts/option-wrappers.md
       - Selectors and coordination: concepts/selectors.md
+      - From learn() to one gradient step: concepts/learner.md
       - The rover domain: concepts/rover-domain.md
       - Design notes: concepts/design.md
   - Guides:

@@ -125,7 +125,7 @@ def test_a_mixer_registered_here_trains_saves_and_loads(weighted_sum, target, tm
 def test_an_unknown_mixer_or_learner_is_refused_by_name():
     with pytest.raises(ValueError, match=r"SelectorConfig.mixer='sum_of_squares'.*qmix"):
         SelectorConfig(mixer="sum_of_squares")
-    with pytest.raises(ValueError, match=r"learner='mine' is not registered: one of \['independent', 'mixing'\]"):
+    with pytest.raises(ValueError, match=r"learner='mine' is not registered: one of \[.*'independent', 'mixing'"):
         OptionSelectors(line_runner(2), config=SelectorConfig(**LINE, learner="mine"), seed=0)
     with pytest.raises(ValueError, match="other than 'none'"):
         register_mixer("none", lambda spec: WeightedSum(spec.n_agents))

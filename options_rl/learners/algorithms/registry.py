@@ -26,7 +26,12 @@ class Learner(Protocol):
     updates_done: int  # gradient steps so far (kept by checkpoints)
 
     def store(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> None:
-        """Put one collected batch's transitions into the replay buffers."""
+        """Put one collected batch's transitions into the replay buffers.
+
+        Args:
+            agents: the batch's per-agent option decisions.
+            team: its team decision points (collected where a mixer is configured), or None.
+        """
 
     def train(self, progress_remaining: float) -> float | None:
         """One gradient step (1 -> 0 over training); its loss, or None while the buffers are too small."""
@@ -35,7 +40,12 @@ class Learner(Protocol):
         """Raise NonFiniteTrainingError where a parameter is NaN or infinite."""
 
     def rows_stored(self, agents: AgentTransitions, team: TeamTransitions | None = None) -> np.ndarray:
-        """How many rows `store` adds to each of ring_buffers() [R]."""
+        """How many rows `store` adds to each of ring_buffers() [R].
+
+        Args:
+            agents: the batch's per-agent option decisions.
+            team: its team decision points, or None.
+        """
 
     def ring_buffers(self) -> list[Any]:
         """The replay buffers (pos, buffer_size, size()) that compact checkpoints replay into."""
@@ -44,7 +54,12 @@ class Learner(Protocol):
         """The buffers' checkpoint arrays (with `rebuilt`, not what a replay log rebuilds)."""
 
     def restore_buffers(self, arrays: dict[str, np.ndarray], rebuilt: bool = False) -> None:
-        """Inverse of buffer_arrays."""
+        """Inverse of buffer_arrays.
+
+        Args:
+            arrays: what buffer_arrays gave.
+            rebuilt: the arrays leave out what a replay log rebuilds (compact checkpoints).
+        """
 
     def modules(self) -> dict[str, torch.nn.Module]:
         """Modules beside the Q-networks that the model files keep (a mixer), by name."""
