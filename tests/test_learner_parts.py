@@ -48,10 +48,15 @@ def test_each_group_is_clipped_to_the_norm_on_its_own():
     clip_grad_norms_([w, b], 1, 1.0)
     total = float(torch.cat([g.flatten() for g in reference]).norm())
     np.testing.assert_allclose(w.grad.numpy(), reference[0].numpy() / (total + 1e-6), rtol=1e-6)
-    # None: measured, not clipped
+    # None: nothing computed, nothing clipped
     before = w.grad.clone()
-    clip_grad_norms_([w, b], 1, None)
+    assert clip_grad_norms_([w, b], 1, None) is None
     assert torch.equal(w.grad, before)
+    # a norm near the bound is summed exactly: 0.9995 * 13 is clipped, not left by the fast check
+    w.grad = torch.tensor([[3.0, 4.0], [0.3, 0.4]])
+    b.grad = torch.tensor([[12.0], [0.0]])
+    clip_grad_norms_([w, b], 2, 13.0 * 0.9995)
+    np.testing.assert_allclose(float(torch.cat([w.grad[0], b.grad[0]]).norm()), 13.0 * 0.9995, rtol=1e-6)
 
 
 def test_an_independent_agent_is_clipped_on_its_own_gradient(monkeypatch):
@@ -61,9 +66,9 @@ def test_an_independent_agent_is_clipped_on_its_own_gradient(monkeypatch):
     import options_rl.learners.algorithms.independent as independent
 
     def recording(parameters, n_groups, max_norm):
-        before = clip_grad_norms_(parameters, n_groups, None)
+        before = clip_grad_norms_(parameters, n_groups, 1e12)  # measured, far from any clipping
         clip_grad_norms_(parameters, n_groups, max_norm)
-        seen.append((before, clip_grad_norms_(parameters, n_groups, None)))
+        seen.append((before, clip_grad_norms_(parameters, n_groups, 1e12)))
         return before
 
     monkeypatch.setattr(independent, "clip_grad_norms_", recording)

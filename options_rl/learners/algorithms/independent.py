@@ -153,9 +153,12 @@ def train_independent(stack: SeedStack, progress_remaining: float) -> list[float
     ready = [d is not None for d in drawn]
     if not any(ready):
         return [None] * n_seeds
-    idle = (np.zeros((n_agents, cfg.batch_size), np.int64), np.ones((n_agents, cfg.batch_size), np.float32))
-    indices = np.concatenate([(d or idle)[0] for d in drawn])  # [S * N, M]; an idle seed's rows go unused
-    weights = np.concatenate([(d or idle)[1] for d in drawn])
+    if n_seeds == 1:
+        indices, weights = drawn[0]
+    else:
+        idle = (np.zeros((n_agents, cfg.batch_size), np.int64), np.ones((n_agents, cfg.batch_size), np.float32))
+        indices = np.concatenate([(d or idle)[0] for d in drawn])  # [S * N, M]; an idle seed's rows go unused
+        weights = np.concatenate([(d or idle)[1] for d in drawn])
     batch = independent_batch(stack.storage, indices, weights, cfg, learners[0].device)
     losses, td = independent_losses(stack, batch, progress_remaining)
     values = losses.detach().cpu().tolist()
@@ -163,7 +166,7 @@ def train_independent(stack: SeedStack, progress_remaining: float) -> list[float
         if is_ready:
             check_finite_loss(value, learner.updates_done + 1, "" if n_seeds == 1 else f"seed {learner.seed}: ")
     stack.zero_grad()
-    losses[torch.as_tensor(ready, device=losses.device)].sum().backward()
+    (losses.sum() if all(ready) else losses[torch.as_tensor(ready, device=losses.device)].sum()).backward()
     clip_grad_norms_(stack.parameters, stack.clip_groups, cfg.max_grad_norm)
     stack.step(ready)
     due = []

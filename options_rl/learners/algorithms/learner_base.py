@@ -62,26 +62,37 @@ def check_finite_loss(value: float, update: int, who: str = "") -> None:
 
 
 @torch.no_grad()
-def clip_grad_norms_(parameters: Sequence[torch.Tensor], n_groups: int, max_norm: float | None) -> torch.Tensor:
+def clip_grad_norms_(parameters: Sequence[torch.Tensor], n_groups: int, max_norm: float | None) -> torch.Tensor | None:
     """Scale the gradients of each of `n_groups` groups so that the group's L2 norm is at most
     max_norm (torch's clip_grad_norm_, per group): every parameter's leading dimension holds the
     groups' blocks in order (N agents of a StackedQNetwork; 1 group: all parameters as one, as
-    SB3 clips). The norms sum in float64, so a group's norm does not depend on the other groups
-    beside it. Returns the groups' norms [n_groups] before clipping (None max_norm: no clipping).
+    SB3 clips).
+
+    Where a group may need clipping its norm is summed again in float64, so that it does not
+    depend on the layout of the tensors it lies in (a seed alone or among S seeds; float32 sums
+    of the same numbers in another order round differently). Returns the groups' norms
+    [n_groups] before clipping, or None where max_norm is None (nothing is computed then).
     """
+    if max_norm is None:
+        return None
     grads = [p.grad for p in parameters if p.grad is not None]
     if not grads:
         return torch.zeros(n_groups, dtype=torch.float64)
+    if n_groups == 1:
+        norms = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))[None]
+    else:
+        norms = torch.linalg.vector_norm(torch.stack([g.view(n_groups, -1).norm(dim=1) for g in grads]), dim=0)
+    # A norm well within the bound needs no clipping whatever its rounding (the factor is 1).
+    if bool((norms < 0.999 * max_norm).all()):
+        return norms.double()
     squares = sum(g.reshape(n_groups, -1).double().square().sum(dim=1) for g in grads)
-    norms = torch.as_tensor(squares).sqrt()
-    if max_norm is None:
-        return norms
-    coefficients = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    exact = torch.as_tensor(squares).sqrt()
+    coefficients = (max_norm / (exact + 1e-6)).clamp(max=1.0)
     if bool((coefficients < 1.0).any()):  # (a factor of 1 leaves the gradient as it is)
         scale = coefficients.to(grads[0].dtype)
         for g in grads:
             g.view(n_groups, -1).mul_(scale.to(g.device)[:, None])
-    return norms
+    return exact
 
 
 class GradientLearner:

@@ -74,8 +74,11 @@ def seed_agent_q(q_net: torch.nn.Module, obs: torch.Tensor, options: torch.Tenso
     """Every seed's agents' Q-values of the given options: obs [S, M, N, D], options [S, M, N]
     -> [S, M, N], from the networks of S * N stacked agents (seed-major)."""
     n_seeds, m, n = options.shape
-    per_agent_obs = obs.transpose(1, 2).reshape(n_seeds * n, m, -1)  # [S * N, M, D]
-    per_agent_options = options.transpose(1, 2).reshape(n_seeds * n, m)
+    if n_seeds == 1:  # a lone seed: views, no copies
+        per_agent_obs, per_agent_options = obs[0].transpose(0, 1), options[0].T  # [N, M, D], [N, M]
+    else:
+        per_agent_obs = obs.transpose(1, 2).reshape(n_seeds * n, m, -1)  # [S * N, M, D]
+        per_agent_options = options.transpose(1, 2).reshape(n_seeds * n, m)
     q = q_net(per_agent_obs).gather(-1, per_agent_options[..., None]).squeeze(-1)  # [S * N, M]
     return q.view(n_seeds, n, m).transpose(1, 2)
 
@@ -148,7 +151,7 @@ def train_mixing(stack: SeedStack, progress_remaining: float) -> list[float | No
         if is_ready:
             check_finite_loss(value, learner.updates_done + 1, "" if n_seeds == 1 else f"seed {learner.seed}: ")
     stack.zero_grad()
-    losses[torch.as_tensor(ready, device=losses.device)].sum().backward()
+    (losses.sum() if all(ready) else losses[torch.as_tensor(ready, device=losses.device)].sum()).backward()
     clip_grad_norms_(stack.parameters, stack.clip_groups, cfg.max_grad_norm)
     stack.step(ready)
     due = []

@@ -153,7 +153,7 @@ class SeedStack:
         if isinstance(self.optimizer, SeedSlicedAdam):
             self.optimizer.step(self.learners[0].optimizer.param_groups[0]["lr"], ready)
         else:
-            self.optimizer.step()
+            fused_adam_step(self.optimizer)
 
     @torch.no_grad()
     def copy_targets(self, seeds: list[int]) -> None:
@@ -189,3 +189,48 @@ class SeedStack:
         self._stacked.store_parameters()
         self._targets.store_parameters()
         self.optimizer.store_state([lr.optimizer for lr in self.learners])
+
+
+def fused_adam_step(optimizer: torch.optim.Optimizer) -> None:
+    """`optimizer.step()` of a fused torch Adam with one parameter group, on its own state:
+    the kernel call that torch's fused path makes after grouping its lists by device and dtype,
+    without the Python bookkeeping around it (which cost more than the kernel on these small
+    networks). The first step, a parameter without a gradient, or anything but plain Adam on one
+    device goes through `optimizer.step()` itself."""
+    groups = optimizer.param_groups
+    group = groups[0]
+    params = group["params"]
+    state = optimizer.state
+    plain = (
+        len(groups) == 1
+        and group.get("fused")
+        and not (group["amsgrad"] or group["weight_decay"] or group["maximize"])
+        and not group.get("capturable")
+        and not group.get("differentiable")
+    )
+    if not plain or any(p.grad is None or p not in state for p in params):
+        optimizer.step()
+        return
+    if len({(p.device, p.dtype) for p in params}) != 1:
+        optimizer.step()
+        return
+    states = [state[p] for p in params]
+    steps = [s["step"] for s in states]
+    beta1, beta2 = group["betas"]
+    with torch.no_grad():
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(
+            params,
+            [p.grad for p in params],
+            [s["exp_avg"] for s in states],
+            [s["exp_avg_sq"] for s in states],
+            [],
+            steps,
+            amsgrad=False,
+            lr=group["lr"],
+            beta1=beta1,
+            beta2=beta2,
+            weight_decay=0.0,
+            eps=group["eps"],
+            maximize=False,
+        )
