@@ -68,6 +68,13 @@ def test_the_report_writes_every_table_and_figure(runs, tmp_path):
     assert (out / "reordered.md").is_file() and (out / "aggregate.csv").is_file()
     agg = (out / "report.md").read_text().split("## All tasks")[1]
     assert "| Q-network selection (the thesis' settings) | 2 | 2 |" in agg and "coordinated" not in agg
+    # the provenance of every table: each run folder's record, then the line the report ends with
+    from options_rl.zoo.runs.provenance import git_commit, read_provenance
+
+    assert all(read_provenance(r.folder) is not None for r in default_runs)
+    last = (out / "report.md").read_text().strip().splitlines()[-1]
+    assert last.startswith(f"Provenance: commit {git_commit()[0]}"), last
+    assert "; seeds 0-2;" in last and "; env MultiRover-v0;" in last and "sha256:" in last
 
 
 def test_a_shorter_run_is_never_scored_with_an_earlier_test(runs):

@@ -316,3 +316,26 @@ def test_readme_tables_check_refuses_a_provenance_commit_outside_the_history(tmp
     with pytest.raises(SystemExit):
         readme_tables.main(["--check", "--root", str(tmp_path)])
     assert readme_tables.unknown_provenance(tmp_path) == ["docs/results/t.md (0123456789abcdef)"]
+    # the runs of one table may come from several commits, and from a tree with changes
+    table.write_text(f"| a |\n\nProvenance: commit {head.strip()}+changes, 0123456789abcdef; seeds 0-4.\n")
+    assert readme_tables.unknown_provenance(tmp_path) == ["docs/results/t.md (0123456789abcdef)"]
+    table.write_text(f"| a |\n\nProvenance: commit unknown, {head.strip()}+changes; seeds 0-4.\n")
+    assert readme_tables.unknown_provenance(tmp_path) == []
+
+
+def test_a_provenance_line_names_commits_seeds_envs_and_inputs():
+    from options_rl.zoo.runs.provenance import provenance_line, seeds_text
+
+    assert seeds_text([5, 0, 1, 2, 9, 10]) == "0-2, 5, 9-10"
+    record = {
+        "commit": "abc1234",
+        "dirty": True,
+        "machine": "x86_64 Linux",
+        "python": "3.11",
+        "versions": {"torch": "2"},
+    }
+    line = provenance_line([record, None], [0, 1], ["LineWorld"], {"/a/skills.npz": "f" * 64})
+    assert line == (
+        "Provenance: commit abc1234+changes; 1 of 2 runs without a record; seeds 0-1; env LineWorld; "
+        "inputs skills.npz sha256:ffffffffffff; x86_64 Linux, Python 3.11, torch 2."
+    )

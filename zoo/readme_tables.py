@@ -46,7 +46,19 @@ def pages(root: Path) -> list[Path]:
     return [root / "README.md", *docs]
 
 
-PROVENANCE = re.compile(r"^Provenance: commit ([0-9a-f]{7,40});", flags=re.M)
+# "Provenance: commit abc1234[, def5678+changes]; seeds ...": the commits of the runs behind a table
+PROVENANCE = re.compile(r"^Provenance: commit ([^;]+);", flags=re.M)
+
+
+def provenance_commits(text: str) -> list[str]:
+    """The commit ids that the provenance lines of a result file name (not "unknown")."""
+    commits = []
+    for listed in PROVENANCE.findall(text):
+        for item in listed.split(","):
+            commit = item.strip().removesuffix("+changes")
+            if re.fullmatch(r"[0-9a-f]{7,40}", commit):
+                commits.append(commit)
+    return commits
 
 
 def unknown_provenance(root: Path) -> list[str]:
@@ -68,7 +80,7 @@ def unknown_provenance(root: Path) -> list[str]:
         return []
     unknown = []
     for path in sorted((root / "docs" / "results").rglob("*.md")):
-        for commit in PROVENANCE.findall(path.read_text()):
+        for commit in provenance_commits(path.read_text()):
             known = subprocess.run(
                 ["git", "-C", str(root), "cat-file", "-e", f"{commit}^{{commit}}"], capture_output=True, check=False
             )

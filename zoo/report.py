@@ -38,6 +38,7 @@ from options_rl.zoo.reporting.budgets import write_csv_rows
 from options_rl.zoo.reporting.figures import plot_improvement, plot_profiles, plot_sample_efficiency, plot_training
 from options_rl.zoo.reporting.tables import aggregate_over_tasks, choose_reference, default_budgets, task_table
 from options_rl.zoo.runs.exits import run_cli
+from options_rl.zoo.runs.provenance import provenance_line, read_provenance, run_digests
 from options_rl.zoo.runs.records import RunRecord, collect
 
 REFERENCE = "selector"  # the thesis' learner: P(method > it) is reported for every other method
@@ -111,6 +112,11 @@ def build_report(
             sections.append("## All tasks\n\n" + agg_text)
             write_csv_rows(out / "aggregate.csv", agg_rows)
             files.append(out / "aggregate.csv")
+    digests: dict[str, str] = {}
+    for r in runs:
+        digests.update(run_digests(r.folder))
+    records = [read_provenance(r.folder) for r in runs]
+    sections.append(provenance_line(records, [r.seed for r in runs], [r.env_id for r in runs], digests) + "\n")
     report = "\n".join(sections)
     atomic_write_text(out / "report.md", report)
     write_csv_rows(out / "report.csv", csv_rows)

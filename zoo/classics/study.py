@@ -17,8 +17,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import multiprocessing
-import platform
-import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -27,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from options_rl.common_io import atomic_write_text
+from options_rl.zoo.runs.provenance import provenance_line, provenance_record
 
 EVAL_SEED_BASE = 1_000_000
 
@@ -175,26 +174,8 @@ def table(classic: Classic, rows: list[dict[str, Any]], command: str, seeds: lis
 
         steps = int(np.mean([r["train_env_steps"] for r in mine]))
         lines.append(f"| {method} | {steps:,} | {cell('success', 2)} | {cell('return', 3)} | {cell('env_steps', 1)} |")
-    lines += ["", f"Command: `{command}`", "", provenance()]
+    lines += ["", f"Command: `{command}`", "", provenance_line([provenance_record()], seeds, [classic.env_id])]
     return "\n".join(lines) + "\n"
-
-
-def provenance() -> str:
-    """One line: the commit, the machine and the library versions that made a table."""
-    import gymnasium
-    import stable_baselines3
-    import torch
-
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        head = commit.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        head = "unknown"
-    return (
-        f"Provenance: commit {head}; {platform.machine()} {platform.processor() or platform.system()}, "
-        f"Python {platform.python_version()}, torch {torch.__version__}, gymnasium {gymnasium.__version__}, "
-        f"stable-baselines3 {stable_baselines3.__version__}."
-    )
 
 
 def main(argv: list[str] | None = None) -> int:

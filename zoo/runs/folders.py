@@ -82,10 +82,14 @@ class RunLock:
 
 
 def write_run_metadata(run_dir: Path, config: dict[str, Any], argv: list[str] | None = None) -> None:
-    """Write config.yml (what the run used) and command.txt (how to run it again)."""
+    """Write config.yml (what the run used), command.txt (how to run it again) and
+    provenance.json (the commit, machine and library versions: runs/provenance.py)."""
+    from options_rl.zoo.runs.provenance import write_provenance
+
     argv = sys.argv if argv is None else argv
     atomic_write_text(run_dir / "config.yml", yaml.safe_dump(config, sort_keys=False))
     atomic_write_text(run_dir / "command.txt", command_line(argv) + "\n")
+    write_provenance(run_dir)
 
 
 def command_line(argv: list[str]) -> str:
