@@ -63,7 +63,7 @@ def test_an_independent_agent_is_clipped_on_its_own_gradient(monkeypatch):
     config = SelectorConfig(**LINE, max_grad_norm=0.05)
     model = OptionSelectors(line_runner(2), config=config, seed=0)
     seen: list[tuple[torch.Tensor, torch.Tensor]] = []
-    import options_rl.learners.algorithms.independent as independent
+    import options_rl.learners.algorithms.seed_stack as seed_stack
 
     def recording(parameters, n_groups, max_norm):
         before = clip_grad_norms_(parameters, n_groups, 1e12)  # measured, far from any clipping
@@ -71,7 +71,7 @@ def test_an_independent_agent_is_clipped_on_its_own_gradient(monkeypatch):
         seen.append((before, clip_grad_norms_(parameters, n_groups, 1e12)))
         return before
 
-    monkeypatch.setattr(independent, "clip_grad_norms_", recording)
+    monkeypatch.setattr(seed_stack, "clip_grad_norms_", recording)
     model.learn(8)
     assert seen, "no update was taken"
     for before, after in seen:

@@ -9,12 +9,7 @@ from gymnasium import spaces
 from stable_baselines3.common.utils import LinearSchedule
 
 from options_rl.learners.acting.exploration import masked_max
-from options_rl.learners.algorithms.learner_base import (
-    GradientLearner,
-    LearnerContext,
-    check_finite_loss,
-    clip_grad_norms_,
-)
+from options_rl.learners.algorithms.learner_base import GradientLearner, LearnerContext
 from options_rl.learners.algorithms.leniency import LeniencyTable
 from options_rl.learners.algorithms.losses import (
     best_next_values,
@@ -161,14 +156,7 @@ def train_independent(stack: SeedStack, progress_remaining: float) -> list[float
         weights = np.concatenate([(d or idle)[1] for d in drawn])
     batch = independent_batch(stack.storage, indices, weights, cfg, learners[0].device)
     losses, td = independent_losses(stack, batch, progress_remaining)
-    values = losses.detach().cpu().tolist()
-    for learner, value, is_ready in zip(learners, values, ready):
-        if is_ready:
-            check_finite_loss(value, learner.updates_done + 1, "" if n_seeds == 1 else f"seed {learner.seed}: ")
-    stack.zero_grad()
-    (losses.sum() if all(ready) else losses[torch.as_tensor(ready, device=losses.device)].sum()).backward()
-    clip_grad_norms_(stack.parameters, stack.clip_groups, cfg.max_grad_norm)
-    stack.step(ready)
+    values = stack.gradient_step(losses, ready, cfg.max_grad_norm)  # finite check, backward, clip, Adam
     due = []
     for s, learner in enumerate(learners):
         if ready[s]:

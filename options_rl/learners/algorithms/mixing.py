@@ -12,12 +12,7 @@ import numpy as np
 import torch
 
 from options_rl.learners.acting.exploration import masked_max
-from options_rl.learners.algorithms.learner_base import (
-    GradientLearner,
-    LearnerContext,
-    check_finite_loss,
-    clip_grad_norms_,
-)
+from options_rl.learners.algorithms.learner_base import GradientLearner, LearnerContext
 from options_rl.learners.algorithms.losses import (
     best_next_values,
     hysteretic_weights,
@@ -146,14 +141,7 @@ def train_mixing(stack: SeedStack, progress_remaining: float) -> list[float | No
     indices = np.stack([idle if d is None else d for d in drawn])  # [S, M]
     batch = mixing_batch(stack.storage, indices, cfg, learners[0].device)
     losses, _ = mixing_losses(stack, batch, progress_remaining)
-    values = losses.detach().cpu().tolist()
-    for learner, value, is_ready in zip(learners, values, ready):
-        if is_ready:
-            check_finite_loss(value, learner.updates_done + 1, "" if n_seeds == 1 else f"seed {learner.seed}: ")
-    stack.zero_grad()
-    (losses.sum() if all(ready) else losses[torch.as_tensor(ready, device=losses.device)].sum()).backward()
-    clip_grad_norms_(stack.parameters, stack.clip_groups, cfg.max_grad_norm)
-    stack.step(ready)
+    values = stack.gradient_step(losses, ready, cfg.max_grad_norm)  # finite check, backward, clip, Adam
     due = []
     for s, learner in enumerate(learners):
         if ready[s]:

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from options_rl.learners.algorithms.learner_base import check_finite_loss, clip_grad_norms_
 from options_rl.learners.networks.mixers import QMixer, VDNMixer
 from options_rl.learners.networks.q_networks import StackedQNetwork
 from options_rl.learners.networks.seed_stacking import ParameterStack, SeedSlicedAdam, StackedQMixer, stack_q_networks
@@ -147,6 +148,22 @@ class SeedStack:
     # ------------------------------------------------------------------ one update
     def zero_grad(self) -> None:
         self.optimizer.zero_grad()
+
+    def gradient_step(self, losses: torch.Tensor, ready: list[bool], max_grad_norm: float | None) -> list[float]:
+        """One gradient step on the ready seeds' losses [S]: refuse a non-finite loss before
+        anything changes, backward, clip (clip_groups norms), and Adam; returns every seed's
+        loss value (an idle seed's is not meaningful)."""
+        values = losses.detach().cpu().tolist()
+        for learner, value, is_ready in zip(self.learners, values, ready):
+            if is_ready:
+                who = "" if self.n_seeds == 1 else f"seed {learner.seed}: "
+                check_finite_loss(value, learner.updates_done + 1, who)
+        self.zero_grad()
+        total = losses.sum() if all(ready) else losses[torch.as_tensor(ready, device=losses.device)].sum()
+        total.backward()
+        clip_grad_norms_(self.parameters, self.clip_groups, max_grad_norm)
+        self.step(ready)
+        return values
 
     def step(self, ready: list[bool]) -> None:
         """One Adam step of the ready seeds (each with its own moments and step count)."""
