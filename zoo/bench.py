@@ -241,7 +241,9 @@ def bench_ccea(n_episodes: int = 2000) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="options-rl bench", description=__doc__)
     parser.add_argument(
-        "what", choices=["env", "options", "skills", "selector", "ccea", "env-workers"], help="which benchmark to run"
+        "what",
+        choices=["env", "options", "skills", "selector", "ccea", "env-workers", "fingerprints"],
+        help="which benchmark to run (fingerprints: the shipped presets' parameter hashes after --episodes)",
     )
     parser.add_argument("--episodes", type=int, default=2000, help="selector, ccea: training episodes timed per seed")
     parser.add_argument(
@@ -289,6 +291,10 @@ def main(argv: list[str] | None = None) -> dict:
         return bench_selector(args.library, args.episodes, counts, threads)
     if args.what == "ccea":
         return bench_ccea(args.episodes)
+    if args.what == "fingerprints":
+        from options_rl.zoo.benchmarks.selector import preset_fingerprints
+
+        return preset_fingerprints(args.library, args.episodes)
     bench_skills(args.library, markdown=args.markdown)
     return {}
 

@@ -124,3 +124,41 @@ def _time_selector(yml: str, options, n_seeds: int, n_episodes: int) -> dict[str
     shares["other"] = 1.0 - sum(shares.values())
     rate = n_seeds * n_episodes / wall
     return {"episodes_per_s": rate, "seconds_per_15k": 15_000 / rate, **shares}
+
+
+def preset_fingerprints(library: str | None, n_episodes: int = 2000, seed: int = 0) -> dict[str, str]:
+    """sha256 (16 hex digits) of the shipped presets' parameters and training rewards after
+    `n_episodes` episodes of one seed on the rover default (random skill MLPs without a
+    library): a change that should not alter training must leave these equal."""
+    import hashlib
+
+    from options_rl.learners import OptionSelectors
+    from options_rl.zoo.domains.registry import EnvSpec
+    from options_rl.zoo.runs.hyperparams import load_hyperparams
+    from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, make_runner
+
+    warm_up()
+    options, source = library_or_random(library)
+    out = {}
+    for yml in ("selector", "selector_coordinated"):
+        hp = SelectorRunHyperparams.from_dict(load_hyperparams(yml, "MultiRover-v0"))
+        cfg = hp.selector
+        runner = make_runner(
+            EnvSpec("MultiRover-v0"),
+            options,
+            hp.decision_mode,
+            cfg.parallel_episodes,
+            hp.decision_period,
+            cfg.gamma,
+            horizon=hp.horizon,
+        )
+        model = OptionSelectors(runner, config=cfg, seed=seed).learn(n_episodes)
+        digest = hashlib.sha256()
+        for p in model.learner.parameters:
+            digest.update(p.detach().cpu().numpy().tobytes())
+        digest.update(np.asarray(model.episode_rewards).tobytes())
+        out[yml] = digest.hexdigest()[:16]
+        print(
+            f"{yml:<22s} {out[yml]}  ({model.updates_done} updates, {n_episodes} episodes, seed {seed}; skills: {source})"
+        )
+    return out
