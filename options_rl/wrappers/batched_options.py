@@ -34,6 +34,7 @@ from options_rl.wrappers.decision_points import (
     DEFAULT_GAMMA,
     DEFAULT_TERMINATION_TRIGGER,
     DecisionPoint,
+    Segment,
     SyncEvent,
 )
 from options_rl.wrappers.env_checks import check_finite_env_output
@@ -259,7 +260,7 @@ class BatchedOptionRunner:
         if self._obs is None or self.done.all():
             raise RuntimeError("step() called before reset() or after the episodes ended")
         self.running.start(np.asarray(choices), self.needs_decision, self.obs, self.alive)
-        seg = _Segment(self._obs, ~self.done, self.env.n_envs, self.current.shape)
+        seg = Segment(self._obs, ~self.done, self.env.n_envs, self.current.shape)
         # Fast path (e.g. the rover core): no alive mask, every env running and every agent in
         # it; nothing of that changes inside this call, since an env's end ends the call.
         fast = not self._env_has_alive and bool(self.alive.all()) and bool(seg.active.all())
@@ -288,7 +289,7 @@ class BatchedOptionRunner:
 
     def _advance_everyone(
         self,
-        seg: _Segment,
+        seg: Segment,
         prev_obs: np.ndarray,
         reward: np.ndarray,
         terminated: np.ndarray,
@@ -313,7 +314,7 @@ class BatchedOptionRunner:
 
     def _advance_live(
         self,
-        seg: _Segment,
+        seg: Segment,
         prev_obs: np.ndarray,
         reward: np.ndarray,
         terminated: np.ndarray,
@@ -342,7 +343,7 @@ class BatchedOptionRunner:
         return ended, finished_env
 
     def _decision_point(
-        self, seg: _Segment, info: dict[str, Any], ended: np.ndarray, finished_env: np.ndarray
+        self, seg: Segment, info: dict[str, Any], ended: np.ndarray, finished_env: np.ndarray
     ) -> DecisionPoint:
         """Where a step ends: who decides next, the ended options' returns and durations."""
         obs = seg.obs
@@ -391,19 +392,3 @@ class BatchedOptionRunner:
         self.terminated |= terminated
         self.truncated |= truncated
         self.done |= finished
-
-
-class _Segment:
-    """The state of one `step` call: observations now [B, N, D], which envs still run [B],
-    primitive steps so far, the team's discounted return [B] and which agents left by
-    termination [B, N]."""
-
-    def __init__(self, obs: np.ndarray, active: np.ndarray, n_envs: int, shape: tuple[int, int]) -> None:
-        self.obs, self.active, self.steps = obs, active, 0
-        self.team_return = np.zeros(n_envs)
-        self.team_discount = 1.0
-        self.agent_terminal = np.zeros(shape, dtype=bool)
-
-    def add_team_reward(self, team_reward: np.ndarray, gamma: float) -> None:
-        self.team_return += self.team_discount * team_reward
-        self.team_discount *= gamma

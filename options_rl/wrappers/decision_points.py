@@ -85,3 +85,19 @@ class DecisionPoint:
     alive: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     agent_terminal: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     next_obs: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+
+
+class Segment:
+    """The state of one BatchedOptionRunner.step call, from decision point to decision point: observations now [B, N, D], which envs still run [B],
+    primitive steps so far, the team's discounted return [B] and which agents left by
+    termination [B, N]."""
+
+    def __init__(self, obs: np.ndarray, active: np.ndarray, n_envs: int, shape: tuple[int, int]) -> None:
+        self.obs, self.active, self.steps = obs, active, 0
+        self.team_return = np.zeros(n_envs)
+        self.team_discount = 1.0
+        self.agent_terminal = np.zeros(shape, dtype=bool)
+
+    def add_team_reward(self, team_reward: np.ndarray, gamma: float) -> None:
+        self.team_return += self.team_discount * team_reward
+        self.team_discount *= gamma
