@@ -11,12 +11,7 @@ from stable_baselines3.common.utils import LinearSchedule
 from options_rl.learners.acting.exploration import masked_max
 from options_rl.learners.algorithms.learner_base import GradientLearner, LearnerContext
 from options_rl.learners.algorithms.leniency import LeniencyTable
-from options_rl.learners.algorithms.losses import (
-    best_next_values,
-    hysteretic_weights,
-    mean_weighted_loss,
-    target_copy_due,
-)
+from options_rl.learners.algorithms.losses import best_next_values, hysteretic_weights, mean_weighted_loss
 from options_rl.learners.algorithms.seed_stack import SeedStack
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.option_buffer import OptionReplayBuffer
@@ -156,15 +151,11 @@ def train_independent(stack: SeedStack, progress_remaining: float) -> list[float
         weights = np.concatenate([(d or idle)[1] for d in drawn])
     batch = independent_batch(stack.storage, indices, weights, cfg, learners[0].device)
     losses, td = independent_losses(stack, batch, progress_remaining)
-    values = stack.gradient_step(losses, ready, cfg.max_grad_norm)  # finite check, backward, clip, Adam
-    due = []
+    # finite check, backward, clip, Adam; each ready seed's update counted and its target copied when due
+    values = stack.gradient_step(losses, ready, cfg.max_grad_norm)
     for s, learner in enumerate(learners):
         if ready[s]:
-            learner.updates_done += 1
             learner.update_priorities(drawn[s][0], td[s * n_agents : (s + 1) * n_agents])
-            if target_copy_due(cfg.target, learner.updates_done, cfg.target_update_interval):
-                due.append(s)
-    stack.copy_targets(due)
     return [value / n_agents if is_ready else None for value, is_ready in zip(values, ready)]
 
 

@@ -13,12 +13,7 @@ import torch
 
 from options_rl.learners.acting.exploration import masked_max
 from options_rl.learners.algorithms.learner_base import GradientLearner, LearnerContext
-from options_rl.learners.algorithms.losses import (
-    best_next_values,
-    hysteretic_weights,
-    mean_weighted_loss,
-    target_copy_due,
-)
+from options_rl.learners.algorithms.losses import best_next_values, hysteretic_weights, mean_weighted_loss
 from options_rl.learners.algorithms.seed_stack import SeedStack
 from options_rl.learners.config import SelectorConfig
 from options_rl.learners.data.joint_buffer import JointReplayBuffer
@@ -141,16 +136,8 @@ def train_mixing(stack: SeedStack, progress_remaining: float) -> list[float | No
     indices = np.stack([idle if d is None else d for d in drawn])  # [S, M]
     batch = mixing_batch(stack.storage, indices, cfg, learners[0].device)
     losses, _ = mixing_losses(stack, batch, progress_remaining)
-    values = stack.gradient_step(losses, ready, cfg.max_grad_norm)  # finite check, backward, clip, Adam
-    due = []
-    for s, learner in enumerate(learners):
-        if ready[s]:
-            learner.updates_done += 1
-            if stack.target_mix is not None and target_copy_due(
-                cfg.target, learner.updates_done, cfg.target_update_interval
-            ):
-                due.append(s)
-    stack.copy_targets(due)
+    # finite check, backward, clip, Adam; each ready seed's update counted and its targets copied when due
+    values = stack.gradient_step(losses, ready, cfg.max_grad_norm)
     return [value if is_ready else None for value, is_ready in zip(values, ready)]
 
 

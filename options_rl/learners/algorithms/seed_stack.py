@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from options_rl.learners.algorithms.learner_base import check_finite_loss, clip_grad_norms_
+from options_rl.learners.algorithms.losses import target_copy_due
 from options_rl.learners.networks.mixers import QMixer, VDNMixer
 from options_rl.learners.networks.q_networks import StackedQNetwork
 from options_rl.learners.networks.seed_stacking import ParameterStack, SeedSlicedAdam, StackedQMixer, stack_q_networks
@@ -151,8 +152,10 @@ class SeedStack:
 
     def gradient_step(self, losses: torch.Tensor, ready: list[bool], max_grad_norm: float | None) -> list[float]:
         """One gradient step on the ready seeds' losses [S]: refuse a non-finite loss before
-        anything changes, backward, clip (clip_groups norms), and Adam; returns every seed's
-        loss value (an idle seed's is not meaningful)."""
+        anything changes, backward, clip (clip_groups norms) and Adam; then count each ready
+        seed's update and copy its targets every target_update_interval of its own updates
+        (never for MC targets). Returns every seed's loss value (an idle seed's is not
+        meaningful)."""
         values = losses.detach().cpu().tolist()
         for learner, value, is_ready in zip(self.learners, values, ready):
             if is_ready:
@@ -163,6 +166,14 @@ class SeedStack:
         total.backward()
         clip_grad_norms_(self.parameters, self.clip_groups, max_grad_norm)
         self.step(ready)
+        due = []
+        for s, (learner, is_ready) in enumerate(zip(self.learners, ready)):
+            if is_ready:
+                learner.updates_done += 1
+                cfg = learner.config
+                if target_copy_due(cfg.target, learner.updates_done, cfg.target_update_interval):
+                    due.append(s)
+        self.copy_targets(due)
         return values
 
     def step(self, ready: list[bool]) -> None:
