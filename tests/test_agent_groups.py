@@ -52,6 +52,21 @@ def test_one_space_is_one_group_and_its_rows_are_the_env_own():
     assert env.action_space == spaces.Discrete(3)
 
 
+def test_discrete_actions_are_cast_for_the_whole_batch_and_a_bad_one_is_named():
+    env = VectorParallelEnv([lambda: LineWorld(starts=[0, 0])] * 2)
+    groups = env.groups
+    assert groups.cast_discrete_batch(np.array([[2, 1], [0, 2]])) == [[2, 1], [0, 2]]
+    assert groups.cast_discrete_batch(np.array([[2.0, 1.0], [0.0, 2.0]])) == [[2, 1], [0, 2]]
+    assert groups.cast_discrete_batch(np.array([[2.5, 1.0], [0.0, 2.0]])) is None  # cast one by one
+    assert AgentGroups.of_env(SignalWorld()).cast_discrete_batch(np.zeros((2, 2))) is None  # a Box group
+    env.reset(seed=0)
+    obs, *_ = env.step(np.array([[2, 0], [2, 2]]))
+    np.testing.assert_allclose(obs[:, :, 0], [[1 / 3, 0], [1 / 3, 1 / 3]])  # right moves, stay stays
+    env.step(np.array([[2.5, 0.0], [2.0, 2.0]]), active=np.array([False, True]))  # copy 0 left out
+    with pytest.raises(ValueError, match=r"action of agent_0: .*2\.5.* is not one integer"):
+        env.step(np.array([[2.5, 0.0], [2.0, 2.0]]))
+
+
 def test_group_map_is_checked_and_names_the_agents():
     with pytest.raises(ValueError, match=r"group_map leaves agents \['mover_0'\] in no group"):
         AgentGroups.of_env(SignalWorld(), {"all": ["signaller_0"]})

@@ -3,10 +3,23 @@ and on the real lbforaging env, the zoo's `--env Foraging-...` ids, and its skil
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 import pytest
 
-from options_rl.envs.foraging.controllers import EAST, LOAD, NONE, NORTH, SOUTH, FoodGone, FoodThere, ToFood
+from options_rl.envs.foraging.controllers import (
+    CONTESTED,
+    EAST,
+    LOAD,
+    NONE,
+    NORTH,
+    SOUTH,
+    WEST,
+    FoodGone,
+    FoodThere,
+    ToFood,
+)
 from options_rl.options import OptionLibrary
 from options_rl.wrappers import TupleParallelEnv
 from options_rl.zoo.domains.foraging_skills import build_skills
@@ -52,6 +65,76 @@ def test_a_contested_cell_goes_to_the_agent_first_in_row_major_order():
     assert (
         policy(second) == SOUTH
     )  # to (3, 1), then (3, 2) and (3, 3): two steps, as short as the contested way plus one
+
+
+def reference_to_food(obs, k, rows, cols, n_food, n_players):
+    """ToFood's rule written plainly: a full breadth-first search over the free cells from the
+    free cells beside the target, CONTESTED steps more into a cell beside a walking agent that
+    comes first in row-major order, the first of the shortest moves."""
+    triples = [tuple(int(v) for v in obs[3 * i : 3 * i + 3]) for i in range(n_food + n_players)]
+    foods, (me, *others) = triples[:n_food], triples[n_food:]
+    target = foods[k]
+    if target[2] <= 0:
+        return NONE
+    if abs(me[0] - target[0]) + abs(me[1] - target[1]) == 1:
+        return LOAD
+    obstacles = {(r, c) for r, c, level in foods if level > 0} | {(r, c) for r, c, _ in others if r >= 0}
+
+    def free(r, c):
+        return 0 <= r < rows and 0 <= c < cols and (r, c) not in obstacles
+
+    moves = [(NORTH, -1, 0), (SOUTH, 1, 0), (WEST, 0, -1), (EAST, 0, 1)]
+    dist, queue = {}, deque()
+    for _, dr, dc in moves:
+        cell = (target[0] + dr, target[1] + dc)
+        if free(*cell) and cell not in dist:
+            dist[cell] = 0
+            queue.append(cell)
+    while queue:
+        r, c = queue.popleft()
+        for _, dr, dc in moves:
+            cell = (r + dr, c + dc)
+            if free(*cell) and cell not in dist:
+                dist[cell] = dist[(r, c)] + 1
+                queue.append(cell)
+    beside_food = {(r + dr, c + dc) for r, c, level in foods if level > 0 for _, dr, dc in moves}
+    first = [
+        (r, c)
+        for r, c, _ in others
+        if r >= 0 and (r, c) not in beside_food and r * (cols + 1) + c < me[0] * (cols + 1) + me[1]
+    ]
+    far = rows * cols + 1
+    best, action = far + CONTESTED, NONE
+    for move, dr, dc in moves:
+        cell = (me[0] + dr, me[1] + dc)
+        d = dist.get(cell, far) + CONTESTED * sum(abs(r - cell[0]) + abs(c - cell[1]) == 1 for r, c in first)
+        if d < best:
+            best, action = d, move
+    return action if best < far else NONE
+
+
+@pytest.mark.parametrize("rows, cols, n_food, n_players", [(5, 5, 2, 2), (10, 10, 3, 3), (4, 7, 3, 4), (1, 3, 1, 2)])
+def test_to_food_matches_a_plain_breadth_first_search_on_random_grids(rows, cols, n_food, n_players):
+    """Random foods and players (empty slots, unseen players, crowded grids): the batched policy
+    gives the plain rule's action for every observation, in every food slot."""
+    rng = np.random.default_rng(rows * 100 + cols)
+    batch = []
+    for _ in range(300):
+        cells = rng.permutation(rows * cols)[: n_food + n_players]
+        values = []
+        for j, cell in enumerate(cells):
+            r, c = divmod(int(cell), cols)
+            level = int(rng.integers(1, 4))
+            if j != n_food and rng.random() < 0.25:  # an empty food slot or an unseen player (never self)
+                r, c, level = -1, -1, 0
+            values += [r, c, level]
+        batch.append(values)
+    obs = np.array(batch, dtype=np.float32)
+    layout = {"rows": rows, "cols": cols, "n_food": n_food, "n_players": n_players}
+    for k in range(n_food):
+        expected = [reference_to_food(o, k, **layout) for o in obs]
+        assert ToFood(k, **layout)(obs).tolist() == expected
+        assert ToFood(k, **layout)(obs[:7].reshape(7, 1, -1)).shape == (7, 1)
 
 
 def test_termination_and_initiation_read_the_slot():

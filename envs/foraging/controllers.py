@@ -85,72 +85,88 @@ class FoodSlotPart:
 class ToFood(FoodSlotPart):
     """Policy: walk a shortest free path to a cell beside the food in slot k, then load it
     (batched over [..., D]); "none" where the slot is empty or no free cell beside it is
-    reachable. Foods and the other players are obstacles."""
+    reachable. Foods and the other players are obstacles.
+
+    Two agents stepping into one cell both stay (LBF's rule), and deterministic policies would
+    repeat that forever: a cell next to another walking agent (one beside no food) that comes
+    first in row-major order counts CONTESTED steps longer for this one, which then takes a
+    detour up to CONTESTED - 1 steps longer if there is one. Of equally short moves, the first
+    in MOVES' order is taken."""
+
+    def __init__(self, k: int, rows: int, cols: int, n_food: int, n_players: int) -> None:
+        super().__init__(k, rows, cols, n_food, n_players)
+        # the grid padded by one cell of wall, flat, row-major: cell (r, c) is (r + 1) * width + c + 1
+        self._width = cols + 2
+        walls = np.zeros((rows + 2, cols + 2), dtype=np.uint8)
+        walls[[0, -1], :] = 1
+        walls[:, [0, -1]] = 1
+        self._walls = bytes(walls.ravel())
+        self._offsets = tuple(dr * self._width + dc for _, dr, dc in MOVES)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = self.layout.check(obs, f"ToFood({self.k})")
         flat = obs.reshape(-1, obs.shape[-1])
-        return self._act(flat).reshape(obs.shape[:-1])
+        actions = [self._act(row) for row in flat.astype(np.int64).tolist()]
+        return np.asarray(actions, dtype=np.int64).reshape(obs.shape[:-1])
 
-    def _act(self, obs: np.ndarray) -> np.ndarray:
-        """[M, D] -> [M] actions."""
-        lay, m = self.layout, len(obs)
-        rows, cols = lay.rows, lay.cols
-        cells = np.arange(m)
-        blocked = np.zeros((m, rows + 2, cols + 2), dtype=bool)  # padded by one cell of wall
-        blocked[:, [0, -1], :] = True
-        blocked[:, :, [0, -1]] = True
-        for j in range(lay.n_food):
-            food = lay.food(obs, j).astype(np.int64)
-            there = food[:, 2] > 0
-            blocked[cells[there], food[there, 0] + 1, food[there, 1] + 1] = True
-        players = lay.players(obs).astype(np.int64)
-        for i in range(1, lay.n_players):
-            seen = players[:, i, 0] >= 0
-            blocked[cells[seen], players[seen, i, 0] + 1, players[seen, i, 1] + 1] = True
-        target = lay.food(obs, self.k).astype(np.int64)
-        present = target[:, 2] > 0
-        me_r, me_c = players[:, 0, 0] + 1, players[:, 0, 1] + 1
-        tr, tc = target[:, 0] + 1, target[:, 1] + 1
-        beside = present & (np.abs(me_r - tr) + np.abs(me_c - tc) == 1)
-        # distance to the nearest free cell beside the target, by breadth-first relaxation
-        far = rows * cols + 1
-        dist = np.full((m, rows + 2, cols + 2), far, dtype=np.int64)
-        for _, dr, dc in MOVES:
-            r, c = tr + dr, tc + dc
-            ok = present & ~blocked[cells, r, c]
-            dist[cells[ok], r[ok], c[ok]] = 0
-        free = ~blocked
-        for _ in range(rows * cols):
-            step = np.minimum.reduce([dist[:, :-2, 1:-1], dist[:, 2:, 1:-1], dist[:, 1:-1, :-2], dist[:, 1:-1, 2:]])
-            inner = np.where(free[:, 1:-1, 1:-1], np.minimum(dist[:, 1:-1, 1:-1], step + 1), far)
-            if np.array_equal(inner, dist[:, 1:-1, 1:-1]):
-                break
-            dist[:, 1:-1, 1:-1] = inner
-        # Two agents stepping into one cell both stay (LBF's rule), and deterministic policies
-        # would repeat that forever: a cell next to another walking agent (one beside no food)
-        # that comes first in row-major order counts CONTESTED steps longer for this one, which
-        # then takes a detour up to CONTESTED - 1 steps longer if there is one.
-        me_key = players[:, 0, 0] * (cols + 1) + players[:, 0, 1]
-        walking = players[:, :, 0] >= 0  # [M, P] seen and beside no food (one beside a food loads it)
-        for j in range(lay.n_food):
-            food = lay.food(obs, j).astype(np.int64)
-            near = np.abs(players[:, :, 0] - food[:, None, 0]) + np.abs(players[:, :, 1] - food[:, None, 1]) == 1
-            walking &= ~(near & (food[:, None, 2] > 0))
-        best = np.full(m, far + CONTESTED, dtype=np.int64)
-        action = np.full(m, NONE, dtype=np.int64)
-        for move, dr, dc in MOVES:  # the first of equally short moves, in MOVES' order
-            nr, nc = me_r + dr, me_c + dc
-            d = dist[cells, nr, nc]
-            for i in range(1, lay.n_players):
-                pr, pc = players[:, i, 0] + 1, players[:, i, 1] + 1
-                first = walking[:, i] & (players[:, i, 0] * (cols + 1) + players[:, i, 1] < me_key)
-                d = np.where(first & (np.abs(pr - nr) + np.abs(pc - nc) == 1), d + CONTESTED, d)
-            better = d < best
-            best = np.where(better, d, best)
-            action = np.where(better, move, action)
-        action = np.where(best < far, action, NONE)
-        return np.where(beside, LOAD, np.where(present, action, NONE))
+    def _act(self, row: list[int]) -> int:
+        """One observation (a list of D ints) -> its action. A breadth-first search from the free
+        cells beside the target, over the free cells, until it has reached every free cell beside
+        this agent (at most two steps after the first: through this agent's own cell)."""
+        lay, width = self.layout, self._width
+        n_food, k = lay.n_food, self.k
+        target_row, target_col = row[3 * k], row[3 * k + 1]
+        if row[3 * k + 2] <= 0:
+            return NONE
+        me_row, me_col = row[3 * n_food], row[3 * n_food + 1]
+        if me_row < 0:  # this agent unseen (LBF always shows it): no position to walk from
+            return NONE
+        if abs(me_row - target_row) + abs(me_col - target_col) == 1:
+            return LOAD
+        foods = [(row[3 * j], row[3 * j + 1]) for j in range(n_food) if row[3 * j + 2] > 0]
+        base = 3 * n_food
+        others = [(row[base + 3 * i], row[base + 3 * i + 1]) for i in range(1, lay.n_players) if row[base + 3 * i] >= 0]
+        blocked = bytearray(self._walls)
+        for r, c in foods + others:
+            blocked[(r + 1) * width + c + 1] = 1
+        offsets = self._offsets
+        me = (me_row + 1) * width + me_col + 1
+        beside_me = [me + o for o in offsets]
+        target = (target_row + 1) * width + target_col + 1
+        dist: dict[int, int] = {}
+        frontier = []
+        for cell in (target + o for o in offsets):
+            if not blocked[cell] and cell not in dist:
+                dist[cell] = 0
+                frontier.append(cell)
+        unreached = {cell for cell in beside_me if not blocked[cell] and cell not in dist}
+        steps = 0
+        while frontier and unreached:
+            steps += 1
+            next_frontier = []
+            for cell in frontier:
+                for o in offsets:
+                    n = cell + o
+                    if not blocked[n] and n not in dist:
+                        dist[n] = steps
+                        next_frontier.append(n)
+                        unreached.discard(n)
+            frontier = next_frontier
+        # the cells of walking agents that come first in row-major order (see the class docstring)
+        me_key = me_row * (lay.cols + 1) + me_col
+        first = [
+            (r, c)
+            for r, c in others
+            if r * (lay.cols + 1) + c < me_key and not any(abs(r - fr) + abs(c - fc) == 1 for fr, fc in foods)
+        ]
+        far = lay.rows * lay.cols + 1
+        best, action = far + CONTESTED, NONE
+        for (move, dr, dc), cell in zip(MOVES, beside_me):
+            d = dist.get(cell, far)
+            d += CONTESTED * sum(abs(r - me_row - dr) + abs(c - me_col - dc) == 1 for r, c in first)
+            if d < best:
+                best, action = d, move
+        return action if best < far else NONE
 
 
 class FoodGone(FoodSlotPart):

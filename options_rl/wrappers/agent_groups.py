@@ -211,6 +211,29 @@ class AgentGroups:
             return np.asarray(value, dtype=space.dtype).reshape(space.shape)
         return action
 
+    def cast_discrete_batch(self, actions: np.ndarray) -> list[list[int]] | None:
+        """Every copy's actions at once, where every agent acts in a Discrete space (the common
+        case, cast without a call per agent).
+
+        Args:
+            actions: [B, N] the batched actions.
+
+        Returns:
+            [B][N] ints, or None where an agent's space is not Discrete or an entry is not one
+            integer (then cast each with cast_action, which names the bad one).
+        """
+        if actions.ndim != 2 or not self._every_action_discrete:
+            return None
+        if actions.dtype.kind in "iu":
+            return actions.tolist()
+        if actions.dtype.kind == "f" and np.array_equal(actions, np.round(actions)):
+            return actions.astype(np.int64).tolist()
+        return None
+
+    @cached_property
+    def _every_action_discrete(self) -> bool:
+        return all(isinstance(space, spaces.Discrete) for space in self._agent_action_spaces)
+
     @cached_property
     def _agent_action_spaces(self) -> tuple[spaces.Space, ...]:
         return tuple(self.action_spaces[g] for g in self.group_index)

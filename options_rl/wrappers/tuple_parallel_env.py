@@ -145,17 +145,17 @@ class TupleParallelEnv(ParallelEnv):
         self._steps += 1
         self._last_obs = tuple(obs)
         rewards = self._rewards(reward)
-        ended = bool(np.all(terminated)) or bool(np.all(truncated))
+        every_terminated, every_truncated = _every(terminated), _every(truncated)
         at_limit = self.max_cycles is not None and self._steps >= self.max_cycles
         if at_limit:  # the step limit cuts the episode: truncation, whatever the env called it
             cut, done = True, False
         else:
-            cut, done = bool(np.all(truncated)) and not bool(np.all(terminated)), bool(np.all(terminated))
+            cut, done = every_truncated and not every_terminated, every_terminated
         agents = list(self.agents)
         infos = {a: dict(info) if isinstance(info, dict) else {} for a in agents}
         terminations = dict.fromkeys(agents, done and not cut)
         truncations = dict.fromkeys(agents, cut)
-        if ended or at_limit:
+        if every_terminated or every_truncated or at_limit:
             self.agents = []
         return self._per_agent(obs), rewards, terminations, truncations, infos
 
@@ -183,12 +183,23 @@ class TupleParallelEnv(ParallelEnv):
         return {a: np.asarray(o) for a, o in zip(self.possible_agents, obs)}
 
     def _rewards(self, reward: Any) -> dict[str, float]:
+        if isinstance(reward, (list, tuple)) and len(reward) == len(self.possible_agents):
+            return {a: float(r) for a, r in zip(self.possible_agents, reward)}
         values = np.asarray(reward, dtype=np.float64).reshape(-1)
         if values.size == 1:  # a team reward: every agent's
             return dict.fromkeys(self.possible_agents, float(values[0]))
         if values.size != len(self.possible_agents):
             raise ValueError(f"TupleParallelEnv: {values.size} rewards for {len(self.possible_agents)} agents")
         return {a: float(r) for a, r in zip(self.possible_agents, values)}
+
+
+def _every(flags: Any) -> bool:
+    """Whether a flag (a bool) or every flag of a sequence (one per agent) is set."""
+    if isinstance(flags, (bool, np.bool_)):
+        return bool(flags)
+    if isinstance(flags, (list, tuple)):
+        return all(bool(flag) for flag in flags)
+    return bool(np.all(flags))
 
 
 # Gymnasium ids of EPyMARL's benchmark envs -> the package that registers them on import.

@@ -157,6 +157,7 @@ class VectorParallelEnv:
         reward = np.zeros(shape)
         agent_terms, agent_truncs = np.zeros(shape, dtype=bool), np.zeros(shape, dtype=bool)
         terminated, truncated = np.zeros(self.n_envs, dtype=bool), np.zeros(self.n_envs, dtype=bool)
+        discrete = self.groups.cast_discrete_batch(actions)
         for b, env in enumerate(self.envs):
             if masked and not active[b]:  # type: ignore[index]
                 obs[b] = self._last_obs[b]
@@ -164,9 +165,13 @@ class VectorParallelEnv:
             if not env.agents:
                 raise RuntimeError(f"env {b}'s episode is over: call reset() (or use autoreset=True)")
             self.copies_stepped += 1
-            step_obs, rewards, terms, truncs, infos = env.step(
-                {a: self.groups.cast_action(self._index[a], actions[b, self._index[a]]) for a in env.agents}
-            )
+            if discrete is not None:
+                env_actions = {a: discrete[b][self._index[a]] for a in env.agents}
+            else:
+                env_actions = {
+                    a: self.groups.cast_action(self._index[a], actions[b, self._index[a]]) for a in env.agents
+                }
+            step_obs, rewards, terms, truncs, infos = env.step(env_actions)
             self.last_infos[b] = infos
             for a, o in step_obs.items():
                 obs[b, self._index[a]] = self.groups.pack(self._index[a], o)
