@@ -48,6 +48,7 @@ class LoadedRun:
             hp.selector.gamma,
             horizon=hp.horizon,
             break_stalls=hp.break_stalls,
+            team_choice=hp.team_choice,
         )
         if env_wrapper is not None:
             runner.env = env_wrapper(runner.env)

@@ -16,6 +16,13 @@ from options_rl.validation import check_bool, check_choice, check_int, check_rea
 from options_rl.wrappers import BatchedOptionRunner
 from options_rl.wrappers.decision_points import DECISION_MODES
 from options_rl.wrappers.stalls import stall_memory
+from options_rl.wrappers.team import (
+    JOINT_OPTIONS_AUTO_LIMIT,
+    TeamBatchedEnv,
+    TeamSyncEvent,
+    count_joint_options,
+    joint_options,
+)
 from options_rl.zoo.domains.registry import EnvSpec
 
 EVALUATION_SEED_BASE = 10_000  # validation starts of seed s: the seed stream 10_000 + s
@@ -27,6 +34,7 @@ MAX_SEED = 1_000_000
 # Validation episodes run as one batch of envs (tests run in chunks of 1,000): a bound on their memory.
 MAX_EVAL_EPISODES = 20_000
 MAX_EPISODES = 100_000_000
+MAX_JOINT_OPTIONS = 4096  # team_choice=true: a Q-network output per joint option
 
 
 @dataclass(frozen=True)
@@ -53,6 +61,9 @@ class SelectorRunHyperparams:
     # did at its last decision point, its first deciding agent may not choose its last option;
     # "episode": the same at any earlier decision point of the episode
     break_stalls: bool | str = False
+    # one selector choosing every agent's option jointly (wrappers/team.py): true, false, or
+    # "auto": jointly where the agents have at most JOINT_OPTIONS_AUTO_LIMIT combinations
+    team_choice: bool | str = False
     selector: SelectorConfig = SelectorConfig()
 
     def __post_init__(self) -> None:
@@ -64,6 +75,8 @@ class SelectorRunHyperparams:
             stall_memory(self.break_stalls)
         except ValueError as err:
             raise ValueError(f"{label('break_stalls')}: {err}") from None
+        if self.team_choice not in (False, True, "auto"):
+            raise ValueError(f"{label('team_choice')}={self.team_choice!r}: must be true, false or 'auto'")
         object.__setattr__(self, "env_workers", check_int(label("env_workers"), self.env_workers, 1, 1024))
         for name in ("decision_period", "horizon", "option_max_steps"):
             if getattr(self, name) is not None:
@@ -127,20 +140,47 @@ def make_runner(
     horizon: int | None = None,
     env_workers: int = 1,
     break_stalls: bool | str = False,
+    team_choice: bool | str = False,
 ) -> BatchedOptionRunner:
     """The env's batched form running the library's options (its copies stepped by `env_workers`
     subprocesses where more than 1); in termination mode the domain's sync event (for the
-    rovers: the sequence advanced) makes every agent of an env choose again."""
+    rovers: the sequence advanced) makes every agent of an env choose again. With team_choice
+    (true, or "auto" where the agents have at most JOINT_OPTIONS_AUTO_LIMIT combinations) the
+    agents are one team choosing among the joint options (wrappers/team.py)."""
+    env: Any = spec.make_batched(n_envs, env_workers)
+    options: list[Any] = list(library)
+    sync_event: Any = spec.sync_event()
+    if chooses_jointly(team_choice, options, env):
+        agents = env
+        env = TeamBatchedEnv(agents)
+        options = joint_options(options, agents)
+        sync_event = None if sync_event is None else TeamSyncEvent(sync_event, env)
     return BatchedOptionRunner(
-        spec.make_batched(n_envs, env_workers),
-        list(library),
+        env,
+        options,
         decision_mode=decision_mode,
         period=period,
         gamma=gamma,
-        sync_event=spec.sync_event(),
+        sync_event=sync_event,
         horizon=horizon,
         break_stalls=break_stalls,
     )
+
+
+def chooses_jointly(team_choice: bool | str, options: list[Any], env: Any) -> bool:
+    """Whether a run's agents choose as one team: team_choice true, or "auto" with at most
+    JOINT_OPTIONS_AUTO_LIMIT joint options (a single agent never does)."""
+    if team_choice is False or int(env.n_agents) < 2:
+        return False
+    count = count_joint_options(options, env)
+    if team_choice == "auto":
+        return count <= JOINT_OPTIONS_AUTO_LIMIT
+    if count > MAX_JOINT_OPTIONS:
+        raise ValueError(
+            f"team_choice=true: {count} joint options ({env.n_agents} agents), more than {MAX_JOINT_OPTIONS}: "
+            "choose per agent (team_choice false or 'auto')"
+        )
+    return True
 
 
 def run_runner(spec: EnvSpec, library: OptionLibrary, hp: SelectorRunHyperparams, n_envs: int) -> BatchedOptionRunner:
@@ -156,6 +196,7 @@ def run_runner(spec: EnvSpec, library: OptionLibrary, hp: SelectorRunHyperparams
         hp.horizon,
         hp.env_workers,
         hp.break_stalls,
+        hp.team_choice,
     )
 
 

@@ -127,9 +127,10 @@ def committed_plan(
         p_sub_team=float(p_sub_team),
         n_options=n_options,
     )
-    if p_team > 0 and team_timing == "joint_decisions":
+    team = p_team > 0 and shape[1] >= 2  # one agent forms no team: its committed exploration is all
+    if team and team_timing == "joint_decisions":
         plan.team_at_joint_decisions, plan.p_team = True, p_team
-    elif p_team > 0:
+    elif team:
         n_envs, n_agents = shape
         teams = rng.random(n_envs) < p_team
         size = rng.integers(2, n_agents + 1, n_envs)
