@@ -212,14 +212,15 @@ def decision_traces(run_dir: Path, k: int) -> str:
     run = load_run(run_dir)
     runners = make_test_runners(run.spec, run.library, run.hyperparams)
     model = run.model(runners[0])
-    names = run.library.names
+    agent_names, names = run.labels(runners[0])
     decisions: list[list[str]] = []
     repeated: list[bool] = []
     returns = []
     for c, runner in enumerate(runners):
         point = runner.reset(seed=TEST_STARTS_SEED + c)
         n_envs, n_agents = point.needs_decision.shape
-        agents = list(getattr(runner.env, "agents", None) or [f"agent_{i}" for i in range(n_agents)])
+        own = agent_names if len(agent_names) == n_agents else [f"agent_{i}" for i in range(n_agents)]
+        agents = list(getattr(runner.env, "agents", None) or own)
         logs: list[list[str]] = [[] for _ in range(n_envs)]
         last: list[np.ndarray | None] = [None] * n_envs
         stuck = np.zeros(n_envs, dtype=bool)

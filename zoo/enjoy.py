@@ -37,10 +37,11 @@ def enjoy(
     out_dir = Path(out_dir) if out_dir is not None else run.run_dir / "enjoy"
     runner = run.runner(1, env_wrapper=StepRecorder)
     model = run.model(runner)
+    agent_names, option_names = run.labels(runner)
     logger = RerunRolloutLogger(
         "options-rl enjoy",
-        run.spec.agent_names(),
-        run.library.names,
+        agent_names,
+        option_names,
         rrd_path=None if spawn else (rrd or out_dir / "rollout.rrd"),
         spawn=spawn,
     )

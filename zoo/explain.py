@@ -142,13 +142,13 @@ def explain_features(
 
     choices, _ = decision_grid(q_fn, make_obs, xs, ys)
     grids = choices[None]
-    agents = run.spec.agent_names()
+    agents, option_names = run.labels(runner)
     grid = plot_grid(
         out_dir / f"decision_boundaries_f{i}_f{j}.png",
         grids,
         xs,
         ys,
-        run.library.names,
+        option_names,
         [f"features {i} (x) and {j} (y)"],
         agents,
         f"obs[{i}]",

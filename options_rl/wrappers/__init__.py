@@ -1,5 +1,6 @@
 """Option wrappers: Gymnasium (single agent), PettingZoo (parallel), B copies of any
-PettingZoo env as one batched env (in this process or in subprocess workers), and batched semi-MDP rollouts."""
+PettingZoo env as one batched env (in this process or in subprocess workers), batched semi-MDP
+rollouts, and a team of agents choosing among their joint options."""
 
 from options_rl.wrappers.agent_groups import AgentGroups, group_options
 from options_rl.wrappers.async_vector_parallel_env import AsyncVectorParallelEnv, EnvWorkerError
@@ -8,6 +9,7 @@ from options_rl.wrappers.decision_points import DecisionPoint, ObservationChange
 from options_rl.wrappers.option_wrapper import OptionWrapper
 from options_rl.wrappers.parallel_option_wrapper import ParallelOptionWrapper
 from options_rl.wrappers.protocol import BatchedMultiAgentEnv
+from options_rl.wrappers.team import TeamBatchedEnv, joint_options
 from options_rl.wrappers.tuple_parallel_env import TupleParallelEnv
 from options_rl.wrappers.vector_parallel_env import VectorParallelEnv
 
@@ -21,7 +23,9 @@ __all__ = [
     "ObservationChanged",
     "OptionWrapper",
     "ParallelOptionWrapper",
+    "TeamBatchedEnv",
     "TupleParallelEnv",
     "VectorParallelEnv",
     "group_options",
+    "joint_options",
 ]

@@ -30,6 +30,14 @@ class LoadedRun:
     def is_rover(self) -> bool:
         return self.spec.env_id == DEFAULT_ENV_ID
 
+    def labels(self, runner: BatchedOptionRunner) -> tuple[list[str], list[str]]:
+        """(agent names, option names) as a runner of this run sees them: the env's agents and
+        the library's options, or for a run whose agents choose as one team (team_choice) one
+        agent, "team", and the joint options."""
+        options = [o.name for o in runner.options]
+        agents = self.spec.agent_names()
+        return (["team"] if runner.n_agents == 1 and len(agents) > 1 else agents), options
+
     @property
     def config(self) -> Any:
         """The rover domain's RoverConfig (only for rover runs)."""
