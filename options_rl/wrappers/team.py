@@ -33,7 +33,9 @@ from gymnasium import spaces
 from options_rl.options import Option
 from options_rl.wrappers.protocol import agent_observation_space, env_obs_dim, find_horizon
 
-JOINT_OPTIONS_AUTO_LIMIT = 64  # team_choice "auto": choose jointly where there are at most this many combinations
+JOINT_OPTIONS_AUTO_LIMIT = (
+    32  # team_choice "auto": jointly where there are at most this many (screened: 27 paid, 64 did not)
+)
 
 
 class TeamBatchedEnv:
@@ -88,7 +90,9 @@ class TeamBatchedEnv:
     def alive(self) -> np.ndarray | None:
         """[B, 1]: the team is in its episode while any agent is (None where the env has no mask)."""
         alive = getattr(self.env, "alive", None)
-        return None if alive is None else np.asarray(alive, dtype=bool).any(axis=1, keepdims=True)
+        if alive is None:
+            return None
+        return np.asarray(np.asarray(alive, dtype=bool).any(axis=1, keepdims=True))
 
     @property
     def copies_stepped(self) -> int:
@@ -106,14 +110,30 @@ class TeamBatchedEnv:
         return obs.reshape(obs.shape[0], self.team_size, self.agent_obs_dim)
 
     def reset(self, seed: Any = None, **kwargs: Any) -> np.ndarray:
-        """Reset the env; the team's observations [B, 1, N * D]."""
+        """Reset the env.
+
+        Args:
+            seed: the env's reset seed (one seed, block seeds, or None), passed on.
+            **kwargs: the env's own reset options.
+
+        Returns:
+            The team's observations [B, 1, N * D].
+        """
         return self.team_rows(self.env.reset(seed=seed, **kwargs))
 
     def step(
         self, actions: np.ndarray, active: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """One step with the team's actions [B, 1, N * A]; (obs [B, 1, N * D], reward [B, 1],
-        terminated [B], truncated [B], info with the team's alive mask and final observations)."""
+        """One step of the env with the team's actions.
+
+        Args:
+            actions: [B, 1, N * A] every agent's action, side by side.
+            active: [B] bool, the copies to step (where the env steps only some), or None: all.
+
+        Returns:
+            (obs [B, 1, N * D], reward [B, 1] the agents' mean, terminated [B], truncated [B],
+            info with the team's alive mask [B, 1] and final observations [B, 1, N * D]).
+        """
         actions = np.asarray(actions).reshape(self.n_envs, self.team_size, *self._action_shape)
         if active is None:
             obs, reward, terminated, truncated, info = self.env.step(actions)

@@ -7,15 +7,19 @@
 # its returns, so an undecided team that runs out the clock is paid what it collected
 # (bootstrapping through the limit, a phantom tail, hid that cost on LBF: 0.280 -> 0.468).
 # A team that meets the observations of its last decision again changes one choice (the stall
-# convention: on LBF a greedy team otherwise waits at two foods to the limit).
+# convention: on LBF a greedy team otherwise waits at two foods to the limit). Where the agents
+# have at most 32 joint options (LBF, speaker-listener), one selector chooses for the whole team
+# among them (team_choice: auto; centralised execution: it reads every agent's observation).
 # Screened on training seed 0 of four envs against three other candidates, the stall
 # convention and LBF 10x10's budget on LBF's seeds 0-1 (docs/results-pages/presets.md); checked
-# on fresh seeds 10-14, LBF's on 20-24, LBF 10x10's budget on 30-34 (docs/results-pages/suite.md).
+# on fresh seeds 10-14, LBF's on 20-24, LBF 10x10's budget on 30-34, team choice on 40-44
+# (docs/results-pages/suite.md).
 default:
   env_kwargs: {}
   n_episodes: 3000
   decision_mode: termination     # options end by their own termination (and the domain's events)
   break_stalls: true             # the stall convention (a no-op where observations hold the time)
+  team_choice: auto              # jointly where there are at most 32 combinations, else per agent
   eval_every: 250
   n_eval_episodes: 200
   checkpoint_every: 1000
