@@ -9,7 +9,6 @@ import pytest
 from gymnasium import spaces
 
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.options import OptionLibrary
 from options_rl.wrappers import (
     AgentGroups,
     AsyncVectorParallelEnv,
@@ -22,7 +21,7 @@ from options_rl.zoo.domains.registry import EnvSpec, parse_skills
 from options_rl.zoo.runs.loading import load_run
 from options_rl.zoo.runs.records import collect
 from options_rl.zoo.runs.trust import TRUST_VARIABLE
-from tests.tiny_parallel_envs import LineWorld, SignalWorld, signal_libraries, signal_world
+from tests.tiny_parallel_envs import LineWorld, SignalWorld, save_signal_skills, signal_libraries, signal_world
 
 ENV = "tests.tiny_parallel_envs:signal_world"
 
@@ -127,15 +126,7 @@ def test_independent_selectors_learn_to_signal_through_the_library():
 
 @pytest.fixture()
 def signal_skills(tmp_path):
-    env = SignalWorld()
-    paths = {}
-    for g, (name, options) in enumerate(signal_libraries().items()):
-        agent = env.possible_agents[g]
-        library = OptionLibrary(
-            options, observation_space=env.observation_space(agent), action_space=env.action_space(agent)
-        )
-        paths[name] = library.save(tmp_path / f"{name}.npz")
-    return paths
+    return save_signal_skills(tmp_path)
 
 
 def test_the_zoo_wants_one_library_per_group_and_names_them(signal_skills, monkeypatch):

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from options_rl.learners import OptionSelectors, SelectorConfig
-from options_rl.options import OptionLibrary
 from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
 from options_rl.wrappers.agent_groups import group_options
 from options_rl.wrappers.team import (
@@ -20,7 +19,7 @@ from options_rl.wrappers.team import (
 from options_rl.zoo import diagnose, explain, train
 from options_rl.zoo.runs.loading import load_run
 from options_rl.zoo.training.selector_settings import SelectorRunHyperparams, chooses_jointly
-from tests.tiny_parallel_envs import LineWorld, SignalWorld, line_options, signal_libraries, signal_world
+from tests.tiny_parallel_envs import LineWorld, line_options, save_signal_skills, signal_libraries, signal_world
 
 SIGNAL = "tests.tiny_parallel_envs:signal_world"
 
@@ -146,14 +145,7 @@ def test_one_centralised_selector_learns_the_signal_the_roles_must_otherwise_sen
 
 
 def test_a_zoo_run_with_team_choice_auto_trains_tests_and_replays_as_one_team(tmp_path):
-    env = SignalWorld()
-    paths = {}
-    for g, (name, options) in enumerate(signal_libraries().items()):
-        agent = env.possible_agents[g]
-        library = OptionLibrary(
-            options, observation_space=env.observation_space(agent), action_space=env.action_space(agent)
-        )
-        paths[name] = library.save(tmp_path / f"{name}.npz")
+    paths = save_signal_skills(tmp_path)
     hp = tmp_path / "hp.yml"
     hp.write_text(
         f"{SIGNAL}:\n  n_episodes: 1024\n  decision_mode: fixed\n  decision_period: 2\n  eval_every: 512\n"

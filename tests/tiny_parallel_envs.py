@@ -3,13 +3,14 @@ that finish early, episodes of different lengths, truncation apart from terminat
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from options_rl.options import Option
+from options_rl.options import Option, OptionLibrary
 from options_rl.registry import register_env_factory, register_scripted
 
 STAY, LEFT, RIGHT = 0, 1, 2
@@ -309,3 +310,16 @@ def signal_libraries(max_steps: int = 2) -> dict[str, list[Option]]:
             Option(move_right, name="right", max_steps=max_steps),
         ],
     }
+
+
+def save_signal_skills(folder: Path) -> dict[str, Path]:
+    """Each role's library of SignalWorld saved in `folder`: {group: path} for --skills."""
+    env = SignalWorld()
+    paths = {}
+    for g, (name, options) in enumerate(signal_libraries().items()):
+        agent = env.possible_agents[g]
+        library = OptionLibrary(
+            options, observation_space=env.observation_space(agent), action_space=env.action_space(agent)
+        )
+        paths[name] = library.save(Path(folder) / f"{name}.npz")
+    return paths
