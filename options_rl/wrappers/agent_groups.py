@@ -219,7 +219,7 @@ class AgentGroups:
             actions: [B, N] the batched actions.
 
         Returns:
-            [B][N] ints, or None where an agent's space is not Discrete or an entry is not one
+            B lists of N ints, or None where an agent's space is not Discrete or an entry is not one
             integer (then cast each with cast_action, which names the bad one).
         """
         if actions.ndim != 2 or not self._every_action_discrete:
