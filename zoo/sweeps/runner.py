@@ -21,6 +21,7 @@ from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from multiprocessing import resource_tracker
 from pathlib import Path
 from typing import Any
 
@@ -127,6 +128,13 @@ class JobRunner:
                     finally:
                         if not self.reuse_pool:
                             self.close()
+        if self._stop:  # a job that never began saw the runner's SIGINT relay: the sweep's own stop is its
+            results = [
+                {**r, "interrupted": self._stop[0]}
+                if r is not None and r.get("interrupted") and not r.get("started", True)
+                else r
+                for r in results
+            ]
         stopped = next(
             (r["interrupted"] for r in results if r is not None and r.get("interrupted")),
             self._stop[0] if self._stop else None,
@@ -171,6 +179,12 @@ class JobRunner:
     # ------------------------------------------------------------------ local processes
     def _pool(self) -> ProcessPoolExecutor:
         if self._executor is None:
+            # The spawn context starts multiprocessing's resource tracker with the first worker,
+            # and CPython's ensure_running then unblocks SIGINT and SIGTERM in the calling thread:
+            # inside the block around submit, that first worker booted with the stops unblocked
+            # (a stop in its first second was a KeyboardInterrupt mid-import). Started here,
+            # outside the block, the tracker leaves that block in place.
+            resource_tracker.ensure_running()
             self._executor = ProcessPoolExecutor(
                 self.workers, mp_context=mp.get_context("spawn"), initializer=die_with_parent, initargs=(os.getpid(),)
             )
@@ -182,8 +196,9 @@ class JobRunner:
         while queue or running:
             while queue and len(running) < self.workers and not self._stop:
                 k, job = queue.pop(0)
+                pool = self._pool()  # (outside the block: see _pool)
                 with stop_signals_blocked():  # a worker started here boots with the stops blocked
-                    running[self._pool().submit(pool_worker, job)] = (k, job)
+                    running[pool.submit(pool_worker, job)] = (k, job)
             if not running:
                 break
             done, _ = wait(list(running), timeout=0.2, return_when=FIRST_COMPLETED)
