@@ -8,7 +8,7 @@ import pytest
 
 from options_rl.learners import OptionSelectors, SelectorConfig
 from options_rl.wrappers import BatchedOptionRunner, VectorParallelEnv
-from options_rl.wrappers.agent_groups import group_options
+from options_rl.wrappers.group_options import group_options
 from options_rl.wrappers.team import (
     JOINT_OPTIONS_AUTO_LIMIT,
     TeamBatchedEnv,

@@ -28,7 +28,6 @@ import numpy as np
 from gymnasium import spaces
 
 from options_rl.options import Option
-from options_rl.wrappers.agent_groups import check_group_options
 from options_rl.wrappers.decision_points import (
     DEFAULT_DECISION_MODE,
     DEFAULT_GAMMA,
@@ -38,6 +37,7 @@ from options_rl.wrappers.decision_points import (
     SyncEvent,
 )
 from options_rl.wrappers.env_checks import check_finite_env_output
+from options_rl.wrappers.group_options import check_group_options
 from options_rl.wrappers.protocol import (
     agent_observation_space,
     agents_terminated,

@@ -164,35 +164,50 @@ class TeamBatchedEnv:
 
 
 class JointPart:
-    """A joint option's policy, termination or initiation: its members' on their agents' rows of
-    the team's observation [..., N * D] (batched)."""
+    """A part of a joint option: its members' parts on their agents' rows of the team's
+    observation [..., N * D] (batched)."""
 
     batched = True
 
-    def __init__(self, members: Sequence[Option], agent_obs_dim: int, part: str) -> None:
+    def __init__(self, members: Sequence[Option], agent_obs_dim: int) -> None:
         self.members = list(members)
         self.agent_obs_dim = int(agent_obs_dim)
-        self.part = part
 
     def rows(self, obs: np.ndarray) -> list[np.ndarray]:
+        """Each member's agent's row [..., D] of the team's observation [..., N * D]."""
         d = self.agent_obs_dim
         return [obs[..., i * d : (i + 1) * d] for i in range(len(self.members))]
 
+
+class JointPolicy(JointPart):
+    """Each member's action on its agent's row, side by side: [..., N * D] -> [..., N * A]."""
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs)
-        rows = self.rows(obs)
-        if self.part == "policy":  # [..., N * A]: each member's action, side by side
-            acts = [np.asarray(m.act_batch(r)) for m, r in zip(self.members, rows)]
-            lead = obs.shape[:-1]
-            return np.concatenate([a.reshape(*lead, -1) for a in acts], axis=-1)
-        if self.part == "termination":  # any member ends
-            out = np.zeros(obs.shape[:-1], dtype=bool)
-            for m, r in zip(self.members, rows):
-                if m.termination is not None:
-                    out |= m.terminates_batch(r)
-            return out
-        out = np.ones(obs.shape[:-1], dtype=bool)  # initiation: every member may start
-        for m, r in zip(self.members, rows):
+        lead = obs.shape[:-1]
+        acts = [np.asarray(m.act_batch(r)).reshape(*lead, -1) for m, r in zip(self.members, self.rows(obs))]
+        return np.concatenate(acts, axis=-1)
+
+
+class JointTermination(JointPart):
+    """The joint option ends where any member ends: [..., N * D] -> [...] bool."""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        out = np.zeros(obs.shape[:-1], dtype=bool)
+        for m, r in zip(self.members, self.rows(obs)):
+            if m.termination is not None:
+                out |= m.terminates_batch(r)
+        return out
+
+
+class JointInitiation(JointPart):
+    """The joint option may start where every member may: [..., N * D] -> [...] bool."""
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        out = np.ones(obs.shape[:-1], dtype=bool)
+        for m, r in zip(self.members, self.rows(obs)):
             if m.initiation is not None:
                 out &= m.can_start_batch(r)
         return out
@@ -236,15 +251,11 @@ def joint_options(options: Sequence[Option], env: Any) -> list[Option]:
         members = [options[k] for k in combo]
         joint.append(
             Option(
-                JointPart(members, d, "policy"),
+                JointPolicy(members, d),
                 name="|".join(m.name for m in members),
                 max_steps=min(m.max_steps for m in members),
-                termination=JointPart(members, d, "termination")
-                if any(m.termination is not None for m in members)
-                else None,
-                initiation=JointPart(members, d, "initiation")
-                if any(m.initiation is not None for m in members)
-                else None,
+                termination=JointTermination(members, d) if any(m.termination is not None for m in members) else None,
+                initiation=JointInitiation(members, d) if any(m.initiation is not None for m in members) else None,
             )
         )
     return joint
